@@ -1,0 +1,1 @@
+"""nn-rendezvous: agent package."""

@@ -1,0 +1,48 @@
+"""Typed-config helpers shared by every process: one error type, and field checks whose
+messages name the file (when there is one) and the field."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+__all__ = ["ConfigError", "field_float", "field_int"]
+
+
+class ConfigError(ValueError):
+    """A bad configuration value. ``str(err)`` is one line naming the source and field."""
+
+    def __init__(self, field: str, message: str, source: str | None = None) -> None:
+        self.field = field
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{field}: {message}")
+
+
+def field_float(value: Any, field: str, *, source: str | None = None,
+                min_value: float | None = None,
+                min_exclusive: bool = False, max_value: float | None = None) -> float:
+    """``value`` as a finite float within the given bounds, or ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(field, f"must be a number, got {value!r}", source)
+    v = float(value)
+    if not math.isfinite(v):
+        raise ConfigError(field, f"must be finite, got {value!r}", source)
+    if min_value is not None and (v < min_value or (min_exclusive and v == min_value)):
+        op = ">" if min_exclusive else "≥"
+        raise ConfigError(field, f"must be {op} {min_value:g}, got {value!r}", source)
+    if max_value is not None and v > max_value:
+        raise ConfigError(field, f"must be ≤ {max_value:g}, got {value!r}", source)
+    return v
+
+
+def field_int(value: Any, field: str, *, source: str | None = None, min_value: int | None = None,
+              max_value: int | None = None) -> int:
+    """``value`` as an int within the given bounds, or ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(field, f"must be an integer, got {value!r}", source)
+    if min_value is not None and value < min_value:
+        raise ConfigError(field, f"must be ≥ {min_value}, got {value!r}", source)
+    if max_value is not None and value > max_value:
+        raise ConfigError(field, f"must be ≤ {max_value}, got {value!r}", source)
+    return int(value)

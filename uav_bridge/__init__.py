@@ -1,0 +1,1 @@
+"""nn-rendezvous: uav_bridge package."""

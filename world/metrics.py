@@ -1,0 +1,141 @@
+"""Swarm metrics of the paper (section III), as pure functions over numpy arrays.
+
+* d_xm (eq. 22): the largest, over agents, of the distance to the nearest agent outside
+  the priority zone:  d_xm = max_i min_{j : d_ij > ε} d_ij. (The paper also writes it
+  d_xn; the two name the same quantity.) Agents with nobody outside their ε-ball have no
+  term; if no agent has anyone outside, d_xm = 0.
+* the swarm diameter max_ij d_ij, from the convex hull (never an N × N matrix);
+* Tc (eq. 26): the first time after which every pairwise distance stays ≤ δ, i.e. the
+  diameter stays ≤ δ;
+* distance travelled by each agent, its mean dL and spread Δ = max − min;
+* the meeting point, and its offset from the initial centroid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from agent.guidance import check_positions, swarm_guidance
+
+__all__ = [
+    "TravelStats",
+    "convergence_index",
+    "diameter",
+    "dxm",
+    "dxm_from_nearest",
+    "path_lengths",
+    "travel_stats",
+]
+
+# Pairs handled together by the exact pairwise fallback of `diameter`.
+_PAIR_BLOCK = 1 << 20
+
+
+def dxm_from_nearest(nearest_priority_m: np.ndarray, eps_m: float) -> float:
+    """d_xm from each agent's distance to its first-priority neighbour (N,).
+
+    The first agent in the priority order (eq. 3) is the nearest one outside ε whenever
+    one exists, so the sim can reuse the distances its guidance step already computed.
+    """
+    d = np.asarray(nearest_priority_m, dtype=np.float64)
+    outside = d > eps_m
+    return float(d[outside].max()) if outside.any() else 0.0
+
+
+def dxm(positions: np.ndarray, eps_m: float) -> float:
+    """d_xm of eq. 22 for positions (N, M), metres."""
+    X = check_positions(positions)
+    if X.shape[0] < 2:
+        return 0.0
+    return dxm_from_nearest(swarm_guidance(X, eps_m, 1).distances[:, 0], eps_m)
+
+
+def diameter(positions: np.ndarray) -> float:
+    """The largest pairwise distance of positions (N, M), in metres.
+
+    The farthest pair are vertices of the convex hull, so only hull vertices are compared
+    (2-D and 3-D, via Qhull). Degenerate sets (collinear, coplanar, coincident, or N ≤ M + 1)
+    and M > 3 fall back to an exact pairwise scan in blocks, which never holds an N × N
+    matrix in memory.
+    """
+    X = check_positions(positions)
+    n, m = X.shape
+    if n < 2:
+        return 0.0
+    if m == 1:
+        return float(X[:, 0].max() - X[:, 0].min())
+    cand = X
+    if m <= 3 and n > m + 1:
+        try:
+            hull = ConvexHull(X - X.mean(axis=0))
+            cand = X[hull.vertices]
+        except QhullError:
+            cand = X
+    return _pairwise_max(cand)
+
+
+def _pairwise_max(X: np.ndarray) -> float:
+    n = X.shape[0]
+    block = max(1, _PAIR_BLOCK // n)
+    best = 0.0
+    for start in range(0, n, block):
+        diff = X[start:start + block, None, :] - X[None, :, :]
+        best = max(best, float(np.sqrt((diff * diff).sum(axis=-1)).max()))
+    return best
+
+
+def convergence_index(diameters_m: np.ndarray, delta_m: float) -> int | None:
+    """Index k of Tc (eq. 26): the first sample after which the diameter stays ≤ δ.
+
+    ``diameters_m`` (T,) is the diameter at samples 0..T−1. Returns None if the last
+    sample is above δ (not converged within the record).
+    """
+    d = np.asarray(diameters_m, dtype=np.float64)
+    if d.size == 0 or not d[-1] <= delta_m:
+        return None
+    above = np.flatnonzero(~(d <= delta_m))
+    return 0 if above.size == 0 else int(above[-1]) + 1
+
+
+def path_lengths(trajectory_m: np.ndarray) -> np.ndarray:
+    """Distance travelled by each agent along a trajectory (T, N, M); returns (N,)."""
+    traj = np.asarray(trajectory_m, dtype=np.float64)
+    if traj.ndim != 3:
+        raise ValueError(f"trajectory must have shape (T, N, M); got {traj.shape}")
+    if traj.shape[0] < 2:
+        return np.zeros(traj.shape[1])
+    steps = np.diff(traj, axis=0)
+    return np.sqrt((steps * steps).sum(axis=-1)).sum(axis=0)
+
+
+@dataclass(frozen=True)
+class TravelStats:
+    """dL (mean distance travelled), Δ (max − min) and the meeting point.
+
+    meeting_point_m is the centroid of the final positions; offset_m its distance from
+    the centroid of the initial positions.
+    """
+
+    dL_m: float
+    Delta_m: float
+    meeting_point_m: np.ndarray
+    centroid_initial_m: np.ndarray
+    offset_m: float
+
+
+def travel_stats(travelled_m: np.ndarray, initial_m: np.ndarray, final_m: np.ndarray
+                 ) -> TravelStats:
+    """Summarise per-agent distances travelled (N,) and initial/final positions (N, M)."""
+    t = np.asarray(travelled_m, dtype=np.float64)
+    c0 = check_positions(initial_m, "initial positions").mean(axis=0)
+    c1 = check_positions(final_m, "final positions").mean(axis=0)
+    return TravelStats(
+        dL_m=float(t.mean()) if t.size else 0.0,
+        Delta_m=float(t.max() - t.min()) if t.size else 0.0,
+        meeting_point_m=c1,
+        centroid_initial_m=c0,
+        offset_m=float(np.linalg.norm(c1 - c0)),
+    )

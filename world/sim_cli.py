@@ -1,0 +1,125 @@
+"""``rdv sim``: the shell around :func:`world.sim.run` (parse, build config, run, report)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from comms.config import ConfigError
+from world.sim import SimConfig, SimResult, initial_positions, run
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    d = SimConfig()
+    p.add_argument("--agents", type=int, default=d.n_agents, metavar="N", help="number of agents")
+    p.add_argument("--dim", type=int, default=None, metavar="M",
+                   help="dimension of the space (default 2, or the --init file's M)")
+    p.add_argument("--box", type=float, default=d.box_m, metavar="SIZE",
+                   help="side of the start box [0, SIZE]^M, metres")
+    p.add_argument("--eps", type=float, default=d.eps_m, metavar="E",
+                   help="ε, radius of the priority zone, metres (0: conventional protocol)")
+    p.add_argument("--L", type=int, default=d.L, help="number of priority neighbours")
+    p.add_argument("--gain", type=float, default=d.gain, metavar="A", help="gain a_ij, 1/s")
+    p.add_argument("--dt", type=float, default=d.dt_s, metavar="DT", help="time step, s")
+    p.add_argument("--delta", type=float, default=d.delta_m, metavar="D",
+                   help="δ: converged when the swarm diameter is ≤ D metres")
+    p.add_argument("--max-steps", type=int, default=d.max_steps, metavar="K")
+    p.add_argument("--seed", type=int, default=d.seed, metavar="S")
+    p.add_argument("--init", type=Path, default=None, metavar="FILE",
+                   help="start positions, .npy or .csv of shape N×M (overrides --agents)")
+    p.add_argument("--integrator", choices=["euler", "rk4"], default=d.integrator)
+    p.add_argument("--stall-window", type=float, default=d.stall_window_s, metavar="S",
+                   help="stop, not converged, when the diameter stops shrinking for S seconds "
+                        "of sim time (0: never)")
+    p.add_argument("--json", default=None, metavar="PATH|-",
+                   help="write the summary as JSON to PATH, or to stdout with '-'")
+    p.add_argument("--save-trajectory", type=Path, default=None, metavar="FILE.npz")
+    p.add_argument("--record-every", type=int, default=None, metavar="K",
+                   help="keep every K-th step in the saved trajectory (default: ~500 frames)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def config_from_args(args: argparse.Namespace) -> SimConfig:
+    record = args.record_every
+    if record is None:
+        record = max(1, args.max_steps // 500) if args.save_trajectory else 0
+    with _flag_errors():
+        return SimConfig(n_agents=args.agents, dim=args.dim, box_m=args.box, eps_m=args.eps,
+                         L=args.L, gain=args.gain, dt_s=args.dt, delta_m=args.delta,
+                         max_steps=args.max_steps, seed=args.seed, init_path=args.init,
+                         integrator=args.integrator, stall_window_s=args.stall_window,
+                         record_every=record)
+
+
+@contextlib.contextmanager
+def _flag_errors() -> Iterator[None]:
+    """Report a config field by the command-line flag that sets it (``--eps``)."""
+    try:
+        yield
+    except ConfigError as err:
+        raise ConfigError(f"--{err.field}", str(err).split(": ", 1)[1]) from None
+
+
+def main(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    with _flag_errors():
+        initial = initial_positions(config)  # validates --init before anything runs
+    bar = None
+    on_step = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.max_steps, desc="rdv sim", unit="step", file=sys.stderr,
+                   disable=None, mininterval=0.5, leave=False)
+
+        def on_step(info) -> None:
+            bar.update(1)
+            if info.step % 50 == 0:
+                bar.set_postfix(diameter=f"{info.diameter_m:.3g}", dxm=f"{info.dxm_m:.3g}")
+
+    try:
+        result = run(config, initial, on_step=on_step)
+    finally:
+        if bar is not None:
+            bar.close()
+    summary = result.summary()
+    if args.save_trajectory:
+        save_trajectory(result, args.save_trajectory)
+    # With --json - the JSON alone goes to stdout and the human summary to stderr.
+    print(human_summary(summary), file=sys.stderr if args.json == "-" else sys.stdout)
+    if args.json == "-":
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    elif args.json:
+        Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
+    return 0
+
+
+def human_summary(s: dict) -> str:
+    outcome = ("converged" if s["converged"] else
+               "stalled (not converged)" if s["stalled"] else "not converged (max steps)")
+    lines = [
+        f"{s['n_agents']} agents in {s['dim']}-D, ε = {s['eps']:g} m, L = {s['L']}, "
+        f"a = {s['gain']:g}, dt = {s['dt_s']:g} s, {s['integrator']}: {outcome}",
+        f"  steps {s['steps']}  Tc = {s['Tc_steps']} steps"
+        + (f" ({s['Tc_time']:.3g} s)" if s["Tc_time"] is not None else ""),
+        f"  d_xm initial {s['dxm_initial']:.3g} m, max {s['dxm_max']:.3g} m;  diameter "
+        f"{s['diameter_initial']:.3g} → {s['diameter_final']:.3g} m (δ = {s['delta']:g})",
+        f"  dL {s['dL']:.3g} m, Δ {s['Delta']:.3g} m;  meeting point "
+        f"{np.round(s['meeting_point'], 3).tolist()}, {s['meeting_offset']:.3g} m from "
+        f"the initial centroid",
+    ]
+    return "\n".join(lines)
+
+
+def save_trajectory(result: SimResult, path: Path) -> None:
+    np.savez_compressed(path, steps=result.trajectory_steps, positions_m=result.trajectory_m,
+                        dt_s=result.config.dt_s, diameter_m=result.diameter_m,
+                        dxm_m=result.dxm_m, travelled_m=result.travelled_m,
+                        summary_json=json.dumps(result.summary()))
