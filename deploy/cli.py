@@ -23,6 +23,7 @@ from comms.config import ConfigError
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("world.sim_cli", "whole-swarm simulator (one process, all agents)"),
     "paper": ("deploy.paper", "reproduce the paper's figures and tables into a report"),
+    "uav-bridge": ("uav_bridge.cli", "fixed-wing vehicle (JSBSim or point mass) on MAVLink 2"),
 }
 
 
