@@ -622,7 +622,7 @@ class Vehicle:
         out, self._outbox = self._outbox, []
         st = self._streams
         for msg_id, iv in st.interval_s.items():
-            if iv is None or now_s < st.next_due_s[msg_id]:
+            if iv is None or now_s < st.next_due_s[msg_id] - 1e-6:   # float slack
                 continue
             msg = self._encode(msg_id, now_s, state)
             if msg is not None:

@@ -1,0 +1,143 @@
+"""The pymavlink adapter (uav_bridge.mavlink_io): URLs, keys, robust decoding, signing.
+
+Two endpoints talk over loopback UDP inside the test process.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from uav_bridge.mavlink_io import MavEndpoint, mavlink, parse_signing_key, parse_url
+
+pytestmark = [pytest.mark.unit, pytest.mark.timeout(20)]
+
+KEY = bytes(range(32))
+
+
+def test_parse_url_forms() -> None:
+    u = parse_url("udpout:127.0.0.1:14550")
+    assert (u.mode, u.host, u.port) == ("udpout", "127.0.0.1", 14550)
+    assert parse_url("udp:0.0.0.0:14540").mode == "udpin"      # pymavlink's alias
+    assert str(parse_url("udpin:localhost:5")) == "udpin:localhost:5"
+    for bad in ("tcp:127.0.0.1:5760", "/dev/ttyUSB0", "udpout:127.0.0.1", "udpin::5",
+                "udpout:h:x", "udpout:h:70000", "udpout:h:0"):
+        with pytest.raises(ValueError):
+            parse_url(bad)
+
+
+def test_parse_signing_key() -> None:
+    assert parse_signing_key("00" * 32) == bytes(32)
+    assert parse_signing_key("0x" + "ab" * 32) == b"\xab" * 32
+    for bad in ("abc", "zz" * 32, "00" * 31):
+        with pytest.raises(ValueError):
+            parse_signing_key(bad)
+
+
+def drain(ep: MavEndpoint, want: int, timeout_s: float = 2.0) -> list[Any]:
+    out: list[Any] = []
+    deadline = time.monotonic() + timeout_s
+    while len(out) < want and time.monotonic() < deadline:
+        out += ep.recv(0.05)
+    return out
+
+
+@pytest.fixture
+def pair() -> Iterator[tuple[MavEndpoint, MavEndpoint]]:
+    server = MavEndpoint("udpin:127.0.0.1:0", source_system=1, source_component=1)
+    port = server.local_address[1]
+    client = MavEndpoint(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+    yield server, client
+    server.close()
+    client.close()
+
+
+def heartbeat(ep: MavEndpoint) -> Any:
+    return ep.mav.heartbeat_encode(6, 8, 0, 0, 4, 3)
+
+
+def test_udpin_answers_whoever_spoke(pair: tuple[MavEndpoint, MavEndpoint]) -> None:
+    server, client = pair
+    assert not server.send(heartbeat(server))            # nobody has spoken yet
+    assert client.send(heartbeat(client))
+    got = drain(server, 1)
+    assert [m.get_type() for m in got] == ["HEARTBEAT"]
+    assert got[0].get_srcSystem() == 255
+    assert server.send(heartbeat(server))
+    back = drain(client, 1)
+    assert back and back[0].get_srcSystem() == 1
+
+
+def test_garbage_is_counted_and_never_raises(pair: tuple[MavEndpoint, MavEndpoint]) -> None:
+    server, client = pair
+    good = heartbeat(client).pack(client.mav)
+    bad_crc = bytearray(good)
+    bad_crc[-1] ^= 0xFF
+    unknown = bytearray(good)
+    unknown[7:10] = (0x34, 0x12, 0x00)                     # an id the dialect lacks
+    v1 = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(client.mav,
+                                                                  force_mavlink1=True)
+    for data in (b"\x00\x01garbage", bytes(bad_crc), good[:7], b"\xfd", b"\xfe\xff" * 300,
+                 bytes(unknown), b"", bytes(range(256)) * 4):
+        client.send_raw(data)
+    client.send_raw(good + good)                          # two packets in one datagram
+    client.send_raw(v1)                                   # MAVLink 1 is still decoded
+    got = drain(server, 3)
+    assert [m.get_type() for m in got] == ["HEARTBEAT"] * 3
+    c = server.counters
+    assert c.bad_data >= 3 and c.truncated >= 2
+    assert c.messages == 3
+    # A datagram's leftovers never swallow the next datagram.
+    client.send_raw(b"\xfd\xff\x00\x00")
+    client.send_raw(good)
+    assert [m.get_type() for m in drain(server, 1)] == ["HEARTBEAT"]
+
+
+def test_garbage_does_not_redirect_udpin_replies(pair: tuple[MavEndpoint, MavEndpoint]
+                                                 ) -> None:
+    server, client = pair
+    client.send(heartbeat(client))
+    drain(server, 1)
+    peer = server.peer
+    intruder = MavEndpoint(f"udpout:127.0.0.1:{server.local_address[1]}", source_system=9,
+                           source_component=9)
+    try:
+        intruder.send_raw(b"\x00" * 40)
+        deadline = time.monotonic() + 1.0
+        while server.counters.bad_data == 0 and time.monotonic() < deadline:
+            server.recv(0.05)
+        assert server.counters.bad_data >= 1
+        assert server.peer == peer
+    finally:
+        intruder.close()
+
+
+def test_signing_rejects_unsigned_and_wrong_keys() -> None:
+    server = MavEndpoint("udpin:127.0.0.1:0", source_system=1, source_component=1,
+                         signing_key=KEY)
+    port = server.local_address[1]
+    signed = MavEndpoint(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
+                         signing_key=KEY)
+    unsigned = MavEndpoint(f"udpout:127.0.0.1:{port}", source_system=254,
+                           source_component=190)
+    wrong = MavEndpoint(f"udpout:127.0.0.1:{port}", source_system=253, source_component=190,
+                        signing_key=bytes(32))
+    try:
+        unsigned.send(heartbeat(unsigned))
+        wrong.send(heartbeat(wrong))
+        signed.send(heartbeat(signed))
+        got = drain(server, 1)
+        got += server.recv(0.2)
+        assert [m.get_srcSystem() for m in got] == [255]
+        assert server.counters.unsigned_rejected == 1
+        assert server.counters.bad_signature == 1
+        # Only the signed sender became the peer; replies are signed and verify.
+        assert server.send(heartbeat(server))
+        back = drain(signed, 1)
+        assert back and back[0].get_srcSystem() == 1 and back[0]._signed
+    finally:
+        for ep in (server, signed, unsigned, wrong):
+            ep.close()
