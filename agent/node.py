@@ -1,0 +1,229 @@
+"""The agent process: one Zenoh session carrying one or more independent agents.
+
+``run(config)`` opens the session, subscribes, declares one liveliness token per agent
+(after its subscriptions, so whoever sees the token can already reach it), then loops:
+
+* Zenoh callbacks only enqueue ``(kind, key, payload)`` on one queue;
+* the main thread drains the queue in batches: beacons, liveliness and netem first,
+  then odometry, which is what makes an agent act (see :mod:`agent.core`).
+
+Each beacon payload is decoded once per process and offered to every local agent's own
+receive path; co-located agents still hear each other only through Zenoh. A bad payload
+never raises: it is counted by every local agent and logged once per source key.
+
+SIGINT/SIGTERM (or the death of the parent launcher, when ``parent_pid`` is set) stop
+the loop; each agent then publishes a final status and the session closes.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+
+from agent.core import Actions, AgentCore, AgentParams
+from comms import codec, keys
+from comms.config import ConfigError
+from comms.messages import Beacon, Netem, Odometry
+from comms.session import Bus, SessionOptions
+
+__all__ = ["AgentProcessConfig", "SourceLog", "install_stop_signals", "parent_alive", "run"]
+
+log = logging.getLogger("rdv.agent")
+
+_BEACON, _ODOM, _ALIVE, _NETEM, _STOP = range(5)
+_BATCH = 4096
+
+
+@dataclass(frozen=True)
+class AgentProcessConfig:
+    """One agent process: the swarm, its agents (one or more), and how to join Zenoh."""
+
+    swarm: str
+    agents: tuple[AgentParams, ...]
+    session: SessionOptions = field(default_factory=SessionOptions)
+    parent_pid: int | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            keys.check_swarm(self.swarm)
+        except ValueError as err:
+            raise ConfigError("--swarm", str(err)) from None
+        if not self.agents:
+            raise ConfigError("--ids", "no agents to run")
+        ids = [a.agent_id for a in self.agents]
+        if len(set(ids)) != len(ids):
+            raise ConfigError("--ids", "an agent id is given twice")
+
+
+class SourceLog:
+    """Log a problem once per source (e.g. key expression); count every occurrence."""
+
+    def __init__(self, logger: logging.Logger, what: str) -> None:
+        self.logger = logger
+        self.what = what
+        self.counts: dict[str, int] = {}
+
+    def __call__(self, source: str, detail: str) -> None:
+        n = self.counts.get(source, 0)
+        self.counts[source] = n + 1
+        if n == 0:
+            self.logger.warning("%s from %s: %s (logged once per source; further ones are "
+                                "only counted)", self.what, source, detail)
+
+
+def install_stop_signals(inbox: queue.SimpleQueue) -> None:
+    """SIGINT/SIGTERM enqueue a stop request (SimpleQueue.put is reentrant)."""
+    def handler(signum: int, frame: object) -> None:
+        inbox.put((_STOP, signal.Signals(signum).name, b""))
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+
+
+def parent_alive(parent_pid: int | None) -> bool:
+    return parent_pid is None or os.getppid() == parent_pid
+
+
+class _Agent:
+    """One local agent: its core and its publishers."""
+
+    def __init__(self, bus: Bus, swarm: str, params: AgentParams) -> None:
+        self.core = AgentCore(params)
+        i = params.agent_id
+        self.pub_beacon = bus.publisher(keys.beacon(swarm, i))
+        self.pub_cmd = bus.publisher(keys.cmd(swarm, i))
+        self.pub_links = bus.publisher(keys.links(swarm, i), express=False)
+        self.pub_status = bus.publisher(keys.status(swarm, i), express=False)
+        self.faults_logged = 0
+
+    def publish(self, out: Actions) -> None:
+        # Beacon first: the command is what releases the world in lockstep.
+        if out.beacon is not None:
+            self.pub_beacon.put(codec.encode(out.beacon))
+        if out.links is not None:
+            self.pub_links.put(codec.encode(out.links))
+        if out.status is not None:
+            self.pub_status.put(codec.encode(out.status))
+        if out.command is not None:
+            self.pub_cmd.put(codec.encode(out.command))
+
+
+def run(config: AgentProcessConfig) -> int:
+    """Run the agents until stopped. Returns the process exit status (0)."""
+    swarm = config.swarm
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    install_stop_signals(inbox)
+    bus = Bus(config.session)
+    agents: dict[int, _Agent] = {}
+    bad_beacon = SourceLog(log, "bad beacon")
+    bad_odom = SourceLog(log, "bad odometry")
+    bad_netem = SourceLog(log, "bad netem")
+    try:
+        put = inbox.put
+        bus.subscribe(keys.beacons_all(swarm), lambda k, p: put((_BEACON, k, p)))
+        bus.subscribe(keys.netem(swarm), lambda k, p: put((_NETEM, k, p)))
+        bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
+        for params in config.agents:
+            i = params.agent_id
+            agents[i] = _Agent(bus, swarm, params)
+            bus.subscribe(keys.odom(swarm, i), lambda k, p, i=i: put((_ODOM, i, p)))
+        for i in agents:
+            bus.declare_token(keys.alive(swarm, i))
+        ids = sorted(agents)
+        log.info("agents %s up in swarm %r (%s, zid %s)", _ids_text(ids), swarm,
+                 config.session.mode, bus.zid())
+        local = list(agents.values())
+        cores = [a.core for a in local]
+        next_parent_check = time.monotonic() + 1.0
+        stop_reason = None
+        while stop_reason is None:
+            try:
+                first = inbox.get(timeout=0.5)
+            except queue.Empty:
+                first = None
+            batch = [] if first is None else [first]
+            while len(batch) < _BATCH:
+                try:
+                    batch.append(inbox.get_nowait())
+                except queue.Empty:
+                    break
+            odoms = []
+            for kind, key, payload in batch:
+                if kind == _BEACON:
+                    _on_beacon(key, payload, cores, bad_beacon)
+                elif kind == _ODOM:
+                    odoms.append((key, payload))
+                elif kind == _ALIVE:
+                    if not payload:
+                        j = keys.agent_id_from_key(key)
+                        if j is not None:
+                            for c in cores:
+                                c.peer_departed(j)
+                elif kind == _NETEM:
+                    try:
+                        msg = codec.decode(payload, Netem)
+                    except codec.DecodeError as err:
+                        bad_netem(key, str(err))
+                        continue
+                    for c in cores:
+                        c.apply_netem(msg)
+                elif kind == _STOP:
+                    stop_reason = key
+            for i, payload in odoms:
+                a = agents[i]
+                try:
+                    odom = codec.decode(payload, Odometry)
+                except codec.DecodeError as err:
+                    bad_odom(keys.odom(swarm, i), str(err))
+                    continue
+                a.publish(a.core.on_odometry(odom))
+                if len(a.core.faults) > a.faults_logged:
+                    for f in a.core.faults[a.faults_logged:]:
+                        log.error("agent %d: %s", i, f)
+                    a.faults_logged = len(a.core.faults)
+            now = time.monotonic()
+            if now >= next_parent_check:
+                next_parent_check = now + 1.0
+                if not parent_alive(config.parent_pid):
+                    stop_reason = "parent exited"
+        log.info("agents %s stopping (%s)", _ids_text(ids), stop_reason)
+        for a in local:
+            try:
+                a.pub_status.put(codec.encode(a.core.status(final=True)))
+            except codec.EncodeError:
+                pass
+        return 0
+    finally:
+        bus.close()
+
+
+def _on_beacon(key: str, payload: bytes, cores: list[AgentCore], bad: SourceLog) -> None:
+    try:
+        b = codec.decode(payload, Beacon)
+        key_id = keys.agent_id_from_key(key)
+        if key_id != b.src:
+            raise codec.DecodeError("field", f"sender id {b.src} does not match the key", "src")
+    except codec.DecodeError as err:
+        bad(key, str(err))
+        for c in cores:
+            c.reject()
+        return
+    wall = time.time_ns()
+    for c in cores:
+        c.receive_beacon(b, wall)
+
+
+def _ids_text(ids: list[int]) -> str:
+    if len(ids) <= 4:
+        return ",".join(map(str, ids))
+    return f"{ids[0]}..{ids[-1]} ({len(ids)})"
+
+
+def configure_logging(level: str = "INFO") -> None:
+    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level.upper(), logging.INFO),
+                        format="%(levelname)s %(name)s: %(message)s")

@@ -1,0 +1,255 @@
+"""The one module that talks to Zenoh: shared command-line flags, config, and a small bus.
+
+Every process takes the same four options::
+
+    --mode {peer,client,router}   Zenoh mode (default peer)
+    --connect ENDPOINT ...        endpoints to connect to, e.g. tcp/192.168.1.10:7447
+    --listen ENDPOINT ...         endpoints to listen on, e.g. tcp/127.0.0.1:7447
+    --no-multicast                turn multicast scouting off (use explicit endpoints)
+
+The defaults (peer mode, multicast scouting on, no endpoints) work on one machine with no
+router. Tests and ``rdv up`` use explicit ``tcp/127.0.0.1:PORT`` endpoints with
+multicast off.
+
+:class:`Bus` wraps one Zenoh session so that callers see only ``str`` keys and ``bytes``
+payloads: Zenoh types never leave this module. Subscriber callbacks run on Zenoh's
+threads holding the GIL; keep them short (the processes only enqueue).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import socket
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from comms.config import ConfigError
+
+__all__ = ["MODES", "Bus", "Publisher", "SessionOptions", "add_session_arguments",
+           "build_config", "free_tcp_port", "loopback_endpoint", "options_from_args"]
+
+MODES = ("peer", "client", "router")
+log = logging.getLogger("rdv.session")
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    """How one process joins the Zenoh network."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    multicast: bool = True
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError("--mode", f"must be one of {', '.join(MODES)}, got {self.mode!r}")
+        for flag, eps in (("--connect", self.connect), ("--listen", self.listen)):
+            for ep in eps:
+                proto, sep, addr = ep.partition("/")
+                if not sep or not proto or not addr:
+                    raise ConfigError(flag, f"endpoint must look like tcp/HOST:PORT, got {ep!r}")
+        if self.mode == "client" and not self.connect and not self.multicast:
+            raise ConfigError("--connect", "client mode with --no-multicast needs a --connect "
+                              "endpoint (a router or peer to join)")
+
+    def to_args(self) -> list[str]:
+        """The command-line flags that reproduce these options (for child processes)."""
+        out = ["--mode", self.mode]
+        if self.connect:
+            out += ["--connect", *self.connect]
+        if self.listen:
+            out += ["--listen", *self.listen]
+        if not self.multicast:
+            out.append("--no-multicast")
+        return out
+
+
+def add_session_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --mode/--connect/--listen/--no-multicast to ``parser``."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", choices=MODES, default="peer", help="Zenoh mode (default: peer)")
+    g.add_argument("--connect", nargs="+", action="extend", default=[], metavar="ENDPOINT",
+                   help="endpoints to connect to, e.g. tcp/10.0.0.1:7447")
+    g.add_argument("--listen", nargs="+", action="extend", default=[], metavar="ENDPOINT",
+                   help="endpoints to listen on, e.g. tcp/0.0.0.0:7447")
+    g.add_argument("--no-multicast", action="store_true",
+                   help="disable multicast scouting (then use --connect/--listen)")
+
+
+def options_from_args(args: argparse.Namespace) -> SessionOptions:
+    return SessionOptions(mode=args.mode, connect=tuple(args.connect), listen=tuple(args.listen),
+                          multicast=not args.no_multicast)
+
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (bind to port 0 and read it back)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def loopback_endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def build_config(opts: SessionOptions) -> Any:
+    """The zenoh.Config for ``opts``."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(opts.mode))
+    if opts.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
+    if opts.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(opts.multicast))
+    return conf
+
+
+class Publisher:
+    """A declared publisher: ``put(payload: bytes)``."""
+
+    __slots__ = ("_pub", "key")
+
+    def __init__(self, pub: Any, key: str) -> None:
+        self._pub = pub
+        self.key = key
+
+    def put(self, payload: bytes) -> None:
+        self._pub.put(payload)
+
+    def undeclare(self) -> None:
+        try:
+            self._pub.undeclare()
+        except Exception:  # already closed with the session
+            pass
+
+
+def _safe(fn: Callable[..., None], what: str) -> Callable[..., None]:
+    def wrapped(*a: Any) -> None:
+        try:
+            fn(*a)
+        except Exception:  # never let an exception unwind into Zenoh's thread
+            log.exception("callback for %s failed", what)
+    return wrapped
+
+
+class Bus:
+    """One Zenoh session, with str keys and bytes payloads.
+
+    Client mode retries opening until ``open_timeout_s`` (a router that is still
+    starting); peer mode opens at once and keeps trying its --connect endpoints.
+    """
+
+    def __init__(self, opts: SessionOptions, open_timeout_s: float = 30.0) -> None:
+        import zenoh
+
+        self._zenoh = zenoh
+        self.options = opts
+        deadline = time.monotonic() + open_timeout_s
+        delay = 0.05
+        while True:
+            try:
+                self.session = zenoh.open(build_config(opts))
+                break
+            except zenoh.ZError as err:
+                if time.monotonic() + delay > deadline:
+                    raise ConnectionError(f"cannot open a Zenoh session ({opts.mode}, "
+                                          f"connect {list(opts.connect)}): {err}") from None
+                time.sleep(delay)   # retry back-off while the router starts, not a sync
+                delay = min(1.0, delay * 2)
+        self._declared: list[Any] = []
+
+    # -- publishing
+    def publisher(self, key: str, *, express: bool = True) -> Publisher:
+        pub = self.session.declare_publisher(key, express=express)
+        self._declared.append(pub)
+        return Publisher(pub, key)
+
+    def put(self, key: str, payload: bytes) -> None:
+        self.session.put(key, payload)
+
+    # -- subscribing
+    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> Any:
+        """Call ``callback(key, payload)`` for each sample on ``key`` (may be a wildcard)."""
+        cb = _safe(callback, key)
+
+        def on_sample(sample: Any) -> None:
+            cb(str(sample.key_expr), sample.payload.to_bytes())
+
+        sub = self.session.declare_subscriber(key, on_sample)
+        self._declared.append(sub)
+        return sub
+
+    def subscribe_liveliness(self, key: str, callback: Callable[[str, bool], None],
+                             history: bool = True) -> Any:
+        """Call ``callback(key, alive)`` as tokens matching ``key`` appear and vanish.
+
+        With ``history`` the tokens already present are reported first.
+        """
+        cb = _safe(callback, key)
+        put = self._zenoh.SampleKind.PUT
+
+        def on_sample(sample: Any) -> None:
+            cb(str(sample.key_expr), sample.kind == put)
+
+        sub = self.session.liveliness().declare_subscriber(key, on_sample, history=history)
+        self._declared.append(sub)
+        return sub
+
+    def declare_token(self, key: str) -> Any:
+        token = self.session.liveliness().declare_token(key)
+        self._declared.append(token)
+        return token
+
+    def alive_tokens(self, key: str, timeout_s: float = 2.0) -> list[str]:
+        """Keys of the liveliness tokens matching ``key`` now (a liveliness query)."""
+        out = []
+        for reply in self.session.liveliness().get(key, timeout=timeout_s):
+            ok = getattr(reply, "ok", None)
+            if ok is not None:
+                out.append(str(ok.key_expr))
+        return sorted(out)
+
+    # -- info and teardown
+    def peer_count(self) -> int:
+        info = self.session.info
+        return len(info.peers_zid()) + len(info.routers_zid())
+
+    def zid(self) -> str:
+        return str(self.session.info.zid())
+
+    def undeclare(self, entity: Any) -> None:
+        try:
+            entity.undeclare()
+        except Exception:
+            pass
+
+    def close(self) -> None:
+        for entity in reversed(self._declared):
+            self.undeclare(entity)
+        self._declared.clear()
+        try:
+            self.session.close()
+        except Exception:
+            pass
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def endpoints_are_loopback(endpoints: Sequence[str]) -> bool:
+    """True if every endpoint's host is 127.x.y.z, ::1 or localhost."""
+    for ep in endpoints:
+        addr = ep.partition("/")[2].rsplit(":", 1)[0].strip("[]")
+        if not (addr.startswith("127.") or addr in ("::1", "localhost")):
+            return False
+    return True
