@@ -13,8 +13,11 @@ Choices the paper leaves open (stated in every section's text):
   coordinates; with unit gain this puts the first control forces at ~14 m/s², the scale
   of the paper's "fx = 15.5, fy = 12.5");
 * guidance gain a = 1 1/s, convergence δ = 0.1 m held for 2 s;
-* control period = integration step dt = 5 ms (10 ms with ``quick``); NADF with
-  K_d = 150 needs dt·(b + K_d) < 1 for a non-oscillating sampled damping;
+* control period = integration step dt = 5 ms; NADF with K_d = 150 needs
+  dt·(b + K_d) < 1 for a non-oscillating sampled damping (at 10 ms the sampled NADF
+  over-corrects and Tc of some runs changes several-fold, so ``quick`` keeps 5 ms and
+  only shortens the horizons: aircraft and tracking runs are shorter, and a run that
+  has not converged by then says so);
 * for the car, r = 5 cm, Ln = 25 cm; for the aircraft, m = 10 kg, 15-35 m/s, bank ±45°.
 
 ``EXPERIMENTS`` maps a key to an :class:`Experiment`. Until ``deploy/paper.py`` (the report
@@ -94,7 +97,7 @@ def _say(progress: Progress, msg: str) -> None:
 
 
 def _dt(quick: bool) -> float:
-    return 0.01 if quick else 0.005
+    return 0.005                   # the same in both modes: see the module docstring
 
 
 def _base(quick: bool, **kw) -> SimConfig:

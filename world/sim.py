@@ -701,6 +701,22 @@ def _heard_guidance(X: np.ndarray, heard: np.ndarray, nbrs: list[np.ndarray] | N
 
 # --------------------------------------------------------------------------- run
 
+_SMALL_N = 16
+
+
+def _diameter(pos: np.ndarray) -> float:
+    """metrics.diameter, with a shortcut for a handful of agents (the section V runs),
+    where building a convex hull costs more than comparing every pair. The pair distance
+    is computed by the same expression metrics uses, so the value is identical (a unit
+    test checks this)."""
+    if pos.shape[0] > _SMALL_N:
+        return metrics.diameter(pos)
+    if pos.shape[0] < 2:
+        return 0.0
+    diff = pos[:, None, :] - pos[None, :, :]
+    return float(np.sqrt((diff * diff).sum(axis=-1)).max())
+
+
 
 def run(config: SimConfig, initial_m: np.ndarray | None = None,
         on_step: Callable[[StepInfo], None] | None = None, *,
@@ -777,7 +793,7 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
         pos = body.positions()
         uc, d_xm = guide(pos, step)
         cmd, applied = body.control(uc)
-        diam.append(metrics.diameter(pos))
+        diam.append(_diameter(pos))
         dxm.append(d_xm if n > 1 else 0.0)
         a_f = np.abs(applied[followers])
         effort.append(float(a_f.max()) if a_f.size else 0.0)

@@ -12,8 +12,16 @@ from agent.control import nadf_damping
 from agent.guidance import guidance_and_neighbours
 from comms.config import ConfigError
 from deploy.cli import main as rdv
+from world import metrics
 from world.dynamics import CarParams
-from world.sim import SimConfig, _heard_guidance, load_graph, resolve_graph, run
+from world.sim import (
+    SimConfig,
+    _diameter,
+    _heard_guidance,
+    load_graph,
+    resolve_graph,
+    run,
+)
 
 pytestmark = pytest.mark.unit
 
@@ -37,6 +45,16 @@ def test_cycle_fast_path_is_the_agent_guidance_bit_for_bit():
     for i in range(7):
         ref, _ = guidance_and_neighbours(X[i], heard[nbrs[i]], 0.5, 1, 1.7)
         assert np.array_equal(fast[i], ref)
+
+
+def test_small_swarm_diameter_shortcut_equals_metrics():
+    rng = np.random.default_rng(6)
+    for n in range(1, 17):
+        for m in (1, 2, 3):
+            X = rng.normal(size=(n, m)) * rng.uniform(0.01, 100)
+            assert _diameter(X) == metrics.diameter(X)
+    X = np.zeros((5, 2))                                            # all coincident
+    assert _diameter(X) == metrics.diameter(X) == 0.0
 
 
 def test_protocol_with_delay_uses_agent_guidance():
