@@ -134,3 +134,26 @@ def test_entry_params_validate():
     out = BODY_SPECS["double_integrator"].step(s, np.array([[5.0, 0.0]]), 1.0, body)
     np.testing.assert_allclose(out, [[1.5, 0.5, 2.0, 1.0]])
     np.testing.assert_allclose(BODY_SPECS["double_integrator"].failsafe(s, body), [[-1.0, 0.0]])
+
+
+def test_mixed_scenario_loads_with_the_kinds_registered():
+    """deploy/scenarios/mixed.toml, with the registries merged (in a child process, so
+    this test does not change the registries other tests see)."""
+    import subprocess
+    import sys
+    code = (
+        "from agent.controllers import CONTROLLERS\n"
+        "from agent.control_kinds import CONTROLLER_SPECS\n"
+        "CONTROLLERS.update(CONTROLLER_SPECS)\n"
+        "from world.bodies import BODIES\n"
+        "from world.body_kinds import BODY_SPECS\n"
+        "BODIES.update(BODY_SPECS)\n"
+        "from pathlib import Path\n"
+        "from deploy.scenario import load_scenario\n"
+        "s = load_scenario(Path('deploy/scenarios/mixed.toml'))\n"
+        "kinds = sorted(a.params.kind for a in s.agents)\n"
+        "assert kinds.count('double_integrator') == 4, kinds\n"
+        "assert kinds.count('car') == 3 and kinds.count('single_integrator') == 3, kinds\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0, res.stderr[-2000:]
