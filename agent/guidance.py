@@ -40,7 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy.spatial import ConvexHull, QhullError
 
 __all__ = [
     "SwarmGuidance",
@@ -54,9 +54,9 @@ __all__ = [
     "swarm_guidance",
 ]
 
-# Candidate pairs handled together when the whole-swarm form ranks agents against every
-# other agent: bounds that path's temporary memory to about this many (row, agent) pairs.
-_BRUTE_ELEMENTS = 1 << 19
+# Candidate pairs handled together when the whole-swarm form ranks far candidates:
+# bounds that path's temporary memory to about this many (row, candidate) pairs.
+_BLOCK_ELEMENTS = 1 << 19
 
 
 # --------------------------------------------------------------------------- validation
@@ -277,12 +277,18 @@ def swarm_guidance(positions: np.ndarray, eps_m: float, L: int,
     ``guidance_and_neighbours(positions[i], positions without row i, eps_m, L, gains)``
     with the neighbour indices mapped back to swarm indices.
 
-    Memory stays O(N·(Lo + L)), where Lo is the number of agents within ε: a k-d tree
-    gives each agent its Lo + L nearest agents as candidates, which are then ranked
-    exactly. An agent whose candidates cannot be trusted to hold its answer (fewer than L
-    agents outside β, so the farthest ones inside β are needed; a tie at the edge of the
-    candidate set; or a cluster so dense that the tree saves nothing) is ranked against
-    every agent instead, in blocks of rows that keep the temporary memory O(N).
+    Nothing O(N²) is held in memory, and in the common case nothing O(N²) is computed:
+
+    1. A compiled k-d tree search finds each agent's L nearest agents outside β, skipping
+       tree nodes that lie wholly inside β (none of them can be chosen) or wholly beyond
+       the L-th candidate so far.
+    2. An agent with fewer than L agents outside β needs all of those plus its farthest
+       agents inside β: together, its L farthest agents (every outside agent is farther
+       than every inside one). The k farthest points of a set lie on its first k convex
+       layers, so only those are ranked, and a row is kept only if a bound proves that no
+       agent left out could rank among them.
+    3. Rows the convex layers cannot settle (degenerate sets, ties at the bound, M > 3) are
+       ranked exactly against every agent, O(N) time and O(L) memory each.
     """
     X = check_positions(positions)
     eps, L = check_protocol_params(eps_m, L)
@@ -293,58 +299,75 @@ def swarm_guidance(positions: np.ndarray, eps_m: float, L: int,
                         np.zeros((n, max(Lp, 0))))
     if n < 2:
         return out
+    from agent import _kernels
 
-    tree = cKDTree(X)
     cols = [np.ascontiguousarray(X[:, k]) for k in range(m)]
-    # Agents within ε (self included), counted on a slightly larger ball so that rounding
-    # in the tree never undercounts; candidates are classified exactly afterwards.
-    r_count = eps * (1.0 + 1e-9) + 1e-12
-    inside = np.asarray(tree.query_ball_point(X, r_count, return_length=True), dtype=np.intp)
-    k_need = inside + Lp + 1
-    few_outside = n - inside < Lp + 1
-    use_tree = ~few_outside & (k_need <= max(64, n // 4))
-    redo = [np.flatnonzero(~few_outside & ~use_tree)]
-
-    # Near candidates: the Lo + L nearest agents, from the tree, queried in buckets of k
-    # rounded up to a power of two (few distinct tree calls).
-    tree_rows = np.flatnonzero(use_tree)
-    if tree_rows.size:
-        k_bucket = np.minimum(2 ** np.ceil(np.log2(k_need[tree_rows])).astype(np.intp), n)
-        for k in np.unique(k_bucket):
-            rows = tree_rows[k_bucket == k]
-            cand_d, cand = tree.query(X[rows], k=int(k))
-            edge = cand_d.reshape(rows.size, -1)[:, -1]
-            trusted = _fill_rows(out, cols, rows, cand.reshape(rows.size, -1), eps, Lp, g,
-                                 near_edge=edge)
-            redo.append(rows[~trusted])
-
-    # Far candidates: with fewer than L agents outside β the answer is the L agents
-    # farthest from X_i (every outside agent is farther than every inside one), and the
-    # k farthest points of a set lie on its first k convex layers.
-    far_rows = np.flatnonzero(few_outside)
-    if far_rows.size:
-        layers = _convex_layers(X, Lp + 1)
-        if layers is None:
-            redo.append(far_rows)
-        else:
-            cand = np.concatenate(layers[:Lp])
-            rest = layers[Lp]
-            block = max(1, _BRUTE_ELEMENTS // cand.size)
-            for start in range(0, far_rows.size, block):
-                rows = far_rows[start:start + block]
-                far_edge = np.full(rows.size, -np.inf)
-                if rest.size:
-                    far_edge = _distances([c[rest][None, :] - c[rows][:, None] for c in cols])
-                    far_edge = far_edge.max(axis=1)
-                rows_cand = np.broadcast_to(cand, (rows.size, cand.size))
-                trusted = _fill_rows(out, cols, rows, rows_cand, eps, Lp, g, far_edge=far_edge)
-                redo.append(rows[~trusted])
-
-    redo_rows = np.concatenate(redo)
-    block = max(1, _BRUTE_ELEMENTS // n)
-    for start in range(0, redo_rows.size, block):
-        _fill_rows(out, cols, redo_rows[start:start + block], None, eps, Lp, g)
+    tree = _kernels.build_tree(X)
+    found = np.zeros(n, dtype=np.intp)
+    _kernels.nearest_outside(X, tree.perm, tree.start, tree.end, tree.left, tree.right,
+                             tree.lo, tree.hi, eps, Lp, out.neighbours, out.distances, found)
+    near_rows = np.flatnonzero(found == Lp)
+    _fill_uc(out, cols, near_rows, g)
+    redo = _far_pass(out, X, cols, np.flatnonzero(found < Lp), eps, Lp, g)
+    if redo.size:
+        out.neighbours[redo], out.distances[redo] = _kernels_top_all(X, redo, eps, Lp)
+        _fill_uc(out, cols, redo, g)
     return out
+
+
+def _kernels_top_all(X: np.ndarray, rows: np.ndarray, eps: float, Lp: int
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    from agent._kernels import top_priority_all
+
+    idx = np.empty((rows.size, Lp), dtype=np.intp)
+    d = np.empty((rows.size, Lp))
+    top_priority_all(X, rows.astype(np.intp), eps, Lp, idx, d)
+    return idx, d
+
+
+def _fill_uc(out: SwarmGuidance, cols: list[np.ndarray], rows: np.ndarray, g: np.ndarray
+             ) -> None:
+    """Uc for ``rows`` from the neighbours already in ``out`` (eq. 4, rank by rank)."""
+    idx = out.neighbours[rows]
+    diff = [c[idx] - c[rows][:, None] for c in cols]
+    out.uc[rows] = _weighted_sum(diff, np.broadcast_to(np.arange(idx.shape[1]), idx.shape), g)
+
+
+def _far_pass(out: SwarmGuidance, X: np.ndarray, cols: list[np.ndarray], rows: np.ndarray,
+              eps: float, Lp: int, g: np.ndarray) -> np.ndarray:
+    """Rank the first L convex layers for each of ``rows`` (agents with fewer than L others
+    outside β) and fill the rows that provably hold; return the others."""
+    if rows.size == 0:
+        return rows
+    layers = _convex_layers(X, Lp + 1)
+    if layers is None:
+        return rows
+    cand = np.concatenate(layers[:Lp])
+    rest = layers[Lp]
+    block = max(1, _BLOCK_ELEMENTS // max(cand.size, rest.size, 1))
+    untrusted = []
+    for start in range(0, rows.size, block):
+        part = rows[start:start + block]
+        diff = [c[cand][None, :] - c[part][:, None] for c in cols]
+        d = _distances(diff)
+        idx = np.broadcast_to(cand, d.shape)
+        order = _rank(d, idx, eps, Lp, is_self=idx == part[:, None])
+        chosen_d = np.take_along_axis(d, order, axis=1)
+        # Every agent left out lies in the hull of the remaining layers, so no farther than
+        # the farthest vertex of layer L + 1 (or nowhere, if none remain). A row holds if
+        # some chosen agent is inside β (so fewer than L are outside) and every chosen one
+        # is strictly farther than that bound.
+        bound = np.full(part.size, -np.inf)
+        if rest.size:
+            bound = _distances([c[rest][None, :] - c[part][:, None] for c in cols]).max(axis=1)
+        ok = (~_outside(chosen_d, eps).all(axis=1)
+              & (chosen_d.min(axis=1) > bound * (1.0 + 1e-9) + 1e-12))
+        keep = part[ok]
+        out.uc[keep] = _weighted_sum(diff, order, g)[ok]
+        out.neighbours[keep] = np.take_along_axis(idx, order, axis=1)[ok]
+        out.distances[keep] = chosen_d[ok]
+        untrusted.append(part[~ok])
+    return np.concatenate(untrusted)
 
 
 def _convex_layers(X: np.ndarray, count: int) -> list[np.ndarray] | None:
@@ -371,46 +394,3 @@ def _convex_layers(X: np.ndarray, count: int) -> list[np.ndarray] | None:
         layers.append(remaining[vertices])
         remaining = np.delete(remaining, vertices)
     return layers
-
-
-def _fill_rows(out: SwarmGuidance, cols: list[np.ndarray], rows: np.ndarray,
-               cand: np.ndarray | None, eps: float, Lp: int, g: np.ndarray,
-               near_edge: np.ndarray | None = None, far_edge: np.ndarray | None = None
-               ) -> np.ndarray:
-    """Rank the candidates of agents ``rows`` (R,) and fill their rows of ``out``.
-
-    ``cols[k]`` (N,) is coordinate k of every agent; ``cand`` (R, K) the candidates, or
-    None when every agent is one. A partial candidate set comes with one bound, and a row
-    is trusted (filled) only if its answer provably holds against every agent left out:
-
-    * ``near_edge`` (R,): the tree's distance to the farthest of the nearest candidates.
-      Trusted if all L chosen lie outside β and strictly nearer than the edge.
-    * ``far_edge`` (R,): an upper bound on the distance of every agent left out. Trusted
-      if some chosen agent lies inside β (so fewer than L lie outside) and every chosen
-      one is strictly farther than the bound.
-
-    Returns the trusted mask; the caller redoes the other rows against every agent.
-    """
-    n = cols[0].shape[0]
-    if cand is None:
-        diff = [c[None, :] - c[rows][:, None] for c in cols]
-        idx = np.broadcast_to(np.arange(n), (rows.size, n))
-    else:
-        diff = [c[cand] - c[rows][:, None] for c in cols]
-        idx = cand
-    d = _distances(diff)
-    order = _rank(d, idx, eps, Lp, is_self=idx == rows[:, None])
-    chosen_d = np.take_along_axis(d, order, axis=1)
-    trusted = np.ones(rows.size, dtype=bool)
-    if near_edge is not None:
-        trusted = (_outside(chosen_d, eps).all(axis=1)
-                   & (chosen_d[:, -1] * (1.0 + 1e-9) + 1e-12 < near_edge))
-    if far_edge is not None:
-        trusted = (~_outside(chosen_d, eps).all(axis=1)
-                   & (chosen_d.min(axis=1) > far_edge * (1.0 + 1e-9) + 1e-12))
-    keep = rows[trusted]
-    uc = _weighted_sum(diff, order, g)
-    out.uc[keep] = uc[trusted]
-    out.neighbours[keep] = np.take_along_axis(idx, order, axis=1)[trusted]
-    out.distances[keep] = chosen_d[trusted]
-    return trusted

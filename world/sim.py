@@ -143,7 +143,7 @@ class SimConfig:
     eps_m: float = 1.0
     L: int = 1
     gain: float = 1.0
-    dt_s: float = 0.01
+    dt_s: float = 0.02
     delta_m: float = 0.1
     max_steps: int = 20_000
     seed: int = 0
