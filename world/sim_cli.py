@@ -175,7 +175,8 @@ def human_summary(s: dict) -> str:
     if dyn != "single" or s.get("graph") or s.get("delay_s") or s.get("leader_path"):
         extra = {"double": f"b = {s.get('b')}, Kd = {s.get('Kd')}",
                  "car": f"K1 = {s.get('K1')}, K2 = {s.get('K2')}"}.get(dyn, "")
-        lines.append(f"  dynamics {dyn} {extra}; graph {s.get('graph') or 'nearest-neighbour'}"
+        extra = f" {extra}" if extra else ""
+        lines.append(f"  dynamics {dyn}{extra}; graph {s.get('graph') or 'nearest-neighbour'}"
                      f"; delay {s.get('delay_s', 0):g} s; saturation {s.get('saturation')}; "
                      f"drift {'yes' if s.get('drift') else 'no'}")
         lines.append(f"  largest inter-agent distance over time {s['diameter_max']:.3g} m; "

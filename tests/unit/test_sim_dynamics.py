@@ -68,7 +68,8 @@ def test_protocol_with_delay_uses_agent_guidance():
 
 
 def test_fig19_plain_damping_small_b_fails_nadf_succeeds():
-    plain = run(_cycle(b=0.5, Kd=0.0, stall_window_s=0.0, max_steps=8000), X0)
+    plain = run(_cycle(b=0.5, Kd=0.0, stall_window_s=0.0, max_steps=8000, dxm_every_s=10.0),
+                X0)
     assert not plain.converged and plain.diverged                 # growing oscillation
     assert plain.diameter_m.max() > 1e3 * plain.diameter_m[0]
     nadf_small_b = run(_cycle(b=0.5, Kd=150.0), X0)
@@ -84,10 +85,10 @@ def test_fig19_plain_damping_threshold_matches_linear_theory():
     b_star = math.sqrt(1 + math.cos(2 * math.pi / 5))
     rates = {}
     for b in (b_star - 0.2, b_star + 0.3):
-        r = run(_cycle(b=b, dt_s=0.01, max_steps=8000, stall_window_s=0.0, hold_s=0.0,
-                       delta_m=1e-6), X0)
+        r = run(_cycle(b=b, dt_s=0.02, max_steps=4000, stall_window_s=0.0, hold_s=0.0,
+                       delta_m=1e-6, dxm_every_s=10.0), X0)
         d = r.diameter_m
-        rates[b] = (math.log(d[-1]) - math.log(d[4000])) / 40.0
+        rates[b] = (math.log(d[-1]) - math.log(d[2000])) / 40.0
     lo, hi = sorted(rates)
     assert rates[lo] > 0.0 > rates[hi]
 
@@ -150,7 +151,7 @@ def test_linear_leader_steady_lag():
     """Single integrators on the cycle with agent 4 driven at v: each link lags v/a, so
     agent 0 (four links from the leader) ends 4v behind."""
     r = run(_cycle(dynamics="single", dt_s=0.01, max_steps=4000, leader_path="linear",
-                   leader_speed_mps=0.2, gain=1.0), X0)
+                   leader_speed_mps=0.2, gain=1.0, dxm_every_s=10.0), X0)
     s = r.summary()
     assert not r.stalled and r.steps == 4000                      # runs the full horizon
     assert s["tracking_error_final_m"] == pytest.approx(0.8, rel=0.02)
@@ -170,7 +171,7 @@ def test_cars_on_unit_circle_converge_with_wide_steering():
 def test_aircraft_pair_respects_limits():
     X = np.array([[0.0, 0.0, 300.0], [400.0, 300.0, 300.0]])
     cfg = SimConfig(dynamics="pointmass_aircraft", dt_s=0.02, max_steps=1500, record_every=10,
-                    eps_m=0.0, stall_window_s=0.0)
+                    graph=((1,), (0,)), eps_m=0.0, stall_window_s=0.0, dxm_every_s=10.0)
     r = run(cfg, X, initial_state=np.array([[20.0, 0.0, 0.0], [20.0, 0.0, math.pi]]))
     g = cfg.aircraft_gains
     assert np.abs(r.control_trajectory[:, :, 2]).max() <= g.bank_max_rad + 1e-12
