@@ -133,11 +133,9 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
                 break
             if t_next > clock.horizon_s():
                 wait = min(clock.wait_hint_s(t_next), 0.05)
-                for m in endpoint.recv(wait):
-                    vehicle.handle(m, t, state)
+                _serve(endpoint, vehicle, endpoint.recv(wait), t, state)
                 continue
-            for m in endpoint.recv(0.0):
-                vehicle.handle(m, t, state)
+            _serve(endpoint, vehicle, endpoint.recv(0.0), t, state)
             target = vehicle.control_target(t, state)
             state = backend.step(target)
             k += 1
@@ -153,6 +151,18 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
         backend.close()
         _report(cfg, stats, endpoint, vehicle, clock, log)
     return 0
+
+
+def _serve(endpoint: MavEndpoint, vehicle: Vehicle, msgs: list[Any], t: float,
+           state: Any) -> None:
+    """Hand each message to the vehicle and send its replies back to the sender."""
+    for m in msgs:
+        vehicle.handle(m, t, state)
+        replies = vehicle.replies()
+        if replies:
+            to = endpoint.reply_address(m)
+            for r in replies:
+                endpoint.send(r, to)
 
 
 def _report(cfg: BridgeConfig, stats: BridgeStats, endpoint: MavEndpoint, vehicle: Vehicle,

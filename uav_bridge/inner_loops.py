@@ -176,6 +176,8 @@ class SurfaceGains:
     """Gains of :func:`surface_autopilot_step` (per rad, per rad/s, per m/s; tuned on c172x).
 
     roll:   p_cmd = clamp(k_phi·e_φ, ±p_max);  aileron = trim + kp·(p_cmd − p) + ki·∫e_φ
+            (the integral runs only within ±roll_i_band of the target: it trims out the
+            propeller's moment and the overbanking of steep turns without winding up)
     pitch:  elevator = trim − (kp·e_θ + ki·∫e_θ − kd·(q − q_turn))   (+elevator = nose down)
     gamma:  θ_cmd = γ_cmd + α·cos φ + kp·e_γ + ki·∫e_γ
     speed:  throttle = trim + kp·e_V + ki·∫e_V + k_gamma·sin γ_cmd
@@ -185,7 +187,8 @@ class SurfaceGains:
     roll_k_phi: float = 2.0
     roll_rate_max_rps: float = math.radians(25.0)
     roll_kp: float = 2.5
-    roll_ki: float = 0.5
+    roll_ki: float = 3.0
+    roll_i_band_rad: float = math.radians(1.5)
     pitch_kp: float = 3.0
     pitch_ki: float = 1.2
     pitch_kd: float = 0.6
@@ -224,7 +227,7 @@ def surface_autopilot_step(gains: SurfaceGains, env: Envelope, trim: Trim,
     e_roll = t.roll_rad - phi
     p_cmd = clamp(g.roll_k_phi * e_roll, -g.roll_rate_max_rps, g.roll_rate_max_rps)
     roll_i = st.roll_i
-    if abs(p_cmd) < g.roll_rate_max_rps:   # integrate only once the roll-rate limit is off
+    if abs(e_roll) < g.roll_i_band_rad:    # integrate only near the target: no wind-up
         roll_i = clamp(roll_i + g.roll_ki * e_roll * dt_s, -lim, lim)
     aileron = trim.aileron + g.roll_kp * (p_cmd - s.roll_rate_rps) + roll_i
 

@@ -207,7 +207,7 @@ class VehicleLink:
         deadline = self._wall() + timeout_s
         while self._wall() < deadline:
             self._send_heartbeat()          # a udpin vehicle learns us from this
-            end = min(deadline, self._wall() + 0.5)
+            end = min(deadline, self._wall() + 0.2)
             while self._wall() < end:
                 self.poll(max(0.0, min(0.05, end - self._wall())))
                 if self.target_system is not None and self.telemetry.mode is not None:

@@ -16,7 +16,10 @@ imported first.
 * ``mavlink`` (re-exported) is the dialect module, for constants and message classes.
 
 The peer of a ``udpin`` endpoint is learned only from packets that decode *and* pass the
-signature check, so garbage or an unsigned sender cannot redirect the telemetry.
+signature check, so garbage or an unsigned sender cannot redirect the telemetry. Each
+accepted message remembers the address it came from (:meth:`MavEndpoint.reply_address`),
+so that a reply (COMMAND_ACK, a requested message) goes to whoever asked, even when
+several senders' datagrams were read in one batch.
 """
 
 from __future__ import annotations
@@ -169,11 +172,17 @@ class MavEndpoint:
                 # e.g. ICMP port unreachable reported on a later recv: not our input.
                 return out
             self.counters.datagrams += 1
-            if self._decode_datagram(data, out):
+            if self._decode_datagram(data, out, addr):
                 if self.url.mode == "udpin":
                     self.peer = addr
 
-    def _decode_datagram(self, data: bytes, out: list[Any]) -> bool:
+    def reply_address(self, msg: Any) -> Any:
+        """Where a reply to ``msg`` goes: its sender (udpin), or the fixed peer (udpout)."""
+        if self.url.mode == "udpin":
+            return getattr(msg, "_rdv_source", None) or self.peer
+        return self.peer
+
+    def _decode_datagram(self, data: bytes, out: list[Any], addr: Any = None) -> bool:
         """Decode one datagram into ``out``; True if it held at least one good message."""
         good = False
         try:
@@ -198,6 +207,7 @@ class MavEndpoint:
                 self.counters.unknown_messages += 1
             else:
                 self.counters.messages += 1
+                m._rdv_source = addr
                 out.append(m)
                 good = True
         # A datagram is a whole number of packets; anything left is a truncated packet.
@@ -211,14 +221,17 @@ class MavEndpoint:
 
     # ------------------------------------------------------------------ send
 
-    def send(self, msg: Any) -> bool:
-        """Pack, sign (if enabled) and send ``msg`` to the peer; False if none or failed."""
-        if self.peer is None:
+    def send(self, msg: Any, to: Any = None) -> bool:
+        """Pack, sign (if enabled) and send ``msg`` to ``to`` (default: the peer).
+
+        Returns False if there is nowhere to send yet, or the send failed."""
+        dest = self.peer if to is None else to
+        if dest is None:
             return False
         try:
             buf = msg.pack(self.mav)
             self.mav.seq = (self.mav.seq + 1) % 256
-            self.sock.sendto(buf, self.peer)
+            self.sock.sendto(buf, dest)
             return True
         except OSError:
             self.counters.send_errors += 1

@@ -55,12 +55,14 @@ DO_SET_MODE, as ArduPilot does.
 Also answered, so that ground stations settle: PARAM_REQUEST_LIST / _READ / PARAM_SET (a
 few read-only parameters; a PARAM_SET gets the unchanged value back, which is how the
 parameter protocol refuses), MISSION_REQUEST_LIST (zero items) and MISSION_COUNT
-(MAV_MISSION_UNSUPPORTED). REQUEST_DATA_STREAM is ignored: rates are set per message.
+(MAV_MISSION_UNSUPPORTED); MAVLink FTP requests get a NAK (no files), so clients fall back
+to the parameter protocol. REQUEST_DATA_STREAM is ignored: rates are set per message.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -85,6 +87,7 @@ MODE_NAMES = {MODE_FBWB: "FBWB", MODE_GUIDED: "GUIDED"}
 PX4_OFFBOARD_PACKED = 6 << 16          # PX4 custom_mode: main mode OFFBOARD, sub mode 0
 FORCE_DISARM_MAGIC = 21196
 FIRMWARE_VERSION = (0, 1, 0)
+FTP_OP_ACK, FTP_OP_NAK, FTP_ERR_FILE_NOT_FOUND = 128, 129, 10
 
 # SET_POSITION_TARGET_* type_mask bits
 _POS_IGNORE = 1 | 2 | 4
@@ -207,6 +210,7 @@ class Vehicle:
             "PARAM_SET": self._on_param_set,
             "MISSION_REQUEST_LIST": self._on_mission_request_list,
             "MISSION_COUNT": self._on_mission_count,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
         }
         for msg_id, hz in self.STREAM_DEFAULTS_HZ.items():
             rate = cfg.default_rate_hz if hz is None else hz
@@ -550,6 +554,20 @@ class Vehicle:
             self._outbox.append(self._mav.mission_count_encode(
                 m.get_srcSystem(), m.get_srcComponent(), 0, getattr(m, "mission_type", 0)))
 
+    def _on_ftp(self, m: Any, now_s: float, state: AircraftState) -> None:
+        """MAVLink FTP is not served: NAK every request (FileNotFound), so clients such as
+        MAVProxy fall back to the parameter protocol at once instead of timing out."""
+        if not self._for_us(m.target_system, m.target_component):
+            return
+        req = bytes(m.payload[:12]).ljust(12, b"\x00")
+        seq, session, opcode, _size, _req, _burst, _pad, _offset = struct.unpack("<HBBBBBBI", req)
+        if opcode == FTP_OP_NAK or opcode == FTP_OP_ACK:
+            return
+        reply = struct.pack("<HBBBBBBI", (seq + 1) & 0xFFFF, session, FTP_OP_NAK, 1, opcode,
+                            0, 0, 0) + bytes([FTP_ERR_FILE_NOT_FOUND])
+        self._outbox.append(self._mav.file_transfer_protocol_encode(
+            0, m.get_srcSystem(), m.get_srcComponent(), list(reply.ljust(251, b"\x00"))))
+
     def _on_mission_count(self, m: Any, now_s: float, state: AircraftState) -> None:
         if self._for_us(m.target_system, m.target_component):
             self._outbox.append(self._mav.mission_ack_encode(
@@ -616,6 +634,11 @@ class Vehicle:
 
     def _statustext(self, severity: int, text: str) -> None:
         self._outbox.append(self._mav.statustext_encode(severity, text[:50].encode()))
+
+    def replies(self) -> list[Any]:
+        """Replies and STATUSTEXTs queued by :meth:`handle` (sent to the requester)."""
+        out, self._outbox = self._outbox, []
+        return out
 
     def outgoing(self, now_s: float, state: AircraftState) -> list[Any]:
         """Replies and STATUSTEXTs queued since the last call, then telemetry now due."""
@@ -698,7 +721,9 @@ class Vehicle:
 
     def _sys_status(self) -> Any:
         enabled = _SENSORS | (_CONTROLS if self.armed else 0)
-        health = _SENSORS | _CONTROLS
+        # Health: 1 = no error. There is no geofence, so it is never breached (ground
+        # stations such as MAVProxy read a clear GEOFENCE health bit as a breach).
+        health = _SENSORS | _CONTROLS | mv.MAV_SYS_STATUS_GEOFENCE
         if self.failsafe:
             health &= ~FAILSAFE_HEALTH_BIT
         lc = self.link_counters

@@ -397,3 +397,18 @@ def test_local_position_is_relative_to_the_origin() -> None:
     gp = next(m for m in v.outgoing(0.1, s) if m.get_type() == "GLOBAL_POSITION_INT")
     assert gp.lat == 470010000 and gp.alt == 900000 and gp.relative_alt == 900000
     assert gp.vx == 5000 and gp.hdg == 0
+
+
+def test_ftp_requests_are_nacked() -> None:
+    import struct
+
+    v = make_vehicle()
+    req = struct.pack("<HBBBBBBI", 41, 3, 4, 13, 0, 0, 0, 0) + b"@PARAM/param.pck"
+    v.handle(wire_msg(GCS.file_transfer_protocol_encode(0, SYSID, 1,
+                                                        list(req.ljust(251, b"\0")))), 0.0, S)
+    out = v.replies()
+    assert len(out) == 1 and out[0].get_type() == "FILE_TRANSFER_PROTOCOL"
+    seq, session, opcode, size, req_opcode = struct.unpack("<HBBBB", bytes(out[0].payload[:6]))
+    assert (seq, session, opcode, size, req_opcode) == (42, 3, 129, 1, 4)
+    assert out[0].payload[12] == 10                      # FileNotFound
+    assert (out[0].target_system, out[0].target_component) == (255, 190)
