@@ -55,6 +55,8 @@ class BridgeConfig:
     setpoint_timeout_s: float = 1.0
     link_timeout_s: float = 3.0
     stats_path: Path | None = None
+    clock: str = "own"                  # "own": PacedClock(speed); "world": follow Zenoh
+    session: Any = None                 # comms.session.SessionOptions, for clock="world"
 
 
 @dataclass(slots=True)
@@ -84,8 +86,10 @@ def make_backend(cfg: BridgeConfig) -> Any:
 def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stderr) -> int:
     """Run the bridge until SIGINT/SIGTERM or ``cfg.duration_s``; returns an exit status.
 
-    ``clock`` defaults to the bridge's own :class:`PacedClock` at ``cfg.speed``; pass a
-    :class:`uav_bridge.clock.FollowedClock` to run on an external (world) sim clock.
+    ``clock`` defaults to the bridge's own :class:`PacedClock` at ``cfg.speed``, or, with
+    ``cfg.clock == "world"``, to the world's clock over Zenoh
+    (:class:`uav_bridge.world_clock.WorldClockSubscriber`); any
+    :class:`uav_bridge.clock.SimClock` may be passed instead.
     """
     backend = make_backend(cfg)
     endpoint = MavEndpoint(cfg.mavlink, source_system=cfg.agent_id, source_component=1,
@@ -105,6 +109,11 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
         stop["flag"] = True
 
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    follower = None
+    if clock is None and cfg.clock == "world":
+        from uav_bridge.world_clock import WorldClockSubscriber
+
+        follower = clock = WorldClockSubscriber(cfg.swarm, cfg.session)
     clock = clock or PacedClock(cfg.speed)
     dt = backend.dt_s
     # The first step starts at the clock's start (0 for the own pacer; the first tick
@@ -120,8 +129,8 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.backend} {cfg.aircraft}) on "
           f"{cfg.mavlink.mode}:{host}:{port}"
           f"{' → ' + str(endpoint.peer) if cfg.mavlink.mode == 'udpout' else ''}"
-          f"{', signed' if cfg.signing_key else ''}; speed "
-          f"{'unpaced' if cfg.speed == 0 else f'{cfg.speed:g}x'}", file=log, flush=True)
+          f"{', signed' if cfg.signing_key else ''}; "
+          f"{_clock_text(cfg)}; sim time starts at {t0:g} s", file=log, flush=True)
     wall0 = time.perf_counter()
     end_t = None if cfg.duration_s is None else t0 + cfg.duration_s
     for m in vehicle.outgoing(t, state):
@@ -149,8 +158,16 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
         stats = BridgeStats(sim_time_s=t - t0, wall_time_s=wall, steps=k)
         endpoint.close()
         backend.close()
+        if follower is not None:
+            follower.close()
         _report(cfg, stats, endpoint, vehicle, clock, log)
     return 0
+
+
+def _clock_text(cfg: BridgeConfig) -> str:
+    if cfg.clock == "world":
+        return f"following the world clock of swarm {cfg.swarm!r}"
+    return "unpaced" if cfg.speed == 0 else f"speed {cfg.speed:g}x"
 
 
 def _serve(endpoint: MavEndpoint, vehicle: Vehicle, msgs: list[Any], t: float,

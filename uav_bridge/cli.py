@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 from comms.config import ConfigError, field_float, field_int
+from comms.session import add_session_arguments, options_from_args
 from uav_bridge.bridge import BACKENDS, BridgeConfig, run
 from uav_bridge.geodesy import GeodeticPoint
 from uav_bridge.inner_loops import Envelope, speed_limits_mps, wrap_pi
@@ -57,6 +58,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="link lost after S sim seconds without any packet")
     p.add_argument("--stats-json", type=Path, default=None, metavar="PATH",
                    help="write counters and the real-time factor as JSON at exit")
+    p.add_argument("--clock", choices=("own", "world"), default="own",
+                   help="own: pace at --speed; world: follow the world's sim clock "
+                        "(rdv/<swarm>/clock over Zenoh; --speed is then ignored)")
+    add_session_arguments(p)
 
 
 def _origin(text: str | None, lat_deg: float, lon_deg: float) -> GeodeticPoint:
@@ -123,6 +128,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
                              min_exclusive=True)
     link_timeout = field_float(args.link_timeout, "--link-timeout", min_value=0.0,
                                min_exclusive=True)
+    session = options_from_args(args) if args.clock == "world" else None
     initial = InitialCondition(lat_rad=math.radians(lat), lon_rad=math.radians(lon),
                                alt_m=alt, heading_rad=wrap_pi(math.radians(heading)),
                                airspeed_mps=airspeed)
@@ -130,7 +136,8 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
                         origin=_origin(args.origin, lat, lon), aircraft=aircraft,
                         backend=args.backend, speed=speed, signing_key=key,
                         duration_s=duration, setpoint_timeout_s=sp_timeout,
-                        link_timeout_s=link_timeout, stats_path=args.stats_json)
+                        link_timeout_s=link_timeout, stats_path=args.stats_json,
+                        clock=args.clock, session=session)
 
 
 def main(args: argparse.Namespace) -> int:

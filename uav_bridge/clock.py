@@ -8,10 +8,12 @@ measured in this sim time.
 
 * :class:`PacedClock` is the bridge's own pacer: sim time runs at ``speed`` × wall time
   (1 = real time), or as fast as the CPU allows with ``speed = 0``.
-* :class:`FollowedClock` follows an external sim clock (e.g. the world process's clock
-  published over Zenoh): the bridge never steps past the latest time it was told. It
-  takes any zero-argument callable returning that time (or None before the first tick), so
-  it has no transport dependency; a Zenoh subscriber plugs in from outside.
+* :class:`FollowedClock` follows an external sim clock given as any zero-argument callable
+  returning the latest time (or None before the first tick): the bridge never steps past
+  it. It has no transport dependency.
+* :class:`uav_bridge.world_clock.WorldClockSubscriber` (``--clock world``) is the same
+  idea for the world process's clock over Zenoh, with a bounded extrapolation between
+  clock messages when the world runs paced.
 """
 
 from __future__ import annotations

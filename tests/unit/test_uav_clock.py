@@ -66,3 +66,46 @@ def test_followed_clock_never_runs_ahead() -> None:
     assert c.horizon_s() == 12.5
     assert c.wait_hint_s(12.5) == 0.0
     assert c.wait_hint_s(12.6) > 0
+
+
+class FakeBus:
+    def __init__(self) -> None:
+        self.callbacks: dict[str, object] = {}
+
+    def subscribe(self, key: str, callback) -> None:  # type: ignore[no-untyped-def]
+        self.callbacks[key] = callback
+
+
+def test_world_clock_subscriber() -> None:
+    import time as _time
+
+    from comms import codec, keys
+    from comms.messages import WORLD_ID, Clock
+    from uav_bridge.world_clock import WorldClockSubscriber
+
+    wall = FakeWall()
+    bus = FakeBus()
+    sub = WorldClockSubscriber("s", None, bus=bus, wall=wall)  # type: ignore[arg-type]
+    cb = bus.callbacks[keys.clock("s")]
+
+    def tick(t: float, speed: float, rate: float) -> None:
+        cb(keys.clock("s"), codec.encode(Clock(src=WORLD_ID, seq=1, t=t, tick=0, dt=0.1,
+                                               speed=speed, rate=rate,
+                                               wall_ns=_time.time_ns())))
+
+    assert sub.start_s() is None and sub.horizon_s() == -math.inf
+    assert sub.wait_hint_s(0.0) > 0
+    tick(5.0, 0.0, 0.0)                    # lockstep: never extrapolated
+    wall.t += 1.0
+    assert sub.start_s() == 5.0 and sub.horizon_s() == 5.0
+    assert sub.wait_hint_s(5.0) == 0.0 and sub.wait_hint_s(5.01) > 0
+    tick(5.5, 2.0, 2.0)                    # paced at 2×, period 0.5 s
+    wall.t += 0.1
+    assert sub.horizon_s() == pytest.approx(5.7)
+    wall.t += 10.0
+    assert sub.horizon_s() == pytest.approx(6.0)   # at most one period ahead
+    tick(5.2, 2.0, 2.0)                    # stale message: ignored, no going back
+    assert sub.horizon_s() == pytest.approx(6.0)
+    cb(keys.clock("s"), b"\x00garbage")
+    assert sub.rejected == 1
+    sub.close()
