@@ -704,6 +704,29 @@ def _heard_guidance(X: np.ndarray, heard: np.ndarray, nbrs: list[np.ndarray] | N
 _SMALL_N = 16
 
 
+def _small_swarm_guidance(X: np.ndarray, eps: float, L: int, gain: float
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """swarm_guidance(X).uc and .distances[:, 0] for a handful of agents, by the one-agent
+    form (agent.guidance.guidance_and_neighbours on each agent's table of all others),
+    which the guidance module guarantees equal bit for bit, and which is much cheaper
+    than the whole-swarm form's set-up at this size. The first neighbour's distance is
+    computed as the guidance module does (squares summed in dimension order, then sqrt).
+    A unit test checks both against swarm_guidance."""
+    n, m = X.shape
+    uc = np.zeros_like(X)
+    first = np.zeros(n, dtype=np.intp)
+    idx = np.arange(n)
+    for i in range(n):
+        others = idx[idx != i]
+        uc[i], order = guidance_and_neighbours(X[i], X[others], eps, L, gain)
+        first[i] = others[order[0]]
+    diff = X[first] - X
+    sq = diff[:, 0] * diff[:, 0]
+    for k in range(1, m):
+        sq = sq + diff[:, k] * diff[:, k]
+    return uc, np.sqrt(sq)
+
+
 def _diameter(pos: np.ndarray) -> float:
     """metrics.diameter, with a shortcut for a handful of agents (the section V runs),
     where building a convex hull costs more than comparing every pair. The pair distance
@@ -760,10 +783,15 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
         history.append(pos.copy())
         heard = history[0] if len(history) > delay else initial
         if nbrs is None and delay == 0:
+            if 1 < n <= _SMALL_N:
+                uc, nearest = _small_swarm_guidance(pos, eps, L, gain)
+                return uc, metrics.dxm_from_nearest(nearest, eps)
             sg = swarm_guidance(pos, eps, L, gain)
             return sg.uc, metrics.dxm_from_nearest(sg.distances[:, 0], eps)
         if n > 1 and k % dxm_stride == 0:
-            dxm_held[0] = metrics.dxm(pos, eps)
+            dxm_held[0] = (metrics.dxm_from_nearest(_small_swarm_guidance(pos, eps, 1, 1.0)[1],
+                                                    eps)
+                           if n <= _SMALL_N else metrics.dxm(pos, eps))
         return _heard_guidance(pos, heard, nbrs, eps, L, gain), dxm_held[0]
 
     followers = np.ones(n, dtype=bool)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agent.control import nadf_damping
-from agent.guidance import guidance_and_neighbours
+from agent.guidance import guidance_and_neighbours, swarm_guidance
 from comms.config import ConfigError
 from deploy.cli import main as rdv
 from world import metrics
@@ -18,6 +18,7 @@ from world.sim import (
     SimConfig,
     _diameter,
     _heard_guidance,
+    _small_swarm_guidance,
     load_graph,
     resolve_graph,
     run,
@@ -55,6 +56,18 @@ def test_small_swarm_diameter_shortcut_equals_metrics():
             assert _diameter(X) == metrics.diameter(X)
     X = np.zeros((5, 2))                                            # all coincident
     assert _diameter(X) == metrics.diameter(X) == 0.0
+
+
+@pytest.mark.parametrize("eps, L", [(0.0, 1), (1.0, 1), (3.0, 2), (50.0, 3)])
+def test_small_swarm_guidance_equals_swarm_guidance(eps, L):
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 5, 16):
+        for m in (2, 3):
+            X = rng.uniform(0, 10, size=(n, m))
+            uc, nearest = _small_swarm_guidance(X, eps, L, 1.3)
+            sg = swarm_guidance(X, eps, L, 1.3)
+            assert np.array_equal(uc, sg.uc)
+            assert np.array_equal(nearest, sg.distances[:, 0])
 
 
 def test_protocol_with_delay_uses_agent_guidance():
