@@ -283,6 +283,11 @@ def fig20_24(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
   at t = {_fmt(float(nadf.time_s[int(np.argmax(nadf.effort_m))]))} s (at t = 0,
   Ud = Uc while Ẋ = 0); after the first 2 s it never exceeds
   {_fmt(float(nadf.effort_m[round(2 / base.dt_s):].max()))}.
+* **Prop. 6's proof.** Eq. 42's first line uses V̇ = −Gᵀ Ḣ, i.e. G = −∇V. That holds
+  for a symmetric graph (V = ½ Σ_edges |X_i − X_j|²; the unit tests check eq. 42 along a
+  run on one), but not for the directed Fig. 19 cycle, whose converse-Lyapunov V is not
+  a potential of G; so the proof does not cover this experiment as written. The runs
+  converge nonetheless.
 * NADF with b = 0.5 also converges (Prop. 6 says any b > 0), while plain damping with
   the same b diverges: the anisotropic term, not b, is what stabilises the group. It
   pays in effort: {_fmt(float(nadf_small_b.effort_m.max()))} m/s² at most, because the
