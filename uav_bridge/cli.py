@@ -145,6 +145,6 @@ def main(args: argparse.Namespace) -> int:
     try:
         return run(cfg)
     except BackendError as err:     # e.g. JSBSim cannot trim at this airspeed and altitude
-        raise ConfigError("--aircraft", str(err)) from None
+        raise ConfigError(err.field, str(err)) from None
     except OSError as err:          # e.g. the udpin port is taken
         raise ConfigError("--mavlink", f"{cfg.mavlink}: {err.strerror or err}") from None

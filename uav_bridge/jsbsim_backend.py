@@ -11,14 +11,18 @@ finds the throttle, elevator trim, aileron and rudder for steady wings-level fli
 trimmed positions seed the inner loops (:class:`uav_bridge.inner_loops.Trim`).
 
 JSBSim runs at 120 Hz and is not paced here (the bridge's clock paces it). Its console
-banner and the c172x's CSV output file are switched off.
+banner and the c172x's CSV output file are switched off, and its log records go to
+Python's ``logging`` instead of stdout.
 """
 
 from __future__ import annotations
 
+import collections
+import logging
 import math
 import os
 from pathlib import Path
+from typing import Any
 
 import jsbsim
 
@@ -36,6 +40,7 @@ __all__ = ["AIRFRAMES", "BackendError", "JSBSimBackend", "available_aircraft"]
 FT_M = 0.3048
 SLUG_FT3_TO_KG_M3 = 515.378818
 DT_S = 1.0 / 120.0
+_log = logging.getLogger("rdv.jsbsim")
 
 # Airframes whose inner-loop gains and envelope were tuned and tested. Other JSBSim models
 # load, but would fly on gains made for another aircraft, so they are refused.
@@ -43,6 +48,47 @@ AIRFRAMES: dict[str, tuple[Envelope, SurfaceGains]] = {
     "c172x": (Envelope(), SurfaceGains()),
     "c172p": (Envelope(), SurfaceGains()),
 }
+
+
+class _JSBSimLog(jsbsim.FGLogger):
+    """JSBSim's log records, kept (the last few) instead of printed to stdout.
+
+    JSBSim's default logger prints every record, including the trim report, to stdout;
+    the bridge's output must stay quiet, so records go to Python's ``logging``
+    (``rdv.jsbsim``, at DEBUG) and the last ones are kept: a failure (such as a trim
+    that cannot converge) is reported with JSBSim's own explanation."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._level = jsbsim.LogLevel.INFO
+        self._parts: list[str] = []
+        self.records: collections.deque[tuple[int, str]] = collections.deque(maxlen=20)
+
+    def set_level(self, level: Any) -> None:
+        self._level, self._parts = level, []
+
+    def file_location(self, filename: str, line: int) -> None:
+        pass
+
+    def message(self, message: str) -> None:
+        self._parts.append(message)
+
+    def format(self, format: Any) -> None:
+        pass
+
+    def flush(self) -> None:
+        text = "".join(self._parts).strip()
+        self._parts = []
+        if not text:
+            return
+        self.records.append((int(self._level), text))
+        _log.debug("%s", text)
+
+    def last_error(self) -> str | None:
+        for level, text in reversed(self.records):
+            if level >= int(jsbsim.LogLevel.ERROR):
+                return text
+        return None
 
 
 def _root_dir() -> Path:
@@ -71,6 +117,8 @@ class JSBSimBackend:
         if aircraft not in available_aircraft():
             raise BackendError(f"JSBSim has no aircraft {aircraft!r}")
         self.envelope, self.gains = AIRFRAMES[aircraft]
+        self._log = _JSBSimLog()
+        jsbsim.set_logger(self._log)              # JSBSim's records → logging, not stdout
         jsbsim.FGJSBBase().debug_lvl = 0          # no start-up banner on stdout
         fdm = jsbsim.FGFDMExec(str(_root_dir()))
         fdm.set_debug_level(0)
@@ -99,9 +147,11 @@ class JSBSimBackend:
         try:
             fdm["simulation/do_simple_trim"] = 1      # full trim, wings level
         except Exception as err:  # jsbsim.TrimFailureError
+            why = self._log.last_error() or str(err)
             raise BackendError(
                 f"JSBSim could not trim {aircraft} at {ic.airspeed_mps:.1f} m/s TAS, "
-                f"{ic.alt_m:.0f} m ({err}); try an airspeed nearer cruise") from err
+                f"{ic.alt_m:.0f} m ({why}); try an airspeed nearer cruise",
+                field="--airspeed-mps") from err
         self._fdm = fdm
         self.trim = Trim(aileron=fdm["fcs/aileron-cmd-norm"],
                          elevator=fdm["fcs/elevator-cmd-norm"],

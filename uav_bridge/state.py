@@ -125,4 +125,11 @@ class InitialCondition:
 
 
 class BackendError(RuntimeError):
-    """A flight model could not start (unknown aircraft, trim failure, engine...)."""
+    """A flight model could not start (unknown aircraft, trim failure, engine...).
+
+    ``field`` names the command-line flag to blame, for a one-line config error.
+    """
+
+    def __init__(self, message: str, field: str = "--aircraft") -> None:
+        super().__init__(message)
+        self.field = field

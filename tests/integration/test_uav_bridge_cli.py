@@ -35,6 +35,16 @@ def test_config_errors_are_one_line(args: list[str], flag: str) -> None:
     assert len(lines) == 1 and lines[0].startswith("rdv uav-bridge: error: ") and flag in lines[0]
 
 
+def test_untrimmable_start_is_a_config_error() -> None:
+    """Full power cannot hold 68 m/s at 4000 m: JSBSim's trim fails, quietly."""
+    r = rdv("--swarm", "t", "--id", "1", "--mavlink", "udpout:127.0.0.1:14550", "--alt-m",
+            "4000", "--airspeed-mps", "68")
+    assert r.returncode == 2
+    assert r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--airspeed-mps" in lines[0] and "trim" in lines[0]
+
+
 def test_busy_udpin_port_is_a_config_error() -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
