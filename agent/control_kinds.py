@@ -15,8 +15,14 @@ velocity never is. Command layouts match the world's bodies (:mod:`world.body_ki
   ``mass_kg``, ``v_min_mps``, ``v_max_mps``, ``bank_max_rad``, ``climb_max_rad``,
   ``K_u`` and ``K_lambda`` (one value or three).
 
-``CONTROLLER_SPECS`` is merged into ``agent.controllers.CONTROLLERS`` by the registry
-(one line there: ``CONTROLLERS.update(CONTROLLER_SPECS)``).
+:func:`controller_specs` returns the entries; the registry merges them at the end of
+``agent/controllers.py``::
+
+    from agent.control_kinds import controller_specs  # noqa: E402
+    CONTROLLERS.update(controller_specs())
+
+This module does not import ``agent.controllers`` at import time (only inside
+:func:`controller_specs`), so either module may be imported first without a cycle.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,11 +43,13 @@ from agent.control import (
     car_control,
     double_integrator_control,
 )
-from agent.controllers import ControllerSpec, OdomView
 from comms.config import ConfigError, field_float
 from world.dynamics import CarParams, PointMassAircraftParams
 
-__all__ = ["CONTROLLER_SPECS", "AircraftControl", "CarControl", "lambda_from_odometry"]
+if TYPE_CHECKING:
+    from agent.controllers import ControllerSpec, OdomView
+
+__all__ = ["AircraftControl", "CarControl", "controller_specs", "lambda_from_odometry"]
 
 
 def _params(mapping: Mapping[str, Any], allowed: dict[str, Any]) -> dict[str, Any]:
@@ -172,17 +180,21 @@ def _ac_command(uc: np.ndarray, odom: OdomView, params: AircraftControl,
     return U[0].copy(), (odom.t, U)
 
 
-CONTROLLER_SPECS: dict[str, ControllerSpec] = {
-    "double_integrator": ControllerSpec(
-        kind="double_integrator", command=_di_command, make_params=_di_params,
-        command_size=lambda m: m,
-        doc="u = Uc − b·Ẋ − Kd·Un (eq. 36), (M,) m/s²; keys b, Kd"),
-    "car": ControllerSpec(
-        kind="car", command=_car_command, make_params=_car_params,
-        command_size=lambda m: 2,
-        doc="u = (ω_h rad/s, φ rad) = Q⁻¹(K1|Uc|, K2·wrap(arg Uc − θ)) (eqs. 49-50)"),
-    "pointmass_aircraft": ControllerSpec(
-        kind="pointmass_aircraft", command=_ac_command, make_params=_ac_params,
-        command_size=lambda m: 3,
-        doc="u = (F_T N, F_N N, η rad), integrated gradient law (eqs. 61-64)"),
-}
+def controller_specs() -> dict[str, ControllerSpec]:
+    """The ControllerSpec of each dynamical kind, keyed by kind."""
+    from agent.controllers import ControllerSpec
+
+    return {
+        "double_integrator": ControllerSpec(
+            kind="double_integrator", command=_di_command, make_params=_di_params,
+            command_size=lambda m: m,
+            doc="u = Uc − b·Ẋ − Kd·Un (eq. 36), (M,) m/s²; keys b, Kd"),
+        "car": ControllerSpec(
+            kind="car", command=_car_command, make_params=_car_params,
+            command_size=lambda m: 2,
+            doc="u = (ω_h rad/s, φ rad) = Q⁻¹(K1|Uc|, K2·wrap(arg Uc − θ)) (eqs. 49-50)"),
+        "pointmass_aircraft": ControllerSpec(
+            kind="pointmass_aircraft", command=_ac_command, make_params=_ac_params,
+            command_size=lambda m: 3,
+            doc="u = (F_T N, F_N N, η rad), integrated gradient law (eqs. 61-64)"),
+    }

@@ -19,8 +19,14 @@ one kind; state and command layouts (named slices, never bare numbers, in the co
   Odometry: position, velocity F(λ), heading ψ, aux λ = (v, γ, ψ). Failsafe: wings-level
   trim (F_T = m g sin γ, F_N = m g cos γ, η = 0), i.e. hold the present flight path.
 
-``BODY_SPECS`` is merged into ``world.bodies.BODIES`` by the registry
-(one line there: ``BODIES.update(BODY_SPECS)``).
+:func:`body_specs` returns the entries; the registry merges them at the end of
+``world/bodies.py``::
+
+    from world.body_kinds import body_specs  # noqa: E402
+    BODIES.update(body_specs())
+
+This module does not import ``world.bodies`` at import time (only inside functions), so
+either module may be imported first without a cycle.
 """
 
 from __future__ import annotations
@@ -28,12 +34,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from comms.config import ConfigError, field_float
-from world.bodies import BodySpec, InitialPose, OdomRows
 from world.dynamics import (
     AC_GAMMA,
     AC_LAMBDA,
@@ -54,7 +59,10 @@ from world.dynamics import (
     pointmass_aircraft_step,
 )
 
-__all__ = ["BODY_SPECS", "AircraftBody", "DoubleIntegratorBody"]
+if TYPE_CHECKING:
+    from world.bodies import BodySpec, InitialPose, OdomRows
+
+__all__ = ["AircraftBody", "DoubleIntegratorBody", "body_specs"]
 
 # Car state row: the pose (x, y, θ) at POSE_*, then the speed v, then z when M = 3.
 CAR_V = 3
@@ -70,6 +78,12 @@ def _params(mapping: Mapping[str, Any], allowed: dict[str, Any]) -> dict[str, An
                               f"{', '.join(sorted(allowed))}")
         out[key] = value
     return out
+
+
+def _odom_rows(**kw: np.ndarray | None) -> OdomRows:
+    from world.bodies import OdomRows
+
+    return OdomRows(**kw)
 
 
 def _valid(fn):
@@ -127,7 +141,7 @@ def _di_step(states: np.ndarray, commands: np.ndarray, dt_s: float,
 
 def _di_odometry(states: np.ndarray, params: DoubleIntegratorBody) -> OdomRows:
     m = states.shape[1] // 2
-    return OdomRows(positions=states[:, :m], velocities=states[:, m:], headings=None,
+    return _odom_rows(positions=states[:, :m], velocities=states[:, m:], headings=None,
                     aux=np.zeros((states.shape[0], 0)))
 
 
@@ -176,7 +190,7 @@ def _car_odometry(states: np.ndarray, params: CarParams) -> OdomRows:
     theta, v = states[:, POSE_THETA], states[:, CAR_V]
     cols = [states[:, POSE_X], states[:, POSE_Y]] + ([states[:, CAR_Z]] if three else [])
     vel = [v * np.cos(theta), v * np.sin(theta)] + ([np.zeros_like(v)] if three else [])
-    return OdomRows(positions=np.stack(cols, axis=1), velocities=np.stack(vel, axis=1),
+    return _odom_rows(positions=np.stack(cols, axis=1), velocities=np.stack(vel, axis=1),
                     headings=theta.copy(), aux=np.zeros((states.shape[0], 0)))
 
 
@@ -226,7 +240,7 @@ def _ac_step(states: np.ndarray, commands: np.ndarray, dt_s: float, params: Airc
 
 def _ac_odometry(states: np.ndarray, params: AircraftBody) -> OdomRows:
     lam = states[:, AC_LAMBDA]
-    return OdomRows(positions=states[:, AC_POS].copy(), velocities=flight_velocity(lam),
+    return _odom_rows(positions=states[:, AC_POS].copy(), velocities=flight_velocity(lam),
                     headings=states[:, AC_PSI].copy(), aux=lam.copy())
 
 
@@ -238,20 +252,24 @@ def _ac_failsafe(states: np.ndarray, params: AircraftBody) -> np.ndarray:
     return u
 
 
-BODY_SPECS: dict[str, BodySpec] = {
-    "double_integrator": BodySpec(
-        kind="double_integrator", make_params=_di_params, state_size=lambda m: 2 * m,
-        command_size=lambda m: m, init=_di_init, step=_di_step, odometry=_di_odometry,
-        failsafe=_di_failsafe,
-        doc="Ẍ = sat(U) + drift; command U (M,) m/s²; state [X, Ẋ]; failsafe U = −k·Ẋ"),
-    "car": BodySpec(
-        kind="car", make_params=_car_params, state_size=lambda m: 4 if m == 2 else 5,
-        command_size=lambda m: 2, init=_car_init, step=_car_step, odometry=_car_odometry,
-        failsafe=_car_failsafe,
-        doc="kinematic bicycle; command (ω_h, φ); state [x, y, θ, v(, z)]; failsafe stop"),
-    "pointmass_aircraft": BodySpec(
-        kind="pointmass_aircraft", make_params=_ac_params, state_size=lambda m: 6,
-        command_size=lambda m: 3, init=_ac_init, step=_ac_step, odometry=_ac_odometry,
-        failsafe=_ac_failsafe,
-        doc="eq. 58; command (F_T, F_N, η); state [x, y, z, v, γ, ψ]; failsafe trim"),
-}
+def body_specs() -> dict[str, BodySpec]:
+    """The BodySpec of each dynamical kind, keyed by kind."""
+    from world.bodies import BodySpec
+
+    return {
+        "double_integrator": BodySpec(
+            kind="double_integrator", make_params=_di_params, state_size=lambda m: 2 * m,
+            command_size=lambda m: m, init=_di_init, step=_di_step, odometry=_di_odometry,
+            failsafe=_di_failsafe,
+            doc="Ẍ = sat(U) + drift; command U (M,) m/s²; state [X, Ẋ]; failsafe U = −k·Ẋ"),
+        "car": BodySpec(
+            kind="car", make_params=_car_params, state_size=lambda m: 4 if m == 2 else 5,
+            command_size=lambda m: 2, init=_car_init, step=_car_step,
+            odometry=_car_odometry, failsafe=_car_failsafe,
+            doc="kinematic bicycle; command (ω_h, φ); state [x, y, θ, v(, z)]; failsafe stop"),
+        "pointmass_aircraft": BodySpec(
+            kind="pointmass_aircraft", make_params=_ac_params, state_size=lambda m: 6,
+            command_size=lambda m: 3, init=_ac_init, step=_ac_step, odometry=_ac_odometry,
+            failsafe=_ac_failsafe,
+            doc="eq. 58; command (F_T, F_N, η); state [x, y, z, v, γ, ψ]; failsafe trim"),
+    }

@@ -10,16 +10,18 @@ import math
 import numpy as np
 import pytest
 
-from agent.control_kinds import CONTROLLER_SPECS, lambda_from_odometry
+from agent.control_kinds import controller_specs, lambda_from_odometry
 from agent.controllers import CONTROLLERS, OdomView
 from agent.guidance import guidance_and_neighbours
 from comms.config import ConfigError
 from world.bodies import BODIES, InitialPose
-from world.body_kinds import BODY_SPECS
+from world.body_kinds import body_specs
 from world.sim import SimConfig, run
 
 pytestmark = pytest.mark.unit
 
+CONTROLLER_SPECS = controller_specs()
+BODY_SPECS = body_specs()
 ALL_CONTROLLERS = {**CONTROLLERS, **CONTROLLER_SPECS}
 ALL_BODIES = {**BODIES, **BODY_SPECS}
 
@@ -143,11 +145,11 @@ def test_mixed_scenario_loads_with_the_kinds_registered():
     import sys
     code = (
         "from agent.controllers import CONTROLLERS\n"
-        "from agent.control_kinds import CONTROLLER_SPECS\n"
-        "CONTROLLERS.update(CONTROLLER_SPECS)\n"
+        "from agent.control_kinds import controller_specs\n"
+        "CONTROLLERS.update(controller_specs())\n"
         "from world.bodies import BODIES\n"
-        "from world.body_kinds import BODY_SPECS\n"
-        "BODIES.update(BODY_SPECS)\n"
+        "from world.body_kinds import body_specs\n"
+        "BODIES.update(body_specs())\n"
         "from pathlib import Path\n"
         "from deploy.scenario import load_scenario\n"
         "s = load_scenario(Path('deploy/scenarios/mixed.toml'))\n"
