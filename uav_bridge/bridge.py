@@ -140,9 +140,9 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
             t_next = t0 + (k + 1) * dt
             if end_t is not None and t_next > end_t + 1e-9:
                 break
-            if t_next > clock.horizon_s():
-                wait = min(clock.wait_hint_s(t_next), 0.05)
-                _serve(endpoint, vehicle, endpoint.recv(wait), t, state)
+            wait = clock.wait_hint_s(t_next)     # 0 when due (the pacer may slip here)
+            if wait > 0.0:
+                _serve(endpoint, vehicle, endpoint.recv(min(wait, 0.05)), t, state)
                 continue
             _serve(endpoint, vehicle, endpoint.recv(0.0), t, state)
             target = vehicle.control_target(t, state)

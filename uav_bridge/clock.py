@@ -36,7 +36,8 @@ class SimClock(Protocol):
         ...
 
     def wait_hint_s(self, next_step_s: float) -> float:
-        """Wall seconds to block on I/O before the step at ``next_step_s`` may run."""
+        """Wall seconds to block on I/O before the step at ``next_step_s`` may run;
+        0 when it is due now. The bridge asks before every step."""
         ...
 
 
