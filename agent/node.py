@@ -18,10 +18,7 @@ the loop; each agent then publishes a final status and the session closes.
 from __future__ import annotations
 
 import logging
-import os
 import queue
-import signal
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -29,9 +26,10 @@ from agent.core import Actions, AgentCore, AgentParams
 from comms import codec, keys
 from comms.config import ConfigError
 from comms.messages import Beacon, Netem, Odometry
+from comms.proc import SourceLog, install_stop_signals, parent_alive
 from comms.session import Bus, SessionOptions
 
-__all__ = ["AgentProcessConfig", "SourceLog", "install_stop_signals", "parent_alive", "run"]
+__all__ = ["AgentProcessConfig", "run"]
 
 log = logging.getLogger("rdv.agent")
 
@@ -58,35 +56,6 @@ class AgentProcessConfig:
         ids = [a.agent_id for a in self.agents]
         if len(set(ids)) != len(ids):
             raise ConfigError("--ids", "an agent id is given twice")
-
-
-class SourceLog:
-    """Log a problem once per source (e.g. key expression); count every occurrence."""
-
-    def __init__(self, logger: logging.Logger, what: str) -> None:
-        self.logger = logger
-        self.what = what
-        self.counts: dict[str, int] = {}
-
-    def __call__(self, source: str, detail: str) -> None:
-        n = self.counts.get(source, 0)
-        self.counts[source] = n + 1
-        if n == 0:
-            self.logger.warning("%s from %s: %s (logged once per source; further ones are "
-                                "only counted)", self.what, source, detail)
-
-
-def install_stop_signals(inbox: queue.SimpleQueue) -> None:
-    """SIGINT/SIGTERM enqueue a stop request (SimpleQueue.put is reentrant)."""
-    def handler(signum: int, frame: object) -> None:
-        inbox.put((_STOP, signal.Signals(signum).name, b""))
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-
-
-def parent_alive(parent_pid: int | None) -> bool:
-    return parent_pid is None or os.getppid() == parent_pid
 
 
 class _Agent:
@@ -117,7 +86,7 @@ def run(config: AgentProcessConfig) -> int:
     """Run the agents until stopped. Returns the process exit status (0)."""
     swarm = config.swarm
     inbox: queue.SimpleQueue = queue.SimpleQueue()
-    install_stop_signals(inbox)
+    install_stop_signals(inbox, _STOP)
     bus = Bus(config.session)
     agents: dict[int, _Agent] = {}
     bad_beacon = SourceLog(log, "bad beacon")
@@ -222,8 +191,3 @@ def _ids_text(ids: list[int]) -> str:
     if len(ids) <= 4:
         return ",".join(map(str, ids))
     return f"{ids[0]}..{ids[-1]} ({len(ids)})"
-
-
-def configure_logging(level: str = "INFO") -> None:
-    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level.upper(), logging.INFO),
-                        format="%(levelname)s %(name)s: %(message)s")

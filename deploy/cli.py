@@ -24,6 +24,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("world.sim_cli", "whole-swarm simulator (one process, all agents)"),
     "paper": ("deploy.paper", "reproduce the paper's figures and tables into a report"),
     "uav-bridge": ("uav_bridge.cli", "fixed-wing vehicle (JSBSim or point mass) on MAVLink 2"),
+    "agent": ("agent.cli", "agent process(es): beacons, neighbour table, guidance, command"),
+    "world": ("world.cli", "world process: bodies, sim clock, odometry, metrics"),
+    "up": ("deploy.up", "launch a scenario: world + one process per agent, until convergence"),
+    "netem": ("deploy.netem", "change the swarm's network impairment at run time"),
+    "status": ("deploy.status", "list a running swarm's alive agents and their tables"),
+    "router": ("deploy.router", "run a Zenoh router (for agents on several hosts)"),
 }
 
 

@@ -1,0 +1,121 @@
+"""``rdv agent``: parse flags (and optionally a scenario), build the config, run.
+
+    rdv agent --swarm NAME --id ID --kind KIND [--eps E --L L --gains A.. --rate HZ ...]
+    rdv agent --swarm NAME --scenario FILE --ids 0-99     # several agents, one process
+
+With ``--scenario`` each agent's parameters, kind and impairment come from the
+scenario; flags given explicitly override them for every agent of the process.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from agent.core import AgentParams
+from comms.config import ConfigError
+from comms.proc import parent_pid_from_env
+from comms.session import add_session_arguments, options_from_args
+
+__all__ = ["add_arguments", "config_from_args", "main", "parse_ids"]
+
+
+def parse_ids(text: str) -> tuple[int, ...]:
+    """``"0-3,7,10-11"`` → (0, 1, 2, 3, 7, 10, 11); ConfigError on bad syntax."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            lo, sep, hi = part.partition("-")
+            a = int(lo)
+            b = int(hi) if sep else a
+            if a < 0 or b < a or b - a > 100_000:
+                raise ValueError
+            out.extend(range(a, b + 1))
+    except ValueError:
+        raise ConfigError("--ids", f"must look like 0-99 or 1,2,5-7; got {text!r}") from None
+    if len(set(out)) != len(out):
+        raise ConfigError("--ids", f"an id appears twice in {text!r}")
+    return tuple(out)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    d = AgentParams(agent_id=0)
+    p.add_argument("--swarm", required=True, help="swarm name (keys live under rdv/<swarm>/)")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--id", type=int, help="this agent's id")
+    who.add_argument("--ids", help="several independent agents in this process, e.g. 0-99")
+    p.add_argument("--scenario", default=None, metavar="FILE",
+                   help="take each agent's parameters and impairment from this scenario")
+    p.add_argument("--kind", default=None, help=f"body kind (default {d.kind})")
+    p.add_argument("--eps", type=float, default=None, help=f"ε, metres (default {d.eps_m:g})")
+    p.add_argument("--L", type=int, default=None, help=f"priority neighbours (default {d.L})")
+    p.add_argument("--gains", type=float, nargs="+", default=None, metavar="A",
+                   help="gain a_ij: one value, or one per rank (default 1)")
+    p.add_argument("--rate", type=float, default=None,
+                   help=f"beacon rate, Hz of sim time (default {d.rate_hz:g})")
+    p.add_argument("--control-rate", type=float, default=None,
+                   help="guidance/command rate, Hz (default: the beacon rate)")
+    p.add_argument("--stale", type=float, default=None,
+                   help=f"drop table entries older than this, sim s (default {d.stale_s:g})")
+    p.add_argument("--status-rate", type=float, default=None,
+                   help=f"status messages per sim second (default {d.status_rate_hz:g})")
+    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_session_arguments(p)
+
+
+def config_from_args(args: argparse.Namespace):
+    from agent.node import AgentProcessConfig
+
+    ids = (args.id,) if args.id is not None else parse_ids(args.ids)
+    overrides = {k: v for k, v in {
+        "kind": args.kind, "eps_m": args.eps, "L": args.L,
+        "gains": tuple(args.gains) if args.gains else None, "rate_hz": args.rate,
+        "control_rate_hz": args.control_rate, "stale_s": args.stale,
+        "status_rate_hz": args.status_rate}.items() if v is not None}
+    flag = {"kind": "--kind", "eps": "--eps", "L": "--L", "gains": "--gains", "rate": "--rate",
+            "control_rate": "--control-rate", "stale": "--stale", "status_rate": "--status-rate",
+            "id": "--id"}
+    agents = []
+    if args.scenario:
+        from deploy.scenario import load_scenario
+
+        scn = load_scenario(args.scenario)
+        for i in ids:
+            try:
+                spec = scn.agent(i)
+            except KeyError:
+                raise ConfigError("--ids" if args.ids else "--id",
+                                  f"agent {i} is not in {scn.source}") from None
+            fields = {**_params_dict(spec.params), **overrides}
+            agents.append(_params(fields, flag))
+    else:
+        for i in ids:
+            agents.append(_params({"agent_id": i, **overrides}, flag))
+    return AgentProcessConfig(swarm=args.swarm, agents=tuple(agents),
+                              session=options_from_args(args),
+                              parent_pid=parent_pid_from_env())
+
+
+def _params_dict(p: AgentParams) -> dict:
+    from dataclasses import fields
+
+    return {f.name: getattr(p, f.name) for f in fields(p)}
+
+
+def _params(fields: dict, flag: dict) -> AgentParams:
+    try:
+        return AgentParams(**fields)
+    except ConfigError as err:
+        raise ConfigError(flag.get(err.field, err.field), str(err).split(": ", 1)[-1]) from None
+
+
+def main(args: argparse.Namespace) -> int:
+    from agent.node import run
+    from comms.proc import configure_logging
+
+    config = config_from_args(args)
+    configure_logging(args.log_level)
+    try:
+        return run(config)
+    except ConnectionError as err:
+        raise ConfigError("--connect", str(err)) from None

@@ -1,0 +1,447 @@
+"""Scenario files (TOML): the swarm, the world's rules, impairment, convergence.
+
+``load_scenario(path)`` returns a validated, frozen :class:`Scenario`, or raises
+ConfigError naming the file and the field (``ten.toml: agents[3].eps: must be ≥ 0``).
+Unknown keys are errors too, so a typo never passes silently. Shipped scenarios live in
+``deploy/scenarios/`` and can be named without the path: ``rdv up ten``.
+
+Format (every key optional except the agents; units: m, s, Hz)::
+
+    name = "ten"                  # default: the file's stem
+    description = "..."
+    dim = 2                       # M, 1..3
+
+    [world]
+    dt = 0.01                     # integration step, sim s (100 Hz)
+    speed = 0.0                   # default for `rdv up` (0: lockstep, as fast as possible)
+    odom_rate = 10.0              # odometry per sim second (more when agents ask)
+    metrics_rate = 4.0
+    clock_rate = 10.0
+    command_timeout = 0.5         # failsafe: zero command when the latest is older
+    lockstep_deadline = 2.0       # wall s to wait for one agent's command in lockstep
+    start_timeout = 60.0          # wall s to wait for the agents to join
+    [world.bodies.double_integrator]   # per-kind body parameters (when the kind has any)
+
+    [convergence]
+    delta = 0.1                   # δ: converged when the diameter ≤ δ ...
+    hold = 1.0                    # ... for this long (sim s)
+    timeout = 300.0               # sim s; `rdv up --timeout` overrides
+    eps = 1.0                     # ε for d_xm (default: the agents' ε if shared, else min)
+
+    [agent_defaults]              # for every agent unless it says otherwise
+    kind = "single_integrator"
+    eps = 1.0
+    L = 1
+    gains = 1.0                   # or one per rank: [1.0, 0.5]
+    rate = 10.0                   # beacon rate
+    control_rate = 10.0           # guidance/command rate (≥ rate; default: rate)
+    stale = 2.0                   # neighbour-table staleness, sim s
+    [agent_defaults.control]      # the kind's controller parameters
+
+    [impairment]                  # every agent's receive path
+    loss = 0.0
+    delay = 0.0
+    jitter = 0.0
+    range = 15.0                  # omit for unlimited
+    seed = 0
+    [impairment.gilbert_elliott]
+    p_gb = 0.05
+    p_bg = 0.3
+    loss_good = 0.0
+    loss_bad = 1.0
+
+    [[agents]]                    # explicit agents ...
+    id = 0
+    position = [1.0, 2.0]
+    heading = 0.0                 # optional
+    join_at = 0.0                 # sim s; `rdv up` starts it then (late join)
+    # and any [agent_defaults] key to override it
+
+    [random_agents]               # ... and/or generated ones (after the explicit ones)
+    count = 30
+    box = 30.0                    # uniform in [0, box]^M (or [lo, hi])
+    seed = 1
+    first_id = 0
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agent.controllers import CONTROLLERS
+from agent.core import AgentParams
+from comms.config import ConfigError, field_float, field_int
+from comms.impairment import GilbertElliott, ImpairmentConfig
+from comms.messages import MAX_ABS_POSITION_M
+from world.bodies import BODIES, InitialPose
+from world.core import BodyInit, WorldParams
+
+__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "WorldSettings",
+           "find_scenario", "load_scenario", "parse_scenario", "shipped_scenarios"]
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+KINDS = tuple(sorted(set(BODIES) & set(CONTROLLERS)))
+
+
+@dataclass(frozen=True)
+class WorldSettings:
+    dt_s: float = 0.01
+    speed: float = 0.0
+    odom_rate_hz: float = 10.0
+    metrics_rate_hz: float = 4.0
+    clock_rate_hz: float = 10.0
+    command_timeout_s: float = 0.5
+    lockstep_deadline_wall_s: float = 2.0
+    start_timeout_wall_s: float = 60.0
+    body_params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+
+
+@dataclass(frozen=True)
+class Convergence:
+    delta_m: float = 0.1
+    hold_s: float = 1.0
+    timeout_s: float = 300.0
+    eps_m: float | None = None
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent: its parameters (which include its impairment), pose and join time."""
+
+    params: AgentParams
+    pose: InitialPose
+    join_at_s: float = 0.0
+
+    @property
+    def agent_id(self) -> int:
+        return self.params.agent_id
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    dim: int
+    agents: tuple[AgentSpec, ...]
+    world: WorldSettings = field(default_factory=WorldSettings)
+    convergence: Convergence = field(default_factory=Convergence)
+    impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
+    description: str = ""
+
+    def agent(self, agent_id: int) -> AgentSpec:
+        for a in self.agents:
+            if a.agent_id == agent_id:
+                return a
+        raise KeyError(agent_id)
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        return tuple(a.agent_id for a in self.agents)
+
+    @property
+    def metrics_eps_m(self) -> float:
+        if self.convergence.eps_m is not None:
+            return self.convergence.eps_m
+        return min((a.params.eps_m for a in self.agents), default=0.0)
+
+    def world_params(self, speed: float | None = None, max_time_s: float | None = None
+                     ) -> WorldParams:
+        w = self.world
+        return WorldParams(
+            dim=self.dim,
+            bodies=tuple(BodyInit(a.agent_id, a.params.kind, a.pose, a.join_at_s)
+                         for a in self.agents),
+            dt_s=w.dt_s, speed=w.speed if speed is None else speed,
+            odom_rate_hz=w.odom_rate_hz, clock_rate_hz=w.clock_rate_hz,
+            metrics_rate_hz=w.metrics_rate_hz, command_timeout_s=w.command_timeout_s,
+            lockstep_deadline_wall_s=w.lockstep_deadline_wall_s,
+            start_timeout_wall_s=w.start_timeout_wall_s, metrics_eps_m=self.metrics_eps_m,
+            body_params=w.body_params, max_time_s=max_time_s)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def shipped_scenarios() -> list[Path]:
+    return sorted(SCENARIO_DIR.glob("*.toml"))
+
+
+def find_scenario(name_or_path: str | Path) -> Path:
+    """A path as given, or the shipped scenario of that name (``ten`` → scenarios/ten.toml)."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    for cand in (SCENARIO_DIR / p.name, SCENARIO_DIR / f"{p.name}.toml"):
+        if cand.is_file() and str(p.parent) in ("", "."):
+            return cand
+    names = ", ".join(s.stem for s in shipped_scenarios())
+    raise ConfigError("scenario", f"no such file: {name_or_path} (shipped: {names})")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    p = find_scenario(path)
+    src = str(p)
+    try:
+        with open(p, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError("toml", f"not valid TOML ({err})", src) from None
+    except OSError as err:
+        raise ConfigError("scenario", f"cannot read ({err.strerror})", src) from None
+    return parse_scenario(data, src, default_name=p.stem)
+
+
+class _Ctx:
+    """Reads one TOML table, naming the file and dotted field in every error."""
+
+    def __init__(self, data: Any, where: str, source: str) -> None:
+        self.where = where
+        self.source = source
+        if not isinstance(data, dict):
+            raise ConfigError(where or "scenario", "must be a table", source)
+        self.data = data
+
+    def path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def error(self, key: str, message: str) -> ConfigError:
+        return ConfigError(self.path(key), message, self.source)
+
+    def only(self, allowed: tuple[str, ...]) -> None:
+        for k in self.data:
+            if k not in allowed:
+                raise self.error(k, f"unknown key (allowed: {', '.join(allowed)})")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def get(self, key: str, check: Callable[[Any, str], Any], default: Any = None) -> Any:
+        if key not in self.data:
+            return default
+        try:
+            return check(self.data[key], self.path(key))
+        except ConfigError as err:
+            raise ConfigError(err.field, str(err).split(": ", 1)[-1], self.source) from None
+
+    def sub(self, key: str) -> _Ctx | None:
+        if key not in self.data:
+            return None
+        return _Ctx(self.data[key], self.path(key), self.source)
+
+
+def _num(lo: float | None = None, hi: float | None = None, lo_excl: bool = False
+         ) -> Callable[[Any, str], float]:
+    return lambda v, f: field_float(v, f, min_value=lo, max_value=hi, min_exclusive=lo_excl)
+
+
+def _integer(lo: int | None = None, hi: int | None = None) -> Callable[[Any, str], int]:
+    return lambda v, f: field_int(v, f, min_value=lo, max_value=hi)
+
+
+def _string(v: Any, f: str) -> str:
+    if not isinstance(v, str):
+        raise ConfigError(f, f"must be a string, got {v!r}")
+    return v
+
+
+def _kind(v: Any, f: str) -> str:
+    if v not in KINDS:
+        raise ConfigError(f, f"unknown kind {v!r}; known: {', '.join(KINDS)}")
+    return v
+
+
+def _vector(dim: int) -> Callable[[Any, str], tuple[float, ...]]:
+    def check(v: Any, f: str) -> tuple[float, ...]:
+        if not isinstance(v, list) or len(v) != dim:
+            raise ConfigError(f, f"must be a list of {dim} numbers (dim = {dim}), got {v!r}")
+        return tuple(field_float(x, f, min_value=-MAX_ABS_POSITION_M,
+                                 max_value=MAX_ABS_POSITION_M) for x in v)
+    return check
+
+
+def _gains(v: Any, f: str) -> tuple[float, ...]:
+    vals = v if isinstance(v, list) else [v]
+    if not vals:
+        raise ConfigError(f, "must be a number or a non-empty list")
+    return tuple(field_float(x, f, min_value=0.0, min_exclusive=True) for x in vals)
+
+
+_AGENT_KEYS = ("kind", "eps", "L", "gains", "rate", "control_rate", "stale", "control")
+
+
+def _agent_fields(ctx: _Ctx) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if ctx.has("kind"):
+        out["kind"] = ctx.get("kind", _kind)
+    if ctx.has("eps"):
+        out["eps_m"] = ctx.get("eps", _num(0.0))
+    if ctx.has("L"):
+        out["L"] = ctx.get("L", _integer(1, 10_000))
+    if ctx.has("gains"):
+        out["gains"] = ctx.get("gains", _gains)
+    if ctx.has("rate"):
+        out["rate_hz"] = ctx.get("rate", _num(0.0, 1000.0, lo_excl=True))
+    if ctx.has("control_rate"):
+        out["control_rate_hz"] = ctx.get("control_rate", _num(0.0, 1000.0, lo_excl=True))
+    if ctx.has("stale"):
+        out["stale_s"] = ctx.get("stale", _num(0.0, lo_excl=True))
+    control = ctx.sub("control")
+    if control is not None:
+        out["control"] = tuple(sorted(control.data.items()))
+    return out
+
+
+def _impairment(ctx: _Ctx | None) -> ImpairmentConfig:
+    if ctx is None:
+        return ImpairmentConfig()
+    ctx.only(("loss", "delay", "jitter", "range", "seed", "gilbert_elliott"))
+    ge = None
+    gctx = ctx.sub("gilbert_elliott")
+    if gctx is not None:
+        gctx.only(("p_gb", "p_bg", "loss_good", "loss_bad"))
+        for k in ("p_gb", "p_bg"):
+            if not gctx.has(k):
+                raise gctx.error(k, "required")
+        prob = _num(0.0, 1.0)
+        try:
+            ge = GilbertElliott(p_gb=gctx.get("p_gb", prob), p_bg=gctx.get("p_bg", prob),
+                                loss_good=gctx.get("loss_good", prob, 0.0),
+                                loss_bad=gctx.get("loss_bad", prob, 1.0))
+        except ConfigError as err:
+            raise gctx.error(err.field, str(err).split(": ", 1)[-1]) from None
+    return ImpairmentConfig(loss=ctx.get("loss", _num(0.0, 1.0), 0.0), ge=ge,
+                            delay_s=ctx.get("delay", _num(0.0, 1e6), 0.0),
+                            jitter_s=ctx.get("jitter", _num(0.0, 1e6), 0.0),
+                            range_m=ctx.get("range", _num(0.0, lo_excl=True), math.inf),
+                            seed=ctx.get("seed", _integer(0, 2**63 - 1), 0))
+
+
+def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "scenario"
+                   ) -> Scenario:
+    """Validate a parsed TOML document (see the module docstring for the format)."""
+    top = _Ctx(dict(data), "", source)
+    top.only(("name", "description", "dim", "world", "convergence", "agent_defaults",
+              "impairment", "agents", "random_agents"))
+    name = top.get("name", _string, default_name)
+    dim = top.get("dim", _integer(1, 3), 2)
+
+    world = WorldSettings()
+    wctx = top.sub("world")
+    if wctx is not None:
+        wctx.only(("dt", "speed", "odom_rate", "metrics_rate", "clock_rate", "command_timeout",
+                   "lockstep_deadline", "start_timeout", "bodies"))
+        rate = _num(0.0, 10_000.0, lo_excl=True)
+        body_params: list[tuple[str, tuple[tuple[str, Any], ...]]] = []
+        bctx = wctx.sub("bodies")
+        if bctx is not None:
+            for kind, table in bctx.data.items():
+                _kind(kind, bctx.path(kind))
+                kctx = _Ctx(table, bctx.path(kind), source)
+                try:
+                    BODIES[kind].make_params(dict(kctx.data))
+                except ConfigError as err:
+                    raise kctx.error(err.field, str(err).split(": ", 1)[-1]) from None
+                body_params.append((kind, tuple(sorted(kctx.data.items()))))
+        world = WorldSettings(
+            dt_s=wctx.get("dt", _num(0.0, 10.0, lo_excl=True), 0.01),
+            speed=wctx.get("speed", _num(0.0, 1e6), 0.0),
+            odom_rate_hz=wctx.get("odom_rate", rate, 10.0),
+            metrics_rate_hz=wctx.get("metrics_rate", rate, 4.0),
+            clock_rate_hz=wctx.get("clock_rate", rate, 10.0),
+            command_timeout_s=wctx.get("command_timeout", _num(0.0, lo_excl=True), 0.5),
+            lockstep_deadline_wall_s=wctx.get("lockstep_deadline", _num(0.0, lo_excl=True), 2.0),
+            start_timeout_wall_s=wctx.get("start_timeout", _num(0.0), 60.0),
+            body_params=tuple(body_params))
+
+    conv = Convergence()
+    cctx = top.sub("convergence")
+    if cctx is not None:
+        cctx.only(("delta", "hold", "timeout", "eps"))
+        conv = Convergence(delta_m=cctx.get("delta", _num(0.0, lo_excl=True), 0.1),
+                           hold_s=cctx.get("hold", _num(0.0), 1.0),
+                           timeout_s=cctx.get("timeout", _num(0.0, lo_excl=True), 300.0),
+                           eps_m=cctx.get("eps", _num(0.0), None))
+
+    impairment = _impairment(top.sub("impairment"))
+    defaults: dict[str, Any] = {}
+    dctx = top.sub("agent_defaults")
+    if dctx is not None:
+        dctx.only(_AGENT_KEYS)
+        defaults = _agent_fields(dctx)
+
+    raw: list[tuple[str, dict[str, Any], InitialPose, float]] = []
+    agents_data = data.get("agents", [])
+    if not isinstance(agents_data, list):
+        raise ConfigError("agents", "must be an array of tables ([[agents]])", source)
+    seen: dict[int, str] = {}
+    for n, entry in enumerate(agents_data):
+        actx = _Ctx(entry, f"agents[{n}]", source)
+        actx.only(("id", "position", "heading", "velocity", "join_at", *_AGENT_KEYS))
+        for k in ("id", "position"):
+            if not actx.has(k):
+                raise actx.error(k, "required")
+        agent_id = actx.get("id", _integer(0, 2**31 - 1))
+        if agent_id in seen:
+            raise actx.error("id", f"{agent_id} is already used by {seen[agent_id]}")
+        seen[agent_id] = actx.where
+        pose = InitialPose(position=actx.get("position", _vector(dim)),
+                           heading=actx.get("heading", _num(-2 * math.pi, 2 * math.pi)),
+                           velocity=actx.get("velocity", _vector(dim)))
+        fields_ = {**defaults, **_agent_fields(actx), "agent_id": agent_id}
+        raw.append((actx.where, fields_, pose, actx.get("join_at", _num(0.0), 0.0)))
+
+    rctx = top.sub("random_agents")
+    if rctx is not None:
+        rctx.only(("count", "box", "seed", "first_id"))
+        if not rctx.has("count"):
+            raise rctx.error("count", "required")
+        count = rctx.get("count", _integer(1, 100_000))
+        box = rctx.get("box", _box, (0.0, 30.0))
+        seed = rctx.get("seed", _integer(0, 2**63 - 1), 0)
+        first = rctx.get("first_id", _integer(0, 2**31 - 1), 0)
+        rng = np.random.default_rng(seed)
+        pos = rng.uniform(box[0], box[1], size=(count, dim))
+        for k in range(count):
+            agent_id = first + k
+            if agent_id in seen:
+                raise rctx.error("first_id", f"generated id {agent_id} is already used by "
+                                 f"{seen[agent_id]}")
+            seen[agent_id] = f"random_agents[{k}]"
+            raw.append((f"random_agents[{k}]", {**defaults, "agent_id": agent_id},
+                        InitialPose(position=tuple(pos[k].tolist())), 0.0))
+    if not raw:
+        raise ConfigError("agents", "the scenario has no agents ([[agents]] or "
+                          "[random_agents])", source)
+
+    agents = []
+    for where, fields_, pose, join_at in raw:
+        try:
+            params = AgentParams(**fields_, impairment=impairment)
+        except ConfigError as err:
+            raise ConfigError(f"{where}.{err.field}", str(err).split(": ", 1)[-1],
+                              source) from None
+        agents.append(AgentSpec(params=params, pose=pose, join_at_s=join_at))
+    if not any(a.join_at_s == 0.0 for a in agents):
+        raise ConfigError("agents", "at least one agent must start at join_at = 0", source)
+    return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
+                    convergence=conv, impairment=impairment,
+                    description=top.get("description", _string, ""))
+
+
+def _box(v: Any, f: str) -> tuple[float, float]:
+    if isinstance(v, list):
+        if len(v) != 2:
+            raise ConfigError(f, f"must be a size or [lo, hi], got {v!r}")
+        lo, hi = (field_float(x, f) for x in v)
+    else:
+        lo, hi = 0.0, field_float(v, f, min_value=0.0, min_exclusive=True)
+    if not hi > lo:
+        raise ConfigError(f, f"needs hi > lo, got {v!r}")
+    return lo, hi

@@ -1,0 +1,572 @@
+"""``rdv up [SCENARIO] [--swarm NAME] [--timeout S] [--speed K] [--json PATH] ...``
+
+The launcher: it validates the scenario (a bad one exits 2 before anything starts),
+listens as the local Zenoh hub, spawns the world and then one process per agent (or
+``--per-process N`` agents per process) as children in their own process group,
+forwards their logs with a prefix, prints progress, and stops at convergence (diameter ≤
+δ held for ``hold`` sim seconds, with every expected agent present) or at ``--timeout``
+(sim seconds). It exits 0 only if the swarm converged.
+
+Teardown (convergence, timeout, Ctrl-C or SIGTERM): SIGTERM to the children's process
+groups, SIGKILL to whatever is left after 3 s, so nothing outlives the launcher; the
+children also exit on their own if the launcher dies (``RDV_PARENT_PID``).
+
+Agents whose scenario ``join_at`` is > 0 are started when the sim clock reaches it (in
+lockstep the world holds the clock until they join, so they join at that sim time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import queue
+import secrets
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from comms import codec, keys
+from comms.config import ConfigError, field_float, field_int
+from comms.messages import AgentStatus, Clock, Metrics
+from comms.proc import PARENT_ENV
+from comms.session import (
+    Bus,
+    SessionOptions,
+    add_session_arguments,
+    endpoints_are_loopback,
+    free_tcp_port,
+    loopback_endpoint,
+    options_from_args,
+)
+from deploy.scenario import Scenario, load_scenario
+
+__all__ = ["UpConfig", "add_arguments", "config_from_args", "in_convex_hull", "main", "run"]
+
+DEFAULT_SCENARIO = "ten"
+_TEARDOWN_TERM_S = 3.0
+_CLOCK_STALL_WALL_S = 60.0
+_METRICS, _STATUS, _CLOCK, _ALIVE, _WORLD, _STOP = range(6)
+
+
+@dataclass(frozen=True)
+class UpConfig:
+    scenario: Scenario
+    swarm: str
+    timeout_s: float
+    speed: float
+    json_path: Path | None = None
+    local_ids: tuple[int, ...] = ()
+    per_process: int = 1
+    session: SessionOptions = field(default_factory=SessionOptions)
+    log_level: str = "INFO"
+    progress_every_wall_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        try:
+            keys.check_swarm(self.swarm)
+        except ValueError as err:
+            raise ConfigError("--swarm", str(err)) from None
+        field_float(self.timeout_s, "--timeout", min_value=0.0, min_exclusive=True)
+        field_float(self.speed, "--speed", min_value=0.0)
+        field_int(self.per_process, "--per-process", min_value=1)
+        unknown = set(self.local_ids) - set(self.scenario.ids)
+        if unknown:
+            raise ConfigError("--agents", f"ids {sorted(unknown)} are not in the scenario")
+        if self.session.mode == "router":
+            raise ConfigError("--mode", "rdv up runs peers or clients; start a router with "
+                              "`rdv router` and --connect to it")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+                   help=f"scenario TOML, or a shipped scenario's name (default {DEFAULT_SCENARIO})")
+    p.add_argument("--swarm", default=None, help="swarm name (default: scenario name + random)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="give up after S sim seconds (default: the scenario's)")
+    p.add_argument("--speed", type=float, default=None, metavar="K",
+                   help="sim seconds per wall second; 0: lockstep (default: the scenario's)")
+    p.add_argument("--json", type=Path, default=None, metavar="PATH",
+                   help="write the summary as JSON")
+    p.add_argument("--no-monitor", action="store_true",
+                   help="do not start the monitor (there is no monitor process yet: accepted "
+                        "for forward compatibility)")
+    p.add_argument("--agents", default=None, metavar="IDS",
+                   help="start only these scenario agents here (e.g. 0-4; others run "
+                        "elsewhere with `rdv agent`)")
+    p.add_argument("--per-process", type=int, default=1, metavar="N",
+                   help="agents per agent process (default 1: one process per agent)")
+    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+                   help="log level of the children")
+    add_session_arguments(p)
+
+
+def config_from_args(args: argparse.Namespace) -> UpConfig:
+    from agent.cli import parse_ids
+
+    scn = load_scenario(args.scenario)
+    local = parse_ids(args.agents) if args.agents else scn.ids
+    swarm = args.swarm or f"{_chunk(scn.name)}-{secrets.token_hex(3)}"
+    return UpConfig(scenario=scn, swarm=swarm,
+                    timeout_s=scn.convergence.timeout_s if args.timeout is None else args.timeout,
+                    speed=scn.world.speed if args.speed is None else args.speed,
+                    json_path=args.json,
+                    local_ids=tuple(local), per_process=args.per_process,
+                    session=options_from_args(args), log_level=args.log_level)
+
+
+def _chunk(name: str) -> str:
+    out = "".join(c if c.isalnum() or c in "_-." else "-" for c in name).strip("-.")
+    return out[:40] or "swarm"
+
+
+def main(args: argparse.Namespace) -> int:
+    return run(config_from_args(args))
+
+
+# --------------------------------------------------------------------------- children
+
+
+@dataclass
+class _Child:
+    name: str
+    ids: tuple[int, ...]
+    proc: subprocess.Popen
+    pgid: int
+    reader: threading.Thread | None = None
+
+
+class _Children:
+    """The launcher's child processes, in one process group where possible."""
+
+    def __init__(self, log_q: queue.SimpleQueue) -> None:
+        self.children: list[_Child] = []
+        self.log_q = log_q
+        self.pgid: int | None = None
+
+    def spawn(self, name: str, argv: list[str], ids: tuple[int, ...] = ()) -> _Child:
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **{PARENT_ENV: str(os.getpid())})
+        kwargs: dict[str, Any] = dict(stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, text=True, bufsize=1, env=env,
+                                      errors="replace")
+        proc = None
+        if self.pgid is not None:
+            try:
+                proc = subprocess.Popen(argv, process_group=self.pgid, **kwargs)
+            except (PermissionError, OSError):
+                proc = None                         # the group is gone: start a new one
+        if proc is None:
+            proc = subprocess.Popen(argv, process_group=0, **kwargs)
+            if self.pgid is None:
+                self.pgid = proc.pid
+        child = _Child(name, ids, proc, os.getpgid(proc.pid) if proc.poll() is None
+                       else proc.pid)
+        child.reader = threading.Thread(target=self._forward, args=(child,), daemon=True)
+        child.reader.start()
+        self.children.append(child)
+        return child
+
+    def _forward(self, child: _Child) -> None:
+        stream: TextIO | None = child.proc.stdout
+        if stream is None:
+            return
+        for line in stream:
+            self.log_q.put(f"[{child.name}] {line.rstrip()}")
+
+    def running(self) -> list[_Child]:
+        return [c for c in self.children if c.proc.poll() is None]
+
+    def running_ids(self) -> set[int]:
+        return {i for c in self.running() for i in c.ids}
+
+    def pgids(self) -> set[int]:
+        return {c.pgid for c in self.children}
+
+    def signal_all(self, sig: int) -> None:
+        for pg in self.pgids():
+            try:
+                os.killpg(pg, sig)
+            except (ProcessLookupError, PermissionError):
+                pass
+        for c in self.running():      # in case one is not in a group we know
+            try:
+                c.proc.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
+    def teardown(self, wait_hook: Any = None) -> None:
+        """SIGTERM everything, wait up to 3 s, then SIGKILL what is left; reap all."""
+        self.signal_all(signal.SIGTERM)
+        deadline = time.monotonic() + _TEARDOWN_TERM_S
+        while self.running() and time.monotonic() < deadline:
+            if wait_hook is not None:
+                wait_hook(0.05)
+            else:
+                time.sleep(0.05)   # polling for exit, bounded by the deadline
+        if self.running():
+            self.signal_all(signal.SIGKILL)
+        for c in self.children:
+            try:
+                c.proc.wait(timeout=2.0)
+            except subprocess.TimeoutExpired:
+                pass
+        # Group members we did not spawn directly (none expected) still get a SIGKILL.
+        for pg in self.pgids():
+            try:
+                os.killpg(pg, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        for c in self.children:
+            if c.reader is not None:
+                c.reader.join(timeout=1.0)
+
+
+# --------------------------------------------------------------------------- the run
+
+
+@dataclass
+class _State:
+    metrics: Metrics | None = None
+    clock: Clock | None = None
+    statuses: dict[int, AgentStatus] = field(default_factory=dict)
+    alive: set[int] = field(default_factory=set)
+    ever_alive: set[int] = field(default_factory=set)
+    world_up: bool = False
+    below_since: float | None = None
+    travelled: dict[int, float] = field(default_factory=dict)
+    positions: dict[int, tuple[float, ...]] = field(default_factory=dict)
+    stop: str | None = None
+    bad: int = 0
+
+
+def run(config: UpConfig) -> int:
+    scn = config.scenario
+    out = sys.stdout
+    tty = out.isatty()
+    log_q: queue.SimpleQueue = queue.SimpleQueue()
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    children = _Children(log_q)
+    st = _State()
+    user = config.session
+
+    def on_signal(signum: int, frame: object) -> None:
+        inbox.put((_STOP, signal.Signals(signum).name, b""))
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    hub = None
+    if user.mode == "peer":
+        hub_eps = user.listen or (loopback_endpoint(free_tcp_port()),)
+        hub = hub_eps[0]
+        own = SessionOptions(mode="peer", connect=user.connect, listen=hub_eps,
+                             multicast=user.multicast)
+        local_only = endpoints_are_loopback([*hub_eps, *user.connect])
+        child_opts = SessionOptions(mode="peer", connect=(*hub_eps, *user.connect),
+                                    listen=("tcp/127.0.0.1:0",) if local_only else
+                                    ("tcp/0.0.0.0:0",), multicast=user.multicast)
+    else:
+        own = SessionOptions(mode="client", connect=user.connect, multicast=user.multicast)
+        child_opts = own
+    t_wall0 = time.monotonic()
+    reason = "interrupted"
+    bus = None
+    try:
+        bus = Bus(own)
+        put = inbox.put
+        sw = config.swarm
+        bus.subscribe(keys.metrics(sw), lambda k, p: put((_METRICS, k, p)))
+        bus.subscribe(keys.statuses_all(sw), lambda k, p: put((_STATUS, k, p)))
+        bus.subscribe(keys.clock(sw), lambda k, p: put((_CLOCK, k, p)))
+        bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
+        bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
+        _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
+             f"{len(config.local_ids)} here), swarm {sw!r}, speed "
+             f"{'lockstep' if config.speed == 0 else f'{config.speed:g}x'}, timeout "
+             f"{config.timeout_s:g} s" + (f", hub {hub}" if hub else ""))
+        base = [sys.executable, "-m", "deploy.cli"]
+        scenario_path = str(Path(scn.source).resolve())
+        zargs = child_opts.to_args()
+        world = children.spawn("world", [*base, "world", "--swarm", sw, "--scenario",
+                                         scenario_path, "--speed", repr(config.speed),
+                                         "--log-level", config.log_level, *zargs])
+        deadline = time.monotonic() + 60.0
+        while not st.world_up and st.stop is None:
+            _pump(inbox, st, scn, 0.1)
+            _print_logs(log_q, out, tty)
+            if world.proc.poll() is not None:
+                raise RuntimeError(f"the world exited with status {world.proc.returncode}")
+            if time.monotonic() > deadline:
+                raise RuntimeError("the world did not come up within 60 s")
+        pending = sorted((a for a in scn.agents if a.agent_id in config.local_ids),
+                         key=lambda a: (a.join_at_s, a.agent_id))
+
+        def spawn_agents(batch: list) -> None:
+            for k in range(0, len(batch), config.per_process):
+                ids = tuple(a.agent_id for a in batch[k:k + config.per_process])
+                idtext = ",".join(map(str, ids))
+                name = f"agent {idtext}" if len(ids) <= 3 else f"agents {ids[0]}..{ids[-1]}"
+                children.spawn(name, [*base, "agent", "--swarm", sw, "--scenario", scenario_path,
+                                      "--ids", idtext, "--log-level", config.log_level, *zargs],
+                               ids)
+
+        spawn_agents([a for a in pending if a.join_at_s <= 0.0])
+        pending = [a for a in pending if a.join_at_s > 0.0]
+        remote = set(scn.ids) - set(config.local_ids)
+        last_progress = 0.0
+        last_t, last_t_wall = -1.0, time.monotonic()
+        reason = "timeout"
+        while st.stop is None:
+            _pump(inbox, st, scn, 0.1)
+            _print_logs(log_q, out, tty)
+            t = st.clock.t if st.clock is not None else 0.0
+            now = time.monotonic()
+            if t > last_t:
+                last_t, last_t_wall = t, now
+            elif now - last_t_wall > _CLOCK_STALL_WALL_S:
+                reason = f"the sim clock stalled for {_CLOCK_STALL_WALL_S:g} s (wall)"
+                break
+            due = [a for a in pending if a.join_at_s <= t + 1e-9]
+            if due:
+                spawn_agents(due)
+                pending = [a for a in pending if a not in due]
+            if world.proc.poll() is not None:
+                reason = f"the world exited (status {world.proc.returncode})"
+                break
+            expected = children.running_ids() | (remote & st.alive)
+            m = st.metrics
+            if m is not None and not pending and remote <= st.ever_alive and expected and \
+                    expected <= set(m.ids) and m.diameter <= scn.convergence.delta_m:
+                if st.below_since is None:
+                    st.below_since = m.t
+                if m.t - st.below_since >= scn.convergence.hold_s - 1e-9:
+                    reason = "converged"
+                    break
+            elif m is not None:
+                st.below_since = None
+            if t >= config.timeout_s:
+                reason = "timeout"
+                break
+            if now - last_progress >= (0.25 if tty else config.progress_every_wall_s):
+                last_progress = now
+                _progress(out, tty, st, len(expected))
+        if st.stop is not None:
+            reason = f"interrupted ({st.stop})"
+    except RuntimeError as err:
+        reason = str(err)
+    finally:
+        hook = (lambda dt: _pump(inbox, st, scn, dt)) if bus is not None else None
+        children.teardown(wait_hook=hook)
+        if bus is not None:
+            _pump(inbox, st, scn, 0.0)
+        _print_logs(log_q, out, tty)
+        if bus is not None:
+            bus.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    summary = _summary(config, st, reason, time.monotonic() - t_wall0, children)
+    _say(out, tty, _human(summary))
+    if config.json_path is not None:
+        config.json_path.write_text(json.dumps(summary, indent=2) + "\n")
+    if reason.startswith("interrupted"):
+        return 130
+    return 0 if summary["converged"] else 1
+
+
+def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -> None:
+    try:
+        item = inbox.get(timeout=timeout) if timeout > 0 else inbox.get_nowait()
+    except queue.Empty:
+        return
+    while True:
+        kind, key, payload = item
+        try:
+            if kind == _METRICS:
+                m = codec.decode(payload, Metrics)
+                if st.metrics is None or m.t >= st.metrics.t:
+                    st.metrics = m
+                    for i, d, pos in zip(m.ids, m.travelled, m.positions, strict=True):
+                        st.travelled[i] = d
+                        st.positions[i] = pos
+            elif kind == _STATUS:
+                s = codec.decode(payload, AgentStatus)
+                held = st.statuses.get(s.src)
+                if held is None or (s.t, s.seq) >= (held.t, held.seq) or s.final:
+                    st.statuses[s.src] = s
+            elif kind == _CLOCK:
+                c = codec.decode(payload, Clock)
+                if st.clock is None or c.t >= st.clock.t:
+                    st.clock = c
+            elif kind == _ALIVE:
+                i = keys.agent_id_from_key(key)
+                if i is not None:
+                    if payload:
+                        st.alive.add(i)
+                        st.ever_alive.add(i)
+                    else:
+                        st.alive.discard(i)
+            elif kind == _WORLD:
+                st.world_up = bool(payload)
+            elif kind == _STOP:
+                st.stop = key
+        except codec.DecodeError:
+            st.bad += 1
+        try:
+            item = inbox.get_nowait()
+        except queue.Empty:
+            return
+
+
+def _say(out: TextIO, tty: bool, text: str) -> None:
+    if tty:
+        out.write("\r\033[K")
+    out.write(text + "\n")
+    out.flush()
+
+
+def _print_logs(log_q: queue.SimpleQueue, out: TextIO, tty: bool) -> None:
+    lines = []
+    while True:
+        try:
+            lines.append(log_q.get_nowait())
+        except queue.Empty:
+            break
+    if lines:
+        _say(out, tty, "\n".join(lines))
+
+
+def _totals(st: _State) -> dict[str, int]:
+    tot = {"sent": 0, "received": 0, "dropped": 0, "rejected": 0}
+    for s in st.statuses.values():
+        tot["sent"] += s.sent
+        tot["received"] += s.received
+        tot["dropped"] += s.dropped
+        tot["rejected"] += s.rejected
+    return tot
+
+
+def _progress(out: TextIO, tty: bool, st: _State, expected: int) -> None:
+    m = st.metrics
+    tot = _totals(st)
+    lossp = 100.0 * tot["dropped"] / tot["received"] if tot["received"] else 0.0
+    rate = f"{st.clock.rate:.1f}x" if st.clock is not None else "-"
+    if m is None:
+        line = f"  t = {st.clock.t if st.clock else 0.0:7.2f} s  waiting for metrics..."
+    else:
+        line = (f"  t = {m.t:7.2f} s ({rate})  alive {m.alive}/{expected}  diameter "
+                f"{m.diameter:8.3f} m  d_xm {m.dxm:7.3f} m  beacons rx {tot['received']} "
+                f"dropped {tot['dropped']} ({lossp:.0f} %)")
+    if tty:
+        out.write("\r\033[K" + line)
+    else:
+        out.write(line + "\n")
+    out.flush()
+
+
+def in_convex_hull(point: np.ndarray, points: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether ``point`` (M,) lies in the convex hull of ``points`` (N, M) (within tol)."""
+    from scipy.optimize import linprog
+
+    P = np.asarray(points, dtype=np.float64)
+    x = np.asarray(point, dtype=np.float64)
+    n = P.shape[0]
+    if n == 0:
+        return False
+    # Feasibility: λ ≥ 0, Σλ = 1, Pᵀλ = x  (works in any dimension, degenerate sets too).
+    A_eq = np.vstack([P.T, np.ones((1, n))])
+    b_eq = np.concatenate([x, [1.0]])
+    res = linprog(np.zeros(n), A_eq=A_eq, b_eq=b_eq, bounds=[(0, None)] * n, method="highs")
+    if res.status == 0:
+        return True
+    # Allow points within tol of the hull (numerical slack on the boundary).
+    dist = np.min(np.linalg.norm(P - x, axis=1))
+    return bool(dist <= tol)
+
+
+def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
+             children: _Children) -> dict[str, Any]:
+    scn = config.scenario
+    m = st.metrics
+    converged = reason == "converged"
+    agents: dict[str, Any] = {}
+    exit_codes: dict[int, int | None] = {}
+    for c in children.children:
+        for i in c.ids:
+            exit_codes[i] = c.proc.returncode
+    final_ids = list(m.ids) if m is not None else []
+    for a in scn.agents:
+        i = a.agent_id
+        s = st.statuses.get(i)
+        agents[str(i)] = {
+            "present_at_end": i in final_ids,
+            "travelled_m": st.travelled.get(i),
+            "initial_position": list(a.pose.position),
+            "final_position": list(st.positions[i]) if i in st.positions else None,
+            "sent": s.sent if s else 0,
+            "received": s.received if s else 0,
+            "dropped": s.dropped if s else 0,
+            "dropped_loss": s.dropped_loss if s else 0,
+            "dropped_range": s.dropped_range if s else 0,
+            "rejected": s.rejected if s else 0,
+            "final_status": bool(s.final) if s else False,
+            "exit_code": exit_codes.get(i),
+        }
+    meeting = None
+    in_hull = None
+    if m is not None and m.positions:
+        P = np.asarray(m.positions)
+        meeting = P.mean(axis=0).tolist()
+        took_part = [a for a in scn.agents if a.agent_id in st.travelled]
+        init = np.asarray([a.pose.position for a in took_part]) if took_part else P
+        in_hull = in_convex_hull(np.asarray(meeting), init, tol=1e-6)
+    tot = _totals(st)
+    return {
+        "scenario": scn.name,
+        "source": scn.source,
+        "swarm": config.swarm,
+        "converged": converged,
+        "reason": reason,
+        "time_s": st.clock.t if st.clock is not None else 0.0,
+        "Tc_s": st.below_since if converged else None,
+        "wall_s": wall_s,
+        "speed": config.speed,
+        "delta_m": scn.convergence.delta_m,
+        "hold_s": scn.convergence.hold_s,
+        "alive": m.alive if m is not None else 0,
+        "diameter_m": m.diameter if m is not None else None,
+        "dxm_m": m.dxm if m is not None else None,
+        "meeting_point": meeting,
+        "meeting_point_in_initial_hull": in_hull,
+        "agents": agents,
+        "totals": {**tot, "loss_fraction": (tot["dropped"] / tot["received"]
+                                            if tot["received"] else 0.0)},
+    }
+
+
+def _human(s: dict[str, Any]) -> str:
+    tc = f", Tc = {s['Tc_s']:.2f} s" if s["Tc_s"] is not None else ""
+    mp = s["meeting_point"]
+    mp_text = "-" if mp is None else "[" + ", ".join(f"{x:.3f}" for x in mp) + "]"
+    tot = s["totals"]
+    dm = s["diameter_m"]
+    lines = [
+        f"rdv up: {'CONVERGED' if s['converged'] else 'NOT CONVERGED'} ({s['reason']}) at "
+        f"t = {s['time_s']:.2f} s sim{tc}, {s['wall_s']:.1f} s wall",
+        f"  {s['alive']} agents, diameter {'-' if dm is None else f'{dm:.4f}'} m "
+        f"(δ = {s['delta_m']:g}), meeting point {mp_text}"
+        + ("" if s["meeting_point_in_initial_hull"] is None else
+           f" ({'inside' if s['meeting_point_in_initial_hull'] else 'OUTSIDE'} the initial "
+           "hull)"),
+        f"  beacons sent {tot['sent']}, received {tot['received']}, dropped {tot['dropped']} "
+        f"({100 * tot['loss_fraction']:.1f} %), rejected {tot['rejected']}",
+    ]
+    travelled = [a["travelled_m"] for a in s["agents"].values() if a["travelled_m"] is not None]
+    if travelled:
+        lines.append(f"  distance travelled: mean {np.mean(travelled):.2f} m, min "
+                     f"{min(travelled):.2f}, max {max(travelled):.2f}")
+    return "\n".join(lines)
