@@ -24,6 +24,10 @@ from numba import njit, prange
 
 __all__ = ["KdTree", "build_tree", "nearest_outside", "top_priority_all"]
 
+# Below this many agents a kernel runs on one thread: starting threads costs more than
+# it saves, and on a busy machine waiting for a descheduled worker costs milliseconds.
+PARALLEL_MIN_AGENTS = 4096
+
 _LEAF_SIZE = 16
 # Relative slack that makes the node bounds conservative against rounding: a node is
 # skipped only when it is beyond doubt (the points themselves are always judged exactly).
@@ -70,8 +74,7 @@ def _insert(count: int, L: int, g: int, kd: float, j: int, d: float, grp: np.nda
     return count + 1 if count < L else count
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def top_priority_all(X: np.ndarray, rows: np.ndarray, eps: float, L: int,
+def _top_priority_all(X: np.ndarray, rows: np.ndarray, eps: float, L: int,
                      out_idx: np.ndarray, out_d: np.ndarray) -> None:
     """For each agent ``rows[r]``, its first L others in priority order over all of X.
 
@@ -176,8 +179,7 @@ def _node_bounds(X: np.ndarray, i: int, lo: np.ndarray, hi: np.ndarray, q: int):
     return np.sqrt(near) * (1.0 - _SLACK), np.sqrt(far) * (1.0 + _SLACK) + 1e-300
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def nearest_outside(X: np.ndarray, perm: np.ndarray, start: np.ndarray, end: np.ndarray,
+def _nearest_outside(X: np.ndarray, perm: np.ndarray, start: np.ndarray, end: np.ndarray,
                     left: np.ndarray, right: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                     eps: float, L: int, out_idx: np.ndarray, out_d: np.ndarray,
                     found: np.ndarray) -> None:
@@ -221,3 +223,24 @@ def nearest_outside(X: np.ndarray, perm: np.ndarray, start: np.ndarray, end: np.
             stack[top + 1] = first
             top += 2
         found[i] = count
+
+
+_top_serial = njit(cache=True, nogil=True)(_top_priority_all)
+_top_parallel = njit(cache=True, nogil=True, parallel=True)(_top_priority_all)
+_nearest_serial = njit(cache=True, nogil=True)(_nearest_outside)
+_nearest_parallel = njit(cache=True, nogil=True, parallel=True)(_nearest_outside)
+
+
+def top_priority_all(X: np.ndarray, rows: np.ndarray, eps: float, L: int,
+                     out_idx: np.ndarray, out_d: np.ndarray) -> None:
+    """See :func:`_top_priority_all` (threads only for large swarms)."""
+    kernel = _top_parallel if rows.shape[0] >= PARALLEL_MIN_AGENTS else _top_serial
+    kernel(X, rows, eps, L, out_idx, out_d)
+
+
+def nearest_outside(X: np.ndarray, tree: KdTree, eps: float, L: int, out_idx: np.ndarray,
+                    out_d: np.ndarray, found: np.ndarray) -> None:
+    """See :func:`_nearest_outside` (threads only for large swarms)."""
+    kernel = _nearest_parallel if X.shape[0] >= PARALLEL_MIN_AGENTS else _nearest_serial
+    kernel(X, tree.perm, tree.start, tree.end, tree.left, tree.right, tree.lo, tree.hi,
+           eps, L, out_idx, out_d, found)

@@ -304,8 +304,7 @@ def swarm_guidance(positions: np.ndarray, eps_m: float, L: int,
     cols = [np.ascontiguousarray(X[:, k]) for k in range(m)]
     tree = _kernels.build_tree(X)
     found = np.zeros(n, dtype=np.intp)
-    _kernels.nearest_outside(X, tree.perm, tree.start, tree.end, tree.left, tree.right,
-                             tree.lo, tree.hi, eps, Lp, out.neighbours, out.distances, found)
+    _kernels.nearest_outside(X, tree, eps, Lp, out.neighbours, out.distances, found)
     near_rows = np.flatnonzero(found == Lp)
     _fill_uc(out, cols, near_rows, g)
     redo = _far_pass(out, X, cols, np.flatnonzero(found < Lp), eps, Lp, g)
