@@ -748,6 +748,7 @@ class Vehicle:
                 | mv.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
         major, minor, patch = FIRMWARE_VERSION
         sw = (major << 24) | (minor << 16) | (patch << 8) | mv.FIRMWARE_VERSION_TYPE_DEV
-        custom = list(b"rdv-uav\x00")
-        return mav.autopilot_version_encode(caps, sw, 0, 0, 0, custom, [0] * 8, [0] * 8,
+        # flight_custom_version is a git hash in ArduPilot/PX4 (MAVSDK decodes it as one):
+        # none here, so zeros.
+        return mav.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
                                             0, 0, self.cfg.system_id)
