@@ -81,7 +81,9 @@ def test_bank_failsafe_resume(tmp_path: Path, backend: str) -> None:
             t_stop = link.telemetry.vehicle_time_s
             took = run_until(link, lambda t: bool(t.failsafe), 5.0)
             assert took is not None, "no failsafe reported"
-            assert 1.0 <= took <= 1.6, took
+            # The last setpoint left at most one period (0.05 s) before t_stop, and
+            # SYS_STATUS comes at 10 Hz: failsafe is seen 0.95 .. 1.15 s (+ slack) later.
+            assert 0.9 <= took <= 1.6, took
             assert link.telemetry.system_status == mv.MAV_STATE_CRITICAL or link.wait_for(
                 lambda t: t.system_status == mv.MAV_STATE_CRITICAL, 2.0)
             assert any(text.startswith("Failsafe") for _, text in link.statustexts)

@@ -412,3 +412,27 @@ def test_ftp_requests_are_nacked() -> None:
     assert (seq, session, opcode, size, req_opcode) == (42, 3, 129, 1, 4)
     assert out[0].payload[12] == 10                      # FileNotFound
     assert (out[0].target_system, out[0].target_component) == (255, 190)
+
+
+@pytest.mark.parametrize("name", ["HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT",
+                                  "LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION",
+                                  "VFR_HUD", "GPS_RAW_INT", "EXTENDED_SYS_STATE",
+                                  "HOME_POSITION", "AUTOPILOT_VERSION"])
+def test_every_streamable_message_can_be_requested(name: str) -> None:
+    v = make_vehicle()
+    v.outgoing(0.0, S)
+    out = cmd(v, mv.MAV_CMD_REQUEST_MESSAGE, getattr(mv, f"MAVLINK_MSG_ID_{name}"), t=0.01)
+    assert acks(out) == [(mv.MAV_CMD_REQUEST_MESSAGE, mv.MAV_RESULT_ACCEPTED)]
+    got = [m for m in out if m.get_type() == name]
+    assert len(got) == 1
+    got[0].pack(mv.MAVLink(_Null(), SYSID, 1))              # encodes on the wire
+
+
+def test_attitude_quaternion_matches_attitude() -> None:
+    v = make_vehicle()
+    s = state(roll_rad=0.3, pitch_rad=-0.1, yaw_rad=2.0)
+    v.handle(wire_msg(GCS.command_long_encode(SYSID, 1, mv.MAV_CMD_REQUEST_MESSAGE, 0,
+                                              mv.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                                              0, 0, 0, 0, 0, 0)), 0.0, s)
+    q = next(m for m in v.replies() if m.get_type() == "ATTITUDE_QUATERNION")
+    assert wire.euler_from_quaternion(q.q1, q.q2, q.q3, q.q4) == pytest.approx((0.3, -0.1, 2.0))
