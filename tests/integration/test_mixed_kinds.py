@@ -1,0 +1,90 @@
+"""A mixed-kind swarm as real processes (issue 4): one world process and one process with
+ten agents (four NADF double integrators, three cars, three single integrators) of
+deploy/scenarios/mixed.toml, over Zenoh on loopback in lockstep. The world's metrics are
+read from the bus; the swarm must converge and stay converged.
+
+Skipped until the dynamical kinds are registered in the agent and world registries
+(agent/controllers.py and world/bodies.py each merge the entries of
+agent/control_kinds.py and world/body_kinds.py)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "deploy" / "scenarios" / "mixed.toml"
+KINDS = ("double_integrator", "car")
+
+
+def _registered() -> bool:
+    from agent.controllers import CONTROLLERS
+    from world.bodies import BODIES
+
+    return all(k in CONTROLLERS and k in BODIES for k in KINDS)
+
+
+def _start(args: list[str], log: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "deploy.cli", *args], cwd=ROOT,
+                            stdout=log.open("w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(proc: subprocess.Popen, deadline_s: float = 10.0) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=deadline_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=deadline_s)
+
+
+@pytest.mark.timeout(240)
+def test_mixed_kinds_converge_as_processes(tmp_path):
+    if not _registered():
+        pytest.skip("double_integrator/car not registered in agent.controllers / world.bodies")
+    from comms import codec, keys
+    from comms.messages import Metrics
+    from comms.session import Bus, SessionOptions, free_tcp_port
+
+    port = free_tcp_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    swarm = f"mixed{os.getpid()}"
+    t_max = 40.0
+    world = _start(["world", "--swarm", swarm, "--scenario", str(SCENARIO), "--speed", "0",
+                    "--max-time", str(t_max), "--listen", ep, "--no-multicast"],
+                   tmp_path / "world.log")
+    agents = None
+    samples: list[tuple[float, float, int]] = []
+    try:
+        with Bus(SessionOptions(connect=(ep,), multicast=False)) as bus:
+            bus.subscribe(keys.metrics(swarm), lambda k, p: samples.append(
+                (lambda m: (m.t, m.diameter, m.alive))(codec.decode(p, Metrics))))
+            agents = _start(["agent", "--swarm", swarm, "--ids", "0-9", "--scenario",
+                             str(SCENARIO), "--connect", ep, "--no-multicast"],
+                            tmp_path / "agents.log")
+            deadline = time.monotonic() + 200.0
+            while world.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.2)
+            assert world.poll() is not None, "world did not finish within the deadline"
+    finally:
+        if agents is not None:
+            _stop(agents)
+        _stop(world)
+    logs = "\n".join(p.read_text()[-2000:] for p in tmp_path.glob("*.log"))
+    assert samples, f"no metrics heard\n{logs}"
+    samples.sort()
+    assert samples[-1][0] >= t_max - 1.0, logs
+    assert all(a == 10 for _, _, a in samples if _ > 1.0), "a body went missing"
+    late = [d for t, d, _ in samples if t >= t_max - 15.0]
+    assert late and max(late) <= 0.25, (max(late), logs)
+    assert samples[0][1] > 30.0                      # it really started spread out
