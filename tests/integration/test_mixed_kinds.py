@@ -1,7 +1,8 @@
-"""A mixed-kind swarm as real processes (issue 4): one world process and one process with
-ten agents (four NADF double integrators, three cars, three single integrators) of
-deploy/scenarios/mixed.toml, over Zenoh on loopback in lockstep. The world's metrics are
-read from the bus; the swarm must converge and stay converged.
+"""A mixed-kind swarm as real processes (issue 4): deploy/scenarios/mixed.toml (four NADF
+double integrators, three cars, three single integrators) over Zenoh on loopback in
+lockstep, once through `rdv up` (one process per agent), once as a world process and one
+process holding all ten agents with the world's metrics read from the bus, where the
+swarm must converge and stay converged.
 
 Skipped until the dynamical kinds are registered in the agent and world registries
 (agent/controllers.py and world/bodies.py each merge the entries of
@@ -46,6 +47,27 @@ def _stop(proc: subprocess.Popen, deadline_s: float = 10.0) -> None:
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=deadline_s)
+
+
+@pytest.mark.timeout(240)
+def test_mixed_kinds_converge_with_rdv_up(tmp_path):
+    """The issue's check: `rdv up mixed` (10 processes plus the world) converges."""
+    if not _registered():
+        pytest.skip("double_integrator/car not registered in agent.controllers / world.bodies")
+    import json
+
+    out = tmp_path / "up.json"
+    proc = _start(["up", str(SCENARIO), "--no-monitor", "--no-multicast", "--timeout", "120",
+                   "--json", str(out)], tmp_path / "up.log")
+    try:
+        proc.wait(timeout=200)
+    finally:
+        _stop(proc)
+    log = (tmp_path / "up.log").read_text()[-3000:]
+    assert proc.returncode == 0, log
+    s = json.loads(out.read_text())
+    assert s["converged"] and s["alive"] == 10, log
+    assert s["diameter_m"] <= s["delta_m"]
 
 
 @pytest.mark.timeout(240)
