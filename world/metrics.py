@@ -30,8 +30,11 @@ __all__ = [
     "travel_stats",
 ]
 
-# Pairs handled together by the exact pairwise fallback of `diameter`.
+# Pairs handled together by the exact pairwise scans.
 _PAIR_BLOCK = 1 << 20
+# Up to this many agents d_xm is a plain blocked numpy scan (no compiled kernels, so a
+# process watching a small swarm never loads numba).
+SMALL_SWARM = 2048
 
 
 def dxm_from_nearest(nearest_priority_m: np.ndarray, eps_m: float) -> float:
@@ -48,9 +51,20 @@ def dxm_from_nearest(nearest_priority_m: np.ndarray, eps_m: float) -> float:
 def dxm(positions: np.ndarray, eps_m: float) -> float:
     """d_xm of eq. 22 for positions (N, M), metres."""
     X = check_positions(positions)
-    if X.shape[0] < 2:
+    n = X.shape[0]
+    if n < 2:
         return 0.0
-    return dxm_from_nearest(swarm_guidance(X, eps_m, 1).distances[:, 0], eps_m)
+    if n > SMALL_SWARM:
+        return dxm_from_nearest(swarm_guidance(X, eps_m, 1).distances[:, 0], eps_m)
+    best = 0.0
+    block = max(1, _PAIR_BLOCK // n)
+    for start in range(0, n, block):
+        diff = X[start:start + block, None, :] - X[None, :, :]
+        d = np.sqrt((diff * diff).sum(axis=-1))
+        d[~(d > eps_m)] = np.inf              # self, coincident and inside-β agents
+        nearest = d.min(axis=1)
+        best = max(best, float(nearest[np.isfinite(nearest)].max(initial=0.0)))
+    return best
 
 
 def diameter(positions: np.ndarray) -> float:

@@ -1,0 +1,111 @@
+"""world/metrics.py against brute force and hand-checked cases."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from world import metrics
+
+pytestmark = pytest.mark.unit
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _brute_pairwise(X):
+    return np.linalg.norm(X[:, None, :] - X[None, :, :], axis=-1)
+
+
+def _brute_dxm(X, eps):
+    D = _brute_pairwise(X)
+    best = 0.0
+    for i in range(len(X)):
+        out = D[i][(D[i] > eps) & (np.arange(len(X)) != i)]
+        if out.size:
+            best = max(best, out.min())
+    return best
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3, 4])
+@pytest.mark.parametrize("box", [30.0, 2.0])
+def test_dxm_and_diameter_match_brute_force(dim, box):
+    rng = np.random.default_rng(dim * 10 + int(box))
+    X = rng.uniform(0, box, (150, dim))
+    for eps in (0.0, 0.5, 1.0, 3.0, 100.0):
+        assert metrics.dxm(X, eps) == pytest.approx(_brute_dxm(X, eps), rel=1e-12, abs=0)
+    assert metrics.diameter(X) == pytest.approx(_brute_pairwise(X).max(), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "X",
+    [
+        np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [5.0, 5.0]]),     # collinear
+        np.zeros((6, 2)),                                                # coincident
+        np.array([[0.0, 0.0], [3.0, 4.0]]),                              # N = 2
+        np.array([[0.0, 0.0, 0.0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]]),  # coplanar in 3-D
+        np.array([[0.0, 0.0]]),                                          # one agent
+        np.r_[np.zeros((50, 2)), [[1e-7, 0.0]]],                         # nearly degenerate
+    ],
+)
+def test_diameter_degenerate_sets(X):
+    expected = _brute_pairwise(X).max() if len(X) > 1 else 0.0
+    assert metrics.diameter(X) == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+def test_dxm_large_swarm_path_matches_brute_force():
+    rng = np.random.default_rng(8)
+    X = rng.uniform(0, 20, (metrics.SMALL_SWARM + 400, 2))
+    assert metrics.dxm(X, 1.0) == pytest.approx(_brute_dxm(X, 1.0), rel=1e-12)
+
+
+def test_dxm_hand_checked():
+    X = np.array([[0.0, 0.0], [0.5, 0.0], [4.0, 0.0]])
+    # ε = 1: agent 0 → 4 (d = 4), agent 1 → 3.5, agent 2 → 3.5: d_xm = 4
+    assert metrics.dxm(X, 1.0) == 4.0
+    # ε = 0: nearest others: 0.5, 0.5, 3.5 → 3.5
+    assert metrics.dxm(X, 0.0) == 3.5
+    # everyone inside everyone's zone: no term at all
+    assert metrics.dxm(X, 10.0) == 0.0
+
+
+def test_convergence_index_is_the_last_exit_from_delta():
+    assert metrics.convergence_index([5.0, 1.0, 0.05, 0.2, 0.05, 0.01], 0.1) == 4
+    assert metrics.convergence_index([5.0, 0.05], 0.1) == 1
+    assert metrics.convergence_index([0.01, 0.01], 0.1) == 0
+    assert metrics.convergence_index([5.0, 0.05, 0.2], 0.1) is None
+    assert metrics.convergence_index([], 0.1) is None
+
+
+def test_path_lengths_and_travel_stats():
+    traj = np.array([[[0.0, 0.0], [1.0, 1.0]],
+                     [[3.0, 4.0], [1.0, 1.0]],
+                     [[3.0, 0.0], [1.0, 2.0]]])
+    lengths = metrics.path_lengths(traj)
+    np.testing.assert_allclose(lengths, [9.0, 1.0])
+    stats = metrics.travel_stats(lengths, traj[0], traj[-1])
+    assert stats.dL_m == 5.0
+    assert stats.Delta_m == 8.0
+    np.testing.assert_allclose(stats.meeting_point_m, [2.0, 1.0])
+    np.testing.assert_allclose(stats.centroid_initial_m, [0.5, 0.5])
+    assert stats.offset_m == pytest.approx(np.hypot(1.5, 0.5))
+
+
+PURE = ["agent/guidance.py", "agent/_kernels.py", "agent/control.py", "world/dynamics.py",
+        "world/metrics.py"]
+FORBIDDEN = {"zenoh", "pymavlink", "jsbsim", "rerun", "socket", "msgpack"}
+
+
+@pytest.mark.parametrize("rel", PURE)
+def test_pure_modules_import_no_middleware(rel):
+    path = ROOT / rel
+    tree = ast.parse(path.read_text())
+    imported = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            imported |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            imported.add(node.module.split(".")[0])
+    assert not imported & FORBIDDEN, f"{rel} imports {imported & FORBIDDEN}"
