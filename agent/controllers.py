@@ -9,7 +9,7 @@ Each body kind has one :class:`ControllerSpec`:
   controller's next internal state (None for stateless controllers);
 * ``command_size(M)`` is the length of ``u`` in M dimensions.
 
-Only ``single_integrator`` is registered here: its command is the guidance velocity Uc
+``single_integrator`` is defined here: its command is the guidance velocity Uc
 itself (eq. 4 read as Ẋ = Uc). The other kinds (double_integrator, car,
 pointmass_aircraft) are added as one entry each calling the pure functions of
 :mod:`agent.control`; nothing else in the agent process changes.
@@ -75,3 +75,9 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         kind="single_integrator", command=single_integrator_command, make_params=no_params,
         command_size=lambda m: m, doc="u = Uc, the velocity (M,) m/s"),
 }
+
+# The dynamical kinds (double_integrator, car, pointmass_aircraft): one entry each, around
+# the pure controllers of agent/control.py (see agent/control_kinds.py).
+from agent.control_kinds import controller_specs  # noqa: E402
+
+CONTROLLERS.update(controller_specs())

@@ -56,26 +56,37 @@ def _err(reason: str, field: str, detail: str) -> DecodeError:
     return DecodeError(reason, detail, field)
 
 
+# The validators are on the hot path (every beacon): exact type checks, and one chained
+# comparison that also fails for NaN and ±inf; the reason is worked out only on failure.
+
+
 def _int(lo: int, hi: int) -> Validator:
     def check(v: Any, f: str) -> int:
-        if isinstance(v, bool) or not isinstance(v, int):
+        if type(v) is not int:
             raise _err("field", f, f"must be an integer, got {type(v).__name__}")
         if not lo <= v <= hi:
             raise _err("absurd", f, f"{v} outside [{lo}, {hi}]")
-        return int(v)
+        return v
     return check
+
+
+def _bad_float(v: Any, f: str, lo: float, hi: float) -> DecodeError:
+    if type(v) not in (int, float):
+        return _err("field", f, f"must be a number, got {type(v).__name__}")
+    if not math.isfinite(v):
+        return _err("nonfinite", f, f"{float(v)!r}")
+    return _err("absurd", f, f"{float(v)!r} outside [{lo:g}, {hi:g}]")
 
 
 def _float(lo: float, hi: float) -> Validator:
     def check(v: Any, f: str) -> float:
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            raise _err("field", f, f"must be a number, got {type(v).__name__}")
-        x = float(v)
-        if not math.isfinite(x):
-            raise _err("nonfinite", f, f"{x!r}")
-        if not lo <= x <= hi:
-            raise _err("absurd", f, f"{x!r} outside [{lo:g}, {hi:g}]")
-        return x
+        t = type(v)
+        if t is float:
+            if lo <= v <= hi:
+                return v
+        elif t is int and lo <= v <= hi:
+            return float(v)
+        raise _bad_float(v, f, lo, hi)
     return check
 
 
@@ -86,26 +97,44 @@ def _optional(inner: Validator) -> Validator:
 
 
 def _bool(v: Any, f: str) -> bool:
-    if not isinstance(v, bool):
+    if type(v) is not bool:
         raise _err("field", f, f"must be a boolean, got {type(v).__name__}")
     return v
 
 
+_KINDS_SEEN: set[str] = set()
+
+
 def _kind(v: Any, f: str) -> str:
-    if not isinstance(v, str) or not _KIND_RE.match(v):
-        raise _err("field", f, f"must be a kind name matching {_KIND_RE.pattern}, got {v!r}")
+    if v in _KINDS_SEEN:
+        return v
+    if type(v) is not str or not _KIND_RE.match(v):
+        raise _err("field", f, f"must be a kind name matching {_KIND_RE.pattern}, got {v!r:.80}")
+    if len(_KINDS_SEEN) < 64:
+        _KINDS_SEEN.add(v)
     return v
 
 
 def _vector(abs_max: float, min_len: int = 1, max_len: int = m.MAX_DIM) -> Validator:
-    elem = _float(-abs_max, abs_max)
+    lo, hi = -abs_max, abs_max
 
     def check(v: Any, f: str) -> tuple[float, ...]:
-        if not isinstance(v, list | tuple):
+        if type(v) not in (list, tuple):
             raise _err("field", f, f"must be an array, got {type(v).__name__}")
         if not min_len <= len(v) <= max_len:
             raise _err("absurd", f, f"length {len(v)} outside [{min_len}, {max_len}]")
-        return tuple(elem(x, f) for x in v)
+        out = []
+        for x in v:
+            t = type(x)
+            if t is float:
+                if lo <= x <= hi:
+                    out.append(x)
+                    continue
+            elif t is int and lo <= x <= hi:
+                out.append(float(x))
+                continue
+            raise _bad_float(x, f, lo, hi)
+        return tuple(out)
     return check
 
 
@@ -246,18 +275,17 @@ for _cls, _schema in _SCHEMAS.items():
     _names = [f.name for f in fields(_cls)]
     assert _names == [*_HEADER, *_schema], (_cls, _names)   # schema mirrors the dataclass
 _BY_TYPE = {cls.TYPE: cls for cls in _SCHEMAS}
+_CHECKS = {cls: (*_HEADER.items(), *schema.items()) for cls, schema in _SCHEMAS.items()}
+_EXPECTED = {cls: frozenset({"T", "v", *_HEADER, *schema}) for cls, schema in _SCHEMAS.items()}
 
 
 def _check_fields(cls: type, d: dict) -> dict[str, Any]:
-    schema = _SCHEMAS[cls]
-    expected = {"T", "v", *_HEADER, *schema}
-    if set(d) != expected:
+    expected = _EXPECTED[cls]
+    if d.keys() != expected:
         missing = sorted(expected - set(d))
         unknown = sorted(str(k) for k in set(d) - expected)
-        raise DecodeError("field", f"missing {missing}, unknown {unknown}")
-    out = {name: check(d[name], name) for name, check in _HEADER.items()}
-    for name, check in schema.items():
-        out[name] = check(d[name], name)
+        raise DecodeError("field", f"missing {missing}, unknown {str(unknown)[:200]}")
+    out = {name: check(d[name], name) for name, check in _CHECKS[cls]}
     if cls is m.Metrics:
         n = len(out["ids"])
         if len(out["positions"]) != n or len(out["travelled"]) != n:

@@ -244,6 +244,7 @@ class _State:
     positions: dict[int, tuple[float, ...]] = field(default_factory=dict)
     stop: str | None = None
     bad: int = 0
+    frozen: bool = False      # after the stop decision: keep metrics/clock as they were
 
 
 def run(config: UpConfig) -> int:
@@ -360,6 +361,7 @@ def run(config: UpConfig) -> int:
     except RuntimeError as err:
         reason = str(err)
     finally:
+        st.frozen = True
         hook = (lambda dt: _pump(inbox, st, scn, dt)) if bus is not None else None
         children.teardown(wait_hook=hook)
         if bus is not None:
@@ -386,7 +388,9 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -
     while True:
         kind, key, payload = item
         try:
-            if kind == _METRICS:
+            if st.frozen and kind in (_METRICS, _CLOCK, _ALIVE):
+                pass
+            elif kind == _METRICS:
                 m = codec.decode(payload, Metrics)
                 if st.metrics is None or m.t >= st.metrics.t:
                     st.metrics = m

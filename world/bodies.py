@@ -105,3 +105,9 @@ single_integrator_spec = BodySpec(
     doc="Ẋ = U; command U (M,) m/s; state [X, U]; failsafe U = 0")
 
 BODIES: dict[str, BodySpec] = {"single_integrator": single_integrator_spec}
+
+# The dynamical kinds (double_integrator, car, pointmass_aircraft): one entry each, around
+# the pure step functions of world/dynamics.py (see world/body_kinds.py).
+from world.body_kinds import body_specs  # noqa: E402
+
+BODIES.update(body_specs())

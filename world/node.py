@@ -17,6 +17,7 @@ Bad commands are counted and logged once per source key, never raised.
 
 from __future__ import annotations
 
+import collections
 import logging
 import os
 import queue
@@ -106,8 +107,7 @@ class _World:
         self.bad_cmd = SourceLog(log, "bad command")
         self.once: set[str] = set()
         self.stop_reason: str | None = None
-        self.last_clock_wall = time.monotonic()
-        self.last_clock_t = 0.0
+        self.clock_samples: collections.deque[tuple[float, float]] = collections.deque()
 
     # ------------------------------------------------------------------ inbox
     def drain(self, timeout: float | None = None) -> None:
@@ -213,9 +213,13 @@ class _World:
     def publish_clock(self) -> None:
         now = time.monotonic()
         t = self.core.t
-        dw = now - self.last_clock_wall
-        rate = max(0.0, (t - self.last_clock_t) / dw) if dw > 1e-6 else 0.0
-        self.last_clock_wall, self.last_clock_t = now, t
+        # Measured speed over the last ~1 s of wall time (sim s per wall s).
+        samples = self.clock_samples
+        samples.append((now, t))
+        while len(samples) > 2 and now - samples[1][0] >= 1.0:
+            samples.popleft()
+        w0, t0 = samples[0]
+        rate = max(0.0, (t - t0) / (now - w0)) if now - w0 > 1e-3 else 0.0
         self.pub_clock.put(codec.encode(Clock(
             src=WORLD_ID, seq=self._next("clock"), t=t, tick=self.core.tick, dt=self.p.dt_s,
             speed=self.p.speed, rate=min(rate, 1e9), wall_ns=time.time_ns())))

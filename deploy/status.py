@@ -1,0 +1,100 @@
+"""``rdv status --swarm NAME [--wait S] [--json]``: who is alive, and their tables.
+
+It asks Zenoh for the swarm's liveliness tokens (the world's and each agent's), then
+listens to the agents' status messages until it has one from every alive agent (or
+``--wait`` wall seconds pass) and prints one line per agent: table size (neighbours
+heard), the neighbours used, and the beacon counters. Exit 0 if the swarm was found.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import time
+
+from comms import codec, keys
+from comms.config import ConfigError
+from comms.messages import AgentStatus, Clock, Metrics
+from comms.session import Bus, add_session_arguments, options_from_args
+
+__all__ = ["add_arguments", "collect", "main"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--swarm", required=True)
+    p.add_argument("--wait", type=float, default=5.0, metavar="S",
+                   help="wall seconds to wait for every alive agent's status (default 5)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_session_arguments(p)
+
+
+def collect(bus: Bus, swarm: str, wait_s: float) -> dict:
+    """Alive agents, world presence, latest status per agent, latest clock and metrics."""
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    bus.subscribe(keys.statuses_all(swarm), lambda k, p: inbox.put(("status", p)))
+    bus.subscribe(keys.clock(swarm), lambda k, p: inbox.put(("clock", p)))
+    bus.subscribe(keys.metrics(swarm), lambda k, p: inbox.put(("metrics", p)))
+    deadline = time.monotonic() + wait_s
+    alive_keys = bus.alive_tokens(keys.alive_all(swarm), timeout_s=min(2.0, wait_s))
+    alive = sorted(i for i in map(keys.agent_id_from_key, alive_keys) if i is not None)
+    world = bool(bus.alive_tokens(keys.world_alive(swarm), timeout_s=min(2.0, wait_s)))
+    statuses: dict[int, AgentStatus] = {}
+    clock = metrics = None
+    while time.monotonic() < deadline:
+        if set(statuses) >= set(alive) and (clock is not None or not world):
+            break
+        try:
+            kind, payload = inbox.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        try:
+            if kind == "status":
+                s = codec.decode(payload, AgentStatus)
+                statuses[s.src] = s
+            elif kind == "clock":
+                clock = codec.decode(payload, Clock)
+            else:
+                metrics = codec.decode(payload, Metrics)
+        except codec.DecodeError:
+            continue
+    return {"alive": alive, "world": world, "statuses": statuses, "clock": clock,
+            "metrics": metrics}
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        keys.check_swarm(args.swarm)
+    except ValueError as err:
+        raise ConfigError("--swarm", str(err)) from None
+    with Bus(options_from_args(args)) as bus:
+        info = collect(bus, args.swarm, args.wait)
+    alive, statuses, clock = info["alive"], info["statuses"], info["clock"]
+    if args.json:
+        print(json.dumps({
+            "swarm": args.swarm, "world": info["world"], "t": clock.t if clock else None,
+            "alive": alive,
+            "agents": {str(i): None if i not in statuses else {
+                "t": statuses[i].t, "kind": statuses[i].kind, "table": list(statuses[i].table),
+                "neighbours": list(statuses[i].neighbours), "sent": statuses[i].sent,
+                "received": statuses[i].received, "dropped": statuses[i].dropped,
+                "rejected": statuses[i].rejected,
+                "impairment": statuses[i].impairment.describe()} for i in alive}}, indent=2))
+        return 0 if alive or info["world"] else 1
+    if not alive and not info["world"]:
+        print(f"rdv status: no swarm {args.swarm!r} found (no world, no agents)")
+        return 1
+    t = f"t = {clock.t:.2f} s" if clock else "no clock yet"
+    print(f"swarm {args.swarm!r}: world {'up' if info['world'] else 'DOWN'} ({t}), "
+          f"{len(alive)} agents alive")
+    print(f"  {'id':>5} {'kind':<18} {'table':>5} {'used':<12} {'sent':>7} {'rx':>8} "
+          f"{'dropped':>8} {'rejected':>8}  impairment")
+    for i in alive:
+        s = statuses.get(i)
+        if s is None:
+            print(f"  {i:>5} (no status within {args.wait:g} s)")
+            continue
+        used = ",".join(map(str, s.neighbours)) or "-"
+        print(f"  {i:>5} {s.kind:<18} {len(s.table):>5} {used:<12} {s.sent:>7} {s.received:>8} "
+              f"{s.dropped:>8} {s.rejected:>8}  {s.impairment.describe()}")
+    return 0
