@@ -1,0 +1,181 @@
+"""One agent's logic without I/O: acting on odometry, guidance from the table, receive
+path with impairment, netem, departures."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agent.core import AgentCore, AgentParams
+from agent.guidance import guidance_and_neighbours
+from comms.impairment import ImpairmentConfig, ImpairmentUpdate
+from comms.messages import TOOL_ID, WORLD_ID, Beacon, Netem, Odometry
+
+pytestmark = pytest.mark.unit
+
+
+def odom(t, pos=(0.0, 0.0), body=0, kind="single_integrator", vel=(0.0, 0.0)):
+    return Odometry(src=WORLD_ID, seq=round(t * 100), t=t, body=body, kind=kind,
+                    position=pos, velocity=vel, heading=None, aux=())
+
+
+def beacon(src, t, pos, seq=None):
+    return Beacon(src=src, seq=round(t * 10) if seq is None else seq, t=t,
+                  kind="single_integrator", position=pos, velocity=(0.0, 0.0), heading=None,
+                  wall_ns=0)
+
+
+def test_alone_it_holds_still_but_still_beacons():
+    core = AgentCore(AgentParams(agent_id=0))
+    out = core.on_odometry(odom(0.0, (3.0, 4.0)))
+    assert out.command.u == (0.0, 0.0) and out.command.t == 0.0
+    assert out.beacon.position == (3.0, 4.0) and out.beacon.src == 0
+    assert out.links.neighbours == ()
+    assert out.command.next_t == pytest.approx(0.1)
+
+
+def test_guidance_is_eq4_from_the_table_and_links_name_the_ids():
+    core = AgentCore(AgentParams(agent_id=7, eps_m=1.0, L=2, gains=(1.0, 0.5)))
+    core.on_odometry(odom(0.0, (0.0, 0.0), body=7))
+    others = {3: (5.0, 0.0), 11: (0.5, 0.0), 4: (0.0, 2.0)}
+    for i, p in others.items():
+        core.receive_beacon(beacon(i, 0.05, p))
+    out = core.on_odometry(odom(0.1, (0.0, 0.0), body=7))
+    ids = sorted(others)
+    uc, chosen = guidance_and_neighbours(np.zeros(2), np.array([others[i] for i in ids]),
+                                         1.0, 2, np.array([1.0, 0.5]))
+    np.testing.assert_allclose(out.command.u, uc)
+    assert out.links.neighbours == tuple(ids[k] for k in chosen) == (4, 3)
+
+
+def test_position_comes_from_odometry_not_from_integrating_commands():
+    core = AgentCore(AgentParams(agent_id=0))
+    core.on_odometry(odom(0.0, (0.0, 0.0)))
+    core.receive_beacon(beacon(1, 0.0, (10.0, 0.0)))
+    # The body did not move (say it is stuck): the guidance must still see x = 0.
+    out = core.on_odometry(odom(0.1, (0.0, 0.0)))
+    assert out.command.u == pytest.approx((10.0, 0.0))
+    out = core.on_odometry(odom(0.2, (4.0, 0.0)))
+    assert out.command.u == pytest.approx((6.0, 0.0))
+
+
+def test_acts_once_per_control_period_and_resends_for_a_repeated_time():
+    core = AgentCore(AgentParams(agent_id=0, rate_hz=10.0, control_rate_hz=20.0))
+    first = core.on_odometry(odom(0.0))
+    assert first.command is not None and first.beacon is not None
+    again = core.on_odometry(odom(0.0))                      # the world re-sent t = 0
+    assert again.command == first.command and again.beacon is None
+    assert core.on_odometry(odom(0.02)).command is None      # not due yet
+    mid = core.on_odometry(odom(0.05))
+    assert mid.command is not None and mid.beacon is None    # control, no beacon
+    assert mid.command.next_t == pytest.approx(0.10)
+    late = core.on_odometry(odom(0.10))
+    assert late.beacon is not None
+    assert core.on_odometry(odom(0.03)).command is None      # older odometry is ignored
+
+
+def test_delayed_beacons_reach_the_table_after_the_delay_in_sim_time():
+    core = AgentCore(AgentParams(agent_id=0, impairment=ImpairmentConfig(delay_s=0.5)))
+    core.on_odometry(odom(0.0))
+    assert core.receive_beacon(beacon(1, 0.0, (2.0, 0.0))) == "delayed"
+    assert core.on_odometry(odom(0.1)).links.neighbours == ()
+    assert core.on_odometry(odom(0.4)).links.neighbours == ()
+    assert core.on_odometry(odom(0.5)).links.neighbours == (1,)
+
+
+def test_loss_and_range_are_counted():
+    imp = ImpairmentConfig(loss=0.5, range_m=10.0, seed=1)
+    core = AgentCore(AgentParams(agent_id=0, impairment=imp))
+    core.on_odometry(odom(0.0))
+    for k in range(400):
+        core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=k))
+        core.receive_beacon(beacon(2, 0.0, (20.0, 0.0), seq=k))
+    assert core.received == 800
+    assert core.dropped_range == 400
+    assert 150 < core.dropped_loss < 250
+    s = core.status()
+    assert s.dropped == core.dropped_loss + 400 and s.received == 800
+
+
+def test_absurd_beacons_are_rejected_not_raised():
+    core = AgentCore(AgentParams(agent_id=0))
+    core.on_odometry(odom(0.0))
+    wrong_dim = Beacon(src=1, seq=0, t=0.0, kind="single_integrator", position=(1.0, 2.0, 3.0),
+                       velocity=(0.0, 0.0, 0.0), heading=None, wall_ns=0)
+    assert core.receive_beacon(wrong_dim) == "rejected"
+    assert core.receive_beacon(beacon(2, 1e6, (1.0, 1.0))) == "rejected"   # far future
+    core.reject()
+    assert core.rejected == 3 and len(core.table) == 0
+    assert core.on_odometry(odom(0.1)).command.u == (0.0, 0.0)
+
+
+def test_beacons_before_the_first_odometry_are_checked_later():
+    core = AgentCore(AgentParams(agent_id=0))
+    core.receive_beacon(Beacon(src=1, seq=0, t=0.0, kind="single_integrator",
+                               position=(1.0, 2.0, 3.0), velocity=(0.0, 0.0, 0.0),
+                               heading=None, wall_ns=0))
+    core.receive_beacon(beacon(2, 0.0, (1.0, 0.0)))
+    out = core.on_odometry(odom(0.0))
+    assert out.links.neighbours == (2,) and core.rejected == 1
+
+
+def test_departed_peers_are_dropped_at_once():
+    core = AgentCore(AgentParams(agent_id=0, impairment=ImpairmentConfig(delay_s=0.3)))
+    core.on_odometry(odom(0.0))
+    core.receive_beacon(beacon(1, 0.0, (1.0, 0.0)))
+    core.receive_beacon(beacon(2, 0.0, (2.0, 0.0)))
+    core.on_odometry(odom(0.3))
+    core.receive_beacon(beacon(1, 0.3, (1.0, 0.0)))          # still in the delay line
+    core.peer_departed(1)
+    assert core.on_odometry(odom(0.4)).links.neighbours == (2,)
+    assert core.on_odometry(odom(0.7)).links.neighbours == (2,)
+
+
+def test_stale_entries_expire():
+    core = AgentCore(AgentParams(agent_id=0, stale_s=0.5))
+    core.on_odometry(odom(0.0))
+    core.receive_beacon(beacon(1, 0.0, (1.0, 0.0)))
+    assert core.on_odometry(odom(0.1)).links.neighbours == (1,)
+    assert core.on_odometry(odom(0.6)).links.neighbours == ()
+    assert core.expired == 1
+
+
+def test_netem_targeting_reset_and_ack():
+    base = ImpairmentConfig(delay_s=0.2)
+    core = AgentCore(AgentParams(agent_id=3, impairment=base))
+    core.on_odometry(odom(0.0, body=3))
+
+    def netem(nonce, target=None, reset=False, **kw):
+        return Netem(src=TOOL_ID, seq=0, t=0.0, nonce=nonce, target=target, reset=reset,
+                     update=ImpairmentUpdate(**kw))
+
+    assert not core.apply_netem(netem(1, target=4, loss=0.9))
+    assert core.link.config == base
+    assert core.apply_netem(netem(2, loss=0.3))
+    assert core.apply_netem(netem(3, target=3, range_m=5.0))
+    assert core.link.config == ImpairmentConfig(loss=0.3, delay_s=0.2, range_m=5.0)
+    s = core.on_odometry(odom(0.1, body=3)).status      # acknowledged at the next step
+    assert s is not None and s.netem_nonce == 3 and s.impairment.range_m == 5.0
+    core.apply_netem(netem(4, reset=True, jitter_s=0.1))
+    assert core.link.config == ImpairmentConfig(delay_s=0.2, jitter_s=0.1)
+
+
+def test_wrong_body_kind_is_a_fault_not_a_crash():
+    core = AgentCore(AgentParams(agent_id=0))
+    assert core.on_odometry(odom(0.0, kind="car")).command is None
+    assert core.faults and "car" in core.faults[0]
+    assert core.on_odometry(odom(0.0, body=5)).command is None
+
+
+def test_latency_is_reported_in_status():
+    core = AgentCore(AgentParams(agent_id=0))
+    core.on_odometry(odom(0.0))
+    b1 = Beacon(src=1, seq=0, t=0.0, kind="single_integrator", position=(1.0, 0.0),
+                velocity=(0.0, 0.0), heading=None, wall_ns=1_000_000)
+    core.receive_beacon(b1, wall_ns=3_000_000)
+    s = core.status()
+    assert s.latency_p50_ms == pytest.approx(2.0)
+    assert core.status().latency_p50_ms is None           # reset each status period
+    assert math.isinf(s.impairment.range_m)

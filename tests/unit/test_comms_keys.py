@@ -1,0 +1,64 @@
+"""Key expressions: one function per key, all under rdv/<swarm>/, ids parsed strictly."""
+
+from __future__ import annotations
+
+import pytest
+
+from comms import keys
+
+pytestmark = pytest.mark.unit
+
+PER_AGENT = (keys.beacon, keys.cmd, keys.odom, keys.links, keys.status, keys.alive)
+WILDCARDS = (keys.beacons_all, keys.cmds_all, keys.odoms_all, keys.links_all,
+             keys.statuses_all, keys.alive_all)
+SWARM_WIDE = (keys.clock, keys.metrics, keys.netem, keys.world_alive)
+
+
+def test_every_key_lives_under_its_swarm():
+    for fn in PER_AGENT:
+        assert fn("s1", 7).startswith("rdv/s1/")
+        assert "/7" in fn("s1", 7)
+    for fn in (*WILDCARDS, *SWARM_WIDE):
+        assert fn("s1").startswith("rdv/s1/")
+
+
+def test_two_swarms_share_no_key():
+    a = {fn("alpha", 3) for fn in PER_AGENT} | {fn("alpha") for fn in (*WILDCARDS, *SWARM_WIDE)}
+    b = {fn("beta", 3) for fn in PER_AGENT} | {fn("beta") for fn in (*WILDCARDS, *SWARM_WIDE)}
+    assert not a & b
+    assert len(a) == len(PER_AGENT) + len(WILDCARDS) + len(SWARM_WIDE)
+
+
+def test_wildcards_cover_exactly_their_key():
+    for one, many in zip(PER_AGENT, WILDCARDS, strict=True):
+        head, _, tail = many("s").partition("*")
+        k = one("s", 12)
+        assert k.startswith(head) and k.endswith(tail)
+
+
+@pytest.mark.parametrize("bad", ["", "a/b", "x*", "$a", "a?b", "a#", "-lead", "x" * 65, 3])
+def test_bad_swarm_names_are_refused(bad):
+    with pytest.raises(ValueError):
+        keys.check_swarm(bad)
+
+
+@pytest.mark.parametrize("bad", [-1, 2**31, True, 1.0, "3"])
+def test_bad_agent_ids_are_refused(bad):
+    with pytest.raises(ValueError):
+        keys.beacon("s", bad)
+
+
+@pytest.mark.parametrize(("key", "expected"), [
+    ("rdv/s/agent/0/beacon", 0),
+    ("rdv/s/agent/42/cmd", 42),
+    ("rdv/s/alive/2147483647", 2**31 - 1),
+    ("rdv/s/agent/01/beacon", None),
+    ("rdv/s/agent/-1/beacon", None),
+    ("rdv/s/agent/x/beacon", None),
+    ("rdv/s/agent/2147483648/beacon", None),
+    ("rdv/s/agent/１/beacon", None),       # a non-ASCII digit
+    ("rdv/s/clock", None),
+    ("other/s/agent/3/beacon", None),
+])
+def test_agent_id_from_key(key, expected):
+    assert keys.agent_id_from_key(key) == expected

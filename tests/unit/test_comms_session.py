@@ -1,0 +1,83 @@
+"""Shared Zenoh options (flags helper and config builder) and the import boundaries:
+only comms/session.py imports zenoh, and the pure modules never load it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from comms.config import ConfigError
+from comms.session import (
+    SessionOptions,
+    add_session_arguments,
+    build_config,
+    endpoints_are_loopback,
+    options_from_args,
+)
+
+pytestmark = pytest.mark.unit
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def parse(argv):
+    p = argparse.ArgumentParser()
+    add_session_arguments(p)
+    return options_from_args(p.parse_args(argv))
+
+
+def test_defaults_work_on_one_machine_without_a_router():
+    opts = parse([])
+    assert opts == SessionOptions(mode="peer", connect=(), listen=(), multicast=True)
+
+
+def test_flags_round_trip_through_to_args():
+    argv = ["--mode", "client", "--connect", "tcp/10.0.0.1:7447", "tcp/10.0.0.2:7447",
+            "--listen", "tcp/127.0.0.1:0", "--no-multicast"]
+    opts = parse(argv)
+    assert opts.connect == ("tcp/10.0.0.1:7447", "tcp/10.0.0.2:7447")
+    assert parse(opts.to_args()) == opts
+
+
+def test_config_builder():
+    conf = build_config(SessionOptions(connect=("tcp/127.0.0.1:7447",),
+                                       listen=("tcp/127.0.0.1:0",), multicast=False))
+    assert json.loads(conf.get_json("mode")) == "peer"
+    assert json.loads(conf.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+
+
+@pytest.mark.parametrize("kwargs", [dict(mode="hub"), dict(connect=("127.0.0.1:7447",)),
+                                    dict(mode="client", multicast=False)])
+def test_bad_options(kwargs):
+    with pytest.raises(ConfigError):
+        SessionOptions(**kwargs)
+
+
+def test_loopback_detection():
+    assert endpoints_are_loopback(["tcp/127.0.0.1:1", "tcp/[::1]:2", "tcp/localhost:3"])
+    assert not endpoints_are_loopback(["tcp/10.0.0.1:7447"])
+
+
+def test_only_comms_session_imports_zenoh():
+    pattern = re.compile(r"^\s*(import zenoh|from zenoh)", re.M)
+    offenders = []
+    for pkg in ("comms", "agent", "world", "deploy", "uav_bridge"):
+        for path in (ROOT / pkg).rglob("*.py"):
+            if pattern.search(path.read_text()) and path != ROOT / "comms" / "session.py":
+                offenders.append(str(path.relative_to(ROOT)))
+    assert offenders == []
+
+
+def test_pure_and_config_modules_do_not_load_zenoh():
+    code = ("import sys; import agent.guidance, agent.core, agent.neighbours, "
+            "agent.controllers, world.core, world.bodies, world.metrics, comms.codec, "
+            "comms.impairment, comms.keys, comms.session, deploy.scenario, agent.cli, "
+            "world.cli; assert 'zenoh' not in sys.modules, 'zenoh loaded'")
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=60)
