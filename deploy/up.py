@@ -245,6 +245,8 @@ class _State:
     stop: str | None = None
     bad: int = 0
     frozen: bool = False      # after the stop decision: keep metrics/clock as they were
+    clock_started_wall: float | None = None    # when the sim clock first moved
+    stopped_wall: float | None = None
 
 
 def run(config: UpConfig) -> int:
@@ -362,6 +364,7 @@ def run(config: UpConfig) -> int:
         reason = str(err)
     finally:
         st.frozen = True
+        st.stopped_wall = time.monotonic()
         hook = (lambda dt: _pump(inbox, st, scn, dt)) if bus is not None else None
         children.teardown(wait_hook=hook)
         if bus is not None:
@@ -406,6 +409,8 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -
                 c = codec.decode(payload, Clock)
                 if st.clock is None or c.t >= st.clock.t:
                     st.clock = c
+                if c.t > 0.0 and st.clock_started_wall is None:
+                    st.clock_started_wall = time.monotonic()
             elif kind == _ALIVE:
                 i = keys.agent_id_from_key(key)
                 if i is not None:
@@ -538,6 +543,9 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
         "time_s": st.clock.t if st.clock is not None else 0.0,
         "Tc_s": st.below_since if converged else None,
         "wall_s": wall_s,
+        "run_wall_s": (st.stopped_wall - st.clock_started_wall
+                       if st.stopped_wall is not None and st.clock_started_wall is not None
+                       else None),
         "speed": config.speed,
         "delta_m": scn.convergence.delta_m,
         "hold_s": scn.convergence.hold_s,
