@@ -30,23 +30,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def collect(bus: Bus, swarm: str, wait_s: float) -> dict:
-    """Alive agents, world presence, latest status per agent, latest clock and metrics."""
+    """Alive agents, world presence, latest status per agent, latest clock and metrics.
+
+    Presence comes from liveliness subscribers (with history), not a one-shot query: a
+    query sent before this session has exchanged declarations with the swarm would find
+    nothing. It returns once a message from the swarm has been heard (so declarations
+    have arrived) and every alive agent's status is in, or after ``wait_s`` wall seconds.
+    """
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     bus.subscribe(keys.statuses_all(swarm), lambda k, p: inbox.put(("status", p)))
     bus.subscribe(keys.clock(swarm), lambda k, p: inbox.put(("clock", p)))
     bus.subscribe(keys.metrics(swarm), lambda k, p: inbox.put(("metrics", p)))
+    bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: inbox.put(("alive", (k, a))))
+    bus.subscribe_liveliness(keys.world_alive(swarm), lambda k, a: inbox.put(("world", a)))
     deadline = time.monotonic() + wait_s
-    alive_keys = bus.alive_tokens(keys.alive_all(swarm), timeout_s=min(2.0, wait_s))
-    alive = sorted(i for i in map(keys.agent_id_from_key, alive_keys) if i is not None)
-    world = bool(bus.alive_tokens(keys.world_alive(swarm), timeout_s=min(2.0, wait_s)))
+    alive: set[int] = set()
+    world = heard = False
     statuses: dict[int, AgentStatus] = {}
     clock = metrics = None
     while time.monotonic() < deadline:
-        if set(statuses) >= set(alive) and (clock is not None or not world):
+        if heard and set(statuses) >= alive and (clock is not None or not world):
             break
         try:
             kind, payload = inbox.get(timeout=0.1)
         except queue.Empty:
+            continue
+        if kind == "alive":
+            i = keys.agent_id_from_key(payload[0])
+            if i is not None:
+                (alive.add if payload[1] else alive.discard)(i)
+            continue
+        if kind == "world":
+            world = bool(payload)
             continue
         try:
             if kind == "status":
@@ -58,7 +73,9 @@ def collect(bus: Bus, swarm: str, wait_s: float) -> dict:
                 metrics = codec.decode(payload, Metrics)
         except codec.DecodeError:
             continue
-    return {"alive": alive, "world": world, "statuses": statuses, "clock": clock,
+        heard = True
+    return {"alive": sorted(alive), "world": world,
+            "statuses": {i: s for i, s in statuses.items() if i in alive}, "clock": clock,
             "metrics": metrics}
 
 

@@ -109,4 +109,14 @@ def test_mixed_kinds_converge_as_processes(tmp_path):
     assert all(a == 10 for _, _, a in samples if _ > 1.0), "a body went missing"
     late = [d for t, d, _ in samples if t >= t_max - 15.0]
     assert late and max(late) <= 0.25, (max(late), logs)
-    assert samples[0][1] > 30.0                      # it really started spread out
+    # It really started spread out: the scenario's start spans > 30 m, and the swarm shrank
+    # by two orders of magnitude from the first sample heard (the observer's subscription
+    # can reach the world a little after the clock starts, so that sample is not t = 0).
+    import numpy as np
+    from scipy.spatial.distance import pdist
+
+    from deploy.scenario import load_scenario
+
+    start = np.array([a.pose.position for a in load_scenario(SCENARIO).agents])
+    assert pdist(start).max() > 30.0
+    assert samples[0][1] > 100 * max(late), samples[:3]
