@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/rdv paper --quick --out out/paper-quick
+	$(BIN)/rdv up mixed --json out/demo.json
 
 test: $(STAMP)
 	$(BIN)/ruff check .

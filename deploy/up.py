@@ -377,6 +377,7 @@ def run(config: UpConfig) -> int:
     summary = _summary(config, st, reason, time.monotonic() - t_wall0, children)
     _say(out, tty, _human(summary))
     if config.json_path is not None:
+        config.json_path.parent.mkdir(parents=True, exist_ok=True)
         config.json_path.write_text(json.dumps(summary, indent=2) + "\n")
     if reason.startswith("interrupted"):
         return 130
