@@ -40,7 +40,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 __all__ = [
     "SwarmGuidance",
@@ -375,6 +374,8 @@ def _convex_layers(X: np.ndarray, count: int) -> list[np.ndarray] | None:
     When fewer than M + 2 points remain they form the last layer, and any layers after it
     are empty. Returns None where Qhull cannot help (M ∉ {2, 3}, or a degenerate set).
     """
+    from scipy.spatial import ConvexHull, QhullError  # lazily: agent processes never need it
+
     n, m = X.shape
     if m not in (2, 3):
         return None

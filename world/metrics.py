@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from agent.guidance import check_positions, swarm_guidance
 
@@ -83,6 +82,8 @@ def diameter(positions: np.ndarray) -> float:
         return float(X[:, 0].max() - X[:, 0].min())
     cand = X
     if m <= 3 and n > m + 1:
+        from scipy.spatial import ConvexHull, QhullError  # lazily: keeps agent processes small
+
         try:
             hull = ConvexHull(X - X.mean(axis=0))
             cand = X[hull.vertices]
