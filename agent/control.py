@@ -49,17 +49,25 @@ __all__ = [
     "AircraftGains",
     "CarGains",
     "DoubleIntegratorGains",
+    "aircraft_aim_velocity",
     "aircraft_control_rate",
     "aircraft_control_step",
+    "aircraft_setpoints",
     "aircraft_trim",
     "car_command",
     "car_control",
     "car_inverse",
     "double_integrator_control",
+    "enu_psi_rad",
     "feasible_guidance",
     "flight_jacobian_lambda",
     "flight_jacobian_u",
+    "loiter_radius_m",
     "nadf_damping",
+    "ned_course_rad",
+    "ned_velocity_setpoint",
+    "orbit_centres",
+    "orbit_turn_rate",
 ]
 
 
@@ -398,3 +406,151 @@ def aircraft_control_step(lam: np.ndarray, U: np.ndarray, uc: np.ndarray, dt_s: 
     Um, single = _rows(U, "U", 3)
     out = _clamp_input(Um + dt_s * aircraft_control_rate(lam, Um, uc, gains, model), gains)
     return out[0] if single else out
+
+
+# =========================================================================== fixed-wing rendezvous
+#
+# A fixed-wing aircraft cannot stop at the rendezvous point: it orbits it. The guidance
+# of eq. 4 is therefore run on each aircraft's *orbit centre* o = X + R·left(v̂) (the
+# centre of the circle of radius R it would fly turning left now), which any agent can
+# compute from a beacon (position and velocity) alone. The orbit centre moves as
+#
+#     ȯ = (v_h − R·ψ̇)·ê,     ê = (cos ψ, sin ψ),  v_h = v cos γ,
+#
+# so turning left at ψ̇ = v_h/R holds it still (the loiter), flying straight moves it at
+# v_h along the heading. :func:`orbit_turn_rate` moves it by the part of Uc along the
+# heading (never against Uc), loitering otherwise, so that the loiter is what is left
+# when Uc vanishes at the rendezvous. The turn rate is then made a
+# velocity demand for the gradient law (eqs. 61-64, :func:`aircraft_aim_velocity`), whose
+# U = (F_T, F_N, η) gives the speed, flight-path and bank setpoints
+# (:func:`aircraft_setpoints`).
+
+
+def loiter_radius_m(speed_mps: float, bank_rad: float, g_mps2: float = 9.81) -> float:
+    """The tightest steady level turn at ``speed_mps`` and bank ``bank_rad``: R = v²/(g tan φ).
+
+    A coordinated level turn has ψ̇ = g tan φ / v, hence radius v/ψ̇. An orbit of radius
+    R ≥ this needs a bank ≤ φ. Raises ValueError outside 0 < φ < π/2 or v ≤ 0.
+    """
+    if not (speed_mps > 0.0 and math.isfinite(speed_mps)):
+        raise ValueError(f"speed_mps must be > 0; got {speed_mps}")
+    if not 0.0 < bank_rad < math.pi / 2:
+        raise ValueError(f"bank_rad must be in (0, π/2); got {bank_rad}")
+    return speed_mps * speed_mps / (g_mps2 * math.tan(bank_rad))
+
+
+def orbit_centres(position_m: np.ndarray, velocity_mps: np.ndarray, radius_m: float
+                  ) -> np.ndarray:
+    """o = X + R·left(v̂) in the horizontal plane, (N, 3) m with z = 0 (ENU).
+
+    position_m (N, 2 or 3), velocity_mps (N, 2 or 3). left(v̂) = (−v̂_y, v̂_x) is the unit
+    normal to the left of the horizontal velocity: the centre of a counter-clockwise
+    (left, positive ψ̇ in ENU) orbit of radius R. With no horizontal velocity (< 1e-6
+    m/s) the direction is undefined and o = X (horizontal). z is zeroed: altitudes are
+    held apart by the scenario, and the rendezvous is in the horizontal plane.
+    """
+    P, single = _rows(position_m, "position_m")
+    V, _ = _rows(velocity_mps, "velocity_mps", P.shape[1])
+    if P.shape[1] < 2:
+        raise ValueError("orbit centres need at least two dimensions")
+    vx, vy = V[:, 0], V[:, 1]
+    vh = np.hypot(vx, vy)
+    ok = vh > 1e-6
+    scale = np.where(ok, radius_m / np.where(ok, vh, 1.0), 0.0)
+    out = np.zeros((P.shape[0], 3))
+    out[:, 0] = P[:, 0] - scale * vy
+    out[:, 1] = P[:, 1] + scale * vx
+    return out[0] if single else out
+
+
+def orbit_turn_rate(lam: np.ndarray, uc_xy: np.ndarray, radius_m: float, heading_gain_per_s: float,
+                    turn_rate_max_rps: float) -> np.ndarray:
+    """ψ̇ demand (N,) rad/s (ENU, positive = left) that moves the orbit centre along Uc.
+
+    lam λ = (v, γ, ψ) (N, 3); uc_xy the horizontal guidance of the orbit centre (N, 2)
+    m/s. With v_h = v cos γ, ê the heading and û = Uc/|Uc|:
+
+        s  = clip(Uc·ê, 0, v_h)                 the speed the orbit centre may move at
+        w  = clip(|Uc|/v_h − 1, 0, 1)           1 far away, 0 from |Uc| ≤ v_h
+        ψ̇ = (v_h − s)/R + w·k_ψ·(ê × û)        limited to ±turn_rate_max
+
+    Near (w = 0) the orbit centre moves as ȯ = (v_h − Rψ̇)ê = s·ê, so ȯ·Uc = s·(ê·Uc)
+    ≥ 0: it never moves against its guidance, and moves at Uc·ê when the heading is
+    within 90° of Uc, while the loiter (ψ̇ = v_h/R, ȯ = 0) turns the heading round
+    towards Uc otherwise (at Uc = 0 it is the loiter). Far away (w = 1) the cross term
+    also steers the heading onto Uc the short way. That term must vanish before the
+    orbit centres are within R of each other, where steering at a point that turns
+    with the aircraft is a trap: with eq. 4 gains a this needs a·R < v_h, i.e. gains
+    below v/R (0.11 /s for a C172 at 50 m/s and R = 440 m).
+    """
+    L, single = _rows(lam, "lam", 3)
+    u, _ = _rows(uc_xy, "uc_xy", 2)
+    vh = np.maximum(L[:, LAM_V] * np.cos(L[:, LAM_GAMMA]), 1e-6)
+    cp, sp = np.cos(L[:, LAM_PSI]), np.sin(L[:, LAM_PSI])
+    norm = np.hypot(u[:, 0], u[:, 1])
+    s = np.clip(u[:, 0] * cp + u[:, 1] * sp, 0.0, vh)
+    w = np.clip(norm / vh - 1.0, 0.0, 1.0)
+    cross = np.where(norm > 1e-9, (cp * u[:, 1] - sp * u[:, 0]) / np.maximum(norm, 1e-300),
+                     0.0)
+    rate = (vh - s) / radius_m + w * heading_gain_per_s * cross
+    out = np.clip(rate, -turn_rate_max_rps, turn_rate_max_rps)
+    return out[0] if single else out
+
+
+def aircraft_aim_velocity(lam: np.ndarray, turn_rate_rps: np.ndarray, speed_mps: np.ndarray,
+                          gamma_rad: np.ndarray, gains: AircraftGains) -> np.ndarray:
+    """The velocity Uc (N, 3) m/s to hand to the gradient law so that it asks for ψ̇.
+
+    The ψ row of eq. 61 wants ψ̇ = K_λ,ψ·(J_λᵀ(Uc − F))_ψ = K_λ,ψ·v cos γ·|Uc| cos γ_c ·
+    sin(ψ_c − ψ). The aim is |Uc| = speed, flight-path γ_c = gamma, and heading ψ_c =
+    ψ + Δψ with sin Δψ = ψ̇ / (K_λ,ψ v cos γ |Uc| cos γ_c) (|Δψ| ≤ π/2): exactly the
+    inverse of that row. lam (N, 3); turn_rate, speed, gamma (N,) or scalars.
+    """
+    L, single = _rows(lam, "lam", 3)
+    n = L.shape[0]
+    rate = np.broadcast_to(np.asarray(turn_rate_rps, dtype=np.float64), (n,))
+    speed = np.broadcast_to(np.asarray(speed_mps, dtype=np.float64), (n,))
+    gam = np.broadcast_to(np.asarray(gamma_rad, dtype=np.float64), (n,))
+    k_psi = gains.k_lambda()[LAM_PSI]
+    denom = k_psi * np.maximum(L[:, LAM_V] * np.cos(L[:, LAM_GAMMA]), 1e-6) * speed * np.cos(gam)
+    dpsi = np.arcsin(np.clip(rate / np.maximum(denom, 1e-12), -1.0, 1.0))
+    out = flight_velocity(np.stack([speed, gam, L[:, LAM_PSI] + dpsi], axis=1))
+    return out[0] if single else out
+
+
+def aircraft_setpoints(lam: np.ndarray, U: np.ndarray, model: PointMassAircraftParams,
+                       horizon_s: float) -> np.ndarray:
+    """Speed, flight-path and turn setpoints from U = (F_T, F_N, η): (N, 4).
+
+    Columns: v_cmd m/s = v + T·v̇, γ_cmd rad = γ + T·γ̇, ψ̇_cmd rad/s, η rad, where
+    λ̇ = Q(λ, U) (eq. 58) and T = horizon_s is how far ahead the setpoint looks (the
+    inner loops reach it in about that time). ψ̇_cmd is the turn rate U produces, the
+    coordinated turn of bank η (F_N sin η /(m v cos γ) = g tan η / v in a level turn).
+    Angles in ENU: η > 0 banks left (counter-clockwise).
+    """
+    L, single = _rows(lam, "lam", 3)
+    Um, _ = _rows(U, "U", 3)
+    rates = flight_rates(L, Um, model)
+    out = np.stack([L[:, LAM_V] + horizon_s * rates[:, LAM_V],
+                    L[:, LAM_GAMMA] + horizon_s * rates[:, LAM_GAMMA],
+                    rates[:, LAM_PSI], Um[:, U_ETA]], axis=1)
+    return out[0] if single else out
+
+
+def ned_course_rad(psi_enu_rad: float) -> float:
+    """Course/heading clockwise from north (NED) of an ENU angle ψ (counter-clockwise from
+    east): π/2 − ψ, wrapped to (−π, π]."""
+    return float(wrap_angle_rad(np.asarray(math.pi / 2 - psi_enu_rad)))
+
+
+def enu_psi_rad(course_ned_rad: float) -> float:
+    """The inverse of :func:`ned_course_rad`: ψ = π/2 − course, wrapped to (−π, π]."""
+    return float(wrap_angle_rad(np.asarray(math.pi / 2 - course_ned_rad)))
+
+
+def ned_velocity_setpoint(speed_mps: float, gamma_rad: float, psi_enu_rad: float
+                          ) -> tuple[float, float, float]:
+    """(v_north, v_east, v_down) m/s of a flight at speed, flight-path γ (up positive) and
+    ENU heading ψ: the velocity of F(λ) (eq. 58) re-expressed in NED."""
+    ch = speed_mps * math.cos(gamma_rad)
+    return ch * math.sin(psi_enu_rad), ch * math.cos(psi_enu_rad), -speed_mps * math.sin(gamma_rad)

@@ -7,7 +7,11 @@ Each body kind has one :class:`ControllerSpec`:
 * ``command(uc, odom, params, state)`` returns ``(u, state)``: the command vector for
   the body (layout documented by the world's body registry, :mod:`world.bodies`) and the
   controller's next internal state (None for stateless controllers);
-* ``command_size(M)`` is the length of ``u`` in M dimensions.
+* ``command_size(M)`` is the length of ``u`` in M dimensions;
+* ``guidance_point(positions, velocities, params)``, optional: the points (K, M) the
+  guidance of eq. 4 runs on, from positions and velocities (K, M) of the agent and of
+  its neighbours' beacons (default: the positions themselves). The fixed-wing kind
+  runs it on orbit centres, since an aircraft cannot stop at the rendezvous point.
 
 ``single_integrator`` is defined here: its command is the guidance velocity Uc
 itself (eq. 4 read as Ẋ = Uc). The other kinds (double_integrator, car,
@@ -54,6 +58,7 @@ class ControllerSpec:
     make_params: Callable[[Mapping[str, Any]], Any]
     command_size: Callable[[int], int]
     doc: str = ""
+    guidance_point: Callable[[np.ndarray, np.ndarray, Any], np.ndarray] | None = None
 
 
 def no_params(mapping: Mapping[str, Any]) -> None:

@@ -239,7 +239,16 @@ class AgentCore:
         own = np.asarray(odom.position, dtype=np.float64)
         ids, positions = self.table.snapshot(dim)
         gains = self.gains if self.gains.size == self.p.L else float(self.gains[0])
-        uc, chosen = guidance_and_neighbours(own, positions, self.p.eps_m, self.p.L, gains)
+        point = self.spec.guidance_point
+        if point is None:
+            uc, chosen = guidance_and_neighbours(own, positions, self.p.eps_m, self.p.L, gains)
+        else:   # e.g. fixed wing: the guidance runs on orbit centres (agent.controllers)
+            vel = np.array([self.table.get(int(i)).velocity for i in ids],
+                           dtype=np.float64).reshape(len(ids), dim)
+            own_v = np.asarray(odom.velocity, dtype=np.float64)
+            uc, chosen = guidance_and_neighbours(
+                point(own[None, :], own_v[None, :], self.control_params)[0],
+                point(positions, vel, self.control_params), self.p.eps_m, self.p.L, gains)
         view = OdomView(t=now, position=own,
                         velocity=np.asarray(odom.velocity, dtype=np.float64),
                         heading=odom.heading, aux=np.asarray(odom.aux, dtype=np.float64))
