@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "up": ("deploy.up", "launch a scenario: world + one process per agent, until convergence"),
     "netem": ("deploy.netem", "change the swarm's network impairment at run time"),
     "status": ("deploy.status", "list a running swarm's alive agents and their tables"),
+    "monitor": ("deploy.monitor", "watch a swarm in Rerun (live viewer, or a .rrd recording)"),
     "router": ("deploy.router", "run a Zenoh router (for agents on several hosts)"),
 }
 
