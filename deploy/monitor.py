@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import queue
 import resource
 import time
@@ -207,10 +208,11 @@ def run(config: MonitorConfig) -> int:
         bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
         bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
         log.info("watching swarm %r (%s, %g Hz frames)", sw, config.session.mode, config.hz)
-        metrics: Metrics | None = None
-        logged_metrics_t = -1.0
+        metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
+        metrics_t = -1.0
         imp_logged: dict[str, tuple[float, float]] = {}
         counters_due: dict[int, float] = {}
+        counters_seq: dict[int, int] = {}
         world_seen = world_up = False
         alive_logged = -1
         next_frame = time.monotonic() + period
@@ -255,8 +257,9 @@ def run(config: MonitorConfig) -> int:
                             for level, text in st.on_status(msg):
                                 out.agent_text(msg.t, msg.src, level, text)
                         elif tag == _METRICS:
-                            if metrics is None or msg.t >= metrics.t:
-                                metrics = msg
+                            if msg.t > metrics_t:
+                                metrics_rows.append(msg)
+                                metrics_t = msg.t
                         elif tag == _CLOCK:
                             st.on_clock(msg.t)
                 try:
@@ -278,9 +281,11 @@ def run(config: MonitorConfig) -> int:
             for i, age in st.newly_silent(config.command_timeout_s):
                 out.agent_text(st.t, i, "WARN", f"no command for {age:.2f} s sim: the world "
                                                 "steps its body with the failsafe command")
-            if metrics is not None and metrics.t > logged_metrics_t:
-                out.metrics(metrics.t, metrics.dxm, metrics.diameter, metrics.alive)
-                logged_metrics_t = metrics.t
+            if metrics_rows:
+                out.metrics([m.t for m in metrics_rows], [m.dxm for m in metrics_rows],
+                            [m.diameter for m in metrics_rows],
+                            [float(m.alive) for m in metrics_rows])
+                metrics_rows.clear()
             n_alive = st.alive_count()
             if n_alive != alive_logged:
                 out.alive_tokens(st.t, n_alive)
@@ -291,12 +296,7 @@ def run(config: MonitorConfig) -> int:
             if ranges and ranges != imp_logged:
                 out.impairment(st.t, ranges)
                 imp_logged = ranges
-            for a in st.agents.values():
-                s = a.status
-                if s is None or now < counters_due.get(a.agent_id, 0.0):
-                    continue
-                out.beacons(s.t, a.agent_id, s.received, s.dropped)
-                counters_due[a.agent_id] = now + config.counters_every_s
+            _counters(st, out, counters_due, counters_seq, now, config.counters_every_s)
             frame_cpu_ms.append((time.process_time() - c0) * 1e3)
             now = time.monotonic()
             next_frame += period
@@ -311,9 +311,10 @@ def run(config: MonitorConfig) -> int:
                 next_parent = now + 1.0
                 if not parent_alive(config.parent_pid):
                     stop = "launcher gone"
+        # the latest counters of every agent, whatever the throttle
+        _counters(st, out, counters_due, counters_seq, math.inf, 0.0)
     finally:
         bus.close()
-        # Statuses that arrived while closing are not drawn; the recording is flushed.
         rec.flush()
     wall = time.monotonic() - wall0
     cpu = _cpu_s() - cpu0
@@ -336,6 +337,21 @@ def run(config: MonitorConfig) -> int:
     if config.stats_json is not None:
         config.stats_json.write_text(json.dumps(stats, indent=2) + "\n")
     return 0
+
+
+def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int], now: float,
+              every_s: float) -> None:
+    """Log each agent's beacon counters: a new status, at most every ``every_s`` wall
+    seconds per agent (its final status at once)."""
+    for a in st.agents.values():
+        s = a.status
+        if s is None or seq.get(a.agent_id) == s.seq:
+            continue
+        if now < due.get(a.agent_id, 0.0) and not s.final:
+            continue
+        out.beacons(s.t, a.agent_id, s.received, s.dropped)
+        due[a.agent_id] = now + every_s
+        seq[a.agent_id] = s.seq
 
 
 def _decode(tag: int, key: str, payload: bytes, bad: SourceLog):

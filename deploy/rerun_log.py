@@ -216,12 +216,16 @@ class MonitorLog:
                                                       colors=[rgb[k]]), static=True)
                 r.log(path, rr.Transform3D(translation=f.positions[k], quaternion=q[k]))
 
-    def metrics(self, t: float, dxm: float, diameter: float, alive: int) -> None:
+    def metrics(self, t: Sequence[float], dxm: Sequence[float], diameter: Sequence[float],
+                alive: Sequence[float]) -> None:
+        """Every metrics row since the last frame, in one column batch per series."""
         self._static()
-        self.time(t)
-        self.rec.log("metrics/d_xm", rr.Scalars(dxm))
-        self.rec.log("metrics/diameter", rr.Scalars(diameter))
-        self.rec.log("metrics/alive", rr.Scalars(float(alive)))
+        if not len(t):
+            return
+        tc = rr.TimeColumn(TIMELINE, duration=np.asarray(t, dtype=np.float64))
+        for name, v in (("d_xm", dxm), ("diameter", diameter), ("alive", alive)):
+            self.rec.send_columns(f"metrics/{name}", indexes=[tc], columns=rr.Scalars.columns(
+                scalars=np.asarray(v, dtype=np.float64)))
 
     def alive_tokens(self, t: float, n: int) -> None:
         self._static()

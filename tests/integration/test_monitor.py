@@ -1,0 +1,120 @@
+"""`rdv monitor` on a real multi-process run: the recording is valid (`rerun rrd verify`)
+and, read back with Rerun's own reader, holds an entity per agent, the communication
+graph, and metric series with sensible values.
+
+Real processes, real Zenoh on loopback (explicit endpoints, multicast off), a fresh
+swarm name and port per test. The monitor listens; `rdv up` connects to it.
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from swarm_support import TEN, Procs, scenario_text
+
+from comms.session import free_tcp_port, loopback_endpoint
+
+pytestmark = pytest.mark.integration
+
+RERUN = str(Path(__file__).resolve().parents[2] / ".venv" / "bin" / "rerun")
+N = 6
+
+
+def wait_for_text(procs: Procs, name: str, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in procs.log(name):
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no {text!r} from {name} in {timeout_s} s\n{procs.tail()}")
+        procs.check_running()
+        time.sleep(0.05)   # polling a log file, bounded by the deadline
+
+
+def verify(path: Path) -> None:
+    r = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "verified without error" in r.stdout + r.stderr
+
+
+@pytest.fixture()
+def recorded_run(tmp_path):
+    """A 6-agent run (10 % loss) recorded by a monitor; yields (rrd, up summary, stats)."""
+    scn = tmp_path / "six.toml"
+    scn.write_text(scenario_text(TEN[:N], extra="[impairment]\nloss = 0.1\nseed = 5\n"))
+    swarm = f"mon-{secrets.token_hex(4)}"
+    port = free_tcp_port()
+    rrd = tmp_path / "run.rrd"
+    stats = tmp_path / "monitor.json"
+    summary = tmp_path / "up.json"
+    procs = Procs(tmp_path)
+    try:
+        procs.start("monitor", ["monitor", "--swarm", swarm, "--scenario", str(scn),
+                                "--rrd", str(rrd), "--listen", loopback_endpoint(port),
+                                "--no-multicast", "--exit-with-world", "--stats-json",
+                                str(stats), "--duration", "120"])
+        wait_for_text(procs, "monitor", "watching swarm", 60)
+        up = procs.start("up", ["up", str(scn), "--swarm", swarm, "--connect",
+                                loopback_endpoint(port), "--no-multicast", "--no-monitor",
+                                "--json", str(summary)])
+        up.wait(timeout=120)
+        procs.expected_dead.add("up")
+        assert up.returncode == 0, procs.tail()
+        procs.procs["monitor"].wait(timeout=30)
+        procs.expected_dead.add("monitor")
+        assert procs.procs["monitor"].returncode == 0, procs.tail()
+    finally:
+        procs.stop_all()
+        procs.assert_none_left()
+    yield rrd, json.loads(summary.read_text()), json.loads(stats.read_text())
+
+
+@pytest.mark.timeout(200)
+def test_monitor_recording_of_a_multi_process_run(recorded_run):
+    from deploy.rerun_log import read_recording
+
+    rrd, summary, stats = recorded_run
+    assert summary["converged"]
+    assert stats["stop"] == "world gone" and stats["bad_messages"] == 0
+    assert stats["agents_seen"] == N and stats["frames"] > 3
+    verify(rrd)
+    d = read_recording(rrd)
+    # one entity per agent: its beacon counters, and its text log (it left at the end)
+    for i in range(N):
+        b = d[f"/agents/{i}/beacons"]
+        rows = np.array([r for r in b["Scalars:scalars"]])
+        assert rows.shape[1] == 2 and (rows >= 0).all()
+        assert rows[-1, 0] > 0                                  # it received beacons
+        assert np.all(np.diff(b["sim_time"]) >= 0)
+        assert any("left the swarm" in t[0] for t in d[f"/agents/{i}/log"]["TextLog:text"])
+    total_dropped = sum(d[f"/agents/{i}/beacons"]["Scalars:scalars"][-1][1] for i in range(N))
+    assert total_dropped > 0                                    # 10 % loss
+    # the map: every agent, labelled by id
+    agents = d["/map/agents"]
+    assert max(len(p) for p in agents["Points2D:positions"]) == N
+    assert sorted(agents["Points2D:labels"][-1]) == sorted(str(i) for i in range(N))
+    # the communication graph: L = 1, so one edge per agent that has used a neighbour
+    links = d["/map/links"]["LineStrips2D:strips"]
+    assert any(len(frame) == N for frame in links)
+    final = np.array(agents["Points2D:positions"][-1])
+    edge = np.array(links[-1][0])
+    assert all(np.min(np.linalg.norm(final - p, axis=1)) < 1.0 for p in edge)
+    # metric series: diameter from the initial spread down to δ; d_xm ≥ 0; alive = N
+    t = np.array(d["/metrics/diameter"]["sim_time"])
+    diam = np.array([v[0] for v in d["/metrics/diameter"]["Scalars:scalars"]])
+    init = np.array(TEN[:N])
+    spread = max(np.linalg.norm(a - b) for a in init for b in init)
+    assert t[0] < 0.5 and diam[0] == pytest.approx(spread, rel=0.05)
+    assert diam[-1] <= 0.1 and np.all(np.diff(t) > 0)
+    assert len(t) >= 0.5 * t[-1] * 4      # every metrics message (4 Hz sim), not per frame
+    dxm = np.array([v[0] for v in d["/metrics/d_xm"]["Scalars:scalars"]])
+    assert np.isfinite(dxm).all() and (dxm >= 0).all()
+    alive = [v[0] for v in d["/metrics/alive"]["Scalars:scalars"]]
+    assert alive[-1] == N
+    loss = d["/impairment/loss"]["Scalars:scalars"][-1]
+    assert loss == pytest.approx([0.1, 0.1])
