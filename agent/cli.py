@@ -2,6 +2,8 @@
 
     rdv agent --swarm NAME --id ID --kind KIND [--eps E --L L --gains A.. --rate HZ ...]
     rdv agent --swarm NAME --scenario FILE --ids 0-99     # several agents, one process
+    rdv agent --swarm NAME --id 1 --kind fixed_wing --mavlink udpout:127.0.0.1:14561 \
+        --origin 47.4,8.5,0                               # flies a MAVLink vehicle
 
 With ``--scenario`` each agent's parameters, kind and impairment come from the
 scenario; flags given explicitly override them for every agent of the process.
@@ -59,6 +61,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"drop table entries older than this, sim s (default {d.stale_s:g})")
     p.add_argument("--status-rate", type=float, default=None,
                    help=f"status messages per sim second (default {d.status_rate_hz:g})")
+    p.add_argument("--mavlink", default=None, metavar="URL",
+                   help="fixed_wing: the vehicle's MAVLink URL (udpout:HOST:PORT to reach a "
+                        "vehicle listening there, udpin:HOST:PORT to listen)")
+    p.add_argument("--origin", default=None, metavar="LAT,LON[,ALT_M]",
+                   help="fixed_wing: the swarm's geodetic origin (default: the scenario's)")
+    p.add_argument("--signing-key", default=None, metavar="HEX",
+                   help="fixed_wing: MAVLink 2 signing key, 64 hex digits")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_session_arguments(p)
 
@@ -91,9 +100,45 @@ def config_from_args(args: argparse.Namespace):
     else:
         for i in ids:
             agents.append(_params({"agent_id": i, **overrides}, flag))
+    if any(a.kind == "fixed_wing" for a in agents):
+        return _fixed_wing_config(args, agents, scn if args.scenario else None)
+    if args.mavlink is not None:
+        raise ConfigError("--mavlink", "only a fixed_wing agent flies a MAVLink vehicle")
     return AgentProcessConfig(swarm=args.swarm, agents=tuple(agents),
                               session=options_from_args(args),
                               parent_pid=parent_pid_from_env())
+
+
+def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn):
+    """One fixed-wing agent: its vehicle's URL and the swarm's geodetic origin."""
+    from agent.fixed_wing import FixedWingConfig
+    from uav_bridge.cli import _origin
+    from uav_bridge.mavlink_io import parse_signing_key, parse_url
+
+    if len(agents) != 1:
+        raise ConfigError("--ids", "a fixed_wing agent flies one vehicle: give one --id")
+    if args.mavlink is None:
+        raise ConfigError("--mavlink", "a fixed_wing agent needs its vehicle's MAVLink URL")
+    try:
+        parse_url(args.mavlink)
+    except ValueError as err:
+        raise ConfigError("--mavlink", str(err)) from None
+    if args.origin is not None:
+        origin = _origin(args.origin, 0.0, 0.0)
+    elif scn is not None and scn.geodetic_origin is not None:
+        origin = scn.geodetic_origin
+    else:
+        raise ConfigError("--origin", "a fixed_wing agent needs the swarm's geodetic origin "
+                          "(--origin, or geodetic_origin in the scenario)")
+    key = None
+    if args.signing_key is not None:
+        try:
+            key = parse_signing_key(args.signing_key)
+        except ValueError as err:
+            raise ConfigError("--signing-key", str(err)) from None
+    return FixedWingConfig(swarm=args.swarm, params=agents[0], mavlink=args.mavlink,
+                           origin=origin, session=options_from_args(args),
+                           parent_pid=parent_pid_from_env(), signing_key=key)
 
 
 def _params_dict(p: AgentParams) -> dict:
@@ -115,6 +160,10 @@ def main(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     configure_logging(args.log_level)
+    if type(config).__name__ == "FixedWingConfig":
+        from agent.fixed_wing import run as run_fixed_wing
+
+        run = run_fixed_wing
     try:
         return run(config)
     except ConnectionError as err:

@@ -50,12 +50,25 @@ Format (every key optional except the agents; units: m, s, Hz)::
     loss_good = 0.0
     loss_bad = 1.0
 
+    geodetic_origin = [47.4, 8.5, 400.0]   # lat°, lon°, alt m: the swarm's one local
+                                  # ENU frame (required with fixed_wing agents)
+
     [[agents]]                    # explicit agents ...
     id = 0
     position = [1.0, 2.0]
     heading = 0.0                 # optional
     join_at = 0.0                 # sim s; `rdv up` starts it then (late join)
     # and any [agent_defaults] key to override it
+
+Fixed-wing agents (``kind = "fixed_wing"``) fly a MAVLink vehicle (a ``rdv uav-bridge``
+that ``rdv up`` starts for each), not a world body: they need ``dim = 3``, a
+``geodetic_origin``, ids 1..254 (the MAVLink system id) and a position whose z is the
+altitude above the origin (held throughout, so the scenario separates them); heading
+is ENU (counter-clockwise from east). Extra keys, also in [agent_defaults]:
+``aircraft`` (JSBSim model, default "c172x"), ``airspeed`` (start TAS m/s, default the
+control's cruise_mps), ``backend`` ("jsbsim" or "pointmass"). Every fixed-wing agent
+must share one loiter radius. Convergence for them: every aircraft within R + δ of one
+common centre (world.metrics.orbit_convergence), held for ``hold``.
 
     [random_agents]               # ... and/or generated ones (after the explicit ones)
     count = 30
@@ -80,6 +93,7 @@ from agent.core import AgentParams
 from comms.config import ConfigError, field_float, field_int
 from comms.impairment import GilbertElliott, ImpairmentConfig
 from comms.messages import MAX_ABS_POSITION_M
+from uav_bridge.geodesy import GeodeticPoint
 from world.bodies import BODIES, InitialPose
 from world.core import BodyInit, WorldParams
 
@@ -87,7 +101,9 @@ __all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "WorldSetting
            "find_scenario", "load_scenario", "parse_scenario", "shipped_scenarios"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
-KINDS = tuple(sorted(set(BODIES) & set(CONTROLLERS)))
+VEHICLE_KINDS = ("fixed_wing",)       # agents whose body is a MAVLink vehicle, not the world's
+KINDS = tuple(sorted((set(BODIES) & set(CONTROLLERS)) | set(VEHICLE_KINDS)))
+BACKENDS = ("jsbsim", "pointmass")
 
 
 @dataclass(frozen=True)
@@ -112,12 +128,22 @@ class Convergence:
 
 
 @dataclass(frozen=True)
+class VehicleSpec:
+    """The simulated vehicle of a fixed-wing agent (what `rdv up` starts a bridge with)."""
+
+    aircraft: str = "c172x"
+    airspeed_mps: float = 50.0
+    backend: str = "jsbsim"
+
+
+@dataclass(frozen=True)
 class AgentSpec:
     """One agent: its parameters (which include its impairment), pose and join time."""
 
     params: AgentParams
     pose: InitialPose
     join_at_s: float = 0.0
+    vehicle: VehicleSpec | None = None
 
     @property
     def agent_id(self) -> int:
@@ -134,6 +160,18 @@ class Scenario:
     convergence: Convergence = field(default_factory=Convergence)
     impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
     description: str = ""
+    geodetic_origin: GeodeticPoint | None = None
+
+    @property
+    def vehicle_agents(self) -> tuple[AgentSpec, ...]:
+        """The agents that fly a MAVLink vehicle (no world body)."""
+        return tuple(a for a in self.agents if a.params.kind in VEHICLE_KINDS)
+
+    @property
+    def loiter_radius_m(self) -> float | None:
+        """The fixed-wing agents' common orbit radius R (None without such agents)."""
+        v = self.vehicle_agents
+        return _loiter_radius(v[0].params) if v else None
 
     def agent(self, agent_id: int) -> AgentSpec:
         for a in self.agents:
@@ -157,7 +195,7 @@ class Scenario:
         return WorldParams(
             dim=self.dim,
             bodies=tuple(BodyInit(a.agent_id, a.params.kind, a.pose, a.join_at_s)
-                         for a in self.agents),
+                         for a in self.agents if a.params.kind not in VEHICLE_KINDS),
             dt_s=w.dt_s, speed=w.speed if speed is None else speed,
             odom_rate_hz=w.odom_rate_hz, clock_rate_hz=w.clock_rate_hz,
             metrics_rate_hz=w.metrics_rate_hz, command_timeout_s=w.command_timeout_s,
@@ -274,6 +312,35 @@ def _gains(v: Any, f: str) -> tuple[float, ...]:
 
 
 _AGENT_KEYS = ("kind", "eps", "L", "gains", "rate", "control_rate", "stale", "control")
+_VEHICLE_KEYS = ("aircraft", "airspeed", "backend")
+
+
+def _vehicle_fields(ctx: _Ctx) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if ctx.has("aircraft"):
+        out["aircraft"] = ctx.get("aircraft", _string)
+    if ctx.has("airspeed"):
+        out["airspeed_mps"] = ctx.get("airspeed", _num(10.0, 150.0))
+    if ctx.has("backend"):
+        def backend(v: Any, f: str) -> str:
+            if v not in BACKENDS:
+                raise ConfigError(f, f"must be one of {', '.join(BACKENDS)}, got {v!r}")
+            return v
+        out["backend"] = ctx.get("backend", backend)
+    return out
+
+
+def _loiter_radius(params: AgentParams) -> float:
+    return float(CONTROLLERS[params.kind].make_params(dict(params.control)).loiter_radius_m)
+
+
+def _geodetic_origin(v: Any, f: str) -> GeodeticPoint:
+    if not isinstance(v, list) or len(v) not in (2, 3):
+        raise ConfigError(f, f"must be [lat_deg, lon_deg] or [lat_deg, lon_deg, alt_m], got {v!r}")
+    lat = field_float(v[0], f, min_value=-89.0, max_value=89.0)
+    lon = field_float(v[1], f, min_value=-180.0, max_value=180.0)
+    alt = field_float(v[2], f, min_value=-500.0, max_value=9000.0) if len(v) == 3 else 0.0
+    return GeodeticPoint.from_degrees(lat, lon, alt)
 
 
 def _agent_fields(ctx: _Ctx) -> dict[str, Any]:
@@ -328,7 +395,8 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     """Validate a parsed TOML document (see the module docstring for the format)."""
     top = _Ctx(dict(data), "", source)
     top.only(("name", "description", "dim", "world", "convergence", "agent_defaults",
-              "impairment", "agents", "random_agents"))
+              "impairment", "agents", "random_agents", "geodetic_origin"))
+    origin = top.get("geodetic_origin", _geodetic_origin, None)
     name = top.get("name", _string, default_name)
     dim = top.get("dim", _integer(1, 3), 2)
 
@@ -371,19 +439,24 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
 
     impairment = _impairment(top.sub("impairment"))
     defaults: dict[str, Any] = {}
+    vehicle_defaults: dict[str, Any] = {}
     dctx = top.sub("agent_defaults")
     if dctx is not None:
-        dctx.only(_AGENT_KEYS)
+        dctx.only((*_AGENT_KEYS, *_VEHICLE_KEYS))
         defaults = _agent_fields(dctx)
+        vehicle_defaults = _vehicle_fields(dctx)
 
     raw: list[tuple[str, dict[str, Any], InitialPose, float]] = []
+    vehicle_fields: dict[str, dict[str, Any]] = {}
     agents_data = data.get("agents", [])
     if not isinstance(agents_data, list):
         raise ConfigError("agents", "must be an array of tables ([[agents]])", source)
     seen: dict[int, str] = {}
     for n, entry in enumerate(agents_data):
         actx = _Ctx(entry, f"agents[{n}]", source)
-        actx.only(("id", "position", "heading", "velocity", "join_at", *_AGENT_KEYS))
+        actx.only(("id", "position", "heading", "velocity", "join_at", *_AGENT_KEYS,
+                   *_VEHICLE_KEYS))
+        vehicle_fields[actx.where] = {**vehicle_defaults, **_vehicle_fields(actx)}
         for k in ("id", "position"):
             if not actx.has(k):
                 raise actx.error(k, "required")
@@ -427,12 +500,53 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
         except ConfigError as err:
             raise ConfigError(f"{where}.{err.field}", str(err).split(": ", 1)[-1],
                               source) from None
-        agents.append(AgentSpec(params=params, pose=pose, join_at_s=join_at))
+        vehicle = None
+        if params.kind in VEHICLE_KINDS:
+            vehicle = _vehicle_spec(where, params, pose, dim, origin,
+                                    vehicle_fields.get(where, vehicle_defaults), source)
+        agents.append(AgentSpec(params=params, pose=pose, join_at_s=join_at, vehicle=vehicle))
     if not any(a.join_at_s == 0.0 for a in agents):
         raise ConfigError("agents", "at least one agent must start at join_at = 0", source)
+    radii = {a.agent_id: _loiter_radius(a.params) for a in agents
+             if a.params.kind in VEHICLE_KINDS}
+    if len({round(r, 6) for r in radii.values()}) > 1:
+        raise ConfigError("agent_defaults.control.loiter_radius_m", "every fixed_wing agent "
+                          "must share one loiter radius (their neighbours' orbit centres are "
+                          f"computed with it); got {radii}", source)
     return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
                     convergence=conv, impairment=impairment,
-                    description=top.get("description", _string, ""))
+                    description=top.get("description", _string, ""), geodetic_origin=origin)
+
+
+def _vehicle_spec(where: str, params: AgentParams, pose: InitialPose, dim: int,
+                  origin: GeodeticPoint | None, fields_: dict[str, Any], source: str
+                  ) -> VehicleSpec:
+    """Check a fixed-wing agent against what its bridge can fly; its VehicleSpec."""
+    if dim != 3:
+        raise ConfigError("dim", f"{where} is fixed_wing: the scenario needs dim = 3 "
+                          f"(x east, y north, z up), got {dim}", source)
+    if origin is None:
+        raise ConfigError("geodetic_origin", f"required: {where} is fixed_wing and the "
+                          "swarm's local frame needs one geodetic origin", source)
+    if not 1 <= params.agent_id <= 254:
+        raise ConfigError(f"{where}.id", "a fixed_wing agent's id is its vehicle's MAVLink "
+                          f"system id, 1..254; got {params.agent_id}", source)
+    alt = origin.alt_m + pose.position[2]
+    if not 30.0 <= alt <= 4000.0:
+        raise ConfigError(f"{where}.position", f"altitude {alt:g} m MSL (origin + z) must be "
+                          "in [30, 4000] m", source)
+    cruise = CONTROLLERS[params.kind].make_params(dict(params.control)).cruise_mps
+    spec = VehicleSpec(**{"airspeed_mps": cruise, **fields_})
+    if spec.backend == "jsbsim":
+        from uav_bridge.jsbsim_backend import AIRFRAMES
+
+        if spec.aircraft not in AIRFRAMES:
+            raise ConfigError(f"{where}.aircraft", f"no tuned bridge for {spec.aircraft!r}; "
+                              f"supported: {', '.join(sorted(AIRFRAMES))}", source)
+    elif spec.aircraft not in ("c172x", "c172p"):
+        raise ConfigError(f"{where}.aircraft", "the point-mass backend models c172x or "
+                          f"c172p, got {spec.aircraft!r}", source)
+    return spec
 
 
 def _box(v: Any, f: str) -> tuple[float, float]:

@@ -13,16 +13,27 @@ children also exit on their own if the launcher dies (``RDV_PARENT_PID``).
 
 Agents whose scenario ``join_at`` is > 0 are started when the sim clock reaches it (in
 lockstep the world holds the clock until they join, so they join at that sim time).
+
+Fixed-wing agents (scenario kind ``fixed_wing``) each get a ``rdv uav-bridge`` vehicle
+(its JSBSim or point-mass aircraft at the scenario's start pose, ``--clock world``,
+``--origin`` = the scenario's geodetic origin, listening on a UDP port chosen free at
+launch) and an agent process that flies it over MAVLink on that port. The world has
+no body for them; their convergence is judged here from their beacons: every aircraft
+within R + δ of one common centre (:func:`world.metrics.orbit_convergence`), held for
+``hold`` sim seconds. They need a paced run (speed > 0): the bridges follow the world's
+clock, and in lockstep that clock would not wait for them.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import queue
 import secrets
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -35,7 +46,7 @@ import numpy as np
 
 from comms import codec, keys
 from comms.config import ConfigError, field_float, field_int
-from comms.messages import AgentStatus, Clock, Metrics
+from comms.messages import AgentStatus, Beacon, Clock, Metrics
 from comms.proc import PARENT_ENV
 from comms.session import (
     Bus,
@@ -54,6 +65,7 @@ DEFAULT_SCENARIO = "ten"
 _TEARDOWN_TERM_S = 3.0
 _CLOCK_STALL_WALL_S = 60.0
 _METRICS, _STATUS, _CLOCK, _ALIVE, _WORLD, _STOP = range(6)
+_BEACON = 6            # fixed-wing agents' beacons (their orbit criterion)
 
 
 @dataclass(frozen=True)
@@ -247,6 +259,9 @@ class _State:
     frozen: bool = False      # after the stop decision: keep metrics/clock as they were
     clock_started_wall: float | None = None    # when the sim clock first moved
     stopped_wall: float | None = None
+    beacons: dict[int, Beacon] = field(default_factory=dict)   # fixed-wing agents' latest
+    orbit: Any = None                          # world.metrics.OrbitCheck, latest
+    orbit_below_since: float | None = None
 
 
 def run(config: UpConfig) -> int:
@@ -288,6 +303,12 @@ def run(config: UpConfig) -> int:
         bus.subscribe(keys.clock(sw), lambda k, p: put((_CLOCK, k, p)))
         bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
         bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
+        vehicle_ids = {a.agent_id for a in scn.vehicle_agents}
+        if vehicle_ids:
+            bus.subscribe(keys.beacons_all(sw), lambda k, p: put((_BEACON, k, p)))
+            if config.speed == 0:
+                raise RuntimeError("fixed_wing agents need a paced run (--speed K > 0): "
+                                   "their bridges follow the world's clock")
         _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
              f"{len(config.local_ids)} here), swarm {sw!r}, speed "
              f"{'lockstep' if config.speed == 0 else f'{config.speed:g}x'}, timeout "
@@ -310,6 +331,13 @@ def run(config: UpConfig) -> int:
                          key=lambda a: (a.join_at_s, a.agent_id))
 
         def spawn_agents(batch: list) -> None:
+            for a in [a for a in batch if a.agent_id in vehicle_ids]:
+                url = _spawn_vehicle(children, base, sw, scn, a, config.log_level, zargs)
+                children.spawn(f"agent {a.agent_id}",
+                               [*base, "agent", "--swarm", sw, "--scenario", scenario_path,
+                                "--id", str(a.agent_id), "--mavlink", url,
+                                "--log-level", config.log_level, *zargs], (a.agent_id,))
+            batch = [a for a in batch if a.agent_id not in vehicle_ids]
             for k in range(0, len(batch), config.per_process):
                 ids = tuple(a.agent_id for a in batch[k:k + config.per_process])
                 idtext = ",".join(map(str, ids))
@@ -343,11 +371,23 @@ def run(config: UpConfig) -> int:
                 break
             expected = children.running_ids() | (remote & st.alive)
             m = st.metrics
-            if m is not None and not pending and remote <= st.ever_alive and expected and \
+            if vehicle_ids:
+                # Every scenario aircraft must be flying (a dead one is not "converged").
+                flying = expected & vehicle_ids
+                _check_orbits(st, scn, flying if flying == vehicle_ids else set())
+                expected -= vehicle_ids
+            orbits_ok = not vehicle_ids or (st.orbit_below_since is not None and (
+                t - st.orbit_below_since >= scn.convergence.hold_s - 1e-9))
+            if not expected and vehicle_ids:           # aircraft only
+                if orbits_ok and not pending and remote <= st.ever_alive:
+                    st.below_since = st.orbit_below_since
+                    reason = "converged"
+                    break
+            elif m is not None and not pending and remote <= st.ever_alive and expected and \
                     expected <= set(m.ids) and m.diameter <= scn.convergence.delta_m:
                 if st.below_since is None:
                     st.below_since = m.t
-                if m.t - st.below_since >= scn.convergence.hold_s - 1e-9:
+                if m.t - st.below_since >= scn.convergence.hold_s - 1e-9 and orbits_ok:
                     reason = "converged"
                     break
             elif m is not None:
@@ -422,6 +462,12 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -
                         st.alive.discard(i)
             elif kind == _WORLD:
                 st.world_up = bool(payload)
+            elif kind == _BEACON:
+                if not st.frozen:
+                    b = codec.decode(payload, Beacon)
+                    held = st.beacons.get(b.src)
+                    if keys.agent_id_from_key(key) == b.src and (held is None or b.t >= held.t):
+                        st.beacons[b.src] = b
             elif kind == _STOP:
                 st.stop = key
         except codec.DecodeError:
@@ -430,6 +476,55 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -
             item = inbox.get_nowait()
         except queue.Empty:
             return
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago (the bridge binds it next)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def _spawn_vehicle(children: _Children, base: list[str], swarm: str, scn: Scenario, a: Any,
+                   log_level: str, zargs: list[str]) -> str:
+    """Start the bridge of fixed-wing agent ``a``; returns the URL its agent connects to."""
+    from uav_bridge.geodesy import ned_to_geodetic
+
+    origin = scn.geodetic_origin
+    x, y, z = a.pose.position
+    lat, lon, alt = ned_to_geodetic(y, x, -z, origin)
+    psi = a.pose.heading if a.pose.heading is not None else 0.0
+    port = free_udp_port()
+    v = a.vehicle
+    children.spawn(f"bridge {a.agent_id}", [
+        *base, "uav-bridge", "--swarm", swarm, "--id", str(a.agent_id),
+        "--aircraft", v.aircraft, "--backend", v.backend,
+        "--mavlink", f"udpin:127.0.0.1:{port}",
+        "--lat", repr(math.degrees(lat)), "--lon", repr(math.degrees(lon)),
+        "--alt-m", repr(alt), "--heading-deg", repr(math.degrees(math.pi / 2 - psi)),
+        "--airspeed-mps", repr(v.airspeed_mps), "--clock", "world",
+        "--origin", f"{math.degrees(origin.lat_rad)!r},{math.degrees(origin.lon_rad)!r},"
+                    f"{origin.alt_m!r}", *zargs])
+    return f"udpout:127.0.0.1:{port}"
+
+
+def _check_orbits(st: _State, scn: Scenario, expected: set[int]) -> None:
+    """Update the orbit criterion from the fixed-wing agents' latest beacons."""
+    from world.metrics import orbit_convergence
+
+    if not expected or not expected <= set(st.beacons):
+        st.orbit_below_since = None
+        return
+    bs = [st.beacons[i] for i in sorted(expected)]
+    check = orbit_convergence(np.array([b.position for b in bs]), scn.loiter_radius_m or 0.0,
+                              scn.convergence.delta_m)
+    st.orbit = check
+    t = min(b.t for b in bs)
+    if check.converged:
+        if st.orbit_below_since is None:
+            st.orbit_below_since = t
+    else:
+        st.orbit_below_since = None
 
 
 def _say(out: TextIO, tty: bool, text: str) -> None:
@@ -555,6 +650,11 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
         "dxm_m": m.dxm if m is not None else None,
         "meeting_point": meeting,
         "meeting_point_in_initial_hull": in_hull,
+        "orbit": None if st.orbit is None else {
+            "converged": bool(st.orbit.converged), "centre_m": list(st.orbit.centre_m),
+            "spread_m": st.orbit.spread_m, "limit_m": st.orbit.limit_m,
+            "loiter_radius_m": scn.loiter_radius_m,
+            "ids": sorted(st.beacons)},
         "agents": agents,
         "totals": {**tot, "loss_fraction": (tot["dropped"] / tot["received"]
                                             if tot["received"] else 0.0)},
@@ -578,6 +678,11 @@ def _human(s: dict[str, Any]) -> str:
         f"  beacons sent {tot['sent']}, received {tot['received']}, dropped {tot['dropped']} "
         f"({100 * tot['loss_fraction']:.1f} %), rejected {tot['rejected']}",
     ]
+    orbit = s.get("orbit")
+    if orbit is not None:
+        lines.append(f"  aircraft {orbit['ids']}: all within {orbit['spread_m']:.0f} m of "
+                     f"[{orbit['centre_m'][0]:.0f}, {orbit['centre_m'][1]:.0f}] (limit R + δ "
+                     f"= {orbit['limit_m']:.0f} m, R = {orbit['loiter_radius_m']:.0f} m)")
     travelled = [a["travelled_m"] for a in s["agents"].values() if a["travelled_m"] is not None]
     if travelled:
         lines.append(f"  distance travelled: mean {np.mean(travelled):.2f} m, min "

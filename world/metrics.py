@@ -8,7 +8,10 @@
 * Tc (eq. 26): the first time after which every pairwise distance stays ≤ δ, i.e. the
   diameter stays ≤ δ;
 * distance travelled by each agent, its mean dL and spread Δ = max − min;
-* the meeting point, and its offset from the initial centroid.
+* the meeting point, and its offset from the initial centroid;
+* for aircraft, which cannot stop and orbit the meeting point instead: the smallest
+  circle enclosing them (horizontal plane), and the orbit criterion "every aircraft
+  within R + δ of one common centre" (:func:`orbit_convergence`).
 """
 
 from __future__ import annotations
@@ -20,11 +23,14 @@ import numpy as np
 from agent.guidance import check_positions, swarm_guidance
 
 __all__ = [
+    "OrbitCheck",
     "TravelStats",
     "convergence_index",
     "diameter",
     "dxm",
     "dxm_from_nearest",
+    "enclosing_circle",
+    "orbit_convergence",
     "path_lengths",
     "travel_stats",
 ]
@@ -154,3 +160,80 @@ def travel_stats(travelled_m: np.ndarray, initial_m: np.ndarray, final_m: np.nda
         centroid_initial_m=c0,
         offset_m=float(np.linalg.norm(c1 - c0)),
     )
+
+
+# --------------------------------------------------------------------------- orbits
+
+
+def enclosing_circle(points_m: np.ndarray) -> tuple[np.ndarray, float]:
+    """The smallest circle enclosing the points (N, 2) m: (centre (2,), radius m).
+
+    Exact for small N (aircraft swarms): the smallest enclosing circle is fixed by two
+    points (a diameter) or three (their circumcircle), so every pair and every
+    non-degenerate triple is a candidate, and the smallest candidate that holds all
+    points (to 1e-9 relative) wins. O(N⁴) work; meant for N up to a few dozen.
+    N = 1 gives (the point, 0). Raises ValueError for N = 0 or non-finite input.
+    """
+    P = check_positions(points_m, "points_m", dim=2)
+    n = P.shape[0]
+    if n == 0:
+        raise ValueError("no points")
+    if n == 1:
+        return P[0].copy(), 0.0
+    scale = max(1.0, float(np.abs(P).max()))
+    tol = 1e-9 * scale
+    best_c, best_r = None, np.inf
+
+    def consider(c: np.ndarray, r: float) -> None:
+        nonlocal best_c, best_r
+        if r < best_r and float(np.sqrt(((P - c) ** 2).sum(axis=1)).max()) <= r + tol:
+            best_c, best_r = c, r
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            c = 0.5 * (P[i] + P[j])
+            consider(c, float(np.hypot(*(P[i] - c))))
+    for i in range(n):
+        for j in range(i + 1, n):
+            for k in range(j + 1, n):
+                a, b, c3 = P[i], P[j], P[k]
+                d = 2.0 * ((b[0] - a[0]) * (c3[1] - a[1]) - (b[1] - a[1]) * (c3[0] - a[0]))
+                if abs(d) <= 1e-12 * scale * scale:
+                    continue              # collinear: a pair already covers it
+                ba, ca = b - a, c3 - a
+                ux = ((ca[1]) * (ba @ ba) - (ba[1]) * (ca @ ca)) / d
+                uy = ((ba[0]) * (ca @ ca) - (ca[0]) * (ba @ ba)) / d
+                centre = a + np.array([ux, uy])
+                consider(centre, float(np.hypot(ux, uy)))
+    assert best_c is not None
+    return np.asarray(best_c, dtype=np.float64), float(best_r)
+
+
+@dataclass(frozen=True)
+class OrbitCheck:
+    """The orbit criterion for a set of aircraft (see :func:`orbit_convergence`)."""
+
+    converged: bool
+    centre_m: tuple[float, float]       # the common centre (horizontal, m)
+    spread_m: float                     # the largest aircraft distance from it, m
+    limit_m: float                      # R + δ
+
+
+def orbit_convergence(positions_m: np.ndarray, radius_m: float, delta_m: float) -> OrbitCheck:
+    """Are all aircraft within R + δ of one common centre? positions (N, 2 or 3) m.
+
+    Only the horizontal coordinates count (the altitudes are separated on purpose). The
+    centre is that of the smallest enclosing circle: it minimises the largest distance,
+    so if any centre satisfies the criterion this one does, and the answer does not
+    depend on how the aircraft are spread round the orbit (a centroid would be pulled
+    towards where they bunch). converged ⇔ its radius ≤ R + δ.
+    """
+    P = check_positions(positions_m, "positions_m")
+    if P.shape[1] < 2:
+        raise ValueError("the orbit criterion needs at least two dimensions")
+    if not (radius_m >= 0.0 and delta_m >= 0.0):
+        raise ValueError(f"radius_m and delta_m must be ≥ 0; got {radius_m}, {delta_m}")
+    centre, spread = enclosing_circle(P[:, :2])
+    limit = radius_m + delta_m
+    return OrbitCheck(converged=spread <= limit, centre_m=(float(centre[0]), float(centre[1])),
+                      spread_m=spread, limit_m=limit)

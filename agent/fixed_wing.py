@@ -1,0 +1,290 @@
+"""The fixed-wing agent process: one agent flying one MAVLink vehicle.
+
+``run(config)`` is an ordinary agent (:class:`agent.core.AgentCore`: beacons, neighbour
+table, guidance, links and status over Zenoh, one liveliness token) whose body is a
+MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached through
+:class:`uav_bridge.link.VehicleLink`, the companion-computer client:
+
+1. connect, wait for the autopilot's HEARTBEAT, ask for GLOBAL_POSITION_INT at the
+   control rate (arm if needed); switch to GUIDED once the first setpoint streams;
+2. every GLOBAL_POSITION_INT becomes the core's odometry: the geodetic fix converted to
+   the swarm's local ENU frame at the scenario's one geodetic origin, the velocity in
+   ENU, stamped with the vehicle's time (with ``--clock world`` on the bridge that is
+   the swarm's sim time, the world's ``rdv/<swarm>/clock``);
+3. when the core acts, its command u = (v_cmd, γ_cmd, ψ̇_cmd, η, ψ) (the eq. 61-64
+   setpoints of :func:`agent.control_kinds.fixed_wing_command`) is streamed as
+   SET_POSITION_TARGET_LOCAL_NED, velocity + yaw_rate: the velocity vector carries
+   the course, flight-path angle and airspeed, and yaw_rate = −ψ̇_cmd (NED) the turn,
+   which the vehicle flies as the coordinated bank atan(v·ψ̇/g) = η; the link re-sends
+   it at ``setpoint_rate_hz`` of vehicle time.
+
+Bad telemetry (NaN, out of range) and a silent vehicle are logged and counted, never
+fatal. SIGINT/SIGTERM or the death of the launcher stop it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import time
+from dataclasses import dataclass, field
+
+from agent.control import ned_velocity_setpoint
+from agent.core import AgentCore, AgentParams
+from comms import codec, keys
+from comms.config import ConfigError
+from comms.messages import MAX_ABS_POSITION_M, Beacon, Netem, Odometry
+from comms.proc import SourceLog, install_stop_signals, parent_alive
+from comms.session import Bus, SessionOptions
+from uav_bridge.geodesy import GeodeticPoint
+
+__all__ = ["FixedWingConfig", "odometry_from_telemetry", "run"]
+
+log = logging.getLogger("rdv.agent.fixed_wing")
+
+_BEACON, _ALIVE, _NETEM, _STOP = range(4)
+_SILENT_WALL_S = 3.0
+
+
+@dataclass(frozen=True)
+class FixedWingConfig:
+    """One fixed-wing agent: its parameters, its vehicle's MAVLink URL, the swarm origin."""
+
+    swarm: str
+    params: AgentParams
+    mavlink: str
+    origin: GeodeticPoint
+    session: SessionOptions = field(default_factory=SessionOptions)
+    parent_pid: int | None = None
+    setpoint_rate_hz: float = 20.0
+    signing_key: bytes | None = None
+    connect_timeout_wall_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        try:
+            keys.check_swarm(self.swarm)
+        except ValueError as err:
+            raise ConfigError("--swarm", str(err)) from None
+        if self.params.kind != "fixed_wing":
+            raise ConfigError("--kind", f"the MAVLink agent flies kind fixed_wing, "
+                              f"not {self.params.kind!r}")
+        if not 1 <= self.params.agent_id <= 254:
+            raise ConfigError("--id", "a MAVLink vehicle's id is its system id, 1..254")
+        if not self.setpoint_rate_hz >= 10.0:
+            raise ConfigError("--setpoint-rate", "must be ≥ 10 Hz")
+
+
+def odometry_from_telemetry(agent_id: int, seq: int, t_s: float,
+                            position_enu_m: tuple[float, float, float] | None,
+                            velocity_enu_mps: tuple[float, float, float] | None
+                            ) -> Odometry | None:
+    """The core's odometry from one telemetry sample, or None if it is unusable (missing,
+    non-finite or absurd). Heading: the ENU course of the velocity (None when it is ~0)."""
+    if position_enu_m is None or velocity_enu_mps is None or not math.isfinite(t_s):
+        return None
+    vals = (*position_enu_m, *velocity_enu_mps)
+    if not all(math.isfinite(x) for x in vals):
+        return None
+    if any(abs(x) > MAX_ABS_POSITION_M for x in position_enu_m):
+        return None
+    if any(abs(x) > 1000.0 for x in velocity_enu_mps):
+        return None
+    ve, vn = velocity_enu_mps[0], velocity_enu_mps[1]
+    heading = math.atan2(vn, ve) if math.hypot(ve, vn) > 1e-3 else None
+    return Odometry(src=agent_id, seq=seq, t=float(t_s), body=agent_id, kind="fixed_wing",
+                    position=tuple(float(x) for x in position_enu_m),
+                    velocity=tuple(float(x) for x in velocity_enu_mps), heading=heading,
+                    aux=())
+
+
+def run(config: FixedWingConfig) -> int:
+    """Fly until stopped. Returns the exit status (0; 1 if the vehicle never answered)."""
+    from uav_bridge.link import CommandTimeout, VehicleLink
+
+    swarm, i = config.swarm, config.params.agent_id
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    install_stop_signals(inbox, _STOP)
+    core = AgentCore(config.params)
+    ctl = core.control_params
+    bad_beacon = SourceLog(log, "bad beacon")
+    bad_netem = SourceLog(log, "bad netem")
+    bad_telemetry = 0
+    link = VehicleLink(config.mavlink, origin=config.origin,
+                       setpoint_rate_hz=config.setpoint_rate_hz,
+                       signing_key=config.signing_key)
+    bus = None
+    stop_reason: str | None = None
+    try:
+        # ------------------------------------------------------------ the vehicle
+        deadline = time.monotonic() + config.connect_timeout_wall_s
+        while stop_reason is None:
+            try:
+                link.wait_heartbeat(timeout_s=1.0)
+                break
+            except TimeoutError:
+                stop_reason = _stop_requested(inbox, config.parent_pid)
+                if time.monotonic() > deadline:
+                    log.error("agent %d: no vehicle heartbeat on %s in %g s", i,
+                              config.mavlink, config.connect_timeout_wall_s)
+                    return 1
+        if stop_reason is not None:
+            return 0
+        rate = max(config.params.control_rate_hz or config.params.rate_hz, 10.0)
+        try:
+            link.set_message_interval("GLOBAL_POSITION_INT", rate)
+            if not link.telemetry.armed:
+                link.arm()
+        except CommandTimeout as err:
+            log.error("agent %d: vehicle set-up: %s", i, err)
+        log.info("agent %d: vehicle system %s on %s, mode %s", i, link.target_system,
+                 config.mavlink, link.telemetry.mode_name)
+        guided = False          # GUIDED only once the first setpoint is streaming
+
+        # ------------------------------------------------------------ the swarm
+        bus = Bus(config.session)
+        put = inbox.put
+        bus.subscribe(keys.beacons_all(swarm), lambda k, p: put((_BEACON, k, p)))
+        bus.subscribe(keys.netem(swarm), lambda k, p: put((_NETEM, k, p)))
+        bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
+        pub_beacon = bus.publisher(keys.beacon(swarm, i))
+        pub_links = bus.publisher(keys.links(swarm, i), express=False)
+        pub_status = bus.publisher(keys.status(swarm, i), express=False)
+        bus.declare_token(keys.alive(swarm, i))
+        log.info("agent %d (fixed_wing) up in swarm %r; loiter radius %.0f m", i, swarm,
+                 ctl.loiter_radius_m)
+
+        last_fix_t: float | None = None
+        odom_seq = 0
+        faults_logged = 0
+        last_rx_wall = time.monotonic()
+        silent = False
+        next_parent_check = time.monotonic() + 1.0
+        while stop_reason is None:
+            if link.poll(0.005):
+                last_rx_wall = time.monotonic()
+                if silent:
+                    silent = False
+                    log.info("agent %d: the vehicle is talking again", i)
+            elif not silent and time.monotonic() - last_rx_wall > _SILENT_WALL_S:
+                silent = True
+                log.warning("agent %d: no telemetry for %g s (wall)", i, _SILENT_WALL_S)
+            tel = link.telemetry
+            t_fix = tel.position_time_s
+            if t_fix is not None and t_fix != last_fix_t:
+                last_fix_t = t_fix
+                odom = odometry_from_telemetry(i, odom_seq, t_fix, tel.position_enu_m,
+                                               tel.velocity_enu_mps)
+                odom_seq += 1
+                if odom is None:
+                    bad_telemetry += 1
+                    if bad_telemetry in (1, 10, 100, 1000):
+                        log.warning("agent %d: unusable telemetry (%d so far)", i,
+                                    bad_telemetry)
+                else:
+                    sent = _act(core, odom, link, pub_beacon, pub_links, pub_status)
+                    if sent and not guided:
+                        guided = True
+                        try:
+                            result = link.set_mode("GUIDED")
+                            if result != 0:
+                                log.error("agent %d: the vehicle refused GUIDED "
+                                          "(MAV_RESULT %d)", i, result)
+                            else:
+                                log.info("agent %d: GUIDED, streaming setpoints", i)
+                        except CommandTimeout as err:
+                            log.error("agent %d: set mode GUIDED: %s", i, err)
+                            guided = False
+                    if len(core.faults) > faults_logged:
+                        for f in core.faults[faults_logged:]:
+                            log.error("agent %d: %s", i, f)
+                        faults_logged = len(core.faults)
+            link.tick()
+            stop_reason = _drain(inbox, core, bad_beacon, bad_netem)
+            now = time.monotonic()
+            if stop_reason is None and now >= next_parent_check:
+                next_parent_check = now + 1.0
+                if not parent_alive(config.parent_pid):
+                    stop_reason = "parent exited"
+        log.info("agent %d stopping (%s); %d setpoints sent, %d bad telemetry", i,
+                 stop_reason, link.setpoints_sent, bad_telemetry)
+        try:
+            pub_status.put(codec.encode(core.status(final=True)))
+        except codec.EncodeError:
+            pass
+        return 0
+    finally:
+        link.close()
+        if bus is not None:
+            bus.close()
+
+
+def _act(core: AgentCore, odom: Odometry, link, pub_beacon, pub_links, pub_status) -> bool:
+    """One odometry through the core; publish; stream the setpoint. True if one was set."""
+    try:
+        out = core.on_odometry(odom)
+    except (ValueError, FloatingPointError) as err:     # never fatal: skip this sample
+        log.warning("agent %d: control step failed: %s", core.id, err)
+        return False
+    if out.beacon is not None:
+        pub_beacon.put(codec.encode(out.beacon))
+    if out.links is not None:
+        pub_links.put(codec.encode(out.links))
+    if out.status is not None:
+        pub_status.put(codec.encode(out.status))
+    cmd = out.command
+    if cmd is None or len(cmd.u) != 5 or not all(math.isfinite(x) for x in cmd.u):
+        return False
+    ctl = core.control_params
+    v_cmd, gamma_cmd, rate_cmd, _eta, psi = cmd.u
+    v_cmd = min(max(v_cmd, ctl.gains.v_min_mps), ctl.gains.v_max_mps)
+    gamma_cmd = min(max(gamma_cmd, -ctl.gains.climb_max_rad), ctl.gains.climb_max_rad)
+    # The course the setpoint names is the present one, led by the commanded turn over
+    # one setpoint period, so the vehicle's course loop adds ~nothing to the feed-forward.
+    lead_s = 1.0 / 20.0
+    vn, ve, vd = ned_velocity_setpoint(v_cmd, gamma_cmd, psi + rate_cmd * lead_s)
+    link.set_velocity_ned(vn, ve, vd, turn_rate_rps=-rate_cmd)   # ENU left = NED negative
+    return True
+
+
+def _drain(inbox: queue.SimpleQueue, core: AgentCore, bad_beacon: SourceLog,
+           bad_netem: SourceLog) -> str | None:
+    while True:
+        try:
+            kind, key, payload = inbox.get_nowait()
+        except queue.Empty:
+            return None
+        if kind == _BEACON:
+            try:
+                b = codec.decode(payload, Beacon)
+                if keys.agent_id_from_key(key) != b.src:
+                    raise codec.DecodeError("field", f"sender id {b.src} does not match the "
+                                            "key", "src")
+            except codec.DecodeError as err:
+                bad_beacon(key, str(err))
+                core.reject()
+                continue
+            core.receive_beacon(b, time.time_ns())
+        elif kind == _ALIVE:
+            if not payload:
+                j = keys.agent_id_from_key(key)
+                if j is not None:
+                    core.peer_departed(j)
+        elif kind == _NETEM:
+            try:
+                core.apply_netem(codec.decode(payload, Netem))
+            except codec.DecodeError as err:
+                bad_netem(key, str(err))
+        elif kind == _STOP:
+            return str(key)
+
+
+def _stop_requested(inbox: queue.SimpleQueue, parent_pid: int | None) -> str | None:
+    while True:
+        try:
+            kind, key, _ = inbox.get_nowait()
+        except queue.Empty:
+            break
+        if kind == _STOP:
+            return str(key)
+    return None if parent_alive(parent_pid) else "parent exited"
