@@ -163,6 +163,9 @@ class Sample:
     rss: dict[int, float]          # pid -> RSS bytes
     role: dict[int, str]           # pid -> "agent" / "world" / "up"
     sys_busy: float                # machine-wide busy CPU seconds (all cores)
+    own_cpu: float = 0.0           # the bench process's own CPU seconds
+    uss: dict[int, float] = field(default_factory=dict)   # pid -> USS bytes (one sample)
+    pss: dict[int, float] = field(default_factory=dict)   # pid -> PSS bytes (one sample)
 
 
 def _tree(up: psutil.Process) -> list[psutil.Process]:
@@ -187,13 +190,19 @@ def _role(p: psutil.Process, up_pid: int) -> str | None:
 
 
 def _busy_seconds() -> float:
+    """Machine-wide busy CPU seconds (steal and guest time excluded)."""
     ct = psutil.cpu_times()
-    return sum(ct) - ct.idle - getattr(ct, "iowait", 0.0)
+    return sum(getattr(ct, f, 0.0) for f in ("user", "nice", "system", "irq", "softirq"))
 
 
-def sample(up: psutil.Process, t: float, roles: dict[int, str], seen: dict[int, psutil.Process]
-           ) -> Sample:
-    s = Sample(time.monotonic(), t, {}, {}, {}, _busy_seconds())
+_SELF = psutil.Process()
+
+
+def sample(up: psutil.Process, t: float, roles: dict[int, str], seen: dict[int, psutil.Process],
+           full_memory: bool = False) -> Sample:
+    """CPU times and RSS of the rdv up tree (and USS/PSS of its agents if full_memory)."""
+    own = _SELF.cpu_times()
+    s = Sample(time.monotonic(), t, {}, {}, {}, _busy_seconds(), own.user + own.system)
     for p in _tree(up):
         if p.pid not in roles:
             r = _role(p, up.pid)
@@ -207,6 +216,9 @@ def sample(up: psutil.Process, t: float, roles: dict[int, str], seen: dict[int, 
                 s.cpu[p.pid] = ct.user + ct.system
                 s.rss[p.pid] = float(p.memory_info().rss)
             s.role[p.pid] = roles[p.pid]
+            if full_memory and roles[p.pid] == "agent":
+                mf = p.memory_full_info()
+                s.uss[p.pid], s.pss[p.pid] = float(mf.uss), float(mf.pss)
         except (psutil.NoSuchProcess, psutil.ZombieProcess, psutil.AccessDenied):
             pass
     return s
@@ -238,9 +250,12 @@ class RunResult:
     cpu_max: float | None = None
     rss_med_mb: float | None = None
     rss_max_mb: float | None = None
+    uss_med_mb: float | None = None
+    pss_med_mb: float | None = None
     world_cpu: float | None = None
     total_cpu: float | None = None
     other_busy_pct: float | None = None
+    bench_cpu: float | None = None
     p50_ms: float | None = None
     p99_ms: float | None = None
     p99_worst_ms: float | None = None
@@ -314,6 +329,7 @@ def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s:
             time.sleep(0.1)   # polling a log file for a line, with a deadline
         last_progress = 0.0
         t_started = None
+        full_memory_done = False
         deadline = t0 + wall_budget_s
         while rec is not None and proc.poll() is None:
             t = rec.t
@@ -321,7 +337,10 @@ def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s:
                 t_started = time.monotonic()
                 res.startup_wall_s = t_started - t0
                 log(f"  N = {n}: clock started after {res.startup_wall_s:.1f} s wall")
-            samples.append(sample(up, t, roles, seen))
+            # USS/PSS (reads smaps: costly) once, a few sim seconds into the steady state.
+            full = not full_memory_done and t >= warmup_s + 3.0
+            samples.append(sample(up, t, roles, seen, full_memory=full))
+            full_memory_done = full_memory_done or full
             now = time.monotonic()
             if now - last_progress >= 5.0:
                 last_progress = now
@@ -465,7 +484,8 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
         res.total_cpu = sum(cpu.values())
         ncpu = os.cpu_count() or 1
         machine = 100.0 * (b.sys_busy - a.sys_busy) / dw / ncpu
-        res.other_busy_pct = max(0.0, machine - res.total_cpu / ncpu)   # incl. the bench
+        res.bench_cpu = 100.0 * (b.own_cpu - a.own_cpu) / dw
+        res.other_busy_pct = max(0.0, machine - (res.total_cpu + res.bench_cpu) / ncpu)
     rss: dict[int, float] = {}
     for s in win:
         for pid, v in s.rss.items():
@@ -475,6 +495,11 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
         mb = [v / 2**20 for v in rss.values()]
         res.rss_med_mb = _median(mb)
         res.rss_max_mb = max(mb)
+    for s in samples:
+        if s.uss:
+            res.uss_med_mb = _median([v / 2**20 for v in s.uss.values()])
+            res.pss_med_mb = _median([v / 2**20 for v in s.pss.values()])
+            break
 
 
 # --------------------------------------------------------------------------- report
@@ -486,7 +511,7 @@ def _f(x: float | None, fmt: str, none: str = "-") -> str:
 
 HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'mode':>8} {'conv':>4} {'Tc s':>6} "
           f"{'sim/wall':>8} {'rate med/min':>12} {'lag95 s':>7} {'bcn/s':>5} "
-          f"{'CPU% med/max':>13} {'RSS MB med/max':>14} {'world%':>6} {'p50 ms':>6} "
+          f"{'CPU% med/max':>13} {'RSS MB med/max':>14} {'USS/PSS':>9} {'world%':>6} {'p50 ms':>6} "
           f"{'p99 ms':>6} {'p99 max':>7} {'load1 s→e':>10} {'other%':>6} {'realtime':>8}")
 
 
@@ -499,6 +524,7 @@ def row(r: RunResult) -> str:
             f"{_f(r.lag_p95_s, '7.2f'):>7} {_f(r.beacons_per_s, '5.1f'):>5} "
             f"{_f(r.cpu_med, '.1f') + '/' + _f(r.cpu_max, '.1f'):>13} "
             f"{_f(r.rss_med_mb, '.1f') + '/' + _f(r.rss_max_mb, '.1f'):>14} "
+            f"{_f(r.uss_med_mb, '.0f') + '/' + _f(r.pss_med_mb, '.0f'):>9} "
             f"{_f(r.world_cpu, '6.1f'):>6} {_f(r.p50_ms, '6.2f'):>6} {_f(r.p99_ms, '6.2f'):>6} "
             f"{_f(r.p99_worst_ms, '7.2f'):>7} "
             f"{f'{r.load_start:.2f}→{r.load_end:.2f}':>10} {_f(r.other_busy_pct, '6.0f'):>6} "
@@ -521,9 +547,12 @@ def verdicts(ladder: list[RunResult], big: list[RunResult]) -> list[str]:
     rss = [r.rss_max_mb for r in ladder if r.rss_max_mb is not None]
     if rss:
         worst = max(rss)
+        pss = [r.pss_med_mb for r in ladder if r.pss_med_mb is not None]
         out.append(f"target 2, RSS ≤ {TARGET_RSS_MB:g} MB per agent process: "
                    f"{'MET' if worst <= TARGET_RSS_MB else 'NOT MET'} (largest agent process "
-                   f"RSS in the one-per-agent ladder {worst:.1f} MB)")
+                   f"RSS in the one-per-agent ladder {worst:.1f} MB"
+                   + (f"; of which shared library pages are shared between processes: PSS "
+                      f"≤ {max(pss):.0f} MB" if pss else "") + ")")
     at30 = [r for r in ladder if r.n == TARGET_P99_N and r.p99_ms is not None]
     if at30:
         figs = ", ".join(f"{r.p99_ms:.2f} ms (worst agent {r.p99_worst_ms:.2f} ms)"
@@ -547,6 +576,18 @@ def verdicts(ladder: list[RunResult], big: list[RunResult]) -> list[str]:
     return out
 
 
+LEGEND = """\
+columns: /proc agents per process; procs agent processes; mode 1x real time or lockstep;
+  Tc s sim time of convergence; sim/wall over the steady state; rate med/min the world's
+  Clock.rate; lag95 s p95 of (world t - agent status t); bcn/s beacons sent per agent per
+  sim s; CPU% of one core per agent process over the steady state; RSS MB peak per agent
+  process; USS/PSS MB median per agent process (one sample); world% the world's CPU;
+  p50/p99 ms median over agents of their median reported latency percentiles (publish ->
+  neighbour table, wall clock); p99 max the worst agent; load1 s→e 1-min load average at
+  start and end (includes this run's own processes); other% machine busy share (% of all
+  cores) not due to this run or the bench, i.e. the other users of the machine."""
+
+
 def print_report(ladder: list[RunResult], big: list[RunResult]) -> None:
     print(HEADER)
     if ladder:
@@ -561,6 +602,7 @@ def print_report(ladder: list[RunResult], big: list[RunResult]) -> None:
         if r.errors or not r.converged:
             print(f"  note N = {r.n} {r.mode}: {r.reason}"
                   + (f"; {'; '.join(r.errors)}" if r.errors else ""))
+    print(LEGEND)
     for line in verdicts(ladder, big):
         print(line)
 
@@ -576,7 +618,7 @@ def main() -> int:
                     help="one-process-per-agent sizes, real time (stop at the first failure)")
     ap.add_argument("--again", default="",
                     help="ladder sizes to run a second time (e.g. 30,50 on a loaded machine)")
-    ap.add_argument("--big", default="100,200,500,1000",
+    ap.add_argument("--big", default="100,200,500",
                     help="swarm sizes with several agents per process")
     ap.add_argument("--per-process", type=int, default=100, metavar="P",
                     help="agents per process for --big (default 100)")
