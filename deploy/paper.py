@@ -31,7 +31,8 @@ import platform
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from contextvars import ContextVar
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -85,12 +86,40 @@ def _base(**kw) -> SimConfig:
     return SimConfig(**cfg)
 
 
+@dataclass
+class _RrdTarget:
+    """Where ``--rrd`` recordings go: ``<base stem>.<what>-<k>.rrd`` beside ``base``."""
+
+    base: Path
+    counts: dict[str, int] = field(default_factory=dict)
+    written: list[Path] = field(default_factory=list)
+
+
+_RRD: ContextVar[_RrdTarget | None] = ContextVar("rdv_paper_rrd", default=None)
+
+
+def record_run(result: SimResult, what: str) -> Path | None:
+    """With ``--rrd``: write a run that kept its trajectory as a Rerun recording."""
+    target = _RRD.get()
+    if target is None or result.config.record_every <= 0 or result.trajectory_m.size == 0:
+        return None
+    from deploy.rerun_log import save_sim_rrd
+
+    k = target.counts.get(what, 0)
+    target.counts[what] = k + 1
+    path = target.base.with_name(f"{target.base.stem}.{what}-{k}.rrd")
+    save_sim_rrd(result, path, name=f"rdv paper {what} #{k}")
+    target.written.append(path)
+    return path
+
+
 def _many(configs: Sequence[SimConfig], say: Callable[[str], None], what: str) -> list[SimResult]:
     out = []
     for k, cfg in enumerate(configs):
         say(f"{what}: run {k + 1}/{len(configs)} (N = {cfg.n_agents}, ε = {cfg.eps_m:g}, "
             f"L = {cfg.L}, seed {cfg.seed})")
         out.append(sim_run(cfg))
+        record_run(out[-1], what)
     return out
 
 
@@ -501,8 +530,25 @@ EXPERIMENTS = experiments
 
 
 def write_report(names: Iterable[str], out_dir: Path, quick: bool,
-                 progress: bool = True) -> Path:
-    """Run the named experiments and write ``out_dir/report.md``; return its path."""
+                 progress: bool = True, rrd: Path | None = None) -> Path:
+    """Run the named experiments and write ``out_dir/report.md``; return its path.
+
+    With ``rrd``, every run that keeps its trajectory (the figures' runs) is also written
+    as a Rerun recording ``<rrd stem>.<experiment>-<k>.rrd`` beside ``rrd``.
+    """
+    token = _RRD.set(_RrdTarget(rrd) if rrd is not None else None)
+    try:
+        return _write_report(names, out_dir, quick, progress)
+    finally:
+        target = _RRD.get()
+        _RRD.reset(token)
+        if target is not None:
+            for p in target.written:
+                print(f"recording: {p}  (open it with: rerun {p})", file=sys.stderr)
+
+
+def _write_report(names: Iterable[str], out_dir: Path, quick: bool,
+                  progress: bool = True) -> Path:
     from tqdm import tqdm
 
     all_exps = experiments()
@@ -565,6 +611,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="a reduced version of everything (under a minute)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--list", action="store_true", help="list the experiments and exit")
+    p.add_argument("--rrd", type=Path, default=None, metavar="FILE.rrd",
+                   help="also write the runs behind the figures as Rerun recordings, "
+                        "FILE.<experiment>-<k>.rrd")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -578,7 +627,10 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("NAME", f"unknown experiment(s) {', '.join(unknown)}; "
                           f"choose from {', '.join(exps)}")
     names = args.names or list(exps)
-    path = write_report(names, args.out, args.quick, progress=not args.no_progress)
+    if args.rrd is not None and args.rrd.suffix != ".rrd":
+        raise ConfigError("--rrd", f"the recording file must end in .rrd, got {args.rrd}")
+    path = write_report(names, args.out, args.quick, progress=not args.no_progress,
+                        rrd=args.rrd)
     print(f"report: {path}")
     return 0
 

@@ -86,7 +86,10 @@ def run(config: SimConfig, start: np.ndarray, **kw) -> SimResult:
     """world.sim.run, memoised within the process: several figures share Fig. 22's run."""
     key = (config, np.asarray(start).tobytes(), repr(sorted(kw.items())))
     if key not in _CACHE:
+        from deploy.paper import record_run
+
         _CACHE[key] = _sim_run(config, start, **kw)
+        record_run(_CACHE[key], f"sec5-{config.dynamics}")
     return _CACHE[key]
 
 

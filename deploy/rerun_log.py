@@ -342,3 +342,29 @@ def read_recording(path: Path | str) -> dict[str, dict[str, list]]:
             key = f"static:{name}" if chunk.is_static and name != TIMELINE else name
             ent.setdefault(key, []).extend(values)
     return out
+
+
+_SIM_KINDS = {"single": "single_integrator", "double": "double_integrator", "car": "car",
+              "pointmass_aircraft": "pointmass_aircraft"}
+
+
+def save_sim_rrd(result, path: Path, name: str | None = None) -> Path:
+    """Write a whole-swarm run (:class:`world.sim.SimResult` with a recorded trajectory) to
+    ``path`` in column batches; returns the path."""
+    cfg = result.config
+    P = np.asarray(result.trajectory_m, dtype=np.float64)
+    if P.ndim != 3 or P.shape[0] == 0:
+        raise ValueError("the run kept no trajectory (record_every = 0)")
+    _, N, M = P.shape
+    rec, _ = open_recording(SinkSpec(rrd=Path(path)), air=M == 3,
+                            name=name or f"rdv sim: {N} agents, ε = {cfg.eps_m:g}, L = {cfg.L}")
+    kind = _SIM_KINDS.get(cfg.dynamics, cfg.dynamics)
+    dt = float(cfg.dt_s)
+    steps = np.arange(np.asarray(result.diameter_m).size)
+    log_sim_run(rec, np.asarray(result.trajectory_steps, dtype=np.float64) * dt, P,
+                [kind] * N, np.full(N, float(cfg.eps_m)),
+                guidance=result.guidance_trajectory, metric_times_s=steps * dt,
+                metrics={"diameter": np.asarray(result.diameter_m),
+                         "d_xm": np.asarray(result.dxm_m)})
+    rec.flush()
+    return Path(path)

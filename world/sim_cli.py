@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import json
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -49,8 +50,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", default=None, metavar="PATH|-",
                    help="write the summary as JSON to PATH, or to stdout with '-'")
     p.add_argument("--save-trajectory", type=Path, default=None, metavar="FILE.npz")
+    p.add_argument("--rrd", type=Path, default=None, metavar="FILE.rrd",
+                   help="write a Rerun recording of the run (open it with `rerun FILE.rrd`)")
     p.add_argument("--record-every", type=int, default=None, metavar="K",
-                   help="keep every K-th step in the saved trajectory (default: ~500 frames)")
+                   help="keep every K-th step in the saved trajectory or recording (default: "
+                        "~500 frames for --save-trajectory, every step for --rrd)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     g = p.add_argument_group("dynamical agents (paper sections IV-V)")
     g.add_argument("--dynamics", choices=list(DYNAMICS), default=d.dynamics,
@@ -92,7 +96,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> SimConfig:
     record = args.record_every
     if record is None:
-        record = max(1, args.max_steps // 500) if args.save_trajectory else 0
+        record = (1 if args.rrd else max(1, args.max_steps // 500) if args.save_trajectory
+                  else 0)
     with _flag_errors():
         drift = None
         if args.drift is not None:
@@ -121,6 +126,8 @@ def _flag_errors() -> Iterator[None]:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.rrd is not None and args.rrd.suffix != ".rrd":
+        raise ConfigError("--rrd", f"the recording file must end in .rrd, got {args.rrd}")
     config = config_from_args(args)
     with _flag_errors():
         initial = initial_positions(config)  # validates --init before anything runs
@@ -146,6 +153,13 @@ def main(args: argparse.Namespace) -> int:
     summary = result.summary()
     if args.save_trajectory:
         save_trajectory(result, args.save_trajectory)
+    if args.rrd is not None:
+        from deploy.rerun_log import save_sim_rrd  # the one module that imports rerun
+
+        t0 = time.perf_counter()
+        save_sim_rrd(result, args.rrd)
+        print(f"recording: {args.rrd} ({time.perf_counter() - t0:.1f} s to write; open it "
+              f"with: rerun {args.rrd})", file=sys.stderr)
     # With --json - the JSON alone goes to stdout and the human summary to stderr.
     print(human_summary(summary), file=sys.stderr if args.json == "-" else sys.stdout)
     if args.json == "-":
