@@ -80,6 +80,8 @@ class UpConfig:
     session: SessionOptions = field(default_factory=SessionOptions)
     log_level: str = "INFO"
     progress_every_wall_s: float = 2.0
+    monitor: bool = True          # start `rdv monitor` (viewer with a display, else a file)
+    rrd: Path | None = None       # the monitor's recording file (default rdv-<swarm>.rrd)
 
     def __post_init__(self) -> None:
         try:
@@ -108,8 +110,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", type=Path, default=None, metavar="PATH",
                    help="write the summary as JSON")
     p.add_argument("--no-monitor", action="store_true",
-                   help="do not start the monitor (there is no monitor process yet: accepted "
-                        "for forward compatibility)")
+                   help="do not start the Rerun monitor (by default it spawns a viewer when "
+                        "there is a display, else records to a file)")
+    p.add_argument("--rrd", type=Path, default=None, metavar="FILE.rrd",
+                   help="the monitor records to FILE.rrd (default without a display: "
+                        "rdv-<swarm>.rrd)")
     p.add_argument("--agents", default=None, metavar="IDS",
                    help="start only these scenario agents here (e.g. 0-4; others run "
                         "elsewhere with `rdv agent`)")
@@ -131,7 +136,8 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
                     speed=scn.world.speed if args.speed is None else args.speed,
                     json_path=args.json,
                     local_ids=tuple(local), per_process=args.per_process,
-                    session=options_from_args(args), log_level=args.log_level)
+                    session=options_from_args(args), log_level=args.log_level,
+                    monitor=not args.no_monitor, rrd=args.rrd)
 
 
 def _chunk(name: str) -> str:
@@ -294,6 +300,7 @@ def run(config: UpConfig) -> int:
     t_wall0 = time.monotonic()
     reason = "interrupted"
     bus = None
+    rrd = None
     try:
         bus = Bus(own)
         put = inbox.put
@@ -316,6 +323,7 @@ def run(config: UpConfig) -> int:
         base = [sys.executable, "-m", "deploy.cli"]
         scenario_path = str(Path(scn.source).resolve())
         zargs = child_opts.to_args()
+        rrd = _start_monitor(config, children, log_q, out, tty, base, scenario_path, zargs)
         world = children.spawn("world", [*base, "world", "--swarm", sw, "--scenario",
                                          scenario_path, "--speed", repr(config.speed),
                                          "--log-level", config.log_level, *zargs])
@@ -416,12 +424,52 @@ def run(config: UpConfig) -> int:
             signal.signal(s, h)
     summary = _summary(config, st, reason, time.monotonic() - t_wall0, children)
     _say(out, tty, _human(summary))
+    if rrd is not None:
+        _say(out, tty, f"rdv up: the monitor's recording is {rrd}; open it with: rerun {rrd}")
     if config.json_path is not None:
         config.json_path.parent.mkdir(parents=True, exist_ok=True)
         config.json_path.write_text(json.dumps(summary, indent=2) + "\n")
     if reason.startswith("interrupted"):
         return 130
     return 0 if summary["converged"] else 1
+
+
+def has_display() -> bool:
+    """Whether a local viewer window can open (X11/Wayland on Linux; macOS, Windows)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _start_monitor(config: UpConfig, children: _Children, log_q: queue.SimpleQueue,
+                   out: TextIO, tty: bool, base: list[str], scenario_path: str,
+                   zargs: list[str]) -> Path | None:
+    """Spawn `rdv monitor` (before the world, so it sees the run from t = 0) and wait for
+    its subscriptions (its "watching swarm" line, 30 s at most). Returns its file."""
+    if not config.monitor:
+        return None
+    rrd = config.rrd
+    sink = ["--spawn"] if rrd is None and has_display() else []
+    if rrd is None and not sink:
+        rrd = Path(f"rdv-{config.swarm}.rrd")
+    if rrd is not None:
+        sink += ["--rrd", str(rrd)]
+    mon = children.spawn("monitor", [*base, "monitor", "--swarm", config.swarm, "--scenario",
+                                     scenario_path, *sink, "--log-level", config.log_level,
+                                     *zargs])
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and mon.proc.poll() is None:
+        try:
+            line = log_q.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        _say(out, tty, line)
+        if line.startswith("[monitor]") and "watching swarm" in line:
+            break
+    else:
+        _say(out, tty, "rdv up: the monitor is not ready (or exited); going on without "
+             "waiting for it")
+    return rrd
 
 
 def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -> None:
