@@ -18,7 +18,8 @@ runs a gRPC server in this process and prints its URL (open it with ``rerun URL`
 
 Bad payloads are counted and logged once per source key; they never stop the monitor.
 It stops on SIGINT/SIGTERM, when its launcher (``rdv up``) dies, after ``--duration``
-wall seconds, or (``--exit-with-world``) once the world it saw has gone; it then
+wall seconds, or (``--exit-with-world``) once the world it saw has gone (and its agents,
+or 3 s later); it then
 flushes the recording and prints a one-line summary (``--stats-json`` also writes it).
 """
 
@@ -214,6 +215,7 @@ def run(config: MonitorConfig) -> int:
         counters_due: dict[int, float] = {}
         counters_seq: dict[int, int] = {}
         world_seen = world_up = False
+        world_gone_at: float | None = None
         alive_logged = -1
         next_frame = time.monotonic() + period
         next_parent = time.monotonic() + 1.0
@@ -306,7 +308,11 @@ def run(config: MonitorConfig) -> int:
             if config.duration_s is not None and now - wall0 >= config.duration_s:
                 stop = "duration"
             if config.exit_with_world and world_seen and not world_up:
-                stop = "world gone"
+                # a short grace for the agents' final statuses and departures
+                if world_gone_at is None:
+                    world_gone_at = now
+                if st.alive_count() == 0 or now - world_gone_at > 3.0:
+                    stop = "world gone"
             if now >= next_parent:
                 next_parent = now + 1.0
                 if not parent_alive(config.parent_pid):

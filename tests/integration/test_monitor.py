@@ -9,14 +9,16 @@ swarm name and port per test. The monitor listens; `rdv up` connects to it.
 from __future__ import annotations
 
 import json
+import os
 import secrets
+import signal
 import subprocess
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from swarm_support import TEN, Procs, scenario_text
+from swarm_support import RDV, TEN, Procs, scenario_text
 
 from comms.session import free_tcp_port, loopback_endpoint
 
@@ -91,7 +93,8 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
         assert rows.shape[1] == 2 and (rows >= 0).all()
         assert rows[-1, 0] > 0                                  # it received beacons
         assert np.all(np.diff(b["sim_time"]) >= 0)
-        assert any("left the swarm" in t[0] for t in d[f"/agents/{i}/log"]["TextLog:text"])
+        texts = [t[0] for t in d[f"/agents/{i}/log"]["TextLog:text"]]
+        assert any("left the swarm" in t or t.startswith("stopped: sent") for t in texts)
     total_dropped = sum(d[f"/agents/{i}/beacons"]["Scalars:scalars"][-1][1] for i in range(N))
     assert total_dropped > 0                                    # 10 % loss
     # the map: every agent, labelled by id
@@ -118,3 +121,43 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
     assert alive[-1] == N
     loss = d["/impairment/loss"]["Scalars:scalars"][-1]
     assert loss == pytest.approx([0.1, 0.1])
+
+
+@pytest.mark.timeout(200)
+def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path):
+    """No display: `rdv up` records to rdv-<swarm>.rrd and prints the command that opens
+    it; with --no-monitor it starts none."""
+    from deploy.rerun_log import read_recording
+
+    scn = tmp_path / "four.toml"
+    scn.write_text(scenario_text(TEN[:4]))
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    swarm = f"upmon-{secrets.token_hex(4)}"
+    log = tmp_path / "up.log"
+    with log.open("w") as f:
+        p = subprocess.Popen([*RDV, "up", str(scn), "--swarm", swarm, "--no-multicast"],
+                             cwd=tmp_path, env=env, stdout=f, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+        try:
+            p.wait(timeout=150)
+        finally:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+    text = log.read_text()
+    assert p.returncode == 0, text[-4000:]
+    rrd = tmp_path / f"rdv-{swarm}.rrd"
+    assert f"open it with: rerun {rrd.name}" in text, text[-2000:]
+    assert "[monitor]" in text and "CONVERGED" in text
+    verify(rrd)
+    d = read_recording(rrd)
+    assert {f"/agents/{i}/beacons" for i in range(4)} <= set(d)
+    diam = [v[0] for v in d["/metrics/diameter"]["Scalars:scalars"]]
+    assert diam[-1] <= 0.1 < diam[0]
+    # and --no-monitor: no monitor, no file
+    swarm2 = f"upnomon-{secrets.token_hex(4)}"
+    r = subprocess.run([*RDV, "up", str(scn), "--swarm", swarm2, "--no-multicast",
+                        "--no-monitor"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=150)
+    assert r.returncode == 0, r.stdout[-3000:]
+    assert "[monitor]" not in r.stdout and not (tmp_path / f"rdv-{swarm2}.rrd").exists()
