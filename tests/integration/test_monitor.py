@@ -99,14 +99,17 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
     assert total_dropped > 0                                    # 10 % loss
     # the map: every agent, labelled by id
     agents = d["/map/agents"]
-    assert max(len(p) for p in agents["Points2D:positions"]) == N
-    assert sorted(agents["Points2D:labels"][-1]) == sorted(str(i) for i in range(N))
-    # the communication graph: L = 1, so one edge per agent that has used a neighbour
+    labels = agents["Points2D:labels"]
+    full = [k for k, lab in enumerate(labels) if sorted(lab) == sorted(map(str, range(N)))]
+    assert full, labels[-3:]
+    # the communication graph (logged with every frame): L = 1, so one edge per agent
     links = d["/map/links"]["LineStrips2D:strips"]
-    assert any(len(frame) == N for frame in links)
-    final = np.array(agents["Points2D:positions"][-1])
-    edge = np.array(links[-1][0])
-    assert all(np.min(np.linalg.norm(final - p, axis=1)) < 1.0 for p in edge)
+    assert len(links) == len(labels)
+    k = full[-1]
+    assert len(links[k]) == N
+    pos = np.array(agents["Points2D:positions"][k])
+    for edge in links[k]:                            # both ends are agents' positions
+        assert all(np.min(np.linalg.norm(pos - np.array(p), axis=1)) < 1e-4 for p in edge)
     # metric series: diameter from the initial spread down to δ; d_xm ≥ 0; alive = N
     t = np.array(d["/metrics/diameter"]["sim_time"])
     diam = np.array([v[0] for v in d["/metrics/diameter"]["Scalars:scalars"]])
