@@ -3,7 +3,8 @@
 The swarm in Rerun. The monitor is an observer like any other: it subscribes to the
 swarm's keys (beacons, links, commands, statuses, metrics, clock, liveliness) and has no
 other access to the processes. Zenoh callbacks only enqueue; the main loop drains the
-queue into a :class:`deploy.swarm_view.SwarmState` and, once per frame period (wall
+queue, keeping only the newest payload per key (metrics: every one), decodes those into
+a :class:`deploy.swarm_view.SwarmState` and, once per frame period (wall
 clock, ``--hz``, default 10), logs one frame on the ``sim_time`` timeline through
 :mod:`deploy.rerun_log` (batches: one call per entity per frame, whatever the number of
 messages). Per-agent beacon counters are logged at most once per ``--counters-every``
@@ -32,6 +33,7 @@ import math
 import queue
 import resource
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -58,6 +60,7 @@ _BEACON, _LINKS, _CMD, _STATUS, _METRICS, _CLOCK, _ALIVE, _WORLD, _STOP = range(
 _TYPES = {_BEACON: Beacon, _LINKS: Links, _CMD: Command, _STATUS: AgentStatus,
           _METRICS: Metrics, _CLOCK: Clock}
 _PER_AGENT = (_BEACON, _LINKS, _CMD, _STATUS)
+_KEEP = 100_000              # per-frame figures kept for the summary (hours at 10 Hz)
 
 
 @dataclass(frozen=True)
@@ -190,9 +193,11 @@ def run(config: MonitorConfig) -> int:
     bus = Bus(config.session)
     n_msgs = 0
     frames = 0
-    lags_ms: list[float] = []          # beacon publish → dequeued here (wall)
-    shown_ms: list[float] = []         # per frame, median publish → logged in a frame
-    frame_cpu_ms: list[float] = []
+    lags_ms: list[float] = []          # beacon publish → dequeued here (wall), this frame
+    lag_p50: deque[float] = deque(maxlen=_KEEP)   # per frame: median of those
+    lag_p99: deque[float] = deque(maxlen=_KEEP)   # per frame: 99th percentile
+    shown_ms: deque[float] = deque(maxlen=_KEEP)  # per frame, median publish → drawn
+    frame_cpu_ms: deque[float] = deque(maxlen=_KEEP)
     behind = 0
     period = 1.0 / config.hz
     wall0 = time.monotonic()
@@ -216,6 +221,7 @@ def run(config: MonitorConfig) -> int:
         counters_seq: dict[int, int] = {}
         world_seen = world_up = False
         world_gone_at: float | None = None
+        newest: dict[str, tuple[int, bytes, int]] = {}   # key → (tag, payload, taken at ns)
         alive_logged = -1
         next_frame = time.monotonic() + period
         next_parent = time.monotonic() + 1.0
@@ -225,6 +231,7 @@ def run(config: MonitorConfig) -> int:
                 item = inbox.get(timeout=timeout)
             except queue.Empty:
                 item = None
+            n_batch = 0
             now_wall_ns = time.time_ns()
             while item is not None:
                 tag, key, payload = item
@@ -243,27 +250,19 @@ def run(config: MonitorConfig) -> int:
                     out.monitor_text(st.t, "INFO", f"world {'up' if world_up else 'gone'}")
                 else:
                     n_msgs += 1
-                    msg = _decode(tag, key, payload, bad)
-                    if msg is not None:
-                        if tag == _BEACON:
-                            st.on_beacon(msg)
-                            if msg.wall_ns:
-                                lags_ms.append((now_wall_ns - msg.wall_ns) / 1e6)
-                        elif tag == _LINKS:
-                            st.on_links(msg)
-                        elif tag == _CMD:
-                            if st.on_command(msg):
-                                out.agent_text(st.t, msg.src, "INFO", "commanding again "
-                                               "(failsafe over)")
-                        elif tag == _STATUS:
-                            for level, text in st.on_status(msg):
-                                out.agent_text(msg.t, msg.src, level, text)
-                        elif tag == _METRICS:
-                            if msg.t > metrics_t:
-                                metrics_rows.append(msg)
-                                metrics_t = msg.t
-                        elif tag == _CLOCK:
-                            st.on_clock(msg.t)
+                    if tag == _METRICS:
+                        msg = _decode(tag, key, payload, bad)
+                        if msg is not None and msg.t > metrics_t:
+                            metrics_rows.append(msg)
+                            metrics_t = msg.t
+                    else:
+                        # decimation: only the newest payload per key is decoded, per frame
+                        newest[key] = (tag, payload, now_wall_ns)
+                n_batch += 1
+                if n_batch % 512 == 0:
+                    now_wall_ns = time.time_ns()
+                    if time.monotonic() >= next_frame:
+                        break                  # draw the frame; the rest waits in the queue
                 try:
                     item = inbox.get_nowait()
                 except queue.Empty:
@@ -273,6 +272,26 @@ def run(config: MonitorConfig) -> int:
                 continue
             # ---- one frame
             c0 = time.process_time()
+            for key, (tag, payload, got_ns) in newest.items():
+                msg = _decode(tag, key, payload, bad)
+                if msg is None:
+                    continue
+                if tag == _BEACON:
+                    st.on_beacon(msg)
+                    if msg.wall_ns:
+                        lags_ms.append((got_ns - msg.wall_ns) / 1e6)
+                elif tag == _LINKS:
+                    st.on_links(msg)
+                elif tag == _CMD:
+                    if st.on_command(msg):
+                        out.agent_text(st.t, msg.src, "INFO", "commanding again (failsafe "
+                                                              "over)")
+                elif tag == _STATUS:
+                    for level, text in st.on_status(msg):
+                        out.agent_text(msg.t, msg.src, level, text)
+                elif tag == _CLOCK:
+                    st.on_clock(msg.t)
+            newest.clear()
             f = st.frame()
             if len(f):
                 out.frame(f, trails)
@@ -299,6 +318,10 @@ def run(config: MonitorConfig) -> int:
                 out.impairment(st.t, ranges)
                 imp_logged = ranges
             _counters(st, out, counters_due, counters_seq, now, config.counters_every_s)
+            if lags_ms:
+                lag_p50.append(float(np.median(lags_ms)))
+                lag_p99.append(float(np.percentile(lags_ms, 99)))
+                lags_ms.clear()
             frame_cpu_ms.append((time.process_time() - c0) * 1e3)
             now = time.monotonic()
             next_frame += period
@@ -329,10 +352,15 @@ def run(config: MonitorConfig) -> int:
         "cpu_fraction": cpu / wall if wall > 0 else 0.0, "frames": frames,
         "messages": n_msgs, "bad_messages": bad.total, "agents_seen": len(st.agents),
         "frames_behind": behind,
-        "lag_ms_p50": float(np.median(lags_ms)) if lags_ms else None,
-        "lag_ms_p99": float(np.percentile(lags_ms, 99)) if lags_ms else None,
-        "shown_lag_ms_p50": float(np.median(shown_ms)) if shown_ms else None,
-        "frame_cpu_ms_p50": float(np.median(frame_cpu_ms)) if frame_cpu_ms else None,
+        # lags: per frame the median (p99) of the beacons taken since the previous frame,
+        # then the median of those over frames; first/last quarter of the run likewise
+        "lag_ms_p50": _med(lag_p50),
+        "lag_ms_p99": _med(lag_p99),
+        "lag_ms_p50_first_quarter": _med(list(lag_p50)[:len(lag_p50) // 4]),
+        "lag_ms_p50_last_quarter": _med(list(lag_p50)[-(len(lag_p50) // 4):]
+                                        if len(lag_p50) >= 4 else []),
+        "shown_lag_ms_p50": _med(shown_ms),
+        "frame_cpu_ms_p50": _med(frame_cpu_ms),
         "rrd": str(config.rrd) if config.rrd else None,
     }
     lag = "-" if stats["lag_ms_p50"] is None else f"{stats['lag_ms_p50']:.1f} ms"
@@ -343,6 +371,10 @@ def run(config: MonitorConfig) -> int:
     if config.stats_json is not None:
         config.stats_json.write_text(json.dumps(stats, indent=2) + "\n")
     return 0
+
+
+def _med(values) -> float | None:
+    return float(np.median(list(values))) if len(values) else None
 
 
 def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int], now: float,
