@@ -28,7 +28,7 @@ import logging
 import math
 import queue
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from agent.control import ned_velocity_setpoint
 from agent.core import AgentCore, AgentParams
@@ -105,7 +105,13 @@ def run(config: FixedWingConfig) -> int:
     swarm, i = config.swarm, config.params.agent_id
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     install_stop_signals(inbox, _STOP)
-    core = AgentCore(config.params)
+    # Telemetry (GLOBAL_POSITION_INT) is asked for at the control rate, and the core acts
+    # on the first fix at or after its next control time. The vehicle's fixes sit on its
+    # own step grid (120 Hz for JSBSim), so one may come a step early; with the period
+    # exactly the telemetry's, that fix would be skipped and the rate halved for a cycle.
+    # A control period 10 % shorter acts on every fix.
+    telemetry_hz = max(config.params.control_rate_hz or config.params.rate_hz, 10.0)
+    core = AgentCore(replace(config.params, control_rate_hz=1.1 * telemetry_hz))
     ctl = core.control_params
     bad_beacon = SourceLog(log, "bad beacon")
     bad_netem = SourceLog(log, "bad netem")
@@ -130,9 +136,8 @@ def run(config: FixedWingConfig) -> int:
                     return 1
         if stop_reason is not None:
             return 0
-        rate = max(config.params.control_rate_hz or config.params.rate_hz, 10.0)
         try:
-            link.set_message_interval("GLOBAL_POSITION_INT", rate)
+            link.set_message_interval("GLOBAL_POSITION_INT", telemetry_hz)
             if not link.telemetry.armed:
                 link.arm()
         except CommandTimeout as err:

@@ -268,6 +268,7 @@ class _State:
     beacons: dict[int, Beacon] = field(default_factory=dict)   # fixed-wing agents' latest
     orbit: Any = None                          # world.metrics.OrbitCheck, latest
     orbit_below_since: float | None = None
+    orbit_t: float = 0.0                       # the oldest of the aircraft's latest beacons
 
 
 def run(config: UpConfig) -> int:
@@ -384,8 +385,10 @@ def run(config: UpConfig) -> int:
                 flying = expected & vehicle_ids
                 _check_orbits(st, scn, flying if flying == vehicle_ids else set())
                 expected -= vehicle_ids
+            # Held in the aircraft's own time (their beacons'), which lags the world's
+            # clock when a bridge cannot keep up with the speed.
             orbits_ok = not vehicle_ids or (st.orbit_below_since is not None and (
-                t - st.orbit_below_since >= scn.convergence.hold_s - 1e-9))
+                st.orbit_t - st.orbit_below_since >= scn.convergence.hold_s - 1e-9))
             if not expected and vehicle_ids:           # aircraft only
                 if orbits_ok and not pending and remote <= st.ever_alive:
                     st.below_since = st.orbit_below_since
@@ -567,7 +570,7 @@ def _check_orbits(st: _State, scn: Scenario, expected: set[int]) -> None:
     check = orbit_convergence(np.array([b.position for b in bs]), scn.loiter_radius_m or 0.0,
                               scn.convergence.delta_m)
     st.orbit = check
-    t = min(b.t for b in bs)
+    t = st.orbit_t = min(b.t for b in bs)
     if check.converged:
         if st.orbit_below_since is None:
             st.orbit_below_since = t
@@ -701,6 +704,7 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
         "orbit": None if st.orbit is None else {
             "converged": bool(st.orbit.converged), "centre_m": list(st.orbit.centre_m),
             "spread_m": st.orbit.spread_m, "limit_m": st.orbit.limit_m,
+            "distances_m": list(st.orbit.distances_m),
             "loiter_radius_m": scn.loiter_radius_m,
             "ids": sorted(st.beacons)},
         "agents": agents,

@@ -217,6 +217,7 @@ class OrbitCheck:
     centre_m: tuple[float, float]       # the common centre (horizontal, m)
     spread_m: float                     # the largest aircraft distance from it, m
     limit_m: float                      # R + δ
+    distances_m: tuple[float, ...] = ()  # each aircraft's horizontal distance from it, m
 
 
 def orbit_convergence(positions_m: np.ndarray, radius_m: float, delta_m: float) -> OrbitCheck:
@@ -235,5 +236,7 @@ def orbit_convergence(positions_m: np.ndarray, radius_m: float, delta_m: float) 
         raise ValueError(f"radius_m and delta_m must be ≥ 0; got {radius_m}, {delta_m}")
     centre, spread = enclosing_circle(P[:, :2])
     limit = radius_m + delta_m
+    dist = np.sqrt(((P[:, :2] - centre) ** 2).sum(axis=1))
     return OrbitCheck(converged=spread <= limit, centre_m=(float(centre[0]), float(centre[1])),
-                      spread_m=spread, limit_m=limit)
+                      spread_m=spread, limit_m=limit,
+                      distances_m=tuple(float(d) for d in dist))
