@@ -217,6 +217,7 @@ def run(config: MonitorConfig) -> int:
         metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
         metrics_t = -1.0
         imp_logged: dict[str, tuple[float, float]] = {}
+        imp_due = 0.0
         counters_due: dict[int, float] = {}
         counters_seq: dict[int, int] = {}
         world_seen = world_up = False
@@ -314,9 +315,10 @@ def run(config: MonitorConfig) -> int:
             statuses = [a.status for a in st.agents.values()
                         if a.status is not None and a.alive]
             ranges = impairment_ranges(s.impairment for s in statuses)
-            if ranges and ranges != imp_logged:
-                out.impairment(st.t, ranges)
+            if ranges and (ranges != imp_logged or now >= imp_due):
+                out.impairment(st.t, ranges)       # on a change, and once a second
                 imp_logged = ranges
+                imp_due = now + 1.0
             _counters(st, out, counters_due, counters_seq, now, config.counters_every_s)
             if lags_ms:
                 lag_p50.append(float(np.median(lags_ms)))

@@ -77,7 +77,8 @@ def blueprint(air: bool = True) -> rrb.Blueprint:
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2] if air else None),
                        rrb.Vertical(*right, row_shares=[2, 2, 1, 2]), column_shares=[3, 2]),
         rrb.TimePanel(state="collapsed"),
-        collapse_panels=False,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )
 
 

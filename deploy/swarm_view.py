@@ -158,11 +158,14 @@ def impairment_ranges(configs: Iterable[ImpairmentConfig]) -> dict[str, tuple[fl
     return out
 
 
-def status_events(prev: AgentStatus | None, cur: AgentStatus) -> list[tuple[str, str]]:
+def status_events(prev: AgentStatus | None, cur: AgentStatus,
+                  ever_heard: bool = True) -> list[tuple[str, str]]:
     """Warnings and notes (level, text) from one agent's status compared with its last.
 
     Levels are Rerun's: "INFO", "WARN". Counters only grow within one agent's run; a
-    counter that shrank means the agent restarted.
+    counter that shrank means the agent restarted. Isolation is reported when the table
+    empties (not at start-up, before the agent has heard anyone), and its end only if
+    the agent had heard someone before (``ever_heard``).
     """
     out: list[tuple[str, str]] = []
     if prev is not None and (cur.sent < prev.sent or cur.received < prev.received):
@@ -176,9 +179,9 @@ def status_events(prev: AgentStatus | None, cur: AgentStatus) -> list[tuple[str,
     if rejected > 0:
         out.append(("WARN", f"{rejected} beacon payload(s) rejected (malformed, spoofed "
                             "or absurd)"))
-    if not cur.table and (prev is None or prev.table) and cur.t > 0.0:
+    if not cur.table and prev is not None and prev.table:
         out.append(("WARN", "neighbour table empty: no guidance (isolated)"))
-    if prev is not None and not prev.table and cur.table:
+    if prev is not None and not prev.table and cur.table and ever_heard:
         out.append(("INFO", f"hears neighbours again ({len(cur.table)} in the table)"))
     if prev is not None and cur.impairment != prev.impairment:
         out.append(("INFO", f"impairment now {cur.impairment.describe()}"))
@@ -203,6 +206,7 @@ class AgentView:
     status: AgentStatus | None = None
     eps_m: float | None = None          # from the scenario, when the monitor has one
     silent: bool = False                # the failsafe warning is raised
+    ever_heard: bool = False            # its neighbour table was non-empty at least once
 
 
 @dataclass(frozen=True)
@@ -312,7 +316,9 @@ class SwarmState:
         a.status = s
         a.kind = s.kind
         self._time(s.t)
-        return status_events(held, s)
+        events = status_events(held, s, ever_heard=a.ever_heard)
+        a.ever_heard = a.ever_heard or bool(s.table)
+        return events
 
     def on_alive(self, agent_id: int, alive: bool) -> None:
         a = self.agent(agent_id)

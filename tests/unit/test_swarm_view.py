@@ -114,6 +114,10 @@ def test_status_events():
     assert iso == [("WARN", "neighbour table empty: no guidance (isolated)")]
     back = sv.status_events(status(3, table=()), status(3, t=2.0, table=(1, 2)))
     assert back[0][0] == "INFO" and "2 in the table" in back[0][1]
+    # at start-up an empty table is no news, and filling it is no "again"
+    assert sv.status_events(None, status(3, table=())) == []
+    assert sv.status_events(status(3, t=0.0, table=()), status(3, t=0.5, table=(1,)),
+                            ever_heard=False) == []
     restart = sv.status_events(status(3, sent=10), status(3, t=2.0, sent=1))
     assert restart[0] == ("WARN", "counters went back: the agent restarted")
     imp = sv.status_events(first, status(3, t=2.0, impairment=ImpairmentConfig(loss=0.5)))
@@ -178,6 +182,10 @@ def test_final_status_removes_and_silence_is_reported_once():
     out = st.newly_silent(0.5)
     assert [i for i, _ in out] == [1] and out[0][1] == pytest.approx(0.7)
     assert st.newly_silent(0.5) == []
+    assert st.on_status(status(1, t=1.0, seq=0, table=())) == []     # start-up: no news
+    assert st.on_status(status(1, t=1.1, seq=1, table=(2,))) == []
+    assert st.on_status(status(1, t=1.2, seq=2, table=()))[0][0] == "WARN"
+    assert st.on_status(status(1, t=1.3, seq=3, table=(2,)))[0][0] == "INFO"
     assert st.on_command(Command(src=1, seq=1, t=1.7, kind="single_integrator",
                                  u=(0.0, 0.0), next_t=1.8)) is True
     st.on_status(status(1, t=2.0, final=True))
