@@ -145,6 +145,7 @@ def run(config: FixedWingConfig) -> int:
         log.info("agent %d: vehicle system %s on %s, mode %s", i, link.target_system,
                  config.mavlink, link.telemetry.mode_name)
         guided = False          # GUIDED only once the first setpoint is streaming
+        guided_t: float | None = None
 
         # ------------------------------------------------------------ the swarm
         bus = Bus(config.session)
@@ -189,7 +190,7 @@ def run(config: FixedWingConfig) -> int:
                 else:
                     sent = _act(core, odom, link, pub_beacon, pub_links, pub_status)
                     if sent and not guided:
-                        guided = True
+                        guided, guided_t = True, t_fix
                         try:
                             result = link.set_mode("GUIDED")
                             if result != 0:
@@ -211,8 +212,10 @@ def run(config: FixedWingConfig) -> int:
                 next_parent_check = now + 1.0
                 if not parent_alive(config.parent_pid):
                     stop_reason = "parent exited"
-        log.info("agent %d stopping (%s); %d setpoints sent, %d bad telemetry", i,
-                 stop_reason, link.setpoints_sent, bad_telemetry)
+        span = (last_fix_t - guided_t) if guided_t is not None and last_fix_t else 0.0
+        log.info("agent %d stopping (%s); %d setpoints sent in %.1f s of vehicle time in "
+                 "GUIDED (%.1f Hz), %d bad telemetry", i, stop_reason, link.setpoints_sent,
+                 span, link.setpoints_sent / span if span > 0 else 0.0, bad_telemetry)
         try:
             pub_status.put(codec.encode(core.status(final=True)))
         except codec.EncodeError:

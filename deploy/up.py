@@ -578,6 +578,23 @@ def _check_orbits(st: _State, scn: Scenario, expected: set[int]) -> None:
         st.orbit_below_since = None
 
 
+def _orbit_radii(st: _State, scn: Scenario) -> dict[str, Any]:
+    """How the aircraft orbit, from their last beacons: each one's orbit centre
+    (agent.control.orbit_centres), their spread, and each aircraft's distance from the
+    mean orbit centre (≈ R when they orbit one point)."""
+    from agent.control import orbit_centres
+
+    if not st.beacons:
+        return {}
+    bs = [st.beacons[i] for i in sorted(st.beacons)]
+    P = np.array([b.position for b in bs])
+    O = orbit_centres(P, np.array([b.velocity for b in bs]), scn.loiter_radius_m or 0.0)
+    c = O[:, :2].mean(axis=0)
+    return {"orbit_centres_spread_m": float(np.ptp(O[:, :2], axis=0).max()),
+            "radii_m": [float(r) for r in np.linalg.norm(P[:, :2] - c, axis=1)],
+            "altitudes_m": [float(z) for z in P[:, 2]]}
+
+
 def _say(out: TextIO, tty: bool, text: str) -> None:
     if tty:
         out.write("\r\033[K")
@@ -706,7 +723,7 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
             "spread_m": st.orbit.spread_m, "limit_m": st.orbit.limit_m,
             "distances_m": list(st.orbit.distances_m),
             "loiter_radius_m": scn.loiter_radius_m,
-            "ids": sorted(st.beacons)},
+            "ids": sorted(st.beacons), **_orbit_radii(st, scn)},
         "agents": agents,
         "totals": {**tot, "loss_fraction": (tot["dropped"] / tot["received"]
                                             if tot["received"] else 0.0)},

@@ -110,19 +110,14 @@ def test_three_jsbsim_aircraft_rendezvous_and_orbit_faster_than_real_time(tmp_pa
         # speed (a loaded machine: seen at load ~35 on 2 cores) flies behind the world's
         # clock, and its agent then refuses the others' beacons for a while. Bound it.
         assert a["rejected"] <= 0.25 * a["received"], (i, a)
-    tallies = 0
     for i in (1, 2, 3):
         assert f"[bridge {i}] rdv uav-bridge: system {i} (jsbsim c172x)" in text
         assert f"agent {i}: GUIDED, streaming setpoints" in text
-        # The bridge's own tally at exit: ≥ 10 packets (setpoints, and 1 Hz heartbeats)
-        # per sim second, bar the first 20 s. (A bridge SIGKILLed after the 3 s grace of
-        # a loaded machine prints none.)
-        m = re.search(rf"\[bridge {i}\] rdv uav-bridge: system {i}: ([\d.]+) s sim in .*?; "
-                      r"(\d+) messages in", text)
-        if m:
-            tallies += 1
-            assert int(m.group(2)) >= 11.0 * (float(m.group(1)) - 20.0), m.groups()
-    assert tallies >= 1, text[-3000:]
+        # Setpoints streamed at ≥ 10 Hz of sim time (20 Hz asked; a fix the agent reads
+        # late, in one batch with the next, costs one).
+        m = re.search(rf"agent {i} stopping \(SIGTERM\); (\d+) setpoints sent in ([\d.]+) s "
+                      r"of vehicle time in GUIDED \(([\d.]+) Hz\)", text)
+        assert m and float(m.group(2)) > 30.0 and float(m.group(3)) >= 10.0, text[-3000:]
     assert "Traceback" not in text
     # Nothing outlives the launcher: world, bridges and agents are all gone.
     assert len(seen) >= 7, sorted(seen)
