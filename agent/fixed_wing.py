@@ -107,11 +107,12 @@ def run(config: FixedWingConfig) -> int:
     install_stop_signals(inbox, _STOP)
     # Telemetry (GLOBAL_POSITION_INT) is asked for at the control rate, and the core acts
     # on the first fix at or after its next control time. The vehicle's fixes sit on its
-    # own step grid (120 Hz for JSBSim), so one may come a step early; with the period
-    # exactly the telemetry's, that fix would be skipped and the rate halved for a cycle.
-    # A control period 10 % shorter acts on every fix.
+    # own step grid (120 Hz for JSBSim, 50 Hz for the point mass: 20 Hz comes as 0.04 s
+    # and 0.06 s gaps there), so one may come a step early; with the period exactly the
+    # telemetry's, that fix would be skipped and the rate halved for a cycle. A control
+    # period of 0.7 telemetry periods acts on every fix.
     telemetry_hz = max(config.params.control_rate_hz or config.params.rate_hz, 10.0)
-    core = AgentCore(replace(config.params, control_rate_hz=1.1 * telemetry_hz))
+    core = AgentCore(replace(config.params, control_rate_hz=telemetry_hz / 0.7))
     ctl = core.control_params
     bad_beacon = SourceLog(log, "bad beacon")
     bad_netem = SourceLog(log, "bad netem")
