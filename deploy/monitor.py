@@ -346,7 +346,7 @@ def run(config: MonitorConfig) -> int:
         _counters(st, out, counters_due, counters_seq, math.inf, 0.0)
     finally:
         bus.close()
-        rec.flush()
+        out.close()          # flush, and close the file with its footer
     wall = time.monotonic() - wall0
     cpu = _cpu_s() - cpu0
     stats = {

@@ -38,8 +38,8 @@ import rerun.blueprint as rrb
 
 from deploy.swarm_view import Frame, Trails, kind_color
 
-__all__ = ["APP_ID", "TIMELINE", "MonitorLog", "SinkSpec", "blueprint", "log_sim_run",
-           "open_recording"]
+__all__ = ["APP_ID", "TIMELINE", "MonitorLog", "SinkSpec", "blueprint", "close_recording",
+           "log_sim_run", "open_recording", "read_recording", "save_sim_rrd"]
 
 APP_ID = "rdv"
 TIMELINE = "sim_time"
@@ -106,6 +106,14 @@ def open_recording(spec: SinkSpec, *, air: bool = True, recording_id: str | None
     if name:
         rec.send_recording_name(name)
     return rec, url
+
+
+def close_recording(rec: rr.RecordingStream, timeout_s: float = 30.0) -> None:
+    """Flush and close every sink (a file gets its footer: ``rerun rrd verify`` wants it)."""
+    try:
+        rec.flush(timeout_sec=timeout_s)
+    finally:
+        rec.disconnect()
 
 
 def _rgb(kinds: Sequence[str]) -> np.ndarray:
@@ -259,6 +267,9 @@ class MonitorLog:
     def flush(self) -> None:
         self.rec.flush()
 
+    def close(self) -> None:
+        close_recording(self.rec)
+
 
 def log_sim_run(rec: rr.RecordingStream, times_s: np.ndarray, positions_m: np.ndarray,
                 kinds: Sequence[str], eps_m: np.ndarray, *, guidance: np.ndarray | None = None,
@@ -367,5 +378,5 @@ def save_sim_rrd(result, path: Path, name: str | None = None) -> Path:
                 guidance=result.guidance_trajectory, metric_times_s=steps * dt,
                 metrics={"diameter": np.asarray(result.diameter_m),
                          "d_xm": np.asarray(result.dxm_m)})
-    rec.flush()
+    close_recording(rec)
     return Path(path)

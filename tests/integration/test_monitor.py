@@ -164,3 +164,58 @@ def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path
                        timeout=150)
     assert r.returncode == 0, r.stdout[-3000:]
     assert "[monitor]" not in r.stdout and not (tmp_path / f"rdv-{swarm2}.rrd").exists()
+
+
+@pytest.mark.timeout(120)
+def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_path):
+    """Garbage, a spoofed sender and a valid beacon, published straight to the monitor."""
+    from comms import codec, keys
+    from comms.messages import Beacon
+    from comms.session import Bus, SessionOptions
+
+    swarm = f"monbad-{secrets.token_hex(4)}"
+    port = free_tcp_port()
+    stats = tmp_path / "stats.json"
+    procs = Procs(tmp_path)
+    bus = None
+    try:
+        procs.start("monitor", ["monitor", "--swarm", swarm, "--rrd", str(tmp_path / "b.rrd"),
+                                "--listen", loopback_endpoint(port), "--no-multicast",
+                                "--stats-json", str(stats), "--duration", "60"])
+        wait_for_text(procs, "monitor", "watching swarm", 60)
+        bus = Bus(SessionOptions(connect=(loopback_endpoint(port),), multicast=False))
+
+        def beacon(src: int, seq: int) -> bytes:
+            return codec.encode(Beacon(src=src, seq=seq, t=0.1 * seq, kind="single_integrator",
+                                       position=(1.0, 2.0), velocity=(0.0, 0.0), heading=None,
+                                       wall_ns=time.time_ns()))
+
+        deadline = time.monotonic() + 30
+        seq = 0
+        while True:             # 3 s of traffic at 10 Hz
+            bus.put(keys.beacon(swarm, 3), beacon(3, seq))
+            bus.put(keys.beacon(swarm, 4), b"\x00garbage")
+            bus.put(keys.beacon(swarm, 5), beacon(6, seq))          # spoofed: key 5, src 6
+            bus.put(keys.links(swarm, 3), b"\xc1")
+            seq += 1
+            if seq >= 30:
+                break
+            assert time.monotonic() < deadline
+            time.sleep(0.1)    # pacing the publisher (10 Hz), not a synchronisation
+        os.killpg(procs.procs["monitor"].pid, signal.SIGTERM)
+        procs.procs["monitor"].wait(timeout=30)
+        procs.expected_dead.add("monitor")
+    finally:
+        if bus is not None:
+            bus.close()
+        procs.stop_all()
+        procs.assert_none_left()
+    s = json.loads(stats.read_text())
+    assert s["stop"] == "SIGTERM" and s["frames"] > 0
+    assert s["bad_messages"] >= 3              # at least one per bad source, all counted
+    log = procs.log("monitor")
+    assert s["agents_seen"] >= 1
+    for key in (keys.beacon(swarm, 4), keys.beacon(swarm, 5), keys.links(swarm, 3)):
+        assert log.count(f"bad message from {key}:") == 1, log
+    assert "does not match the key" in log
+    verify(tmp_path / "b.rrd")
