@@ -278,6 +278,7 @@ def run(config: UpConfig) -> int:
     log_q: queue.SimpleQueue = queue.SimpleQueue()
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     children = _Children(log_q)
+    monitor = _Children(log_q)       # the monitor: stopped after the others, so it records
     st = _State()
     user = config.session
 
@@ -324,7 +325,7 @@ def run(config: UpConfig) -> int:
         base = [sys.executable, "-m", "deploy.cli"]
         scenario_path = str(Path(scn.source).resolve())
         zargs = child_opts.to_args()
-        rrd = _start_monitor(config, children, log_q, out, tty, base, scenario_path, zargs)
+        rrd = _start_monitor(config, monitor, log_q, out, tty, base, scenario_path, zargs)
         world = children.spawn("world", [*base, "world", "--swarm", sw, "--scenario",
                                          scenario_path, "--speed", repr(config.speed),
                                          "--log-level", config.log_level, *zargs])
@@ -418,6 +419,7 @@ def run(config: UpConfig) -> int:
         st.stopped_wall = time.monotonic()
         hook = (lambda dt: _pump(inbox, st, scn, dt)) if bus is not None else None
         children.teardown(wait_hook=hook)
+        monitor.teardown()
         if bus is not None:
             _pump(inbox, st, scn, 0.0)
         _print_logs(log_q, out, tty)
@@ -448,7 +450,10 @@ def _start_monitor(config: UpConfig, children: _Children, log_q: queue.SimpleQue
                    out: TextIO, tty: bool, base: list[str], scenario_path: str,
                    zargs: list[str]) -> Path | None:
     """Spawn `rdv monitor` (before the world, so it sees the run from t = 0) and wait for
-    its subscriptions (its "watching swarm" line, 30 s at most). Returns its file."""
+    its subscriptions (its "watching swarm" line, 30 s at most). Returns its file.
+
+    ``children`` holds the monitor alone: it is torn down after the world and the agents,
+    so it records their final statuses and then closes its file."""
     if not config.monitor:
         return None
     rrd = config.rrd
