@@ -100,7 +100,7 @@ def odometry_from_telemetry(agent_id: int, seq: int, t_s: float,
 
 def run(config: FixedWingConfig) -> int:
     """Fly until stopped. Returns the exit status (0; 1 if the vehicle never answered)."""
-    from uav_bridge.link import CommandTimeout, VehicleLink
+    from uav_bridge.link import MODES, CommandTimeout, VehicleLink
 
     swarm, i = config.swarm, config.params.agent_id
     inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -146,7 +146,8 @@ def run(config: FixedWingConfig) -> int:
         log.info("agent %d: vehicle system %s on %s, mode %s", i, link.target_system,
                  config.mavlink, link.telemetry.mode_name)
         guided = False          # GUIDED only once the first setpoint is streaming
-        guided_t: float | None = None
+        guided_mode = MODES["GUIDED"]
+        guided_span_s = 0.0     # vehicle time flown in GUIDED (for the setpoint rate)
 
         # ------------------------------------------------------------ the swarm
         bus = Bus(config.session)
@@ -166,19 +167,36 @@ def run(config: FixedWingConfig) -> int:
         faults_logged = 0
         last_rx_wall = time.monotonic()
         silent = False
+        silences = clock_jumps = 0
+        mode_seen = link.telemetry.mode
         next_parent_check = time.monotonic() + 1.0
         while stop_reason is None:
+            tel = link.telemetry
             if link.poll(0.005):
                 last_rx_wall = time.monotonic()
                 if silent:
-                    silent = False
+                    # A reconnect (maybe a restarted vehicle): hand-shake again, i.e. ask
+                    # for GUIDED with the next setpoint (harmless if it still is).
+                    silent, guided, mode_seen = False, False, None
                     log.info("agent %d: the vehicle is talking again", i)
+                elif guided and tel.mode != mode_seen and mode_seen == guided_mode:
+                    log.warning("agent %d: the vehicle left GUIDED for %s; not overriding",
+                                i, tel.mode_name)
+                mode_seen = tel.mode
             elif not silent and time.monotonic() - last_rx_wall > _SILENT_WALL_S:
                 silent = True
-                log.warning("agent %d: no telemetry for %g s (wall)", i, _SILENT_WALL_S)
-            tel = link.telemetry
+                silences += 1
+                log.warning("agent %d: no telemetry for %g s (wall); the vehicle or the link "
+                            "is gone (%d so far)", i, _SILENT_WALL_S, silences)
             t_fix = tel.position_time_s
             if t_fix is not None and t_fix != last_fix_t:
+                if last_fix_t is not None and t_fix < last_fix_t - 1.0:
+                    clock_jumps += 1
+                    log.warning("agent %d: the vehicle's clock went back from %.2f to %.2f s "
+                                "(a restart?); older fixes are ignored until it catches up",
+                                i, last_fix_t, t_fix)
+                elif guided and last_fix_t is not None and t_fix - last_fix_t < 1.0:
+                    guided_span_s += t_fix - last_fix_t
                 last_fix_t = t_fix
                 odom = odometry_from_telemetry(i, odom_seq, t_fix, tel.position_enu_m,
                                                tel.velocity_enu_mps)
@@ -191,7 +209,7 @@ def run(config: FixedWingConfig) -> int:
                 else:
                     sent = _act(core, odom, link, pub_beacon, pub_links, pub_status)
                     if sent and not guided:
-                        guided, guided_t = True, t_fix
+                        guided = True
                         try:
                             result = link.set_mode("GUIDED")
                             if result != 0:
@@ -206,17 +224,22 @@ def run(config: FixedWingConfig) -> int:
                         for f in core.faults[faults_logged:]:
                             log.error("agent %d: %s", i, f)
                         faults_logged = len(core.faults)
-            link.tick()
+            # On the vehicle's clock; while it is silent that clock stands still, so keep
+            # the heartbeat going on wall time: a vehicle that listens (udpin) and comes
+            # back only answers a companion it hears from.
+            link.tick(time.monotonic() if silent else None)
             stop_reason = _drain(inbox, core, bad_beacon, bad_netem)
             now = time.monotonic()
             if stop_reason is None and now >= next_parent_check:
                 next_parent_check = now + 1.0
                 if not parent_alive(config.parent_pid):
                     stop_reason = "parent exited"
-        span = (last_fix_t - guided_t) if guided_t is not None and last_fix_t else 0.0
+        span = guided_span_s
         log.info("agent %d stopping (%s); %d setpoints sent in %.1f s of vehicle time in "
-                 "GUIDED (%.1f Hz), %d bad telemetry", i, stop_reason, link.setpoints_sent,
-                 span, link.setpoints_sent / span if span > 0 else 0.0, bad_telemetry)
+                 "GUIDED (%.1f Hz), %d bad telemetry, %d silences, %d clock jumps", i,
+                 stop_reason, link.setpoints_sent, span,
+                 link.setpoints_sent / span if span > 0 else 0.0, bad_telemetry, silences,
+                 clock_jumps)
         try:
             pub_status.put(codec.encode(core.status(final=True)))
         except codec.EncodeError:
