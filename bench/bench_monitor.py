@@ -13,9 +13,11 @@ monitor is the real ``rdv monitor`` process (recording to a file, 10 Hz frames);
   waiting for the next frame, ≤ 100 ms at 10 Hz);
 * frames behind: frames that finished after the next one was due.
 
-"Keeps up" means the receive lag stays flat (the last quarter's median is not above the
-first's by more than a frame period) and no frames fall behind. A synthetic publisher is
-used instead of 200 agent processes, which this 2-core machine cannot run at 10 Hz.
+"Keeps up" means: every message published is taken (>= 99.5 %; Zenoh drops puts to a
+receiver that does not drain them), the receive lag stays flat (the last quarter's
+median is not above the first's by more than a frame period) and at most 5 % of the
+frames fall behind. The figures depend on the machine's load (printed). A synthetic
+publisher is used instead of 200 agent processes, which this 2-core machine cannot run at 10 Hz.
 
     .venv/bin/python bench/bench_monitor.py [--agents 200] [--rate 10] [--duration 20]
 """
@@ -26,6 +28,7 @@ import argparse
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -125,7 +128,7 @@ def main() -> int:
         mon = subprocess.Popen(
             [sys.executable, "-m", "deploy.cli", "monitor", "--swarm", swarm, "--rrd", str(rrd),
              "--listen", loopback_endpoint(port), "--no-multicast", "--stats-json",
-             str(stats_path), "--duration", str(args.duration + 3.0)],
+             str(stats_path)],
             cwd=REPO, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.monotonic() + 60
         while "watching swarm" not in Path(log.name).read_text():
@@ -135,24 +138,38 @@ def main() -> int:
                 return 1
             time.sleep(0.05)   # polling the monitor's log for readiness, with a deadline
         bus = Bus(SessionOptions(connect=(loopback_endpoint(port),), multicast=False))
+        deadline = time.monotonic() + 30
+        while bus.peer_count() == 0:
+            if time.monotonic() > deadline:
+                print("the load generator did not reach the monitor")
+                return 1
+            time.sleep(0.05)   # polling for the Zenoh link, with a deadline
+        time.sleep(1.0)        # warm-up: the monitor's subscriptions reach the publisher
+        t_pub = time.monotonic()
         try:
             pub = publish(bus, swarm, args.agents, args.rate, args.duration)
         finally:
+            pub_wall = time.monotonic() - t_pub
+            time.sleep(1.0)    # let the last messages arrive before stopping the monitor
             bus.close()
+            os.killpg(mon.pid, signal.SIGTERM)
         mon.wait(timeout=60)
         stats = json.loads(stats_path.read_text())
         rrd_mb = rrd.stat().st_size / 1e6 if rrd.exists() else 0.0
     first = stats["lag_ms_p50_first_quarter"]
     last = stats["lag_ms_p50_last_quarter"]
-    kept_up = (stats["frames_behind"] == 0 and first is not None and last is not None
-               and last - first <= 1000.0 / 10)
+    fps = stats["frames"] / stats["wall_s"]
+    kept_up = (first is not None and last is not None and last - first <= 1000.0 / 10
+               and stats["messages"] >= 0.995 * pub["messages_sent"]
+               and stats["frames_behind"] <= 0.05 * stats["frames"])
     msgs_per_s = pub["messages_sent"] / args.duration
     print(f"rdv monitor, {args.agents} agents at {args.rate:g} Hz (beacon + links + cmd each; "
           f"status 2 Hz; clock, metrics), {args.duration:g} s, {os.cpu_count()} CPUs, load "
           f"avg {os.getloadavg()[0]:.1f}")
     print(f"  published {pub['messages_sent']} messages ({msgs_per_s:.0f}/s; publisher late "
-          f"ticks {pub['publisher_late_ticks']}/{pub['ticks']}); monitor took "
-          f"{stats['messages']} ({stats['bad_messages']} bad), {stats['frames']} frames")
+          f"ticks {pub['publisher_late_ticks']}/{pub['ticks']}, {pub_wall:.1f} s wall); monitor "
+          f"took {stats['messages']} ({stats['bad_messages']} bad), {stats['frames']} frames "
+          f"({fps:.1f} per s over its {stats['wall_s']:.1f} s)")
     print(f"  monitor CPU: {100 * stats['cpu_fraction']:.1f} % of one core over its whole run "
           f"({stats['cpu_s']:.1f} s CPU / {stats['wall_s']:.1f} s wall); frame work median "
           f"{stats['frame_cpu_ms_p50']:.2f} ms CPU per frame")
