@@ -1,0 +1,53 @@
+"""rdv monitor's flags → MonitorConfig (no Zenoh, no Rerun)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from comms.config import ConfigError
+from deploy.cli import build_parser
+from deploy.monitor import config_from_args
+
+pytestmark = pytest.mark.unit
+
+
+def cfg(*argv: str):
+    return config_from_args(build_parser("monitor").parse_args(["monitor", *argv]))
+
+
+def test_default_sink_is_a_file_named_after_the_swarm():
+    c = cfg("--swarm", "s1")
+    assert c.rrd == Path("rdv-s1.rrd") and not c.spawn and c.connect_url is None
+    assert c.hz == 10.0 and c.session.connect == ()
+
+
+def test_connect_splits_viewer_urls_from_zenoh_endpoints():
+    c = cfg("--swarm", "s1", "--connect", "rerun+http://127.0.0.1:9876/proxy",
+            "tcp/127.0.0.1:7447", "--no-multicast")
+    assert c.connect_url == "rerun+http://127.0.0.1:9876/proxy"
+    assert c.session.connect == ("tcp/127.0.0.1:7447",)
+    assert c.rrd is None                      # a viewer was given: no default file
+    c = cfg("--swarm", "s1", "--spawn", "--rrd", "x.rrd")
+    assert c.spawn and c.rrd == Path("x.rrd")
+
+
+def test_scenario_gives_eps_per_agent_and_the_failsafe_timeout():
+    c = cfg("--swarm", "s1", "--scenario", "ten")
+    assert c.eps_m == 1.0 and len(c.eps_by_id) == 10 and c.command_timeout_s == 0.5
+    assert c.air is False                     # a 2-D scenario: no 3-D view
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (("--swarm", "a/b"), "--swarm"),
+    (("--swarm", "s", "--rrd", "x.txt"), "--rrd"),
+    (("--swarm", "s", "--hz", "0"), "--hz"),
+    (("--swarm", "s", "--viewer", "localhost:9876"), "--viewer"),
+    (("--swarm", "s", "--connect", "rerun+http://a:1/proxy", "rerun+http://b:1/proxy"),
+     "--connect"),
+])
+def test_bad_flags_are_config_errors_naming_the_flag(argv, flag):
+    with pytest.raises(ConfigError) as e:
+        cfg(*argv)
+    assert e.value.field == flag
