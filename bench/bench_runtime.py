@@ -475,9 +475,18 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
     if len(win) >= 2:
         a, b = win[0], win[-1]
         dw = b.wall - a.wall
-        cpu = {pid: 100.0 * (b.cpu[pid] - a.cpu[pid]) / dw for pid in b.cpu if pid in a.cpu}
-        agent_cpu = [v for pid, v in cpu.items() if b.role.get(pid) == "agent"]
-        world_cpu = [v for pid, v in cpu.items() if b.role.get(pid) == "world"]
+        # Per process, between its first and last sample in the window (some leave early).
+        first: dict[int, Sample] = {}
+        last: dict[int, Sample] = {}
+        for s in win:
+            for pid in s.cpu:
+                first.setdefault(pid, s)
+                last[pid] = s
+        cpu = {pid: 100.0 * (last[pid].cpu[pid] - first[pid].cpu[pid])
+               / (last[pid].wall - first[pid].wall)
+               for pid in first if last[pid].wall - first[pid].wall >= 0.5 * dw}
+        agent_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "agent"]
+        world_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "world"]
         res.cpu_med = _median(agent_cpu)
         res.cpu_max = max(agent_cpu) if agent_cpu else None
         res.world_cpu = world_cpu[0] if world_cpu else None
@@ -620,6 +629,10 @@ def main() -> int:
                     help="ladder sizes to run a second time (e.g. 30,50 on a loaded machine)")
     ap.add_argument("--big", default="100,200,500",
                     help="swarm sizes with several agents per process")
+    ap.add_argument("--big-lockstep-only", action="store_true",
+                    help="several agents per process: lockstep only (skip the real-time try)")
+    ap.add_argument("--big-realtime-only", action="store_true",
+                    help="several agents per process: real time only, stop at the first failure")
     ap.add_argument("--per-process", type=int, default=100, metavar="P",
                     help="agents per process for --big (default 100)")
     ap.add_argument("--hold", type=float, default=5.0,
@@ -661,7 +674,7 @@ def main() -> int:
                     log(f"N = {n} did not keep real time: the ladder stops here")
                     break
         if not args.skip_big:
-            rt_failed = False
+            rt_failed = args.big_lockstep_only
             for n in big_ns:
                 p = min(args.per_process, n)
                 r = None
@@ -670,6 +683,9 @@ def main() -> int:
                                 wall_budget_s=120.0 + 0.2 * n + 3.0 * args.timeout, **common)
                     big.append(r)
                     rt_failed = not r.realtime
+                    if rt_failed and args.big_realtime_only:
+                        log(f"N = {n} did not keep real time: stopping here")
+                        break
                 if r is None or not r.realtime:
                     r = run_one(n, p, 0.0, timeout_s=args.timeout, hold_s=1.0,
                                 wall_budget_s=args.lockstep_wall_budget, **common)
