@@ -252,7 +252,7 @@ def run(config: MonitorConfig) -> int:
                 else:
                     n_msgs += 1
                     if tag == _METRICS:
-                        msg = _decode(tag, key, payload, bad)
+                        msg = _decode(tag, key, payload, bad, out, st.t)
                         if msg is not None and msg.t > metrics_t:
                             metrics_rows.append(msg)
                             metrics_t = msg.t
@@ -274,7 +274,7 @@ def run(config: MonitorConfig) -> int:
             # ---- one frame
             c0 = time.process_time()
             for key, (tag, payload, got_ns) in newest.items():
-                msg = _decode(tag, key, payload, bad)
+                msg = _decode(tag, key, payload, bad, out, st.t)
                 if msg is None:
                     continue
                 if tag == _BEACON:
@@ -394,14 +394,23 @@ def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int], n
         seq[a.agent_id] = s.seq
 
 
-def _decode(tag: int, key: str, payload: bytes, bad: SourceLog):
-    """The message, or None (counted and logged once per key) if it is not valid."""
+def _decode(tag: int, key: str, payload: bytes, bad: SourceLog, out=None, t: float = 0.0):
+    """The message, or None if it is not valid: counted, and logged once per key (to
+    stderr, and to the recording's ``monitor/log`` when ``out`` is given)."""
     try:
         msg = codec.decode(payload, _TYPES[tag])
     except codec.DecodeError as err:
-        bad(key, str(err))
+        _bad(bad, key, str(err), out, t)
         return None
     if tag in _PER_AGENT and keys.agent_id_from_key(key) != msg.src:
-        bad(key, f"sender {msg.src} does not match the key")
+        _bad(bad, key, f"sender {msg.src} does not match the key", out, t)
         return None
     return msg
+
+
+def _bad(bad: SourceLog, key: str, detail: str, out, t: float) -> None:
+    first = key not in bad.counts
+    bad(key, detail)
+    if first and out is not None:
+        out.monitor_text(t, "WARN", f"bad message from {key}: {detail} (further ones from "
+                                    "there are only counted)")

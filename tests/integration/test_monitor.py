@@ -219,3 +219,7 @@ def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_pat
         assert log.count(f"bad message from {key}:") == 1, log
     assert "does not match the key" in log
     verify(tmp_path / "b.rrd")
+    from deploy.rerun_log import read_recording
+
+    texts = [t[0] for t in read_recording(tmp_path / "b.rrd")["/monitor/log"]["TextLog:text"]]
+    assert sum(t.startswith("bad message from") for t in texts) == 3, texts
