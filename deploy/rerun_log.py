@@ -28,6 +28,7 @@ agent per frame: a per-agent ``log`` costs ~0.2 ms, a 200-agent batch ~0.4 ms.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,7 +96,8 @@ def open_recording(spec: SinkSpec, *, air: bool = True, recording_id: str | None
         url = server.uri
         sinks.append(server)
     if spec.spawn:
-        rr.spawn(connect=False)           # a viewer on the default port, then stream to it
+        exe = Path(sys.executable).with_name("rerun")     # the venv's viewer, if PATH lacks it
+        rr.spawn(connect=False, executable_path=str(exe) if exe.exists() else None)
         sinks.append(rr.GrpcSink())
     if spec.connect is not None:
         sinks.append(rr.GrpcSink(spec.connect))
