@@ -180,8 +180,9 @@ def run(config: MonitorConfig) -> int:
     rec, url = rerun_log.open_recording(spec, air=config.air, name=f"rdv swarm {sw}")
     out = rerun_log.MonitorLog(rec, air=config.air)
     if url:
-        print(f"rdv monitor: serving the recording at {url}  (open it with: rerun {url})",
-              flush=True)
+        here = url.replace("0.0.0.0", "127.0.0.1")   # it listens on every interface
+        print(f"rdv monitor: serving the recording at {url}  (open it with: rerun {here}, "
+              "or from another host with its address)", flush=True)
     if config.rrd is not None:
         print(f"rdv monitor: recording swarm {sw!r} to {config.rrd}  (open it with: rerun "
               f"{config.rrd})", flush=True)
