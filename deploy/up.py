@@ -457,7 +457,7 @@ def _start_monitor(config: UpConfig, children: _Children, log_q: queue.SimpleQue
     if not config.monitor:
         return None
     rrd = config.rrd
-    sink = ["--spawn"] if rrd is None and has_display() else []
+    sink = ["--spawn"] if has_display() else []      # and the file too, if --rrd
     if rrd is None and not sink:
         rrd = Path(f"rdv-{config.swarm}.rrd")
     if rrd is not None:
