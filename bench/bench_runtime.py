@@ -32,8 +32,9 @@ the window includes all-to-all beaconing after convergence too.
 
 The machine is shared: each row records the 1-min load average at start and end and the
 machine's busy share not due to this run (``other``, % of all cores, from psutil's CPU
-times minus this run's process tree). Ctrl-C stops the current run (``rdv up`` tears its
-children down) and prints what was measured so far.
+times minus this run's process tree). Ctrl-C or SIGTERM stops the current run (``rdv up``
+tears its children down) and prints what was measured so far. ``rdv up`` runs with
+``--no-monitor``: the Rerun monitor is not part of what is measured.
 """
 
 from __future__ import annotations
@@ -299,7 +300,7 @@ def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s:
     swarm = f"bench-{tag}"
     argv = [*RDV, "up", str(scen), "--swarm", swarm, "--speed", repr(speed), "--timeout",
             repr(timeout_s), "--json", str(summary_path), "--per-process", str(per_process),
-            "--listen", endpoint, "--no-multicast"]
+            "--listen", endpoint, "--no-multicast", "--no-monitor"]
     log(f"N = {n} ({res.processes} agent process{'es' if res.processes > 1 else ''}, "
         f"{per_process}/process), {res.mode}: starting (load {res.load_start:.2f}; log "
         f"{log_path})")
@@ -650,6 +651,14 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, default=None, metavar="DIR",
                     help="write scenarios, logs and rdv up summaries here (default: a temp dir)")
     args = ap.parse_args()
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    # SIGTERM, and SIGINT even where a background shell ignored it, stop the current run
+    # cleanly (rdv up tears its children down) and print what was measured.
+    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
     ladder_ns = [10, 30] if args.quick else [int(x) for x in args.ladder.split(",") if x]
     again = {int(x) for x in args.again.split(",") if x}
     big_ns = [100] if args.quick else [int(x) for x in args.big.split(",") if x]
