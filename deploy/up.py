@@ -269,6 +269,7 @@ class _State:
     orbit: Any = None                          # world.metrics.OrbitCheck, latest
     orbit_below_since: float | None = None
     orbit_t: float = 0.0                       # the oldest of the aircraft's latest beacons
+    orbit_radii_range: tuple[float, float] | None = None   # over the current hold
 
 
 def run(config: UpConfig) -> int:
@@ -541,26 +542,34 @@ def free_udp_port() -> int:
         return int(sock.getsockname()[1])
 
 
-def _spawn_vehicle(children: _Children, base: list[str], swarm: str, scn: Scenario, a: Any,
-                   log_level: str, zargs: list[str]) -> str:
-    """Start the bridge of fixed-wing agent ``a``; returns the URL its agent connects to."""
+def vehicle_bridge_args(swarm: str, scn: Scenario, a: Any, port: int) -> list[str]:
+    """``rdv uav-bridge`` arguments for fixed-wing agent ``a``: its scenario pose (ENU at
+    the geodetic origin; heading ENU, counter-clockwise from east) as the bridge's
+    geodetic start (lat/lon in degrees, altitude MSL, heading clockwise from north)."""
     from uav_bridge.geodesy import ned_to_geodetic
 
     origin = scn.geodetic_origin
     x, y, z = a.pose.position
     lat, lon, alt = ned_to_geodetic(y, x, -z, origin)
     psi = a.pose.heading if a.pose.heading is not None else 0.0
-    port = free_udp_port()
     v = a.vehicle
-    children.spawn(f"bridge {a.agent_id}", [
-        *base, "uav-bridge", "--swarm", swarm, "--id", str(a.agent_id),
+    return [
+        "uav-bridge", "--swarm", swarm, "--id", str(a.agent_id),
         "--aircraft", v.aircraft, "--backend", v.backend,
         "--mavlink", f"udpin:127.0.0.1:{port}",
         "--lat", repr(math.degrees(lat)), "--lon", repr(math.degrees(lon)),
         "--alt-m", repr(alt), "--heading-deg", repr(math.degrees(math.pi / 2 - psi)),
         "--airspeed-mps", repr(v.airspeed_mps), "--clock", "world",
         "--origin", f"{math.degrees(origin.lat_rad)!r},{math.degrees(origin.lon_rad)!r},"
-                    f"{origin.alt_m!r}", *zargs])
+                    f"{origin.alt_m!r}"]
+
+
+def _spawn_vehicle(children: _Children, base: list[str], swarm: str, scn: Scenario, a: Any,
+                   log_level: str, zargs: list[str]) -> str:
+    """Start the bridge of fixed-wing agent ``a``; returns the URL its agent connects to."""
+    port = free_udp_port()
+    children.spawn(f"bridge {a.agent_id}",
+                   [*base, *vehicle_bridge_args(swarm, scn, a, port), *zargs])
     return f"udpout:127.0.0.1:{port}"
 
 
@@ -577,8 +586,13 @@ def _check_orbits(st: _State, scn: Scenario, expected: set[int]) -> None:
     st.orbit = check
     t = st.orbit_t = min(b.t for b in bs)
     if check.converged:
+        radii = _orbit_radii(st, scn).get("radii_m", [])
         if st.orbit_below_since is None:
             st.orbit_below_since = t
+            st.orbit_radii_range = (min(radii), max(radii)) if radii else None
+        elif radii and st.orbit_radii_range is not None:
+            lo, hi = st.orbit_radii_range
+            st.orbit_radii_range = (min(lo, *radii), max(hi, *radii))
     else:
         st.orbit_below_since = None
 
@@ -728,7 +742,9 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
             "spread_m": st.orbit.spread_m, "limit_m": st.orbit.limit_m,
             "distances_m": list(st.orbit.distances_m),
             "loiter_radius_m": scn.loiter_radius_m,
-            "ids": sorted(st.beacons), **_orbit_radii(st, scn)},
+            "ids": sorted(st.beacons), **_orbit_radii(st, scn),
+            "radii_range_in_hold_m": (None if st.orbit_radii_range is None
+                                      else list(st.orbit_radii_range))},
         "agents": agents,
         "totals": {**tot, "loss_fraction": (tot["dropped"] / tot["received"]
                                             if tot["received"] else 0.0)},

@@ -392,3 +392,24 @@ def test_agent_cli_rejects_bad_fixed_wing_flags(kw, field):
     with pytest.raises(ConfigError) as err:
         config_from_args(cli_args(swarm="s", **kw))
     assert err.value.field == field, str(err.value)
+
+
+def test_rdv_up_starts_each_bridge_at_the_scenario_pose():
+    from deploy.up import vehicle_bridge_args
+    from uav_bridge.geodesy import GeodeticPoint, geodetic_to_enu
+
+    s = load_scenario("aircraft")
+    a = s.agent(2)                                  # [5000, 500, 700], heading π (west)
+    argv = vehicle_bridge_args("sw", s, a, 14600)
+    opt = {argv[k]: argv[k + 1] for k in range(1, len(argv) - 1) if argv[k].startswith("--")}
+    assert argv[0] == "uav-bridge" and opt["--id"] == "2" and opt["--clock"] == "world"
+    assert opt["--mavlink"] == "udpin:127.0.0.1:14600" and opt["--aircraft"] == "c172x"
+    enu = geodetic_to_enu(math.radians(float(opt["--lat"])), math.radians(float(opt["--lon"])),
+                          float(opt["--alt-m"]), s.geodetic_origin)
+    np.testing.assert_allclose(enu, (5000.0, 500.0, 700.0), atol=0.01)
+    # MSL = origin + z, plus the Earth's curvature over 5 km of tangent plane: d²/2R ≈ 2 m.
+    assert float(opt["--alt-m"]) == pytest.approx(400.0 + 700.0 + 5025.0 ** 2 / 12.74e6,
+                                                  abs=0.05)
+    assert float(opt["--heading-deg"]) == pytest.approx(90.0 - 180.0, abs=0.01)  # west
+    lat, lon, alt = (float(x) for x in opt["--origin"].split(","))
+    assert GeodeticPoint.from_degrees(lat, lon, alt) == s.geodetic_origin
