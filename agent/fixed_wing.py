@@ -111,8 +111,12 @@ def run(config: FixedWingConfig) -> int:
     # and 0.06 s gaps there), so one may come a step early; with the period exactly the
     # telemetry's, that fix would be skipped and the rate halved for a cycle. A control
     # period of 0.7 telemetry periods acts on every fix.
+    # The agent's clock is its vehicle's. Vehicles following one world clock agree, but
+    # a bridge that cannot sustain the speed falls behind it, so a neighbour's beacon can
+    # be stamped seconds "ahead": refuse only what is absurd (> 30 s ahead).
     telemetry_hz = max(config.params.control_rate_hz or config.params.rate_hz, 10.0)
-    core = AgentCore(replace(config.params, control_rate_hz=telemetry_hz / 0.7))
+    core = AgentCore(replace(config.params, control_rate_hz=telemetry_hz / 0.7,
+                             max_future_s=max(config.params.max_future_s, 30.0)))
     ctl = core.control_params
     bad_beacon = SourceLog(log, "bad beacon")
     bad_netem = SourceLog(log, "bad netem")

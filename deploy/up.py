@@ -760,11 +760,12 @@ def _human(s: dict[str, Any]) -> str:
     lines = [
         f"rdv up: {'CONVERGED' if s['converged'] else 'NOT CONVERGED'} ({s['reason']}) at "
         f"t = {s['time_s']:.2f} s sim{tc}, {s['wall_s']:.1f} s wall",
-        f"  {s['alive']} agents, diameter {'-' if dm is None else f'{dm:.4f}'} m "
-        f"(δ = {s['delta_m']:g}), meeting point {mp_text}"
-        + ("" if s["meeting_point_in_initial_hull"] is None else
-           f" ({'inside' if s['meeting_point_in_initial_hull'] else 'OUTSIDE'} the initial "
-           "hull)"),
+        *([] if s["alive"] == 0 and s.get("orbit") is not None else [   # aircraft only
+            f"  {s['alive']} agents, diameter {'-' if dm is None else f'{dm:.4f}'} m "
+            f"(δ = {s['delta_m']:g}), meeting point {mp_text}"
+            + ("" if s["meeting_point_in_initial_hull"] is None else
+               f" ({'inside' if s['meeting_point_in_initial_hull'] else 'OUTSIDE'} the "
+               "initial hull)")]),
         f"  beacons sent {tot['sent']}, received {tot['received']}, dropped {tot['dropped']} "
         f"({100 * tot['loss_fraction']:.1f} %), rejected {tot['rejected']}",
     ]

@@ -43,7 +43,7 @@ L = 2
 gains = 0.08
 rate = 10.0
 control_rate = 20.0
-stale = 3.0
+stale = 6.0
 aircraft = "c172x"
 [[agents]]
 id = 1
