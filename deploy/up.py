@@ -94,6 +94,10 @@ class UpConfig:
         unknown = set(self.local_ids) - set(self.scenario.ids)
         if unknown:
             raise ConfigError("--agents", f"ids {sorted(unknown)} are not in the scenario")
+        if self.speed == 0 and self.scenario.vehicle_agents:
+            raise ConfigError("--speed", "fixed_wing agents need a paced run (K > 0): their "
+                              "bridges follow the world's clock, which lockstep would not "
+                              "hold for them")
         if self.session.mode == "router":
             raise ConfigError("--mode", "rdv up runs peers or clients; start a router with "
                               "`rdv router` and --connect to it")
@@ -316,9 +320,6 @@ def run(config: UpConfig) -> int:
         vehicle_ids = {a.agent_id for a in scn.vehicle_agents}
         if vehicle_ids:
             bus.subscribe(keys.beacons_all(sw), lambda k, p: put((_BEACON, k, p)))
-            if config.speed == 0:
-                raise RuntimeError("fixed_wing agents need a paced run (--speed K > 0): "
-                                   "their bridges follow the world's clock")
         _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
              f"{len(config.local_ids)} here), swarm {sw!r}, speed "
              f"{'lockstep' if config.speed == 0 else f'{config.speed:g}x'}, timeout "

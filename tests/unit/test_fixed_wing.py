@@ -413,3 +413,13 @@ def test_rdv_up_starts_each_bridge_at_the_scenario_pose():
     assert float(opt["--heading-deg"]) == pytest.approx(90.0 - 180.0, abs=0.01)  # west
     lat, lon, alt = (float(x) for x in opt["--origin"].split(","))
     assert GeodeticPoint.from_degrees(lat, lon, alt) == s.geodetic_origin
+
+
+def test_rdv_up_refuses_lockstep_for_aircraft():
+    from deploy.up import UpConfig
+
+    s = load_scenario("aircraft")
+    with pytest.raises(ConfigError) as err:
+        UpConfig(scenario=s, swarm="sw", timeout_s=10.0, speed=0.0)
+    assert err.value.field == "--speed"
+    assert UpConfig(scenario=s, swarm="sw", timeout_s=10.0, speed=8.0).speed == 8.0
