@@ -129,7 +129,7 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
 @pytest.mark.timeout(200)
 def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path):
     """No display: `rdv up` records to rdv-<swarm>.rrd and prints the command that opens
-    it; with --no-monitor it starts none."""
+    it (--no-monitor is checked in tests/unit/test_monitor_config.py)."""
     from deploy.rerun_log import read_recording
 
     scn = tmp_path / "four.toml"
@@ -157,13 +157,6 @@ def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path
     assert {f"/agents/{i}/beacons" for i in range(4)} <= set(d)
     diam = [v[0] for v in d["/metrics/diameter"]["Scalars:scalars"]]
     assert diam[-1] <= 0.1 < diam[0]
-    # and --no-monitor: no monitor, no file
-    swarm2 = f"upnomon-{secrets.token_hex(4)}"
-    r = subprocess.run([*RDV, "up", str(scn), "--swarm", swarm2, "--no-multicast",
-                        "--no-monitor"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                       timeout=150)
-    assert r.returncode == 0, r.stdout[-3000:]
-    assert "[monitor]" not in r.stdout and not (tmp_path / f"rdv-{swarm2}.rrd").exists()
 
 
 @pytest.mark.timeout(120)

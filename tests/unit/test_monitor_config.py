@@ -51,3 +51,20 @@ def test_bad_flags_are_config_errors_naming_the_flag(argv, flag):
     with pytest.raises(ConfigError) as e:
         cfg(*argv)
     assert e.value.field == flag
+
+
+def test_up_starts_the_monitor_unless_told_not_to(monkeypatch):
+    from deploy import up
+
+    def up_cfg(*argv: str):
+        return up.config_from_args(build_parser("up").parse_args(["up", "ten", *argv]))
+
+    assert up_cfg().monitor is True and up_cfg().rrd is None
+    assert up_cfg("--no-monitor").monitor is False
+    assert up_cfg("--rrd", "run.rrd").rrd == Path("run.rrd")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(up.sys, "platform", "linux")
+    assert up.has_display() is False
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert up.has_display() is True
