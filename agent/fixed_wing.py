@@ -6,7 +6,8 @@ MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached th
 :class:`uav_bridge.link.VehicleLink`, the companion-computer client:
 
 1. connect, wait for the autopilot's HEARTBEAT, ask for GLOBAL_POSITION_INT at the
-   control rate (arm if needed); switch to GUIDED once the first setpoint streams;
+   control rate, SYS_STATUS/ATTITUDE/VFR_HUD at 2 Hz and nothing else (arm if needed);
+   switch to GUIDED once the first setpoint streams;
 2. every GLOBAL_POSITION_INT becomes the core's odometry: the geodetic fix converted to
    the swarm's local ENU frame at the scenario's one geodetic origin, the velocity in
    ENU, stamped with the vehicle's time (with ``--clock world`` on the bridge that is
@@ -110,7 +111,8 @@ def run(config: FixedWingConfig) -> int:
     # own step grid (120 Hz for JSBSim, 50 Hz for the point mass: 20 Hz comes as 0.04 s
     # and 0.06 s gaps there), so one may come a step early; with the period exactly the
     # telemetry's, that fix would be skipped and the rate halved for a cycle. A control
-    # period of 0.7 telemetry periods acts on every fix.
+    # period of 0.7 telemetry periods acts on every fix the agent reads (one that reads
+    # two fixes in one batch, being slow, acts once).
     # The agent's clock is its vehicle's. Vehicles following one world clock agree, but
     # a bridge that cannot sustain the speed falls behind it, so a neighbour's beacon can
     # be stamped seconds "ahead": refuse only what is absurd (> 30 s ahead).
@@ -141,8 +143,19 @@ def run(config: FixedWingConfig) -> int:
                     return 1
         if stop_reason is not None:
             return 0
+        # Only what the agent uses: the position fix at the control rate, the state a few
+        # times a second, nothing else (every message costs decoding on a shared CPU).
+        for message, hz in (("GLOBAL_POSITION_INT", telemetry_hz), ("SYS_STATUS", 2.0),
+                            ("ATTITUDE", 2.0), ("VFR_HUD", 2.0), ("LOCAL_POSITION_NED", 0.0),
+                            ("GPS_RAW_INT", 0.0), ("EXTENDED_SYS_STATE", 0.0)):
+            try:
+                result = link.set_message_interval(message, hz)
+                if result != 0:
+                    log.info("agent %d: the vehicle refused %s at %g Hz (MAV_RESULT %d)", i,
+                             message, hz, result)
+            except CommandTimeout as err:
+                log.error("agent %d: vehicle set-up: %s", i, err)
         try:
-            link.set_message_interval("GLOBAL_POSITION_INT", telemetry_hz)
             if not link.telemetry.armed:
                 link.arm()
         except CommandTimeout as err:

@@ -30,7 +30,7 @@ name = "three-aircraft"
 dim = 3
 geodetic_origin = [47.40, 8.50, 400.0]
 [world]
-speed = 10.0
+speed = 8.0
 clock_rate = 50.0
 [convergence]
 delta = 150.0
