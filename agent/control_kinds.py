@@ -297,7 +297,10 @@ def fixed_wing_command(uc: np.ndarray, odom: OdomView, params: FixedWingControl,
     gamma = math.asin(max(-1.0, min(1.0, float(climb) / params.cruise_mps)))
     aim = aircraft_aim_velocity(lam, rate, params.cruise_mps, gamma, params.gains)
     dt = min(max(0.0, odom.t - t_prev), 0.25)     # a long gap is not integrated whole
-    U = aircraft_control_step(lam, U, aim, dt, params.gains, params.model)
+    U_new = aircraft_control_step(lam, U, aim, dt, params.gains, params.model)
+    if not np.isfinite(U_new).all():               # never let a NaN into the integrator
+        raise ValueError(f"non-finite control from λ={lam[0].tolist()}, Uc={uc!r}")
+    U = U_new
     sp = aircraft_setpoints(lam, U, params.model, params.horizon_s)[0]
     u = np.array([sp[0], sp[1], sp[2], sp[3], lam[0, 2]])
     return u, (odom.t, U, alt)

@@ -46,6 +46,7 @@ log = logging.getLogger("rdv.agent.fixed_wing")
 
 _BEACON, _ALIVE, _NETEM, _STOP = range(4)
 _SILENT_WALL_S = 3.0
+_FAILED_STEPS = [0]     # control steps that raised (logged at 1, 10, 100, ...)
 
 
 @dataclass(frozen=True)
@@ -273,7 +274,10 @@ def _act(core: AgentCore, odom: Odometry, link, pub_beacon, pub_links, pub_statu
     try:
         out = core.on_odometry(odom)
     except (ValueError, FloatingPointError) as err:     # never fatal: skip this sample
-        log.warning("agent %d: control step failed: %s", core.id, err)
+        _FAILED_STEPS[0] += 1
+        if _FAILED_STEPS[0] in (1, 10, 100, 1000, 10000):
+            log.warning("agent %d: control step failed (%d so far): %s", core.id,
+                        _FAILED_STEPS[0], err)
         return False
     if out.beacon is not None:
         pub_beacon.put(codec.encode(out.beacon))

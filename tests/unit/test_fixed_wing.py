@@ -423,3 +423,15 @@ def test_rdv_up_refuses_lockstep_for_aircraft():
         UpConfig(scenario=s, swarm="sw", timeout_s=10.0, speed=0.0)
     assert err.value.field == "--speed"
     assert UpConfig(scenario=s, swarm="sw", timeout_s=10.0, speed=8.0).speed == 8.0
+
+
+def test_a_nan_guidance_raises_and_leaves_the_integrator_alone():
+    p = _fw_params({})
+    view = OdomView(t=0.0, position=np.array([0.0, 0.0, 600.0]),
+                    velocity=np.array([50.0, 0.0, 0.0]), heading=0.0, aux=np.zeros(0))
+    _, state = fixed_wing_command(np.zeros(3), view, p, None)
+    bad = OdomView(t=0.05, position=view.position, velocity=view.velocity, heading=0.0,
+                   aux=np.zeros(0))
+    with pytest.raises(ValueError):
+        fixed_wing_command(np.array([math.nan, 0.0, 0.0]), bad, p, state)
+    assert np.isfinite(state[1]).all()
