@@ -29,7 +29,7 @@ from typing import Any
 
 from comms.config import ConfigError
 
-__all__ = ["MODES", "Bus", "Publisher", "SessionOptions", "add_session_arguments",
+__all__ = ["MODES", "Bus", "Publisher", "Pull", "SessionOptions", "add_session_arguments",
            "build_config", "free_tcp_port", "loopback_endpoint", "options_from_args"]
 
 MODES = ("peer", "client", "router")
@@ -130,6 +130,26 @@ class Publisher:
             pass
 
 
+class Pull:
+    """A pull subscription (:meth:`Bus.subscribe_newest`): ``drain()`` → [(key, bytes)]."""
+
+    __slots__ = ("_sub",)
+
+    def __init__(self, sub: Any) -> None:
+        self._sub = sub
+
+    def drain(self, max_count: int = 1 << 20) -> list[tuple[str, bytes]]:
+        """The buffered samples, oldest first (at most ``max_count``), without blocking."""
+        out = []
+        recv = self._sub.try_recv
+        while len(out) < max_count:
+            sample = recv()
+            if sample is None:
+                break
+            out.append((str(sample.key_expr), sample.payload.to_bytes()))
+        return out
+
+
 def _safe(fn: Callable[..., None], what: str) -> Callable[..., None]:
     def wrapped(*a: Any) -> None:
         try:
@@ -185,6 +205,17 @@ class Bus:
         sub = self.session.declare_subscriber(key, on_sample)
         self._declared.append(sub)
         return sub
+
+    def subscribe_newest(self, key: str, capacity: int) -> Pull:
+        """Samples on ``key`` buffered inside Zenoh, the newest ``capacity`` kept (older
+        ones dropped), for a caller that pulls them (:meth:`Pull.drain`) once per period.
+
+        No Python runs on Zenoh's threads for these samples: for high-rate keys that an
+        observer only needs the latest of (the monitor's beacons, links, commands).
+        """
+        sub = self.session.declare_subscriber(key, self._zenoh.handlers.RingChannel(capacity))
+        self._declared.append(sub)
+        return Pull(sub)
 
     def subscribe_liveliness(self, key: str, callback: Callable[[str, bool], None],
                              history: bool = True) -> Any:

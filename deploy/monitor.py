@@ -2,14 +2,16 @@
 
 The swarm in Rerun. The monitor is an observer like any other: it subscribes to the
 swarm's keys (beacons, links, commands, statuses, metrics, clock, liveliness) and has no
-other access to the processes. Zenoh callbacks only enqueue; the main loop drains the
-queue, keeping only the newest payload per key (metrics: every one), decodes those into
-a :class:`deploy.swarm_view.SwarmState` and, once per frame period (wall
-clock, ``--hz``, default 10), logs one frame on the ``sim_time`` timeline through
-:mod:`deploy.rerun_log` (batches: one call per entity per frame, whatever the number of
-messages). Per-agent beacon counters are logged at most once per ``--counters-every``
-wall seconds per agent; warnings (stale neighbours, rejected beacons, isolation,
-failsafe, restarts) go to each agent's text log as they happen.
+other access to the processes. Once per frame period (wall clock, ``--hz``, default
+10) it pulls the high-rate samples (beacons, links, commands, statuses, clock) that
+Zenoh buffered meanwhile (no Python runs on Zenoh's threads for them, and there is no
+backlog to fall behind on), keeps the newest per key, decodes only those into a
+:class:`deploy.swarm_view.SwarmState` and logs one frame on the ``sim_time`` timeline
+through :mod:`deploy.rerun_log` (batches: one call per entity per frame, whatever the
+number of messages). Metrics (every row is plotted) and liveliness come by callbacks,
+which only enqueue. Per-agent beacon counters are logged at most once per
+``--counters-every`` wall seconds per agent; warnings (stale neighbours, rejected
+beacons, isolation, failsafe, restarts) go to each agent's text log as they happen.
 
 Sinks (any combination; default ``--rrd rdv-<swarm>.rrd`` when none is given):
 ``--rrd FILE`` writes a recording, ``--spawn`` starts a local viewer, ``--connect URL``
@@ -20,8 +22,8 @@ runs a gRPC server in this process and prints its URL (open it with ``rerun URL`
 Bad payloads are counted and logged once per source key; they never stop the monitor.
 It stops on SIGINT/SIGTERM, when its launcher (``rdv up``) dies, after ``--duration``
 wall seconds, or (``--exit-with-world``) once the world it saw has gone (and its agents,
-or 3 s later); it then
-flushes the recording and prints a one-line summary (``--stats-json`` also writes it).
+or 3 s later); it then closes the recording and prints a one-line summary
+(``--stats-json`` also writes it).
 """
 
 from __future__ import annotations
@@ -79,6 +81,7 @@ class MonitorConfig:
     command_timeout_s: float = 0.5
     counters_every_s: float = 1.0
     trail_every_s: float = 0.5
+    buffer: int = 16384           # samples Zenoh keeps per high-rate key expression
     stats_json: Path | None = None
     parent_pid: int | None = None
     air: bool = True
@@ -194,7 +197,7 @@ def run(config: MonitorConfig) -> int:
     bus = Bus(config.session)
     n_msgs = 0
     frames = 0
-    lags_ms: list[float] = []          # beacon publish → dequeued here (wall), this frame
+    lags_ms: list[float] = []          # beacon publish → pulled for this frame (wall)
     lag_p50: deque[float] = deque(maxlen=_KEEP)   # per frame: median of those
     lag_p99: deque[float] = deque(maxlen=_KEEP)   # per frame: 99th percentile
     shown_ms: deque[float] = deque(maxlen=_KEEP)  # per frame, median publish → drawn
@@ -206,12 +209,16 @@ def run(config: MonitorConfig) -> int:
     stop = None
     try:
         put = inbox.put
-        bus.subscribe(keys.beacons_all(sw), lambda k, p: put((_BEACON, k, p)))
-        bus.subscribe(keys.links_all(sw), lambda k, p: put((_LINKS, k, p)))
-        bus.subscribe(keys.cmds_all(sw), lambda k, p: put((_CMD, k, p)))
-        bus.subscribe(keys.statuses_all(sw), lambda k, p: put((_STATUS, k, p)))
+        # High-rate keys are pulled once per frame from buffers inside Zenoh (the newest
+        # samples kept): no Python on Zenoh's threads for them, no backlog to fall behind
+        # on. Metrics (every row is plotted) and liveliness come by callback.
+        cap = config.buffer
+        pulls = [(_BEACON, bus.subscribe_newest(keys.beacons_all(sw), cap)),
+                 (_LINKS, bus.subscribe_newest(keys.links_all(sw), cap)),
+                 (_CMD, bus.subscribe_newest(keys.cmds_all(sw), cap)),
+                 (_STATUS, bus.subscribe_newest(keys.statuses_all(sw), cap)),
+                 (_CLOCK, bus.subscribe_newest(keys.clock(sw), 64))]
         bus.subscribe(keys.metrics(sw), lambda k, p: put((_METRICS, k, p)))
-        bus.subscribe(keys.clock(sw), lambda k, p: put((_CLOCK, k, p)))
         bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
         bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
         log.info("watching swarm %r (%s, %g Hz frames)", sw, config.session.mode, config.hz)
@@ -223,7 +230,6 @@ def run(config: MonitorConfig) -> int:
         counters_seq: dict[int, int] = {}
         world_seen = world_up = False
         world_gone_at: float | None = None
-        newest: dict[str, tuple[int, bytes, int]] = {}   # key → (tag, payload, taken at ns)
         alive_logged = -1
         next_frame = time.monotonic() + period
         next_parent = time.monotonic() + 1.0
@@ -233,8 +239,6 @@ def run(config: MonitorConfig) -> int:
                 item = inbox.get(timeout=timeout)
             except queue.Empty:
                 item = None
-            n_batch = 0
-            now_wall_ns = time.time_ns()
             while item is not None:
                 tag, key, payload = item
                 if tag == _STOP:
@@ -250,21 +254,12 @@ def run(config: MonitorConfig) -> int:
                     world_up = bool(payload)
                     world_seen = world_seen or world_up
                     out.monitor_text(st.t, "INFO", f"world {'up' if world_up else 'gone'}")
-                else:
+                elif tag == _METRICS:
                     n_msgs += 1
-                    if tag == _METRICS:
-                        msg = _decode(tag, key, payload, bad, out, st.t)
-                        if msg is not None and msg.t > metrics_t:
-                            metrics_rows.append(msg)
-                            metrics_t = msg.t
-                    else:
-                        # decimation: only the newest payload per key is decoded, per frame
-                        newest[key] = (tag, payload, now_wall_ns)
-                n_batch += 1
-                if n_batch % 512 == 0:
-                    now_wall_ns = time.time_ns()
-                    if time.monotonic() >= next_frame:
-                        break                  # draw the frame; the rest waits in the queue
+                    msg = _decode(tag, key, payload, bad, out, st.t)
+                    if msg is not None and msg.t > metrics_t:
+                        metrics_rows.append(msg)
+                        metrics_t = msg.t
                 try:
                     item = inbox.get_nowait()
                 except queue.Empty:
@@ -274,7 +269,13 @@ def run(config: MonitorConfig) -> int:
                 continue
             # ---- one frame
             c0 = time.process_time()
-            for key, (tag, payload, got_ns) in newest.items():
+            newest: dict[str, tuple[int, bytes]] = {}
+            for tag, pull in pulls:
+                for key, payload in pull.drain():
+                    n_msgs += 1
+                    newest[key] = (tag, payload)     # decimation: the newest per key only
+            got_ns = time.time_ns()
+            for key, (tag, payload) in newest.items():
                 msg = _decode(tag, key, payload, bad, out, st.t)
                 if msg is None:
                     continue
@@ -293,7 +294,6 @@ def run(config: MonitorConfig) -> int:
                         out.agent_text(msg.t, msg.src, level, text)
                 elif tag == _CLOCK:
                     st.on_clock(msg.t)
-            newest.clear()
             f = st.frame()
             if len(f):
                 out.frame(f, trails)
