@@ -8,9 +8,10 @@ monitor is the real ``rdv monitor`` process (recording to a file, 10 Hz frames);
 ``--stats-json`` gives:
 
 * CPU: the monitor process's CPU time / wall time (1.0 = one core);
-* lag: beacon publish → taken off the monitor's queue (wall clock), median and p99; and
-  publish → drawn in a frame (median per frame, then the median over frames; includes
-  waiting for the next frame, ≤ 100 ms at 10 Hz);
+* lag: beacon publish → pulled by the monitor for a frame (wall clock; the monitor pulls
+  what Zenoh buffered once per frame, so this includes waiting for the frame, ≤ 100 ms
+  at 10 Hz), median and p99 per frame, then medians over frames; and publish → drawn
+  (logged to Rerun) in a frame;
 * frames behind: frames that finished after the next one was due.
 
 "Keeps up" means: every message published is taken (>= 99.5 %; Zenoh drops puts to a
@@ -173,11 +174,11 @@ def main() -> int:
     print(f"  monitor CPU: {100 * stats['cpu_fraction']:.1f} % of one core over its whole run "
           f"({stats['cpu_s']:.1f} s CPU / {stats['wall_s']:.1f} s wall); frame work median "
           f"{stats['frame_cpu_ms_p50']:.2f} ms CPU per frame")
-    print(f"  lag, beacon publish -> off the monitor's queue: median {stats['lag_ms_p50']:.1f}"
+    print(f"  lag, beacon publish -> pulled for a frame: median {stats['lag_ms_p50']:.1f}"
           f" ms, p99 {stats['lag_ms_p99']:.1f} ms (medians over frames); first quarter median "
           f"{first:.1f} ms, last quarter {last:.1f} ms")
     print(f"  lag, beacon publish -> drawn in a frame: median {stats['shown_lag_ms_p50']:.1f} "
-          f"ms (includes waiting for the next 10 Hz frame)")
+          f"ms (both include waiting for the next 10 Hz frame)")
     print(f"  frames behind schedule: {stats['frames_behind']}; recording {rrd_mb:.1f} MB")
     print(f"  keeps up: {'YES' if kept_up else 'NO'}")
     return 0 if kept_up else 1
