@@ -20,10 +20,11 @@ endpoints such as ``tcp/HOST:PORT`` given to ``--connect`` still go to Zenoh), `
 runs a gRPC server in this process and prints its URL (open it with ``rerun URL``).
 
 Bad payloads are counted and logged once per source key; they never stop the monitor.
-It stops on SIGINT/SIGTERM, when its launcher (``rdv up``) dies, after ``--duration``
-wall seconds, or (``--exit-with-world``) once the world it saw has gone (and its agents,
-or 3 s later); it then closes the recording and prints a one-line summary
-(``--stats-json`` also writes it).
+It stops on SIGINT/SIGTERM (up to 1.5 s later, while the world and the agents it sees
+stop too; at once on a second signal or when there are none), when its launcher
+(``rdv up``) dies, after ``--duration`` wall seconds, or (``--exit-with-world``) once
+the world it saw has gone (and its agents, or 3 s later); it then closes the recording
+and prints a one-line summary (``--stats-json`` also writes it).
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ _BEACON, _LINKS, _CMD, _STATUS, _METRICS, _CLOCK, _ALIVE, _WORLD, _STOP = range(
 _TYPES = {_BEACON: Beacon, _LINKS: Links, _CMD: Command, _STATUS: AgentStatus,
           _METRICS: Metrics, _CLOCK: Clock}
 _PER_AGENT = (_BEACON, _LINKS, _CMD, _STATUS)
+_SIGNAL_GRACE_S = 1.5       # after SIGINT/SIGTERM, while the world and agents stop too
 _KEEP = 100_000              # per-frame figures kept for the summary (hours at 10 Hz)
 
 
@@ -230,6 +232,7 @@ def run(config: MonitorConfig) -> int:
         counters_seq: dict[int, int] = {}
         world_seen = world_up = False
         world_gone_at: float | None = None
+        signalled: tuple[str, float] | None = None
         alive_logged = -1
         next_frame = time.monotonic() + period
         next_parent = time.monotonic() + 1.0
@@ -242,7 +245,10 @@ def run(config: MonitorConfig) -> int:
             while item is not None:
                 tag, key, payload = item
                 if tag == _STOP:
-                    stop = key
+                    if signalled is not None or not (world_up or st.alive_count()):
+                        stop = key                 # a second signal, or nothing to wait for
+                    else:
+                        signalled = (key, time.monotonic())
                 elif tag == _ALIVE:
                     i = keys.agent_id_from_key(key)
                     if i is not None:
@@ -333,6 +339,11 @@ def run(config: MonitorConfig) -> int:
                 next_frame = now + period
             if config.duration_s is not None and now - wall0 >= config.duration_s:
                 stop = "duration"
+            if signalled is not None and (not (world_up or st.alive_count()) or
+                                          now - signalled[1] > _SIGNAL_GRACE_S):
+                # stopped by a signal: a short grace while the swarm stops with it (rdv up
+                # signals everyone at once), for the agents' final statuses and departures
+                stop = signalled[0]
             if config.exit_with_world and world_seen and not world_up:
                 # a short grace for the agents' final statuses and departures
                 if world_gone_at is None:

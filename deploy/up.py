@@ -420,8 +420,8 @@ def run(config: UpConfig) -> int:
         st.frozen = True
         st.stopped_wall = time.monotonic()
         hook = (lambda dt: _pump(inbox, st, scn, dt)) if bus is not None else None
+        monitor.signal_all(signal.SIGTERM)   # it records the others' ends, then exits
         children.teardown(wait_hook=hook)
-        monitor.teardown()
         if bus is not None:
             _pump(inbox, st, scn, 0.0)
         _print_logs(log_q, out, tty)
@@ -429,8 +429,12 @@ def run(config: UpConfig) -> int:
             bus.close()
         for s, h in old.items():
             signal.signal(s, h)
-    summary = _summary(config, st, reason, time.monotonic() - t_wall0, children)
-    _say(out, tty, _human(summary))
+    try:
+        summary = _summary(config, st, reason, time.monotonic() - t_wall0, children)
+        _say(out, tty, _human(summary))
+    finally:
+        monitor.teardown()          # it has been closing its file meanwhile
+        _print_logs(log_q, out, tty)
     if rrd is not None:
         _say(out, tty, f"rdv up: the monitor's recording is {rrd}; open it with: rerun {rrd}")
     if config.json_path is not None:
@@ -454,8 +458,9 @@ def _start_monitor(config: UpConfig, children: _Children, log_q: queue.SimpleQue
     """Spawn `rdv monitor` (before the world, so it sees the run from t = 0) and wait for
     its subscriptions (its "watching swarm" line, 30 s at most). Returns its file.
 
-    ``children`` holds the monitor alone: it is torn down after the world and the agents,
-    so it records their final statuses and then closes its file."""
+    ``children`` holds the monitor alone, in its own process group: it is signalled with
+    the others and waits (1.5 s at most) for the world and the agents to go, so it records
+    their final statuses, then closes its file; it is reaped after the summary."""
     if not config.monitor:
         return None
     rrd = config.rrd
