@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import numpy as np
+from scipy.optimize import linprog  # imported up front: at teardown it cost ~1.6 s under load
 
 from comms import codec, keys
 from comms.config import ConfigError, field_float, field_int
@@ -423,7 +424,7 @@ def run(config: UpConfig) -> int:
         monitor.signal_all(signal.SIGTERM)   # it records the others' ends, then exits
         children.teardown(wait_hook=hook)
         if bus is not None:
-            _pump(inbox, st, scn, 0.0)
+            _pump(inbox, st, scn, 0.0, budget_s=2.0)     # the final statuses
         _print_logs(log_q, out, tty)
         if bus is not None:
             bus.close()
@@ -487,11 +488,16 @@ def _start_monitor(config: UpConfig, children: _Children, log_q: queue.SimpleQue
     return rrd
 
 
-def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -> None:
+def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float,
+          budget_s: float = 0.25) -> None:
+    """Apply what has arrived: wait up to ``timeout`` for the first item, then drain for
+    at most ``budget_s`` wall seconds (a backlog is left for the next call, so neither
+    the progress loop nor the teardown's deadline waits on it)."""
     try:
         item = inbox.get(timeout=timeout) if timeout > 0 else inbox.get_nowait()
     except queue.Empty:
         return
+    stop_at = time.monotonic() + budget_s
     while True:
         kind, key, payload = item
         try:
@@ -535,6 +541,8 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float) -
                 st.stop = key
         except codec.DecodeError:
             st.bad += 1
+        if time.monotonic() >= stop_at:
+            return
         try:
             item = inbox.get_nowait()
         except queue.Empty:
@@ -668,8 +676,6 @@ def _progress(out: TextIO, tty: bool, st: _State, expected: int) -> None:
 
 def in_convex_hull(point: np.ndarray, points: np.ndarray, tol: float = 1e-9) -> bool:
     """Whether ``point`` (M,) lies in the convex hull of ``points`` (N, M) (within tol)."""
-    from scipy.optimize import linprog
-
     P = np.asarray(points, dtype=np.float64)
     x = np.asarray(point, dtype=np.float64)
     n = P.shape[0]
