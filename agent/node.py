@@ -121,12 +121,14 @@ def run(config: AgentProcessConfig) -> int:
                     batch.append(inbox.get_nowait())
                 except queue.Empty:
                     break
-            odoms = []
+            # Only the newest odometry per local agent: a process that lags acts on the
+            # present, not on a backlog of stale fixes.
+            odoms: dict[int, bytes] = {}
             for kind, key, payload in batch:
                 if kind == _BEACON:
                     _on_beacon(key, payload, cores, bad_beacon)
                 elif kind == _ODOM:
-                    odoms.append((key, payload))
+                    odoms[key] = payload
                 elif kind == _ALIVE:
                     if not payload:
                         j = keys.agent_id_from_key(key)
@@ -143,7 +145,7 @@ def run(config: AgentProcessConfig) -> int:
                         c.apply_netem(msg)
                 elif kind == _STOP:
                     stop_reason = key
-            for i, payload in odoms:
+            for i, payload in odoms.items():
                 a = agents[i]
                 try:
                     odom = codec.decode(payload, Odometry)
