@@ -37,6 +37,17 @@ _T_TOL = 1e-6          # sim-time tolerance when comparing stamps on the world's
 _LATENCY_CAP = 20_000  # latency samples kept per status period
 
 
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0     # id · 0.618… mod 1 spreads ids over [0, 1)
+
+
+def next_instant(now: float, phase: float, period: float, tol_s: float = _T_TOL) -> float:
+    """The first instant φ + k·T (k integer) after ``now + tol_s``: an instant within
+    ``tol_s`` of ``now`` counts as reached (the tolerance of acting on it), so the next
+    one is a whole period on."""
+    k = math.floor((now + tol_s - phase) / period)
+    return phase + (k + 1) * period
+
+
 @dataclass(frozen=True)
 class AgentParams:
     """Everything one agent needs. Lengths in metres, times in sim seconds, rates in Hz.
@@ -50,6 +61,11 @@ class AgentParams:
                       absurd and rejected.
     control           the kind's control parameters (see agent.controllers).
     impairment        the receive-path impairment at start (the scenario's).
+    phase_s           the agent acts (guidance, command, beacon) at t = phase_s + k·T,
+                      T the control period; None spreads the agents over the period by
+                      id (golden-ratio sequence), so a swarm's beacons do not all leave
+                      in one instant and every receiver drains them as they come rather
+                      than in one burst of N − 1.
     """
 
     agent_id: int
@@ -64,6 +80,7 @@ class AgentParams:
     max_future_s: float = 5.0
     control: tuple[tuple[str, Any], ...] = ()
     impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
+    phase_s: float | None = None
 
     def __post_init__(self) -> None:
         field_int(self.agent_id, "id", min_value=0, max_value=2**31 - 1)
@@ -87,10 +104,20 @@ class AgentParams:
         if not isinstance(self.impairment, ImpairmentConfig):
             raise ConfigError("impairment", "must be an ImpairmentConfig")
         CONTROLLERS[self.kind].make_params(dict(self.control))
+        if self.phase_s is not None:
+            field_float(self.phase_s, "phase", min_value=0.0)
 
     @property
     def control_period_s(self) -> float:
         return 1.0 / (self.control_rate_hz or self.rate_hz)
+
+    @property
+    def control_phase_s(self) -> float:
+        """φ in [0, T): the offset of this agent's control instants φ + k·T."""
+        T = self.control_period_s
+        if self.phase_s is not None:
+            return math.fmod(self.phase_s, T)
+        return math.fmod(self.agent_id * _GOLDEN, 1.0) * T
 
     @property
     def beacon_period_s(self) -> float:
@@ -163,7 +190,10 @@ class AgentCore:
             else:
                 self.dropped_loss += 1
             return verdict.reason
-        if verdict.deliver_t <= self.now + _T_TOL:
+        # Due by our clock, or not delayed at all: a beacon stamped after our latest
+        # odometry is the sender's present (our clock only moves with our odometry, and
+        # senders act at other phases), not news from the future.
+        if verdict.deliver_t <= max(self.now, b.t) + _T_TOL:
             return self._deliver(b, wall_ns)
         self.delay.push(verdict.deliver_t, b.src, b)
         return "delayed"
@@ -255,7 +285,8 @@ class AgentCore:
         u, self.control_state = self.spec.command(uc, view, self.control_params,
                                                   self.control_state)
         self.last_neighbours = tuple(int(i) for i in ids[chosen])
-        self.next_control_t = now + self.p.control_period_s
+        self.next_control_t = next_instant(now, self.p.control_phase_s,
+                                           self.p.control_period_s)
         out = Actions()
         if now + _T_TOL >= self.next_beacon_t:
             self.next_beacon_t = now + self.p.beacon_period_s

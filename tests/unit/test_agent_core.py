@@ -3,6 +3,7 @@ path with impairment, netem, departures."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -179,3 +180,27 @@ def test_latency_is_reported_in_status():
     assert s.latency_p50_ms == pytest.approx(2.0)
     assert core.status().latency_p50_ms is None           # reset each status period
     assert math.isinf(s.impairment.range_m)
+
+
+def test_next_instant_is_on_the_agents_grid_and_a_reached_instant_counts():
+    from agent.core import next_instant
+
+    assert next_instant(0.0, 0.03, 0.1) == pytest.approx(0.03)
+    assert next_instant(0.03, 0.03, 0.1) == pytest.approx(0.13)
+    assert next_instant(0.13 - 1e-9, 0.03, 0.1) == pytest.approx(0.23)   # float shy of 0.13
+    assert next_instant(0.07, 0.0618, 0.1) == pytest.approx(0.1618)
+
+
+def test_agents_are_spread_over_the_control_period_by_id():
+    phases = sorted(AgentParams(agent_id=i).control_phase_s for i in range(10))
+    assert all(0.0 <= p < 0.1 for p in phases)
+    assert min(b - a for a, b in itertools.pairwise(phases)) > 0.003
+    assert AgentParams(agent_id=3, phase_s=0.25).control_phase_s == pytest.approx(0.05)
+    # It acts at once on its first odometry, then on its own grid.
+    core = AgentCore(AgentParams(agent_id=1))
+    phi = core.p.control_phase_s
+    assert core.on_odometry(odom(0.0, body=1)).command is not None
+    cmd = core.last_command
+    assert cmd.next_t == pytest.approx(phi)
+    assert core.on_odometry(odom(round(phi - 0.01, 2), body=1)).command is None
+    assert core.on_odometry(odom(round(phi + 0.005, 2), body=1)).command is not None
