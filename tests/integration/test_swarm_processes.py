@@ -133,7 +133,7 @@ def test_netem_at_run_time_and_status(env):
     start_swarm(obs, procs, scn, range(4), world_args=["--speed", "2", "--quorum", "4"])
     obs.wait_for(lambda: all(obs.statuses.get(i) and len(obs.statuses[i][-1].table) == 3
                              for i in range(4)), 60, "full tables", procs)
-    z = obs.child_args()[:2] + ["--no-multicast"]
+    z = [*obs.child_args()[:2], "--no-multicast"]
 
     st = subprocess.run([*RDV, "status", "--swarm", obs.swarm, "--json", *z], cwd=REPO,
                         capture_output=True, text=True, timeout=60)

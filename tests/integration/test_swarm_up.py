@@ -108,8 +108,9 @@ def test_sigint_tears_everything_down_within_5_s(tmp_path):
     log = tmp_path / "up.log"
     # With the monitor (the default), recording into tmp_path: it is torn down too.
     p = subprocess.Popen([*RDV, "up", "ten", "--no-multicast", "--speed", "0.5",
-                          "--timeout", "1000", "--rrd", str(tmp_path / "up.rrd")], cwd=REPO, stdout=subprocess.PIPE,
-                         stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                          "--timeout", "1000", "--rrd", str(tmp_path / "up.rrd")],
+                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         start_new_session=True)
     lines: list[str] = []
     ready = threading.Event()
 
