@@ -14,7 +14,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/rdv up mixed --json out/demo.json
+	$(BIN)/rdv up mixed --rrd out/demo-mixed.rrd --json out/demo-mixed.json
+	$(BIN)/rdv up aircraft --rrd out/demo-aircraft.rrd --json out/demo-aircraft.json
 
 test: $(STAMP)
 	$(BIN)/ruff check .
