@@ -113,7 +113,7 @@ def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn)
     """One fixed-wing agent: its vehicle's URL and the swarm's geodetic origin."""
     from agent.fixed_wing import FixedWingConfig
     from uav_bridge.cli import _origin
-    from uav_bridge.mavlink_io import parse_signing_key, parse_url
+    from uav_bridge.mavlink_io import parse_url, signing_key_option
 
     if len(agents) != 1:
         raise ConfigError("--ids", "a fixed_wing agent flies one vehicle: give one --id")
@@ -130,12 +130,7 @@ def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn)
     else:
         raise ConfigError("--origin", "a fixed_wing agent needs the swarm's geodetic origin "
                           "(--origin, or geodetic_origin in the scenario)")
-    key = None
-    if args.signing_key is not None:
-        try:
-            key = parse_signing_key(args.signing_key)
-        except ValueError as err:
-            raise ConfigError("--signing-key", str(err)) from None
+    key = signing_key_option(args.signing_key)
     return FixedWingConfig(swarm=args.swarm, params=agents[0], mavlink=args.mavlink,
                            origin=origin, session=options_from_args(args),
                            parent_pid=parent_pid_from_env(), signing_key=key)

@@ -15,7 +15,7 @@ from comms.session import add_session_arguments, options_from_args
 from uav_bridge.bridge import BACKENDS, BridgeConfig, run
 from uav_bridge.geodesy import GeodeticPoint
 from uav_bridge.inner_loops import Envelope, speed_limits_mps, wrap_pi
-from uav_bridge.mavlink_io import parse_signing_key, parse_url
+from uav_bridge.mavlink_io import parse_url, signing_key_option
 from uav_bridge.pointmass_backend import RHO0_KGPM3, isa_density_kgpm3
 from uav_bridge.state import BackendError, InitialCondition
 
@@ -115,12 +115,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
     lo, hi = speed_limits_mps(Envelope(), eas_to_tas)
     airspeed = field_float(args.airspeed_mps, "--airspeed-mps", min_value=round(lo, 1),
                            max_value=round(hi, 1))
-    key = None
-    if args.signing_key is not None:
-        try:
-            key = parse_signing_key(args.signing_key)
-        except ValueError as err:
-            raise ConfigError("--signing-key", str(err)) from None
+    key = signing_key_option(args.signing_key)
     duration = None
     if args.duration is not None:
         duration = field_float(args.duration, "--duration", min_value=0.0, min_exclusive=True)

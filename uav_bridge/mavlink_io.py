@@ -33,8 +33,17 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-__all__ = ["LinkCounters", "MavEndpoint", "MavlinkUrl", "mavlink", "parse_signing_key",
-           "parse_url"]
+from comms.config import ConfigError
+
+__all__ = [
+    "LinkCounters",
+    "MavEndpoint",
+    "MavlinkUrl",
+    "mavlink",
+    "parse_signing_key",
+    "parse_url",
+    "signing_key_option",
+]
 
 MAVLINK_EPOCH_UNIX_S = 1420070400      # signing timestamps count 10 µs units from 2015-01-01
 _HEADER_LEN_V1 = 6
@@ -84,6 +93,16 @@ def parse_signing_key(text: str) -> bytes:
         return bytes.fromhex(t)
     except ValueError:
         raise ValueError("must be hexadecimal") from None
+
+
+def signing_key_option(text: str | None, flag: str = "--signing-key") -> bytes | None:
+    """The ``--signing-key`` flag: None when not given, else the key (ConfigError)."""
+    if text is None:
+        return None
+    try:
+        return parse_signing_key(text)
+    except ValueError as err:
+        raise ConfigError(flag, str(err)) from None
 
 
 @dataclass(slots=True)
