@@ -79,6 +79,7 @@ common centre (world.metrics.orbit_convergence), held for ``hold``.
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from collections.abc import Callable, Mapping
@@ -166,6 +167,11 @@ class Scenario:
     def vehicle_agents(self) -> tuple[AgentSpec, ...]:
         """The agents that fly a MAVLink vehicle (no world body)."""
         return tuple(a for a in self.agents if a.params.kind in VEHICLE_KINDS)
+
+    @functools.cached_property
+    def vehicle_ids(self) -> frozenset[int]:
+        """The ids of :attr:`vehicle_agents`."""
+        return frozenset(a.agent_id for a in self.vehicle_agents)
 
     @property
     def loiter_radius_m(self) -> float | None:

@@ -534,8 +534,9 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float,
             elif kind == _BEACON:
                 if not st.frozen:
                     b = codec.decode(payload, Beacon)
-                    held = st.beacons.get(b.src)
-                    if keys.agent_id_from_key(key) == b.src and (held is None or b.t >= held.t):
+                    if not _usable_aircraft_beacon(b, key, st, scn):
+                        st.bad += 1
+                    elif (held := st.beacons.get(b.src)) is None or b.t >= held.t:
                         st.beacons[b.src] = b
             elif kind == _STOP:
                 st.stop = key
@@ -585,6 +586,18 @@ def _spawn_vehicle(children: _Children, base: list[str], swarm: str, scn: Scenar
     children.spawn(f"bridge {a.agent_id}",
                    [*base, *vehicle_bridge_args(swarm, scn, a, port), *zargs])
     return f"udpout:127.0.0.1:{port}"
+
+
+_BEACON_FUTURE_S = 30.0    # as the fixed-wing agents: vehicle clocks may run a little apart
+
+
+def _usable_aircraft_beacon(b: Beacon, key: str, st: _State, scn: Scenario) -> bool:
+    """A beacon the orbit criterion may use: from one of the scenario's aircraft, on its
+    own key, in the scenario's dimension, and not stamped absurdly far ahead of the
+    world's clock (one such beacon would otherwise pin that aircraft's entry)."""
+    return (b.src in scn.vehicle_ids and keys.agent_id_from_key(key) == b.src
+            and len(b.position) == scn.dim
+            and (st.clock is None or b.t <= st.clock.t + _BEACON_FUTURE_S))
 
 
 def _check_orbits(st: _State, scn: Scenario, expected: set[int]) -> None:
