@@ -46,6 +46,7 @@ log = logging.getLogger("rdv.agent.fixed_wing")
 
 _BEACON, _ALIVE, _NETEM, _STOP = range(4)
 _SILENT_WALL_S = 3.0
+_GUIDED_RETRY_S = 2.0   # vehicle seconds between requests for GUIDED after a refusal
 _FAILED_STEPS = [0]     # control steps that raised (logged at 1, 10, 100, ...)
 
 
@@ -164,6 +165,7 @@ def run(config: FixedWingConfig) -> int:
         log.info("agent %d: vehicle system %s on %s, mode %s", i, link.target_system,
                  config.mavlink, link.telemetry.mode_name)
         guided = False          # GUIDED only once the first setpoint is streaming
+        next_guided_try_t = -math.inf
         guided_mode = MODES["GUIDED"]
         guided_span_s = 0.0     # vehicle time flown in GUIDED (for the setpoint rate)
 
@@ -226,18 +228,10 @@ def run(config: FixedWingConfig) -> int:
                                     bad_telemetry)
                 else:
                     sent = _act(core, odom, link, pub_beacon, pub_links, pub_status)
-                    if sent and not guided:
-                        guided = True
-                        try:
-                            result = link.set_mode("GUIDED")
-                            if result != 0:
-                                log.error("agent %d: the vehicle refused GUIDED "
-                                          "(MAV_RESULT %d)", i, result)
-                            else:
-                                log.info("agent %d: GUIDED, streaming setpoints", i)
-                        except CommandTimeout as err:
-                            log.error("agent %d: set mode GUIDED: %s", i, err)
-                            guided = False
+                    if sent and not guided and t_fix >= next_guided_try_t:
+                        guided = _enter_guided(link, i)
+                        if not guided:      # not ready yet, or no answer: ask again later
+                            next_guided_try_t = t_fix + _GUIDED_RETRY_S
                     if len(core.faults) > faults_logged:
                         for f in core.faults[faults_logged:]:
                             log.error("agent %d: %s", i, f)
@@ -267,6 +261,24 @@ def run(config: FixedWingConfig) -> int:
         link.close()
         if bus is not None:
             bus.close()
+
+
+def _enter_guided(link, agent_id: int) -> bool:
+    """Ask the vehicle for GUIDED; True once it has accepted."""
+    from uav_bridge.link import CommandTimeout
+
+    try:
+        result = link.set_mode("GUIDED")
+    except CommandTimeout as err:
+        log.error("agent %d: set mode GUIDED: %s (retrying in %g s)", agent_id, err,
+                  _GUIDED_RETRY_S)
+        return False
+    if result != 0:
+        log.error("agent %d: the vehicle refused GUIDED (MAV_RESULT %d; retrying in %g s)",
+                  agent_id, result, _GUIDED_RETRY_S)
+        return False
+    log.info("agent %d: GUIDED, streaming setpoints", agent_id)
+    return True
 
 
 def _act(core: AgentCore, odom: Odometry, link, pub_beacon, pub_links, pub_status) -> bool:
