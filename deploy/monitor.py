@@ -196,7 +196,11 @@ def run(config: MonitorConfig) -> int:
     st = SwarmState(default_eps_m=config.eps_m, eps_by_id=dict(config.eps_by_id))
     trails = Trails(every_s=config.trail_every_s)
     bad = SourceLog(log, "bad message")
-    bus = Bus(config.session)
+    try:
+        bus = Bus(config.session)
+    except BaseException:
+        out.close()          # the file still gets its footer
+        raise
     n_msgs = 0
     frames = 0
     lags_ms: list[float] = []          # beacon publish → pulled for this frame (wall)
