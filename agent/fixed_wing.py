@@ -33,9 +33,10 @@ from dataclasses import dataclass, field, replace
 
 from agent.control import ned_velocity_setpoint
 from agent.core import AgentCore, AgentParams
+from agent.node import on_beacon
 from comms import codec, keys
 from comms.config import ConfigError
-from comms.messages import MAX_ABS_POSITION_M, Beacon, Netem, Odometry
+from comms.messages import MAX_ABS_POSITION_M, Netem, Odometry
 from comms.proc import SourceLog, install_stop_signals, parent_alive
 from comms.session import Bus, SessionOptions
 from uav_bridge.geodesy import GeodeticPoint
@@ -320,16 +321,7 @@ def _drain(inbox: queue.SimpleQueue, core: AgentCore, bad_beacon: SourceLog,
         except queue.Empty:
             return None
         if kind == _BEACON:
-            try:
-                b = codec.decode(payload, Beacon)
-                if keys.agent_id_from_key(key) != b.src:
-                    raise codec.DecodeError("field", f"sender id {b.src} does not match the "
-                                            "key", "src")
-            except codec.DecodeError as err:
-                bad_beacon(key, str(err))
-                core.reject()
-                continue
-            core.receive_beacon(b, time.time_ns())
+            on_beacon(key, payload, [core], bad_beacon)   # the same receive path as node.py
         elif kind == _ALIVE:
             if not payload:
                 j = keys.agent_id_from_key(key)

@@ -126,7 +126,7 @@ def run(config: AgentProcessConfig) -> int:
             odoms: dict[int, bytes] = {}
             for kind, key, payload in batch:
                 if kind == _BEACON:
-                    _on_beacon(key, payload, cores, bad_beacon)
+                    on_beacon(key, payload, cores, bad_beacon)
                 elif kind == _ODOM:
                     odoms[key] = payload
                 elif kind == _ALIVE:
@@ -173,7 +173,9 @@ def run(config: AgentProcessConfig) -> int:
         bus.close()
 
 
-def _on_beacon(key: str, payload: bytes, cores: list[AgentCore], bad: SourceLog) -> None:
+def on_beacon(key: str, payload: bytes, cores: list[AgentCore], bad: SourceLog) -> None:
+    """Decode one beacon payload and offer it to every local agent (counted, logged once
+    per source and ignored when malformed or sent under another agent's key)."""
     try:
         b = codec.decode(payload, Beacon)
         key_id = keys.agent_id_from_key(key)

@@ -318,7 +318,7 @@ def run(config: UpConfig) -> int:
         bus.subscribe(keys.clock(sw), lambda k, p: put((_CLOCK, k, p)))
         bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
         bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
-        vehicle_ids = {a.agent_id for a in scn.vehicle_agents}
+        vehicle_ids = scn.vehicle_ids
         if vehicle_ids:
             bus.subscribe(keys.beacons_all(sw), lambda k, p: put((_BEACON, k, p)))
         _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
