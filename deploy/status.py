@@ -18,24 +18,30 @@ from comms.config import ConfigError
 from comms.messages import AgentStatus, Clock, Metrics
 from comms.session import Bus, add_session_arguments, options_from_args
 
-__all__ = ["add_arguments", "collect", "main"]
+__all__ = ["FIND_S", "add_arguments", "collect", "main"]
+
+FIND_S = 15.0   # wall seconds to hear anything from the swarm before "not found"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--swarm", required=True)
     p.add_argument("--wait", type=float, default=5.0, metavar="S",
-                   help="wall seconds to wait for every alive agent's status (default 5)")
+                   help="wall seconds to wait, once the swarm is heard, for every alive agent's "
+                        f"status (default 5; the swarm itself is waited for up to {FIND_S:g} s)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_session_arguments(p)
 
 
-def collect(bus: Bus, swarm: str, wait_s: float) -> dict:
+def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict:
     """Alive agents, world presence, latest status per agent, latest clock and metrics.
 
     Presence comes from liveliness subscribers (with history), not a one-shot query: a
     query sent before this session has exchanged declarations with the swarm would find
     nothing. It returns once a message from the swarm has been heard (so declarations
-    have arrived) and every alive agent's status is in, or after ``wait_s`` wall seconds.
+    have arrived) and every alive agent's status is in, or ``wait_s`` wall seconds after
+    the first message; a swarm that says nothing for ``find_s`` (at least ``wait_s``) wall
+    seconds is reported as not found. Joining a mesh of peers can take seconds on a
+    loaded machine, so the two waits are separate.
     """
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     bus.subscribe(keys.statuses_all(swarm), lambda k, p: inbox.put(("status", p)))
@@ -43,7 +49,7 @@ def collect(bus: Bus, swarm: str, wait_s: float) -> dict:
     bus.subscribe(keys.metrics(swarm), lambda k, p: inbox.put(("metrics", p)))
     bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: inbox.put(("alive", (k, a))))
     bus.subscribe_liveliness(keys.world_alive(swarm), lambda k, a: inbox.put(("world", a)))
-    deadline = time.monotonic() + wait_s
+    deadline = time.monotonic() + max(wait_s, find_s)
     alive: set[int] = set()
     world = heard = False
     statuses: dict[int, AgentStatus] = {}
@@ -73,7 +79,9 @@ def collect(bus: Bus, swarm: str, wait_s: float) -> dict:
                 metrics = codec.decode(payload, Metrics)
         except codec.DecodeError:
             continue
-        heard = True
+        if not heard:
+            heard = True
+            deadline = time.monotonic() + wait_s
     return {"alive": sorted(alive), "world": world,
             "statuses": {i: s for i, s in statuses.items() if i in alive}, "clock": clock,
             "metrics": metrics}
