@@ -120,8 +120,12 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
     assert len(t) >= 0.5 * t[-1] * 4      # every metrics message (4 Hz sim), not per frame
     dxm = np.array([v[0] for v in d["/metrics/d_xm"]["Scalars:scalars"]])
     assert np.isfinite(dxm).all() and (dxm >= 0).all()
-    alive = [v[0] for v in d["/metrics/alive"]["Scalars:scalars"]]
-    assert alive[-1] == N
+    alive = np.array([v[0] for v in d["/metrics/alive"]["Scalars:scalars"]])
+    # All N alive when the swarm converged. (The last samples can fall in the teardown,
+    # where agents stop while the world still publishes: the final one may be N − 1.)
+    assert len(alive) == len(diam)
+    converged_at = int(np.argmax(diam <= 0.1))
+    assert alive[converged_at] == N and alive.max() == N, alive[-5:]
     loss = d["/impairment/loss"]["Scalars:scalars"][-1]
     assert loss == pytest.approx([0.1, 0.1])
 
