@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 from agent.core import AgentParams
+from agent.node import RX_PERIOD_S
 from comms.config import ConfigError
 from comms.proc import parent_pid_from_env
 from comms.session import add_session_arguments, options_from_args
@@ -61,6 +62,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"drop table entries older than this, sim s (default {d.stale_s:g})")
     p.add_argument("--status-rate", type=float, default=None,
                    help=f"status messages per sim second (default {d.status_rate_hz:g})")
+    p.add_argument("--rx-period", type=float, default=RX_PERIOD_S, metavar="S",
+                   help="wall s between drains of the beacon buffer: at most the latency "
+                        f"it adds, at fewer wake-ups (default {RX_PERIOD_S:g})")
     p.add_argument("--mavlink", default=None, metavar="URL",
                    help="fixed_wing: the vehicle's MAVLink URL (udpout:HOST:PORT to reach a "
                         "vehicle listening there, udpin:HOST:PORT to listen)")
@@ -106,7 +110,7 @@ def config_from_args(args: argparse.Namespace):
         raise ConfigError("--mavlink", "only a fixed_wing agent flies a MAVLink vehicle")
     return AgentProcessConfig(swarm=args.swarm, agents=tuple(agents),
                               session=options_from_args(args),
-                              parent_pid=parent_pid_from_env())
+                              parent_pid=parent_pid_from_env(), rx_period_s=args.rx_period)
 
 
 def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn):

@@ -3,9 +3,22 @@
 ``run(config)`` opens the session, subscribes, declares one liveliness token per agent
 (after its subscriptions, so whoever sees the token can already reach it), then loops:
 
-* Zenoh callbacks only enqueue ``(kind, key, payload)`` on one queue;
-* the main thread drains the queue in batches: beacons, liveliness and netem first,
-  then odometry, which is what makes an agent act (see :mod:`agent.core`).
+* beacons stay in a ring buffer inside Zenoh (:meth:`comms.session.Bus.subscribe_newest`)
+  until the main thread drains them, every ``rx_period_s`` of wall time and whenever
+  anything else wakes it, so it always drains them before acting on an odometry;
+* the other subscriptions' callbacks (odometry, liveliness, netem) only enqueue
+  ``(kind, key, payload)`` on one queue, which the main thread drains in batches:
+  beacons, liveliness and netem first, then odometry, which is what makes an agent act
+  (see :mod:`agent.core`).
+
+Why beacons are pulled: they are the only traffic that grows with the swarm (N − 1 per
+beacon period per agent), and agents act at staggered phases, so pushed beacons arrived
+one by one, each waking the process for a cold-cache pass through the receive path. A
+drain every ``rx_period_s`` handles them in batches; they reach the neighbour table at
+most ``rx_period_s`` late (counted in the measured latency), and an agent acts at its
+control rate, usually 10 Hz, so that delay is a tenth of a period at the default 10 ms.
+If the process stalls for longer than the ring holds, the oldest beacons are dropped,
+which for state broadcasts is the right loss: their senders' newer beacons follow.
 
 Each beacon payload is decoded once per process and offered to every local agent's own
 receive path; co-located agents still hear each other only through Zenoh. A bad payload
@@ -18,6 +31,7 @@ the loop; each agent then publishes a final status and the session closes.
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import time
 from dataclasses import dataclass, field
@@ -33,8 +47,10 @@ __all__ = ["AgentProcessConfig", "run"]
 
 log = logging.getLogger("rdv.agent")
 
-_BEACON, _ODOM, _ALIVE, _NETEM, _STOP = range(5)
+_ODOM, _ALIVE, _NETEM, _STOP = range(4)
 _BATCH = 4096
+RX_PERIOD_S = 0.01          # wall s between beacon drains (the latency it may add)
+BEACON_RING = 8192          # beacons held for the next drain (~0.8 s of 1000 agents at 10 Hz)
 
 
 @dataclass(frozen=True)
@@ -45,8 +61,11 @@ class AgentProcessConfig:
     agents: tuple[AgentParams, ...]
     session: SessionOptions = field(default_factory=SessionOptions)
     parent_pid: int | None = None
+    rx_period_s: float = RX_PERIOD_S
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.rx_period_s) and 0.0 < self.rx_period_s <= 1.0):
+            raise ConfigError("--rx-period", f"must be in (0, 1] s, got {self.rx_period_s!r}")
         try:
             keys.check_swarm(self.swarm)
         except ValueError as err:
@@ -94,7 +113,7 @@ def run(config: AgentProcessConfig) -> int:
     bad_netem = SourceLog(log, "bad netem")
     try:
         put = inbox.put
-        bus.subscribe(keys.beacons_all(swarm), lambda k, p: put((_BEACON, k, p)))
+        beacons = bus.subscribe_newest(keys.beacons_all(swarm), BEACON_RING)
         bus.subscribe(keys.netem(swarm), lambda k, p: put((_NETEM, k, p)))
         bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
         for params in config.agents:
@@ -112,7 +131,7 @@ def run(config: AgentProcessConfig) -> int:
         stop_reason = None
         while stop_reason is None:
             try:
-                first = inbox.get(timeout=0.5)
+                first = inbox.get(timeout=config.rx_period_s)
             except queue.Empty:
                 first = None
             batch = [] if first is None else [first]
@@ -121,13 +140,13 @@ def run(config: AgentProcessConfig) -> int:
                     batch.append(inbox.get_nowait())
                 except queue.Empty:
                     break
+            for key, payload in beacons.drain():
+                on_beacon(key, payload, cores, bad_beacon)
             # Only the newest odometry per local agent: a process that lags acts on the
             # present, not on a backlog of stale fixes.
             odoms: dict[int, bytes] = {}
             for kind, key, payload in batch:
-                if kind == _BEACON:
-                    on_beacon(key, payload, cores, bad_beacon)
-                elif kind == _ODOM:
+                if kind == _ODOM:
                     odoms[key] = payload
                 elif kind == _ALIVE:
                     if not payload:

@@ -3,6 +3,7 @@
     .venv/bin/python bench/bench_runtime.py              # the full ladder
     .venv/bin/python bench/bench_runtime.py --quick      # 10 and 30 agents, 100 per process
     .venv/bin/python bench/bench_runtime.py --json out.json
+    .venv/bin/python bench/bench_runtime.py --ladder 10,30,50 --skip-big --topology star,mesh
 
 Each run is one ``rdv up`` of a generated scenario (single integrators, ε = 1 m, L = 1,
 gains 1, 10 Hz beacons, uniform in a 40 m square as in ``thirty.toml``). Every agent
@@ -20,6 +21,8 @@ agents' status messages, and it samples the ``rdv up`` process tree with psutil.
    beacon latency, publish → neighbour table, wall clock: the median over agents of each
    agent's median reported p50 / p99 (one report per status period, 0.5 s), and the
    worst agent's p99.
+   With ``--topology star,mesh`` every ladder size runs in both of ``rdv up``'s hub
+   layouts, one after the other, and the report adds their ratios (mesh / star) per N.
 2. **Several agents per process** (``rdv up --per-process P``): N = 100, 200, 500, ...
    in real time while it holds, then in lockstep (``--speed 0``, as fast as the agents
    allow), to find the largest swarm that converges here.
@@ -233,6 +236,7 @@ class RunResult:
     n: int
     per_process: int
     speed: float
+    topology: str = "star"
     processes: int = 0
     converged: bool = False
     reason: str = ""
@@ -286,11 +290,13 @@ def _grep_slips(text: str) -> int | None:
 
 
 def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s: float,
-            warmup_s: float, wall_budget_s: float, seed: int, workdir: Path) -> RunResult:
+            warmup_s: float, wall_budget_s: float, seed: int, workdir: Path,
+            topology: str = "star") -> RunResult:
     """One ``rdv up`` run, observed; everything it started is gone when this returns."""
-    res = RunResult(n=n, per_process=per_process, speed=speed,
+    res = RunResult(n=n, per_process=per_process, speed=speed, topology=topology,
                     processes=-(-n // per_process), load_start=os.getloadavg()[0])
-    tag = f"n{n}-p{per_process}-{'lock' if speed == 0 else f's{speed:g}'}-{int(time.time())}"
+    tag = (f"n{n}-p{per_process}-{'lock' if speed == 0 else f's{speed:g}'}-{topology}-"
+           f"{int(time.time())}")
     scen = workdir / f"{tag}.toml"
     scen.write_text(scenario_toml(n, hold_s=hold_s, timeout_s=timeout_s, seed=seed))
     summary_path = workdir / f"{tag}.json"
@@ -300,9 +306,9 @@ def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s:
     swarm = f"bench-{tag}"
     argv = [*RDV, "up", str(scen), "--swarm", swarm, "--speed", repr(speed), "--timeout",
             repr(timeout_s), "--json", str(summary_path), "--per-process", str(per_process),
-            "--listen", endpoint, "--no-multicast", "--no-monitor"]
+            "--listen", endpoint, "--no-multicast", "--no-monitor", "--topology", topology]
     log(f"N = {n} ({res.processes} agent process{'es' if res.processes > 1 else ''}, "
-        f"{per_process}/process), {res.mode}: starting (load {res.load_start:.2f}; log "
+        f"{per_process}/process), {res.mode}, {topology}: starting (load {res.load_start:.2f}; log "
         f"{log_path})")
     t0 = time.monotonic()
     logf = log_path.open("w")
@@ -519,7 +525,7 @@ def _f(x: float | None, fmt: str, none: str = "-") -> str:
     return none if x is None else format(x, fmt)
 
 
-HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'mode':>8} {'conv':>4} {'Tc s':>6} "
+HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'topo':>4} {'mode':>8} {'conv':>4} {'Tc s':>6} "
           f"{'sim/wall':>8} {'rate med/min':>12} {'lag95 s':>7} {'bcn/s':>5} "
           f"{'CPU% med/max':>13} {'RSS MB med/max':>14} {'USS/PSS':>9} {'world%':>6} {'p50 ms':>6} "
           f"{'p99 ms':>6} {'p99 max':>7} {'load1 s→e':>10} {'other%':>6} {'realtime':>8}")
@@ -527,7 +533,7 @@ HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'mode':>8} {'conv':>4} {'Tc s':>
 
 def row(r: RunResult) -> str:
     rt = "-" if r.speed != 1.0 else ("yes" if r.realtime else "NO")
-    return (f"{r.n:>5} {r.per_process:>5} {r.processes:>5} {r.mode:>8} "
+    return (f"{r.n:>5} {r.per_process:>5} {r.processes:>5} {r.topology:>4} {r.mode:>8} "
             f"{'yes' if r.converged else 'NO':>4} {_f(r.tc_s, '6.1f'):>6} "
             f"{_f(r.sim_per_wall, '8.3f'):>8} "
             f"{_f(r.rate_median, '.2f') + '/' + _f(r.rate_min, '.2f'):>12} "
@@ -613,8 +619,33 @@ def print_report(ladder: list[RunResult], big: list[RunResult]) -> None:
             print(f"  note N = {r.n} {r.mode}: {r.reason}"
                   + (f"; {'; '.join(r.errors)}" if r.errors else ""))
     print(LEGEND)
-    for line in verdicts(ladder, big):
+    for line in all_verdicts(ladder, big):
         print(line)
+
+
+def all_verdicts(ladder: list[RunResult], big: list[RunResult]) -> list[str]:
+    """The targets per topology, then mesh / star ratios where both ran at one N."""
+    topos = list(dict.fromkeys(r.topology for r in [*ladder, *big]))
+    out = []
+    for topo in topos:
+        lines = verdicts([r for r in ladder if r.topology == topo],
+                         [r for r in big if r.topology == topo])
+        out += [f"[{topo}] {line}" for line in lines] if len(topos) > 1 else lines
+    if "star" in topos and "mesh" in topos:
+        for n in sorted({r.n for r in ladder}):
+            star = [r for r in ladder if r.n == n and r.topology == "star"]
+            mesh = [r for r in ladder if r.n == n and r.topology == "mesh"]
+            if not star or not mesh:
+                continue
+            figs = []
+            for what, attr in (("CPU per agent", "cpu_med"), ("RSS", "rss_med_mb"),
+                               ("p50", "p50_ms"), ("p99", "p99_ms"),
+                               ("sim/wall", "sim_per_wall")):
+                a, b = getattr(star[-1], attr), getattr(mesh[-1], attr)
+                if a and b is not None:
+                    figs.append(f"{what} {b / a:.2f}")
+            out.append(f"N = {n}, mesh / star (same run of the bench): " + ", ".join(figs))
+    return out
 
 
 # --------------------------------------------------------------------------- main
@@ -645,6 +676,9 @@ def main() -> int:
     ap.add_argument("--lockstep-wall-budget", type=float, default=1200.0,
                     help="wall s allowed for one lockstep run (default 1200)")
     ap.add_argument("--seed", type=int, default=30)
+    ap.add_argument("--topology", default="star",
+                    help="rdv up hub layouts to run each ladder size in, e.g. star,mesh "
+                         "(default star; the several-per-process runs use the first)")
     ap.add_argument("--skip-ladder", action="store_true")
     ap.add_argument("--skip-big", action="store_true")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH")
@@ -662,6 +696,10 @@ def main() -> int:
     ladder_ns = [10, 30] if args.quick else [int(x) for x in args.ladder.split(",") if x]
     again = {int(x) for x in args.again.split(",") if x}
     big_ns = [100] if args.quick else [int(x) for x in args.big.split(",") if x]
+    topologies = [t.strip() for t in args.topology.split(",") if t.strip()]
+    bad = [t for t in topologies if t not in ("star", "mesh")]
+    if not topologies or bad:
+        ap.error(f"--topology: each must be star or mesh, got {args.topology!r}")
     print(f"machine: {platform.platform()}, {os.cpu_count()} logical CPUs, "
           f"{psutil.virtual_memory().total / 2**30:.0f} GB, Python {platform.python_version()}; "
           f"load average at start {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
@@ -672,13 +710,16 @@ def main() -> int:
     ladder: list[RunResult] = []
     big: list[RunResult] = []
     common = dict(warmup_s=args.warmup, seed=args.seed, workdir=workdir)
+    big_common = dict(common, topology=topologies[0])
     try:
         if not args.skip_ladder:
             for n in ladder_ns:
                 for _ in range(2 if n in again else 1):
-                    r = run_one(n, 1, 1.0, timeout_s=args.timeout, hold_s=args.hold,
-                                wall_budget_s=120.0 + 1.5 * n + 3.0 * args.timeout, **common)
-                    ladder.append(r)
+                    for topo in topologies:
+                        r = run_one(n, 1, 1.0, timeout_s=args.timeout, hold_s=args.hold,
+                                    wall_budget_s=120.0 + 1.5 * n + 3.0 * args.timeout,
+                                    topology=topo, **common)
+                        ladder.append(r)
                 if not any(r.realtime for r in ladder if r.n == n):
                     log(f"N = {n} did not keep real time: the ladder stops here")
                     break
@@ -689,7 +730,7 @@ def main() -> int:
                 r = None
                 if not rt_failed:
                     r = run_one(n, p, 1.0, timeout_s=args.timeout, hold_s=1.0,
-                                wall_budget_s=120.0 + 0.2 * n + 3.0 * args.timeout, **common)
+                                wall_budget_s=120.0 + 0.2 * n + 3.0 * args.timeout, **big_common)
                     big.append(r)
                     rt_failed = not r.realtime
                     if rt_failed and args.big_realtime_only:
@@ -697,7 +738,7 @@ def main() -> int:
                         break
                 if r is None or not r.realtime:
                     r = run_one(n, p, 0.0, timeout_s=args.timeout, hold_s=1.0,
-                                wall_budget_s=args.lockstep_wall_budget, **common)
+                                wall_budget_s=args.lockstep_wall_budget, **big_common)
                     big.append(r)
                     if not r.converged:
                         log(f"N = {n} did not converge in lockstep: stopping here")
@@ -709,7 +750,7 @@ def main() -> int:
         args.json.write_text(json.dumps({
             "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
             "ladder": [asdict(r) for r in ladder], "big": [asdict(r) for r in big],
-            "verdicts": verdicts(ladder, big)}, indent=2) + "\n")
+            "verdicts": all_verdicts(ladder, big)}, indent=2) + "\n")
         log(f"wrote {args.json}")
     if tmp is not None:
         tmp.cleanup()

@@ -195,6 +195,21 @@ class Bus:
         self.session.put(key, payload)
 
     # -- subscribing
+    def _handler(self, fn: Callable[[Any], None]) -> Any:
+        """``fn`` run on the Zenoh thread that received the sample (``indirect=False``).
+
+        zenoh-python's default runs each subscriber's callbacks on a Python thread of
+        its own, fed through a channel: one more thread wake-up per sample, and one more
+        thread per subscriber (an agent process with 100 agents has 100 odometry
+        subscribers). Our callbacks only enqueue, so running them in place is safe and
+        measurably cheaper (see ``bench/bench_runtime.py``). Zenoh's own calls release
+        the GIL while they wait, so a callback waiting for the GIL cannot deadlock them.
+        """
+        try:
+            return self._zenoh.handlers.Callback(fn, indirect=False)
+        except TypeError:   # a zenoh-python without the (unstable) option
+            return fn
+
     def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> Any:
         """Call ``callback(key, payload)`` for each sample on ``key`` (may be a wildcard)."""
         cb = _safe(callback, key)
@@ -202,7 +217,7 @@ class Bus:
         def on_sample(sample: Any) -> None:
             cb(str(sample.key_expr), sample.payload.to_bytes())
 
-        sub = self.session.declare_subscriber(key, on_sample)
+        sub = self.session.declare_subscriber(key, self._handler(on_sample))
         self._declared.append(sub)
         return sub
 
@@ -229,7 +244,8 @@ class Bus:
         def on_sample(sample: Any) -> None:
             cb(str(sample.key_expr), sample.kind == put)
 
-        sub = self.session.liveliness().declare_subscriber(key, on_sample, history=history)
+        sub = self.session.liveliness().declare_subscriber(key, self._handler(on_sample),
+                                                           history=history)
         self._declared.append(sub)
         return sub
 

@@ -1,7 +1,7 @@
 """``rdv up [SCENARIO] [--swarm NAME] [--timeout S] [--speed K] [--json PATH] ...``
 
 The launcher: it validates the scenario (a bad one exits 2 before anything starts),
-listens as the local Zenoh hub, spawns the world and then one process per agent (or
+starts the local Zenoh hub, spawns the world and then one process per agent (or
 ``--per-process N`` agents per process) as children in their own process group,
 forwards their logs with a prefix, prints progress, and stops at convergence (diameter ≤
 δ held for ``hold`` sim seconds, with every expected agent present) or at ``--timeout``
@@ -10,6 +10,17 @@ forwards their logs with a prefix, prints progress, and stops at convergence (di
 Teardown (convergence, timeout, Ctrl-C or SIGTERM): SIGTERM to the children's process
 groups, SIGKILL to whatever is left after 3 s, so nothing outlives the launcher; the
 children also exit on their own if the launcher dies (``RDV_PARENT_PID``).
+
+The hub (``--topology``, peer mode only):
+
+* ``star`` (the default): a ``rdv router`` child listens on the hub endpoint (``--listen``,
+  else a free loopback port; it also ``--connect``s where told), and the launcher and
+  every child are Zenoh clients of it. Each process has one link, and the router fans
+  every beacon out in Rust: on the project's 2-core machine this is the cheaper layout
+  in CPU, memory and latency (``bench/bench_runtime.py --topology star,mesh``).
+* ``mesh``: the launcher's own session is the hub, a peer, and the children are peers
+  that connect to it and then to each other (Zenoh's gossip), N(N − 1)/2 links: no
+  process the others depend on, at the cost of one link per pair.
 
 Agents whose scenario ``join_at`` is > 0 are started when the sim clock reaches it (in
 lockstep the world holds the clock until they join, so they join at that sim time).
@@ -63,8 +74,10 @@ from deploy.scenario import Scenario, load_scenario
 __all__ = ["UpConfig", "add_arguments", "config_from_args", "in_convex_hull", "main", "run"]
 
 DEFAULT_SCENARIO = "ten"
+TOPOLOGIES = ("star", "mesh")
 _TEARDOWN_TERM_S = 3.0
 _CLOCK_STALL_WALL_S = 60.0
+_FINAL_STATUS_WAIT_S = 1.0      # wall s the teardown waits for stopped agents' last status
 _METRICS, _STATUS, _CLOCK, _ALIVE, _WORLD, _STOP = range(6)
 _BEACON = 6            # fixed-wing agents' beacons (their orbit criterion)
 
@@ -83,6 +96,7 @@ class UpConfig:
     progress_every_wall_s: float = 2.0
     monitor: bool = True          # start `rdv monitor` (viewer with a display, else a file)
     rrd: Path | None = None       # the monitor's recording file (default rdv-<swarm>.rrd)
+    topology: str = "star"        # peer mode: a router child as hub, or a mesh of peers
 
     def __post_init__(self) -> None:
         try:
@@ -92,6 +106,9 @@ class UpConfig:
         field_float(self.timeout_s, "--timeout", min_value=0.0, min_exclusive=True)
         field_float(self.speed, "--speed", min_value=0.0)
         field_int(self.per_process, "--per-process", min_value=1)
+        if self.topology not in TOPOLOGIES:
+            raise ConfigError("--topology", f"must be one of {', '.join(TOPOLOGIES)}, got "
+                              f"{self.topology!r}")
         unknown = set(self.local_ids) - set(self.scenario.ids)
         if unknown:
             raise ConfigError("--agents", f"ids {sorted(unknown)} are not in the scenario")
@@ -125,6 +142,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "elsewhere with `rdv agent`)")
     p.add_argument("--per-process", type=int, default=1, metavar="N",
                    help="agents per agent process (default 1: one process per agent)")
+    p.add_argument("--topology", choices=TOPOLOGIES, default="star",
+                   help="peer mode: star, every process a client of a router child (the "
+                        "default), or mesh, every process a peer linked to every other")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                    help="log level of the children")
     add_session_arguments(p)
@@ -142,7 +162,7 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
                     json_path=args.json,
                     local_ids=tuple(local), per_process=args.per_process,
                     session=options_from_args(args), log_level=args.log_level,
-                    monitor=not args.no_monitor, rrd=args.rrd)
+                    monitor=not args.no_monitor, rrd=args.rrd, topology=args.topology)
 
 
 def _chunk(name: str) -> str:
@@ -285,6 +305,7 @@ def run(config: UpConfig) -> int:
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     children = _Children(log_q)
     monitor = _Children(log_q)       # the monitor: stopped after the others, so it records
+    hub_router = _Children(log_q)    # the star's router: stopped last, it carries the others
     st = _State()
     user = config.session
 
@@ -293,15 +314,20 @@ def run(config: UpConfig) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = None
+    hub_eps: tuple[str, ...] = ()
     if user.mode == "peer":
         hub_eps = user.listen or (loopback_endpoint(free_tcp_port()),)
         hub = hub_eps[0]
-        own = SessionOptions(mode="peer", connect=user.connect, listen=hub_eps,
-                             multicast=user.multicast)
-        local_only = endpoints_are_loopback([*hub_eps, *user.connect])
-        child_opts = SessionOptions(mode="peer", connect=(*hub_eps, *user.connect),
-                                    listen=("tcp/127.0.0.1:0",) if local_only else
-                                    ("tcp/0.0.0.0:0",), multicast=user.multicast)
+        if config.topology == "star":
+            own = SessionOptions(mode="client", connect=hub_eps, multicast=False)
+            child_opts = own
+        else:
+            own = SessionOptions(mode="peer", connect=user.connect, listen=hub_eps,
+                                 multicast=user.multicast)
+            local_only = endpoints_are_loopback([*hub_eps, *user.connect])
+            child_opts = SessionOptions(mode="peer", connect=(*hub_eps, *user.connect),
+                                        listen=("tcp/127.0.0.1:0",) if local_only else
+                                        ("tcp/0.0.0.0:0",), multicast=user.multicast)
     else:
         own = SessionOptions(mode="client", connect=user.connect, multicast=user.multicast)
         child_opts = own
@@ -309,8 +335,17 @@ def run(config: UpConfig) -> int:
     reason = "interrupted"
     bus = None
     rrd = None
+    base = [sys.executable, "-m", "deploy.cli"]
     try:
-        bus = Bus(own)
+        if user.mode == "peer" and config.topology == "star":
+            router_args = [*base, "router", "--listen", *hub_eps]
+            if user.connect:
+                router_args += ["--connect", *user.connect]
+            if not user.multicast:
+                router_args.append("--no-multicast")
+            bus = _open_via_router(own, hub_router.spawn("router", router_args))
+        else:
+            bus = Bus(own)
         put = inbox.put
         sw = config.swarm
         bus.subscribe(keys.metrics(sw), lambda k, p: put((_METRICS, k, p)))
@@ -324,8 +359,7 @@ def run(config: UpConfig) -> int:
         _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
              f"{len(config.local_ids)} here), swarm {sw!r}, speed "
              f"{'lockstep' if config.speed == 0 else f'{config.speed:g}x'}, timeout "
-             f"{config.timeout_s:g} s" + (f", hub {hub}" if hub else ""))
-        base = [sys.executable, "-m", "deploy.cli"]
+             f"{config.timeout_s:g} s" + (f", hub {hub} ({config.topology})" if hub else ""))
         scenario_path = str(Path(scn.source).resolve())
         zargs = child_opts.to_args()
         rrd = _start_monitor(config, monitor, log_q, out, tty, base, scenario_path, zargs)
@@ -382,6 +416,10 @@ def run(config: UpConfig) -> int:
             if world.proc.poll() is not None:
                 reason = f"the world exited (status {world.proc.returncode})"
                 break
+            if hub_router.children and not hub_router.running():
+                reason = (f"the hub router exited (status "
+                          f"{hub_router.children[0].proc.returncode})")
+                break
             expected = children.running_ids() | (remote & st.alive)
             m = st.metrics
             if vehicle_ids:
@@ -422,9 +460,16 @@ def run(config: UpConfig) -> int:
         st.stopped_wall = time.monotonic()
         hook = (lambda dt: _pump(inbox, st, scn, dt)) if bus is not None else None
         monitor.signal_all(signal.SIGTERM)   # it records the others' ends, then exits
+        stopping = children.running_ids()
         children.teardown(wait_hook=hook)
         if bus is not None:
-            _pump(inbox, st, scn, 0.0, budget_s=2.0)     # the final statuses
+            # The final statuses: an agent's last one may still be on its way (through
+            # the router, in a star) when its process has exited.
+            deadline = time.monotonic() + _FINAL_STATUS_WAIT_S
+            while time.monotonic() < deadline and not all(
+                    i in st.statuses and st.statuses[i].final for i in stopping):
+                _pump(inbox, st, scn, 0.05)
+            _pump(inbox, st, scn, 0.0, budget_s=1.0)
         _print_logs(log_q, out, tty)
         if bus is not None:
             bus.close()
@@ -435,6 +480,7 @@ def run(config: UpConfig) -> int:
         _say(out, tty, _human(summary))
     finally:
         monitor.teardown()          # it has been closing its file meanwhile
+        hub_router.teardown()
         _print_logs(log_q, out, tty)
     if rrd is not None:
         _say(out, tty, f"rdv up: the monitor's recording is {rrd}; open it with: rerun {rrd}")
@@ -444,6 +490,21 @@ def run(config: UpConfig) -> int:
     if reason.startswith("interrupted"):
         return 130
     return 0 if summary["converged"] else 1
+
+
+def _open_via_router(opts: SessionOptions, router: _Child, timeout_s: float = 30.0) -> Bus:
+    """The launcher's client session to the star's router, which is still starting."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if router.proc.poll() is not None:
+            raise RuntimeError(f"the hub router exited (status {router.proc.returncode}); "
+                               f"is {', '.join(opts.connect)} free?")
+        try:
+            return Bus(opts, open_timeout_s=min(2.0, max(0.1, deadline - time.monotonic())))
+        except ConnectionError:
+            if time.monotonic() >= deadline:
+                raise RuntimeError(f"cannot reach the hub router at {', '.join(opts.connect)} "
+                                   f"within {timeout_s:g} s") from None
 
 
 def has_display() -> bool:

@@ -225,17 +225,20 @@ class WorldCore:
 
     # ------------------------------------------------------------------ lockstep
     def odometry_due(self) -> list[tuple[str, list[int]]]:
-        """(kind, rows) of bodies to publish odometry for at this tick: at the odometry
-        rate, and whenever an agent is due and has not had odometry since. A body gets at
-        most one per tick (calling again after a join only adds the new body)."""
+        """(kind, rows) of bodies to publish odometry for at this tick: whenever an agent
+        is due and has not had odometry since, and otherwise once the body's latest is an
+        odometry period old. So an agent that acts at the odometry rate or faster gets
+        odometry only when it acts, at its own phase (not a second, useless one per
+        period), and a silent agent's body still gets it at the odometry rate. A body gets
+        at most one per tick (calling again after a join only adds the new body)."""
         out = []
         k = self.tick
-        periodic = k % self.odom_every == 0
         for kind, g in self.groups.items():
             if not g.ids:
                 continue
             due = (g.next_due <= k) & (g.last_odom < g.next_due)
-            rows = np.flatnonzero((g.last_odom < k) & (due | periodic)).tolist()
+            aged = k - g.last_odom >= self.odom_every
+            rows = np.flatnonzero((g.last_odom < k) & (due | aged)).tolist()
             if rows:
                 out.append((kind, rows))
         return out

@@ -100,6 +100,24 @@ def test_odometry_is_published_at_its_rate_and_when_due_once_per_tick():
     assert w.odometry_due() == [("single_integrator", [0])]   # 0 asked for t = 0.05
 
 
+def test_an_agent_acting_at_the_odometry_rate_gets_one_odometry_per_period_at_its_phase():
+    w = WorldCore(params(odom_rate_hz=10.0))          # dt 0.01 s: a period is 10 ticks
+    w.add_body(0)                                     # acts at t = 0.03 + 0.1 k
+    w.add_body(1)                                     # silent: never commands
+    sent = {0: [], 1: []}
+    for _ in range(40):
+        for kind, rows in w.odometry_due():
+            w.mark_odometry_sent(kind, rows)
+            for r in rows:
+                sent[r].append(w.tick)
+                if r == 0:
+                    nxt = 3 if w.tick < 3 else w.tick + 10
+                    w.set_command(cmd(0, w.t, (0.0, 0.0), next_t=nxt * 0.01))
+        w.step()
+    assert sent[0] == [0, 3, 13, 23, 33]
+    assert sent[1] == [0, 10, 20, 30]
+
+
 def test_scheduled_joins_are_pending_until_they_appear():
     w = WorldCore(params())
     w.add_body(0)
