@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import socket
 import time
 from collections.abc import Callable, Sequence
@@ -33,6 +34,15 @@ __all__ = ["MODES", "Bus", "Publisher", "Pull", "SessionOptions", "add_session_a
            "build_config", "free_tcp_port", "loopback_endpoint", "options_from_args"]
 
 MODES = ("peer", "client", "router")
+
+# Zenoh's own threads: by default five tokio runtimes (rx with 2 workers, tx, net, acc,
+# app), seven threads per process. Ours each carry one small session, and a machine runs
+# dozens of them, so all Zenoh work goes to one runtime with one worker: fewer thread
+# wake-ups and context switches per message, and less memory. On the project's 2-core
+# machine this cut the CPU of 30 agent processes by about a third (bench_runtime). Set
+# ZENOH_RUNTIME yourself (RON, see the zenoh-runtime crate) to override it.
+ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
+                 "net: (handover: app), app: (worker_threads: 1))")
 log = logging.getLogger("rdv.session")
 
 
@@ -167,6 +177,7 @@ class Bus:
     """
 
     def __init__(self, opts: SessionOptions, open_timeout_s: float = 30.0) -> None:
+        os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)   # read once, at first use
         import zenoh
 
         self._zenoh = zenoh
