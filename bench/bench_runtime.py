@@ -28,8 +28,10 @@ agents' status messages, and it samples the ``rdv up`` process tree with psutil.
    allow), to find the largest swarm that converges here.
 
 "Keeps real time" means: converged, the world's clock ran at ≥ 0.95× real time (median
-Clock.rate over the steady state) and the agents' p95 lag behind the world's clock is at
-most 0.3 s (three beacon periods). The steady state starts at sim t = ``--warmup`` and
+Clock.rate over the steady state), the agents' p95 lag behind the world's clock is at
+most 0.3 s (three beacon periods), and the agents kept their rate: the median agent sent
+≥ 0.9 × its 10 Hz beacons per sim second (a starved agent skips control periods while
+the world's clock still keeps time). The steady state starts at sim t = ``--warmup`` and
 ends with the stop decision; runs hold the converged state ``--hold`` sim seconds, so
 the window includes all-to-all beaconing after convergence too.
 
@@ -70,6 +72,8 @@ RDV = [sys.executable, "-m", "deploy.cli"]
 BOX_M = 40.0
 RT_RATE_MIN = 0.95
 RT_LAG_MAX_S = 0.3
+BEACON_RATE_HZ = 10.0
+RT_BEACON_MIN = 0.9            # fraction of BEACON_RATE_HZ the median agent must send
 TARGET_RT_N = 50
 TARGET_RSS_MB = 60.0
 TARGET_P99_MS = 20.0
@@ -100,7 +104,7 @@ def scenario_toml(n: int, *, hold_s: float, timeout_s: float, seed: int) -> str:
         "eps = 1.0",
         "L = 1",
         "gains = 1.0",
-        "rate = 10.0",
+        f"rate = {BEACON_RATE_HZ!r}",
         "stale = 2.0",
         "[random_agents]",
         f"count = {n}",
@@ -389,7 +393,8 @@ def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s:
         analyse(res, rec, samples, warmup_s)
     res.realtime = bool(speed == 1.0 and res.converged and res.rate_median is not None
                         and res.rate_median >= RT_RATE_MIN and res.lag_p95_s is not None
-                        and res.lag_p95_s <= RT_LAG_MAX_S)
+                        and res.lag_p95_s <= RT_LAG_MAX_S and res.beacons_per_s is not None
+                        and res.beacons_per_s >= RT_BEACON_MIN * BEACON_RATE_HZ)
     log(f"  N = {n}: {'converged' if res.converged else 'NOT converged'} ({res.reason}), "
         f"{res.wall_s:.0f} s wall" + (f"; real time {'held' if res.realtime else 'NOT held'}"
                                       if speed == 1.0 else "")
@@ -557,7 +562,9 @@ def verdicts(ladder: list[RunResult], big: list[RunResult]) -> list[str]:
                    f"(largest one-process-per-agent swarm that kept real time: N = {best})")
     else:
         fig = "; ".join(f"N = {r.n}: converged {r.converged}, rate {_f(r.rate_median, '.2f')}"
-                        f"x, lag p95 {_f(r.lag_p95_s, '.2f')} s" for r in at50) or "not run"
+                        f"x, lag p95 {_f(r.lag_p95_s, '.2f')} s, beacons "
+                        f"{_f(r.beacons_per_s, '.1f')}/s of {BEACON_RATE_HZ:g}" for r in at50
+                        ) or "not run"
         out.append(f"target 1, {TARGET_RT_N} agent processes converge in real time: NOT MET "
                    f"({fig}; largest that kept real time: N = {best})")
     rss = [r.rss_max_mb for r in ladder if r.rss_max_mb is not None]

@@ -40,7 +40,9 @@ MODES = ("peer", "client", "router")
 # dozens of them, so all Zenoh work goes to one runtime with one worker: fewer thread
 # wake-ups and context switches per message, and less memory. On the project's 2-core
 # machine this cut the CPU of 30 agent processes by about a third (bench_runtime). Set
-# ZENOH_RUNTIME yourself (RON, see the zenoh-runtime crate) to override it.
+# ZENOH_RUNTIME yourself (RON, see the zenoh-runtime crate) to override it. A router
+# keeps Zenoh's default runtimes: it carries every link of a star, and with one worker
+# its fan-out queued behind itself (agents then got odometry late and acted at 6 Hz).
 ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
                  "net: (handover: app), app: (worker_threads: 1))")
 log = logging.getLogger("rdv.session")
@@ -177,7 +179,11 @@ class Bus:
     """
 
     def __init__(self, opts: SessionOptions, open_timeout_s: float = 30.0) -> None:
-        os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)   # read once, at first use
+        # Read by Zenoh once, when the process first uses it.
+        if opts.mode != "router":
+            os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
+        elif os.environ.get("ZENOH_RUNTIME") == ZENOH_RUNTIME:
+            del os.environ["ZENOH_RUNTIME"]     # inherited from a launcher: see ZENOH_RUNTIME
         import zenoh
 
         self._zenoh = zenoh

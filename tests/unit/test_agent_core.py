@@ -11,6 +11,7 @@ import pytest
 
 from agent.core import AgentCore, AgentParams
 from agent.guidance import guidance_and_neighbours
+from comms.config import ConfigError
 from comms.impairment import ImpairmentConfig, ImpairmentUpdate
 from comms.messages import TOOL_ID, WORLD_ID, Beacon, Netem, Odometry
 
@@ -204,3 +205,14 @@ def test_agents_are_spread_over_the_control_period_by_id():
     assert cmd.next_t == pytest.approx(phi)
     assert core.on_odometry(odom(round(phi - 0.01, 2), body=1)).command is None
     assert core.on_odometry(odom(round(phi + 0.005, 2), body=1)).command is not None
+
+
+def test_agent_process_config_takes_a_beacon_drain_period_in_0_to_1_s():
+    from agent.node import RX_PERIOD_S, AgentProcessConfig
+
+    agents = (AgentParams(agent_id=0),)
+    assert AgentProcessConfig(swarm="s", agents=agents).rx_period_s == RX_PERIOD_S == 0.01
+    assert AgentProcessConfig(swarm="s", agents=agents, rx_period_s=1.0).rx_period_s == 1.0
+    for bad in (0.0, -0.01, 1.5, math.nan, math.inf):
+        with pytest.raises(ConfigError, match="--rx-period"):
+            AgentProcessConfig(swarm="s", agents=agents, rx_period_s=bad)
