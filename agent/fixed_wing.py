@@ -33,7 +33,7 @@ from dataclasses import dataclass, field, replace
 
 from agent.control import ned_velocity_setpoint
 from agent.core import AgentCore, AgentParams
-from agent.node import on_beacon
+from agent.node import FINAL_LINGER_S, on_beacon
 from comms import codec, keys
 from comms.config import ConfigError
 from comms.messages import MAX_ABS_POSITION_M, Netem, Odometry
@@ -261,7 +261,7 @@ def run(config: FixedWingConfig) -> int:
     finally:
         link.close()
         if bus is not None:
-            bus.close()
+            bus.close(linger_s=FINAL_LINGER_S)
 
 
 def _enter_guided(link, agent_id: int) -> bool:

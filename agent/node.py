@@ -50,6 +50,7 @@ log = logging.getLogger("rdv.agent")
 _ODOM, _ALIVE, _NETEM, _STOP = range(4)
 _BATCH = 4096
 RX_PERIOD_S = 0.01          # wall s between beacon drains (the latency it may add)
+FINAL_LINGER_S = 0.1        # wall s the final statuses get to leave before the session closes
 BEACON_RING = 8192          # beacons held for the next drain (~0.8 s of 1000 agents at 10 Hz)
 
 
@@ -111,6 +112,7 @@ def run(config: AgentProcessConfig) -> int:
     bad_beacon = SourceLog(log, "bad beacon")
     bad_odom = SourceLog(log, "bad odometry")
     bad_netem = SourceLog(log, "bad netem")
+    stop_reason = None
     try:
         put = inbox.put
         beacons = bus.subscribe_newest(keys.beacons_all(swarm), BEACON_RING)
@@ -128,7 +130,6 @@ def run(config: AgentProcessConfig) -> int:
         local = list(agents.values())
         cores = [a.core for a in local]
         next_parent_check = time.monotonic() + 1.0
-        stop_reason = None
         while stop_reason is None:
             try:
                 first = inbox.get(timeout=config.rx_period_s)
@@ -189,7 +190,7 @@ def run(config: AgentProcessConfig) -> int:
                 pass
         return 0
     finally:
-        bus.close()
+        bus.close(linger_s=FINAL_LINGER_S if stop_reason is not None else 0.0)
 
 
 def on_beacon(key: str, payload: bytes, cores: list[AgentCore], bad: SourceLog) -> None:

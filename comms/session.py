@@ -294,7 +294,15 @@ class Bus:
         except Exception:
             pass
 
-    def close(self) -> None:
+    def close(self, linger_s: float = 0.0) -> None:
+        """Undeclare everything and close the session.
+
+        ``linger_s``: first give the transport that long to send what was just put.
+        Zenoh has no flush, and a session closed right after a put can drop it with the
+        link (seen for an agent's final status through a router, about 1 stop in 30).
+        """
+        if linger_s > 0.0:
+            time.sleep(linger_s)
         for entity in reversed(self._declared):
             self.undeclare(entity)
         self._declared.clear()
