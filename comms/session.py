@@ -195,7 +195,9 @@ class Bus:
                 self.session = zenoh.open(build_config(opts))
                 break
             except zenoh.ZError as err:
-                if time.monotonic() + delay > deadline:
+                # Only a client has something to wait for (its router); a peer or a
+                # router that cannot open (say, its --listen port is taken) fails now.
+                if opts.mode != "client" or time.monotonic() + delay > deadline:
                     raise ConnectionError(f"cannot open a Zenoh session ({opts.mode}, "
                                           f"connect {list(opts.connect)}): {err}") from None
                 time.sleep(delay)   # retry back-off while the router starts, not a sync

@@ -338,6 +338,7 @@ def run(config: UpConfig) -> int:
     base = [sys.executable, "-m", "deploy.cli"]
     try:
         if user.mode == "peer" and config.topology == "star":
+            _check_listen_free(hub_eps)
             router_args = [*base, "router", "--listen", *hub_eps]
             if user.connect:
                 router_args += ["--connect", *user.connect]
@@ -490,6 +491,25 @@ def run(config: UpConfig) -> int:
     if reason.startswith("interrupted"):
         return 130
     return 0 if summary["converged"] else 1
+
+
+def _check_listen_free(endpoints: tuple[str, ...]) -> None:
+    """ConfigError(--listen) if a tcp endpoint's address is taken (or not ours to bind):
+    said before anything starts, not after the router fails."""
+    for ep in endpoints:
+        proto, _, addr = ep.partition("/")
+        host, sep, port = addr.rpartition(":")
+        if proto != "tcp" or not sep or not port.isdigit() or int(port) == 0:
+            continue
+        host = host.strip("[]")
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((host, int(port)))
+            except OSError as err:
+                raise ConfigError("--listen", f"cannot listen on {ep}: {err.strerror or err}"
+                                  ) from None
 
 
 def _open_via_router(opts: SessionOptions, router: _Child, timeout_s: float = 30.0) -> Bus:

@@ -1,8 +1,9 @@
 """`rdv up` end to end: real processes, real Zenoh on loopback (explicit endpoints,
 multicast off), a fresh swarm name and port per run.
 
-Convergence, impairment (faster than real time), late join, SIGINT teardown, and a bad
-scenario file.
+Convergence (in the default star around a router child, and in a peer mesh),
+impairment (faster than real time), late join, SIGINT teardown, a bad scenario file and
+a hub port that is taken.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import json
 import os
 import re
 import signal
+import socket
 import subprocess
 import threading
 import time
@@ -163,3 +165,28 @@ def test_bad_scenario_is_one_line_naming_the_field_and_exit_2(tmp_path):
     p = subprocess.run([*RDV, "up", str(typo)], cwd=REPO, capture_output=True, text=True,
                        timeout=50)
     assert p.returncode == 2 and "wrold" in p.stderr and str(typo) in p.stderr
+
+
+@pytest.mark.timeout(120)
+def test_ten_agents_converge_in_a_peer_mesh_too(tmp_path):
+    status, text, s = up(tmp_path, "ten", "--topology", "mesh")
+    assert status == 0, text[-4000:]
+    assert s["converged"] and s["alive"] == 10
+    assert "(mesh)" in text and "[router]" not in text
+    for i, a in s["agents"].items():
+        assert a["exit_code"] == 0 and a["final_status"], (i, a)
+        assert 8.0 * a["sent"] <= a["received"] <= 9.0 * a["sent"] + 9 * 3, (i, a)
+
+
+@pytest.mark.timeout(60)
+def test_a_taken_hub_port_is_one_line_naming_listen_and_exit_2():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        ep = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        p = subprocess.run([*RDV, "up", "ten", "--no-multicast", "--no-monitor", "--listen", ep],
+                           cwd=REPO, capture_output=True, text=True, timeout=50)
+    assert p.returncode == 2, p.stdout + p.stderr
+    assert p.stderr.strip() == f"rdv up: error: --listen: cannot listen on {ep}: " \
+                               "Address already in use", p.stderr
+    assert p.stdout == ""
