@@ -36,7 +36,7 @@ __all__ = ["MODES", "Bus", "Publisher", "Pull", "SessionOptions", "add_session_a
 MODES = ("peer", "client", "router")
 
 # Zenoh's own threads: by default five tokio runtimes (rx with 2 workers, tx, net, acc,
-# app), seven threads per process. Ours each carry one small session, and a machine runs
+# app), six threads per process. Ours each carry one small session, and a machine runs
 # dozens of them, so all Zenoh work goes to one runtime with one worker: fewer thread
 # wake-ups and context switches per message, and less memory. On the project's 2-core
 # machine this cut the CPU of 30 agent processes by about a third (bench_runtime). Set
