@@ -220,9 +220,11 @@ class Bus:
         zenoh-python's default runs each subscriber's callbacks on a Python thread of
         its own, fed through a channel: one more thread wake-up per sample, and one more
         thread per subscriber (an agent process with 100 agents has 100 odometry
-        subscribers). Our callbacks only enqueue, so running them in place is safe and
+        subscribers). Our callbacks are short (they enqueue, or decode and store under a
+        lock never held across a Zenoh call), so running them in place is safe and
         measurably cheaper (see ``bench/bench_runtime.py``). Zenoh's own calls release
         the GIL while they wait, so a callback waiting for the GIL cannot deadlock them.
+        A callback must never block for long: it holds up that Zenoh thread.
         """
         try:
             return self._zenoh.handlers.Callback(fn, indirect=False)
@@ -244,8 +246,10 @@ class Bus:
         """Samples on ``key`` buffered inside Zenoh, the newest ``capacity`` kept (older
         ones dropped), for a caller that pulls them (:meth:`Pull.drain`) once per period.
 
-        No Python runs on Zenoh's threads for these samples: for high-rate keys that an
-        observer only needs the latest of (the monitor's beacons, links, commands).
+        No Python runs on Zenoh's threads for these samples: for high-rate keys read in
+        batches (an agent's beacons, drained every few ms) or of which an observer needs
+        only the latest (the monitor's beacons, links, commands). If nobody drains for
+        longer than ``capacity`` samples take to arrive, the oldest are dropped, uncounted.
         """
         sub = self.session.declare_subscriber(key, self._zenoh.handlers.RingChannel(capacity))
         self._declared.append(sub)

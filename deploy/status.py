@@ -35,13 +35,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict:
     """Alive agents, world presence, latest status per agent, latest clock and metrics.
 
-    Presence comes from liveliness subscribers (with history), not a one-shot query: a
-    query sent before this session has exchanged declarations with the swarm would find
-    nothing. It returns once a message from the swarm has been heard (so declarations
-    have arrived) and every alive agent's status is in, or ``wait_s`` wall seconds after
-    the first message; a swarm that says nothing for ``find_s`` (at least ``wait_s``) wall
-    seconds is reported as not found. Joining a mesh of peers can take seconds on a
-    loaded machine, so the two waits are separate.
+    Presence comes from liveliness subscribers (with history), and from one liveliness
+    query once the first message from the swarm has arrived: a query sent earlier, before
+    this session has exchanged declarations with the swarm, would find nothing, and the
+    subscriber's history can arrive after that first message. It returns once a message
+    from the swarm has been heard (so declarations have arrived) and every alive agent's
+    status is in, or ``wait_s`` wall seconds after the first message; a swarm that says
+    nothing for ``find_s`` (at least ``wait_s``) wall seconds is reported as not found.
+    Joining a mesh of peers can take seconds on a loaded machine, so the two waits are
+    separate.
     """
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     bus.subscribe(keys.statuses_all(swarm), lambda k, p: inbox.put(("status", p)))
@@ -82,6 +84,12 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
         if not heard:
             heard = True
             deadline = time.monotonic() + wait_s
+            # Declarations have been exchanged now, so a liveliness query finds every
+            # token; the subscriber's history alone can arrive after this first message.
+            for key in bus.alive_tokens(keys.alive_all(swarm)):
+                i = keys.agent_id_from_key(key)
+                if i is not None:
+                    alive.add(i)
     return {"alive": sorted(alive), "world": world,
             "statuses": {i: s for i, s in statuses.items() if i in alive}, "clock": clock,
             "metrics": metrics}

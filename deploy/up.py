@@ -298,18 +298,29 @@ class _State:
 
 
 def run(config: UpConfig) -> int:
+    log_q: queue.SimpleQueue = queue.SimpleQueue()
+    monitor = _Children(log_q)       # the monitor: stopped after the others, so it records
+    hub_router = _Children(log_q)    # the star's router: stopped last, it carries the others
+    try:
+        return _run(config, log_q, monitor, hub_router)
+    finally:                         # whatever escaped _run: nothing outlives the launcher
+        monitor.teardown()
+        hub_router.teardown()
+
+
+def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
+         hub_router: _Children) -> int:
     scn = config.scenario
     out = sys.stdout
     tty = out.isatty()
-    log_q: queue.SimpleQueue = queue.SimpleQueue()
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     children = _Children(log_q)
-    monitor = _Children(log_q)       # the monitor: stopped after the others, so it records
-    hub_router = _Children(log_q)    # the star's router: stopped last, it carries the others
     st = _State()
     user = config.session
+    stop_requested = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:
+        stop_requested.set()
         inbox.put((_STOP, signal.Signals(signum).name, b""))
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -337,16 +348,21 @@ def run(config: UpConfig) -> int:
     rrd = None
     base = [sys.executable, "-m", "deploy.cli"]
     try:
-        if user.mode == "peer" and config.topology == "star":
+        if user.mode == "peer":
             _check_listen_free(hub_eps)
+        if user.mode == "peer" and config.topology == "star":
             router_args = [*base, "router", "--listen", *hub_eps]
             if user.connect:
                 router_args += ["--connect", *user.connect]
             if not user.multicast:
                 router_args.append("--no-multicast")
-            bus = _open_via_router(own, hub_router.spawn("router", router_args))
+            bus = _open_via_router(own, hub_router.spawn("router", router_args), stop_requested)
         else:
-            bus = Bus(own)
+            try:
+                bus = Bus(own)
+            except ConnectionError as err:
+                raise ConfigError("--connect" if own.mode == "client" else "--listen",
+                                  str(err)) from None
         put = inbox.put
         sw = config.swarm
         bus.subscribe(keys.metrics(sw), lambda k, p: put((_METRICS, k, p)))
@@ -373,6 +389,9 @@ def run(config: UpConfig) -> int:
             _print_logs(log_q, out, tty)
             if world.proc.poll() is not None:
                 raise RuntimeError(f"the world exited with status {world.proc.returncode}")
+            if hub_router.children and not hub_router.running():
+                raise RuntimeError("the hub router exited (status "
+                                   f"{hub_router.children[0].proc.returncode})")
             if time.monotonic() > deadline:
                 raise RuntimeError("the world did not come up within 60 s")
         pending = sorted((a for a in scn.agents if a.agent_id in config.local_ids),
@@ -463,6 +482,11 @@ def run(config: UpConfig) -> int:
         monitor.signal_all(signal.SIGTERM)   # it records the others' ends, then exits
         stopping = children.running_ids()
         children.teardown(wait_hook=hook)
+        # Only agents that stopped cleanly sent a final status, and only a live router
+        # can still carry one.
+        stopping &= {i for c in children.children if c.proc.returncode == 0 for i in c.ids}
+        if hub_router.children and not hub_router.running():
+            stopping = set()
         if bus is not None:
             # The final statuses: an agent's last one may still be on its way (through
             # the router, in a star) when its process has exited.
@@ -512,10 +536,13 @@ def _check_listen_free(endpoints: tuple[str, ...]) -> None:
                                   ) from None
 
 
-def _open_via_router(opts: SessionOptions, router: _Child, timeout_s: float = 30.0) -> Bus:
+def _open_via_router(opts: SessionOptions, router: _Child, stop: threading.Event,
+                     timeout_s: float = 30.0) -> Bus:
     """The launcher's client session to the star's router, which is still starting."""
     deadline = time.monotonic() + timeout_s
     while True:
+        if stop.is_set():
+            raise RuntimeError("interrupted (before the hub router was reachable)")
         if router.proc.poll() is not None:
             raise RuntimeError(f"the hub router exited (status {router.proc.returncode}); "
                                f"is {', '.join(opts.connect)} free?")
