@@ -226,6 +226,14 @@ class _Children:
     def running(self) -> list[_Child]:
         return [c for c in self.children if c.proc.poll() is None]
 
+    def exited(self) -> str:
+        """Why the group is gone ("the router exited (status 2)") if every child it
+        started has exited, else "" (also when it started none)."""
+        if not self.children or self.running():
+            return ""
+        c = self.children[0]
+        return f"the {c.name} exited (status {c.proc.returncode})"
+
     def running_ids(self) -> set[int]:
         return {i for c in self.running() for i in c.ids}
 
@@ -389,9 +397,8 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
             _print_logs(log_q, out, tty)
             if world.proc.poll() is not None:
                 raise RuntimeError(f"the world exited with status {world.proc.returncode}")
-            if hub_router.children and not hub_router.running():
-                raise RuntimeError("the hub router exited (status "
-                                   f"{hub_router.children[0].proc.returncode})")
+            if hub_router.exited():
+                raise RuntimeError(hub_router.exited())
             if time.monotonic() > deadline:
                 raise RuntimeError("the world did not come up within 60 s")
         pending = sorted((a for a in scn.agents if a.agent_id in config.local_ids),
@@ -436,9 +443,8 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
             if world.proc.poll() is not None:
                 reason = f"the world exited (status {world.proc.returncode})"
                 break
-            if hub_router.children and not hub_router.running():
-                reason = (f"the hub router exited (status "
-                          f"{hub_router.children[0].proc.returncode})")
+            if hub_router.exited():
+                reason = hub_router.exited()
                 break
             expected = children.running_ids() | (remote & st.alive)
             m = st.metrics
@@ -485,7 +491,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
         # Only agents that stopped cleanly sent a final status, and only a live router
         # can still carry one.
         stopping &= {i for c in children.children if c.proc.returncode == 0 for i in c.ids}
-        if hub_router.children and not hub_router.running():
+        if hub_router.exited():
             stopping = set()
         if bus is not None:
             # The final statuses: an agent's last one may still be on its way (through
