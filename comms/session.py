@@ -31,7 +31,8 @@ from typing import Any
 from comms.config import ConfigError
 
 __all__ = ["MODES", "Bus", "Publisher", "Pull", "SessionOptions", "add_session_arguments",
-           "build_config", "free_tcp_port", "loopback_endpoint", "options_from_args"]
+           "build_config", "check_listen_free", "endpoints_are_loopback", "free_tcp_port",
+           "loopback_endpoint", "options_from_args", "split_endpoint"]
 
 MODES = ("peer", "client", "router")
 
@@ -324,10 +325,36 @@ class Bus:
         self.close()
 
 
+def split_endpoint(ep: str) -> tuple[str, str, str]:
+    """``"tcp/[::1]:7447"`` → ("tcp", "::1", "7447"); the port is "" when there is none."""
+    proto, _, addr = ep.partition("/")
+    host, sep, port = addr.rpartition(":")
+    if not sep:
+        host, port = addr, ""
+    return proto, host.strip("[]"), port
+
+
 def endpoints_are_loopback(endpoints: Sequence[str]) -> bool:
     """True if every endpoint's host is 127.x.y.z, ::1 or localhost."""
     for ep in endpoints:
-        addr = ep.partition("/")[2].rsplit(":", 1)[0].strip("[]")
-        if not (addr.startswith("127.") or addr in ("::1", "localhost")):
+        host = split_endpoint(ep)[1]
+        if not (host.startswith("127.") or host in ("::1", "localhost")):
             return False
     return True
+
+
+def check_listen_free(endpoints: Sequence[str]) -> None:
+    """ConfigError(--listen) if a tcp endpoint's address is taken (or not ours to bind),
+    so a launcher can say so before it starts anything."""
+    for ep in endpoints:
+        proto, host, port = split_endpoint(ep)
+        if proto != "tcp" or not port.isdigit() or int(port) == 0:
+            continue
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((host, int(port)))
+            except OSError as err:
+                raise ConfigError("--listen", f"cannot listen on {ep}: {err.strerror or err}"
+                                  ) from None

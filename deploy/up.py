@@ -64,6 +64,7 @@ from comms.session import (
     Bus,
     SessionOptions,
     add_session_arguments,
+    check_listen_free,
     endpoints_are_loopback,
     free_tcp_port,
     loopback_endpoint,
@@ -357,7 +358,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
     base = [sys.executable, "-m", "deploy.cli"]
     try:
         if user.mode == "peer":
-            _check_listen_free(hub_eps)
+            check_listen_free(hub_eps)
         if user.mode == "peer" and config.topology == "star":
             router_args = [*base, "router", "--listen", *hub_eps]
             if user.connect:
@@ -397,8 +398,8 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
             _print_logs(log_q, out, tty)
             if world.proc.poll() is not None:
                 raise RuntimeError(f"the world exited with status {world.proc.returncode}")
-            if hub_router.exited():
-                raise RuntimeError(hub_router.exited())
+            if gone := hub_router.exited():
+                raise RuntimeError(gone)
             if time.monotonic() > deadline:
                 raise RuntimeError("the world did not come up within 60 s")
         pending = sorted((a for a in scn.agents if a.agent_id in config.local_ids),
@@ -443,8 +444,8 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
             if world.proc.poll() is not None:
                 reason = f"the world exited (status {world.proc.returncode})"
                 break
-            if hub_router.exited():
-                reason = hub_router.exited()
+            if gone := hub_router.exited():
+                reason = gone
                 break
             expected = children.running_ids() | (remote & st.alive)
             m = st.metrics
@@ -521,25 +522,6 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
     if reason.startswith("interrupted"):
         return 130
     return 0 if summary["converged"] else 1
-
-
-def _check_listen_free(endpoints: tuple[str, ...]) -> None:
-    """ConfigError(--listen) if a tcp endpoint's address is taken (or not ours to bind):
-    said before anything starts, not after the router fails."""
-    for ep in endpoints:
-        proto, _, addr = ep.partition("/")
-        host, sep, port = addr.rpartition(":")
-        if proto != "tcp" or not sep or not port.isdigit() or int(port) == 0:
-            continue
-        host = host.strip("[]")
-        family = socket.AF_INET6 if ":" in host else socket.AF_INET
-        with socket.socket(family, socket.SOCK_STREAM) as s:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            try:
-                s.bind((host, int(port)))
-            except OSError as err:
-                raise ConfigError("--listen", f"cannot listen on {ep}: {err.strerror or err}"
-                                  ) from None
 
 
 def _open_via_router(opts: SessionOptions, router: _Child, stop: threading.Event,

@@ -19,6 +19,7 @@ from comms.session import (
     build_config,
     endpoints_are_loopback,
     options_from_args,
+    split_endpoint,
 )
 
 pytestmark = pytest.mark.unit
@@ -81,3 +82,9 @@ def test_pure_and_config_modules_do_not_load_zenoh():
             "comms.impairment, comms.keys, comms.session, deploy.scenario, agent.cli, "
             "world.cli; assert 'zenoh' not in sys.modules, 'zenoh loaded'")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=60)
+
+
+def test_split_endpoint_into_protocol_host_and_port():
+    assert split_endpoint("tcp/127.0.0.1:7447") == ("tcp", "127.0.0.1", "7447")
+    assert split_endpoint("tcp/[::1]:0") == ("tcp", "::1", "0")
+    assert split_endpoint("udp/localhost") == ("udp", "localhost", "")
