@@ -177,8 +177,8 @@ def run(config: FixedWingConfig) -> int:
         bus.subscribe(keys.netem(swarm), lambda k, p: put((_NETEM, k, p)))
         bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
         pub_beacon = bus.publisher(keys.beacon(swarm, i))
-        pub_links = bus.publisher(keys.links(swarm, i), express=False)
-        pub_status = bus.publisher(keys.status(swarm, i), express=False)
+        pub_links = bus.publisher(keys.links(swarm, i))
+        pub_status = bus.publisher(keys.status(swarm, i))
         bus.declare_token(keys.alive(swarm, i))
         log.info("agent %d (fixed_wing) up in swarm %r; loiter radius %.0f m", i, swarm,
                  ctl.loiter_radius_m)

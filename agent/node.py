@@ -41,7 +41,7 @@ from comms import codec, keys
 from comms.config import ConfigError
 from comms.messages import Beacon, Netem, Odometry
 from comms.proc import SourceLog, install_stop_signals, parent_alive
-from comms.session import Bus, SessionOptions
+from comms.session import CONTROL, Bus, SessionOptions
 
 __all__ = ["AgentProcessConfig", "run"]
 
@@ -85,9 +85,9 @@ class _Agent:
         self.core = AgentCore(params)
         i = params.agent_id
         self.pub_beacon = bus.publisher(keys.beacon(swarm, i))
-        self.pub_cmd = bus.publisher(keys.cmd(swarm, i))
-        self.pub_links = bus.publisher(keys.links(swarm, i), express=False)
-        self.pub_status = bus.publisher(keys.status(swarm, i), express=False)
+        self.pub_cmd = bus.publisher(keys.cmd(swarm, i), CONTROL)
+        self.pub_links = bus.publisher(keys.links(swarm, i))
+        self.pub_status = bus.publisher(keys.status(swarm, i))
         self.faults_logged = 0
 
     def publish(self, out: Actions) -> None:

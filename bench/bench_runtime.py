@@ -169,7 +169,7 @@ class Sample:
     t: float
     cpu: dict[int, float]          # pid -> user + system CPU seconds
     rss: dict[int, float]          # pid -> RSS bytes
-    role: dict[int, str]           # pid -> "agent" / "world" / "up"
+    role: dict[int, str]           # pid -> "agent" / "world" / "router" / "up" / "other"
     sys_busy: float                # machine-wide busy CPU seconds (all cores)
     own_cpu: float = 0.0           # the bench process's own CPU seconds
     uss: dict[int, float] = field(default_factory=dict)   # pid -> USS bytes (one sample)
@@ -192,9 +192,12 @@ def _role(p: psutil.Process, up_pid: int) -> str | None:
         return None
     if "deploy.cli" in cmd:
         k = cmd.index("deploy.cli")
-        if k + 1 < len(cmd) and cmd[k + 1] in ("agent", "world"):
+        if k + 1 < len(cmd) and cmd[k + 1] in _ROLES:
             return cmd[k + 1]
     return "other"
+
+
+_ROLES = ("agent", "world", "router")
 
 
 def _busy_seconds() -> float:
@@ -212,7 +215,10 @@ def sample(up: psutil.Process, t: float, roles: dict[int, str], seen: dict[int, 
     own = _SELF.cpu_times()
     s = Sample(time.monotonic(), t, {}, {}, {}, _busy_seconds(), own.user + own.system)
     for p in _tree(up):
-        if p.pid not in roles:
+        r = roles.get(p.pid)
+        if r is None or r == "other":
+            # "other" is not final: a child seen between fork and exec still has
+            # rdv up's command line (one agent of 50 was missed that way).
             r = _role(p, up.pid)
             if r is None:
                 continue
@@ -223,8 +229,8 @@ def sample(up: psutil.Process, t: float, roles: dict[int, str], seen: dict[int, 
                 ct = p.cpu_times()
                 s.cpu[p.pid] = ct.user + ct.system
                 s.rss[p.pid] = float(p.memory_info().rss)
-            s.role[p.pid] = roles[p.pid]
-            if full_memory and roles[p.pid] == "agent":
+            s.role[p.pid] = r
+            if full_memory and r == "agent":
                 mf = p.memory_full_info()
                 s.uss[p.pid], s.pss[p.pid] = float(mf.uss), float(mf.pss)
         except (psutil.NoSuchProcess, psutil.ZombieProcess, psutil.AccessDenied):
@@ -262,6 +268,7 @@ class RunResult:
     uss_med_mb: float | None = None
     pss_med_mb: float | None = None
     world_cpu: float | None = None
+    router_cpu: float | None = None     # the star's hub (None in a mesh)
     total_cpu: float | None = None
     other_busy_pct: float | None = None
     bench_cpu: float | None = None
@@ -499,9 +506,11 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
                for pid in first if last[pid].wall - first[pid].wall >= 0.5 * dw}
         agent_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "agent"]
         world_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "world"]
+        router_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "router"]
         res.cpu_med = _median(agent_cpu)
         res.cpu_max = max(agent_cpu) if agent_cpu else None
         res.world_cpu = world_cpu[0] if world_cpu else None
+        res.router_cpu = router_cpu[0] if router_cpu else None
         res.total_cpu = sum(cpu.values())
         ncpu = os.cpu_count() or 1
         machine = 100.0 * (b.sys_busy - a.sys_busy) / dw / ncpu
@@ -532,8 +541,9 @@ def _f(x: float | None, fmt: str, none: str = "-") -> str:
 
 HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'topo':>4} {'mode':>8} {'conv':>4} {'Tc s':>6} "
           f"{'sim/wall':>8} {'rate med/min':>12} {'lag95 s':>7} {'bcn/s':>5} "
-          f"{'CPU% med/max':>13} {'RSS MB med/max':>14} {'USS/PSS':>9} {'world%':>6} {'p50 ms':>6} "
-          f"{'p99 ms':>6} {'p99 max':>7} {'load1 s→e':>10} {'other%':>6} {'realtime':>8}")
+          f"{'CPU% med/max':>13} {'RSS MB med/max':>14} {'USS/PSS':>9} {'world%':>6} "
+          f"{'router%':>7} {'p50 ms':>6} {'p99 ms':>6} {'p99 max':>7} {'load1 s→e':>10} "
+          f"{'other%':>6} {'realtime':>8}")
 
 
 def row(r: RunResult) -> str:
@@ -546,7 +556,8 @@ def row(r: RunResult) -> str:
             f"{_f(r.cpu_med, '.1f') + '/' + _f(r.cpu_max, '.1f'):>13} "
             f"{_f(r.rss_med_mb, '.1f') + '/' + _f(r.rss_max_mb, '.1f'):>14} "
             f"{_f(r.uss_med_mb, '.0f') + '/' + _f(r.pss_med_mb, '.0f'):>9} "
-            f"{_f(r.world_cpu, '6.1f'):>6} {_f(r.p50_ms, '6.2f'):>6} {_f(r.p99_ms, '6.2f'):>6} "
+            f"{_f(r.world_cpu, '6.1f'):>6} {_f(r.router_cpu, '7.1f'):>7} "
+            f"{_f(r.p50_ms, '6.2f'):>6} {_f(r.p99_ms, '6.2f'):>6} "
             f"{_f(r.p99_worst_ms, '7.2f'):>7} "
             f"{f'{r.load_start:.2f}→{r.load_end:.2f}':>10} {_f(r.other_busy_pct, '6.0f'):>6} "
             f"{rt:>8}")
@@ -605,6 +616,7 @@ columns: /proc agents per process; procs agent processes; mode 1x real time or l
   Clock.rate; lag95 s p95 of (world t - agent status t); bcn/s beacons sent per agent per
   sim s; CPU% of one core per agent process over the steady state; RSS MB peak per agent
   process; USS/PSS MB median per agent process (one sample); world% the world's CPU;
+  router% the star hub's CPU (rdv router; - in a mesh);
   p50/p99 ms median over agents of their median reported latency percentiles (publish ->
   neighbour table, wall clock); p99 max the worst agent; load1 s→e 1-min load average at
   start and end (includes this run's own processes); other% machine busy share (% of all

@@ -30,9 +30,10 @@ from typing import Any
 
 from comms.config import ConfigError
 
-__all__ = ["MODES", "Bus", "Publisher", "Pull", "SessionOptions", "add_session_arguments",
-           "build_config", "check_listen_free", "endpoints_are_loopback", "free_tcp_port",
-           "loopback_endpoint", "options_from_args", "split_endpoint"]
+__all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions",
+           "add_session_arguments", "build_config", "check_listen_free",
+           "endpoints_are_loopback", "free_tcp_port", "loopback_endpoint",
+           "options_from_args", "split_endpoint"]
 
 MODES = ("peer", "client", "router")
 
@@ -46,6 +47,22 @@ MODES = ("peer", "client", "router")
 # its fan-out queued behind itself (agents then got odometry late and acted at 6 Hz).
 ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
                  "net: (handover: app), app: (worker_threads: 1))")
+
+# Traffic classes, by Zenoh priority. Zenoh gives every link one transmit queue per
+# priority, two batches deep (transport/link/tx/queue/size), and a put that finds its
+# queue full for 1 ms is dropped (congestion control "drop", the default). An express
+# message has a batch to itself, so when a process's Zenoh thread is late three express
+# puts on one link lose the third: at 50 agent processes on 2 cores, 5-20 % of the
+# world's odometry was lost this way, and each loss cost its agent a control period
+# (the median agent acted at 7 of its 10 Hz; bench_runtime). So nothing is express: a
+# put joins the batch being filled, which leaves at once on an idle link and with the
+# other waiting messages on a busy one. And the control loop (odometry, commands) and
+# the control plane (clock, netem) travel in a queue of their own, above the beacons:
+# they are few, and the beacon flood (N − 1 per agent per period) can neither fill their
+# queue nor hold them up. Everything else (beacons, links, statuses, metrics) is DATA.
+CONTROL = "control"
+DATA = "data"
+_PRIORITY = {CONTROL: "INTERACTIVE_HIGH", DATA: "DATA"}
 log = logging.getLogger("rdv.session")
 
 
@@ -206,13 +223,22 @@ class Bus:
         self._declared: list[Any] = []
 
     # -- publishing
-    def publisher(self, key: str, *, express: bool = True) -> Publisher:
-        pub = self.session.declare_publisher(key, express=express)
+    def _priority(self, traffic: str) -> Any:
+        try:
+            return getattr(self._zenoh.Priority, _PRIORITY[traffic])
+        except KeyError:
+            raise ValueError(f"traffic class must be one of {sorted(_PRIORITY)}, "
+                             f"got {traffic!r}") from None
+
+    def publisher(self, key: str, traffic: str = DATA) -> Publisher:
+        """A publisher on ``key`` in traffic class ``traffic`` (CONTROL or DATA)."""
+        pub = self.session.declare_publisher(key, priority=self._priority(traffic),
+                                             express=False)
         self._declared.append(pub)
         return Publisher(pub, key)
 
-    def put(self, key: str, payload: bytes) -> None:
-        self.session.put(key, payload)
+    def put(self, key: str, payload: bytes, traffic: str = DATA) -> None:
+        self.session.put(key, payload, priority=self._priority(traffic), express=False)
 
     # -- subscribing
     def _handler(self, fn: Callable[[Any], None]) -> Any:

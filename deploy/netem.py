@@ -18,7 +18,7 @@ from comms import codec, keys
 from comms.config import ConfigError
 from comms.impairment import GilbertElliott, ImpairmentUpdate
 from comms.messages import TOOL_ID, AgentStatus, Clock, Netem
-from comms.session import Bus, add_session_arguments, options_from_args
+from comms.session import CONTROL, Bus, add_session_arguments, options_from_args
 
 __all__ = ["add_arguments", "main", "update_from_args"]
 
@@ -120,7 +120,7 @@ def main(args: argparse.Namespace) -> int:
         nonce = int.from_bytes(os.urandom(7), "big") or 1
         msg = Netem(src=TOOL_ID, seq=0, t=clock.t, nonce=nonce, target=args.agent,
                     reset=args.reset, update=update)
-        bus.put(keys.netem(args.swarm), codec.encode(msg))
+        bus.put(keys.netem(args.swarm), codec.encode(msg), CONTROL)
         sent_t = clock.t
         acked: dict[int, AgentStatus] = {}
         while set(acked) < targets and time.monotonic() < deadline + args.wait:

@@ -30,7 +30,7 @@ from comms.config import ConfigError
 from comms.impairment import ImpairmentUpdate
 from comms.messages import WORLD_ID, Clock, Command, Metrics, Netem, Odometry
 from comms.proc import SourceLog, install_stop_signals, parent_alive
-from comms.session import Bus, SessionOptions
+from comms.session import CONTROL, Bus, SessionOptions
 from world.core import WorldCore, WorldParams
 
 __all__ = ["NetemMemory", "WorldConfig", "run"]
@@ -99,9 +99,9 @@ class _World:
         self.swarm = swarm
         self.odom_pubs: dict[int, object] = {}
         self.odom_seq: dict[int, int] = {}
-        self.pub_clock = bus.publisher(keys.clock(swarm))
-        self.pub_metrics = bus.publisher(keys.metrics(swarm), express=False)
-        self.pub_netem = bus.publisher(keys.netem(swarm))
+        self.pub_clock = bus.publisher(keys.clock(swarm), CONTROL)
+        self.pub_metrics = bus.publisher(keys.metrics(swarm))
+        self.pub_netem = bus.publisher(keys.netem(swarm), CONTROL)
         self.seq = {"clock": 0, "metrics": 0, "netem": 0}
         self.netem = NetemMemory()
         self.bad_cmd = SourceLog(log, "bad command")
@@ -161,7 +161,7 @@ class _World:
             self.log_once(f"join:{agent_id}", err)
             return
         if agent_id not in self.odom_pubs:
-            self.odom_pubs[agent_id] = self.bus.publisher(keys.odom(self.swarm, agent_id))
+            self.odom_pubs[agent_id] = self.bus.publisher(keys.odom(self.swarm, agent_id), CONTROL)
             self.odom_seq[agent_id] = 0
         log.info("t=%.2f s: agent %d joined; body at %s (%d present)", self.core.t, agent_id,
                  list(self.core.by_id[agent_id].pose.position), len(self.core.kind_of))

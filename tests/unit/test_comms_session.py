@@ -14,6 +14,9 @@ import pytest
 
 from comms.config import ConfigError
 from comms.session import (
+    CONTROL,
+    DATA,
+    Bus,
     SessionOptions,
     add_session_arguments,
     build_config,
@@ -88,3 +91,32 @@ def test_split_endpoint_into_protocol_host_and_port():
     assert split_endpoint("tcp/127.0.0.1:7447") == ("tcp", "127.0.0.1", "7447")
     assert split_endpoint("tcp/[::1]:0") == ("tcp", "::1", "0")
     assert split_endpoint("udp/localhost") == ("udp", "localhost", "")
+
+
+@pytest.mark.timeout(30)
+def test_traffic_classes_set_the_zenoh_priority_and_nothing_is_express():
+    """CONTROL rides above the beacons (DATA), and no put is express: an express
+    message takes a whole batch of its link's two-batch queue, and is dropped when
+    that queue is full (see comms.session)."""
+    import queue
+
+    import zenoh
+
+    with Bus(SessionOptions(multicast=False)) as bus:
+        got: queue.SimpleQueue = queue.SimpleQueue()
+        bus.session.declare_subscriber(
+            "qos/**", lambda s: got.put((str(s.key_expr), s.priority, s.express)))
+        bus.publisher("qos/control", CONTROL).put(b"1")
+        bus.publisher("qos/data").put(b"2")
+        bus.publisher("qos/data2", DATA).put(b"3")
+        bus.put("qos/put", b"4", CONTROL)
+        seen = {}
+        for _ in range(4):
+            key, prio, express = got.get(timeout=10)
+            seen[key] = (prio, express)
+        P = zenoh.Priority
+        assert seen == {"qos/control": (P.INTERACTIVE_HIGH, False),
+                        "qos/data": (P.DATA, False), "qos/data2": (P.DATA, False),
+                        "qos/put": (P.INTERACTIVE_HIGH, False)}
+        with pytest.raises(ValueError, match="traffic class"):
+            bus.publisher("qos/bad", "urgent")
