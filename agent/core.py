@@ -158,7 +158,8 @@ class AgentCore:
         self.last_neighbours: tuple[int, ...] = ()
         self.seq = {"beacon": 0, "cmd": 0, "links": 0, "status": 0}
         self.sent = self.received = self.dropped_loss = self.dropped_range = 0
-        self.rejected = self.outdated = self.expired = 0
+        self.rejected = self.outdated = self.expired = self.odom_missed = 0
+        self.odom_seq: int | None = None     # the newest odometry sequence number seen
         self.latencies_ms: list[float] = []
         self.faults: list[str] = []   # one-line descriptions the process logs once each
 
@@ -238,6 +239,10 @@ class AgentCore:
             if msg not in self.faults:
                 self.faults.append(msg)
             return Actions()
+        if self.odom_seq is None or odom.seq > self.odom_seq:
+            if self.odom_seq is not None:
+                self.odom_missed += odom.seq - self.odom_seq - 1
+            self.odom_seq = odom.seq
         last = self.last_command
         if last is not None and abs(odom.t - last.t) <= _T_TOL:
             # The world sent this time again (it is waiting in lockstep): re-send.
@@ -316,7 +321,8 @@ class AgentCore:
                            sent=self.sent, received=self.received,
                            dropped_loss=self.dropped_loss, dropped_range=self.dropped_range,
                            rejected=self.rejected, outdated=self.outdated,
-                           expired=self.expired, table=self.table.ids(),
+                           expired=self.expired, odom_missed=self.odom_missed,
+                           table=self.table.ids(),
                            neighbours=self.last_neighbours, latency_p50_ms=p50,
                            latency_p99_ms=p99, impairment=self.link.config,
                            netem_nonce=self.netem_nonce, final=final)
@@ -329,7 +335,8 @@ class AgentCore:
     def counters(self) -> Mapping[str, int]:
         return {"sent": self.sent, "received": self.received, "dropped_loss": self.dropped_loss,
                 "dropped_range": self.dropped_range, "rejected": self.rejected,
-                "outdated": self.outdated, "expired": self.expired}
+                "outdated": self.outdated, "expired": self.expired,
+                "odom_missed": self.odom_missed}
 
 
 def own_dim_mismatch(odom: Odometry | None, b: Beacon) -> bool:

@@ -137,6 +137,9 @@ class AgentStatus:
                     version, NaN/inf, absurd values, spoofed sender).
     outdated:       delivered beacons older than the one already held for that sender.
     expired:        table entries dropped for staleness (sim time).
+    odom_missed:    odometry from its body it never acted on: lost on the way, or replaced
+                    by a newer one before the process got to it (gaps in the world's
+                    sequence numbers). Each may be a skipped control period.
     table:          ids in its neighbour table; neighbours: ids it used, priority order.
     latency_*_ms:   publish → table latency (wall clock), over the last status period.
     impairment:     the impairment in effect; netem_nonce the last ``rdv netem`` applied.
@@ -144,7 +147,7 @@ class AgentStatus:
     """
 
     TYPE: ClassVar[str] = "status"
-    VERSION: ClassVar[int] = 1
+    VERSION: ClassVar[int] = 2
     src: int
     seq: int
     t: float
@@ -156,6 +159,7 @@ class AgentStatus:
     rejected: int
     outdated: int
     expired: int
+    odom_missed: int
     table: tuple[int, ...]
     neighbours: tuple[int, ...]
     latency_p50_ms: float | None

@@ -179,6 +179,10 @@ def status_events(prev: AgentStatus | None, cur: AgentStatus,
     if rejected > 0:
         out.append(("WARN", f"{rejected} beacon payload(s) rejected (malformed, spoofed "
                             "or absurd)"))
+    missed = cur.odom_missed - (prev.odom_missed if prev else 0)
+    if missed > 0:
+        out.append(("WARN", f"{missed} odometry message(s) missed (lost on the way or "
+                            "replaced before use): control periods may have been skipped"))
     if not cur.table and prev is not None and prev.table:
         out.append(("WARN", "neighbour table empty: no guidance (isolated)"))
     if prev is not None and not prev.table and cur.table and ever_heard:

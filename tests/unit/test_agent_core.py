@@ -216,3 +216,26 @@ def test_agent_process_config_takes_a_beacon_drain_period_in_0_to_1_s():
     for bad in (0.0, -0.01, 1.5, math.nan, math.inf):
         with pytest.raises(ConfigError, match="--rx-period"):
             AgentProcessConfig(swarm="s", agents=agents, rx_period_s=bad)
+
+
+def test_missed_odometry_is_counted_from_the_worlds_sequence_numbers():
+    """A gap in the world's odometry sequence is odometry lost on the way or replaced
+    before the process got to it: each is a control period the agent may have skipped."""
+    core = AgentCore(AgentParams(agent_id=0))
+
+    def at(seq, t):
+        return Odometry(src=WORLD_ID, seq=seq, t=t, body=0, kind="single_integrator",
+                        position=(0.0, 0.0), velocity=(0.0, 0.0), heading=None, aux=())
+
+    for seq in range(3):
+        core.on_odometry(at(seq, seq * 0.1))
+    assert core.odom_missed == 0
+    core.on_odometry(at(5, 0.5))                 # 3 and 4 never came
+    assert core.odom_missed == 2
+    core.on_odometry(at(4, 0.4))                 # late, out of order: counted once, not again
+    core.on_odometry(at(6, 0.6))
+    assert core.odom_missed == 2
+    assert core.status().odom_missed == 2 and core.counters()["odom_missed"] == 2
+    core.on_odometry(Odometry(src=WORLD_ID, seq=0, t=0.7, body=1, kind="single_integrator",
+                              position=(0.0, 0.0), velocity=(0.0, 0.0), heading=None, aux=()))
+    assert core.odom_missed == 2                 # another body's odometry is not ours
