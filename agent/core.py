@@ -35,6 +35,7 @@ __all__ = ["Actions", "AgentCore", "AgentParams"]
 
 _T_TOL = 1e-6          # sim-time tolerance when comparing stamps on the world's tick grid
 _LATENCY_CAP = 20_000  # latency samples kept per status period
+_REORDER_WINDOW = 64   # a sender's beacon this many seq numbers back is a restart, not late
 
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0     # id · 0.618… mod 1 spreads ids over [0, 1)
@@ -159,7 +160,9 @@ class AgentCore:
         self.seq = {"beacon": 0, "cmd": 0, "links": 0, "status": 0}
         self.sent = self.received = self.dropped_loss = self.dropped_range = 0
         self.rejected = self.outdated = self.expired = self.odom_missed = 0
+        self.beacons_missed = 0
         self.odom_seq: int | None = None     # the newest odometry sequence number seen
+        self.beacon_seq: dict[int, int] = {}  # sender -> the newest beacon seq heard
         self.latencies_ms: list[float] = []
         self.faults: list[str] = []   # one-line descriptions the process logs once each
 
@@ -180,6 +183,7 @@ class AgentCore:
             self.rejected += 1
             return "rejected"
         self.received += 1
+        self._count_missed_beacons(b.src, b.seq)
         if own is not None and not math.isinf(self.link.config.range_m):
             d = math.dist(b.position, own.position)
         else:
@@ -198,6 +202,19 @@ class AgentCore:
             return self._deliver(b, wall_ns)
         self.delay.push(verdict.deliver_t, b.src, b)
         return "delayed"
+
+    def _count_missed_beacons(self, src: int, seq: int) -> None:
+        """Gaps in a sender's beacon sequence: beacons lost before the receive path (by
+        the network, by Zenoh under congestion, or from a full receive ring), counted
+        before the impairment so that simulated loss is not counted twice. A beacon
+        further back than the reorder window means the sender restarted."""
+        last = self.beacon_seq.get(src)
+        if last is None or seq > last:
+            if last is not None:
+                self.beacons_missed += seq - last - 1
+            self.beacon_seq[src] = seq
+        elif last - seq > _REORDER_WINDOW:
+            self.beacon_seq[src] = seq
 
     def _deliver(self, b: Beacon, wall_ns: int | None) -> str:
         if own_dim_mismatch(self.odom, b):
@@ -218,6 +235,7 @@ class AgentCore:
         self.table.depart(agent_id, self.now)
         self.delay.purge(agent_id)
         self.link.forget(agent_id)
+        self.beacon_seq.pop(agent_id, None)   # its absence is not loss
 
     def apply_netem(self, msg: Netem) -> bool:
         """Apply a run-time impairment change addressed to everyone or to this agent."""
@@ -321,7 +339,8 @@ class AgentCore:
                            sent=self.sent, received=self.received,
                            dropped_loss=self.dropped_loss, dropped_range=self.dropped_range,
                            rejected=self.rejected, outdated=self.outdated,
-                           expired=self.expired, odom_missed=self.odom_missed,
+                           expired=self.expired, beacons_missed=self.beacons_missed,
+                           odom_missed=self.odom_missed,
                            table=self.table.ids(),
                            neighbours=self.last_neighbours, latency_p50_ms=p50,
                            latency_p99_ms=p99, impairment=self.link.config,
@@ -336,7 +355,7 @@ class AgentCore:
         return {"sent": self.sent, "received": self.received, "dropped_loss": self.dropped_loss,
                 "dropped_range": self.dropped_range, "rejected": self.rejected,
                 "outdated": self.outdated, "expired": self.expired,
-                "odom_missed": self.odom_missed}
+                "beacons_missed": self.beacons_missed, "odom_missed": self.odom_missed}
 
 
 def own_dim_mismatch(odom: Odometry | None, b: Beacon) -> bool:

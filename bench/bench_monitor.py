@@ -101,7 +101,8 @@ def publish(bus: Bus, swarm: str, n: int, rate: float, duration_s: float) -> dic
                 st.put(codec.encode(AgentStatus(
                     src=i, seq=tick, t=t, kind="single_integrator", sent=tick,
                     received=tick * 9, dropped_loss=tick, dropped_range=0, rejected=0,
-                    outdated=0, expired=0, odom_missed=0, table=((i + 1) % n, (i + 2) % n),
+                    outdated=0, expired=0, beacons_missed=0, odom_missed=0,
+                    table=((i + 1) % n, (i + 2) % n),
                     neighbours=((i + 1) % n,), latency_p50_ms=1.0, latency_p99_ms=2.0,
                     impairment=imp, netem_nonce=0, final=False)))
                 sent += 1

@@ -262,6 +262,7 @@ class RunResult:
     lag_max_s: float | None = None
     beacons_per_s: float | None = None
     odom_missed_per_s: float | None = None
+    beacons_missed_pct: float | None = None
     cpu_med: float | None = None
     cpu_max: float | None = None
     rss_med_mb: float | None = None
@@ -474,7 +475,7 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
     per_agent: dict[int, list[AgentStatus]] = {}
     for _, s, _ in steady:
         per_agent.setdefault(s.src, []).append(s)
-    p50s, p99s, rates_b, missed = [], [], [], []
+    p50s, p99s, rates_b, missed, lost = [], [], [], [], []
     for lst in per_agent.values():
         a50 = [s.latency_p50_ms for s in lst if s.latency_p50_ms is not None]
         a99 = [s.latency_p99_ms for s in lst if s.latency_p99_ms is not None]
@@ -486,11 +487,16 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
         if len(lst) >= 2 and lst[-1].t > lst[0].t:
             rates_b.append((lst[-1].sent - lst[0].sent) / (lst[-1].t - lst[0].t))
             missed.append((lst[-1].odom_missed - lst[0].odom_missed) / (lst[-1].t - lst[0].t))
+            gone = lst[-1].beacons_missed - lst[0].beacons_missed
+            heard = lst[-1].received - lst[0].received + gone
+            if heard > 0:
+                lost.append(100.0 * gone / heard)
     res.p50_ms = _median(p50s)
     res.p99_ms = _median(p99s)
     res.p99_worst_ms = max(p99s) if p99s else None
     res.beacons_per_s = _median(rates_b)
     res.odom_missed_per_s = _median(missed)
+    res.beacons_missed_pct = _median(lost)
     win = [s for s in samples if s.t >= warmup_s and s.wall < end_wall]
     if len(win) < 2:
         win = [s for s in samples if s.wall < end_wall] or samples
@@ -543,7 +549,8 @@ def _f(x: float | None, fmt: str, none: str = "-") -> str:
 
 
 HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'topo':>4} {'mode':>8} {'conv':>4} {'Tc s':>6} "
-          f"{'sim/wall':>8} {'rate med/min':>12} {'lag95 s':>7} {'bcn/s':>5} {'miss/s':>6} "
+          f"{'sim/wall':>8} {'rate med/min':>12} {'lag95 s':>7} {'bcn/s':>5} {'lost%':>5} "
+          f"{'miss/s':>6} "
           f"{'CPU% med/max':>13} {'RSS MB med/max':>14} {'USS/PSS':>9} {'world%':>6} "
           f"{'router%':>7} {'p50 ms':>6} {'p99 ms':>6} {'p99 max':>7} {'load1 s→e':>10} "
           f"{'other%':>6} {'realtime':>8}")
@@ -556,7 +563,7 @@ def row(r: RunResult) -> str:
             f"{_f(r.sim_per_wall, '8.3f'):>8} "
             f"{_f(r.rate_median, '.2f') + '/' + _f(r.rate_min, '.2f'):>12} "
             f"{_f(r.lag_p95_s, '7.2f'):>7} {_f(r.beacons_per_s, '5.1f'):>5} "
-            f"{_f(r.odom_missed_per_s, '6.2f'):>6} "
+            f"{_f(r.beacons_missed_pct, '5.2f'):>5} {_f(r.odom_missed_per_s, '6.2f'):>6} "
             f"{_f(r.cpu_med, '.1f') + '/' + _f(r.cpu_max, '.1f'):>13} "
             f"{_f(r.rss_med_mb, '.1f') + '/' + _f(r.rss_max_mb, '.1f'):>14} "
             f"{_f(r.uss_med_mb, '.0f') + '/' + _f(r.pss_med_mb, '.0f'):>9} "
@@ -618,10 +625,12 @@ LEGEND = """\
 columns: /proc agents per process; procs agent processes; mode 1x real time or lockstep;
   Tc s sim time of convergence; sim/wall over the steady state; rate med/min the world's
   Clock.rate; lag95 s p95 of (world t - agent status t); bcn/s beacons sent per agent per
-  sim s; miss/s odometry messages an agent missed per sim s (lost on the way or replaced
-  before use; median agent); CPU% of one core per agent process over the steady state;
-  RSS MB peak per agent process; USS/PSS MB median per agent process (one sample);
-  world% the world's CPU; router% the star hub's CPU (rdv router; - in a mesh);
+  sim s; lost% beacons lost before the receive path (network, Zenoh, receive ring; median
+  agent, % of those sent to it); miss/s odometry messages an agent missed per sim s (lost
+  on the way or replaced before use; median agent); CPU% of one core per agent process
+  over the steady state; RSS MB peak per agent process; USS/PSS MB median per agent
+  process (one sample); world% the world's CPU; router% the star hub's CPU (rdv router;
+  - in a mesh);
   p50/p99 ms median over agents of their median reported latency percentiles (publish ->
   neighbour table, wall clock); p99 max the worst agent; load1 s→e 1-min load average at
   start and end (includes this run's own processes); other% machine busy share (% of all

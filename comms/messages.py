@@ -137,6 +137,9 @@ class AgentStatus:
                     version, NaN/inf, absurd values, spoofed sender).
     outdated:       delivered beacons older than the one already held for that sender.
     expired:        table entries dropped for staleness (sim time).
+    beacons_missed: beacons from others that never reached its receive path (gaps in each
+                    sender's sequence numbers): lost by the network, by Zenoh under
+                    congestion, or from a full receive ring. Not in ``received``.
     odom_missed:    odometry from its body it never acted on: lost on the way, or replaced
                     by a newer one before the process got to it (gaps in the world's
                     sequence numbers). Each may be a skipped control period.
@@ -159,6 +162,7 @@ class AgentStatus:
     rejected: int
     outdated: int
     expired: int
+    beacons_missed: int
     odom_missed: int
     table: tuple[int, ...]
     neighbours: tuple[int, ...]

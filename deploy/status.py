@@ -111,7 +111,9 @@ def main(args: argparse.Namespace) -> int:
                 "t": statuses[i].t, "kind": statuses[i].kind, "table": list(statuses[i].table),
                 "neighbours": list(statuses[i].neighbours), "sent": statuses[i].sent,
                 "received": statuses[i].received, "dropped": statuses[i].dropped,
-                "rejected": statuses[i].rejected, "odom_missed": statuses[i].odom_missed,
+                "rejected": statuses[i].rejected,
+                "beacons_missed": statuses[i].beacons_missed,
+                "odom_missed": statuses[i].odom_missed,
                 "impairment": statuses[i].impairment.describe()} for i in alive}}, indent=2))
         return 0 if alive or info["world"] else 1
     if not alive and not info["world"]:

@@ -756,12 +756,14 @@ def _print_logs(log_q: queue.SimpleQueue, out: TextIO, tty: bool) -> None:
 
 
 def _totals(st: _State) -> dict[str, int]:
-    tot = {"sent": 0, "received": 0, "dropped": 0, "rejected": 0, "odom_missed": 0}
+    tot = {"sent": 0, "received": 0, "dropped": 0, "rejected": 0, "beacons_missed": 0,
+           "odom_missed": 0}
     for s in st.statuses.values():
         tot["sent"] += s.sent
         tot["received"] += s.received
         tot["dropped"] += s.dropped
         tot["rejected"] += s.rejected
+        tot["beacons_missed"] += s.beacons_missed
         tot["odom_missed"] += s.odom_missed
     return tot
 
@@ -827,6 +829,7 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
             "dropped_loss": s.dropped_loss if s else 0,
             "dropped_range": s.dropped_range if s else 0,
             "rejected": s.rejected if s else 0,
+            "beacons_missed": s.beacons_missed if s else 0,
             "odom_missed": s.odom_missed if s else 0,
             "final_status": bool(s.final) if s else False,
             "exit_code": exit_codes.get(i),
@@ -892,6 +895,10 @@ def _human(s: dict[str, Any]) -> str:
         f"  beacons sent {tot['sent']}, received {tot['received']}, dropped {tot['dropped']} "
         f"({100 * tot['loss_fraction']:.1f} %), rejected {tot['rejected']}",
     ]
+    if tot["beacons_missed"]:
+        heard = tot["received"] + tot["beacons_missed"]
+        lines.append(f"  beacons missed on the way (network, Zenoh, receive ring): "
+                     f"{tot['beacons_missed']} ({100 * tot['beacons_missed'] / heard:.2f} %)")
     if tot["odom_missed"]:
         lines.append(f"  odometry missed by the agents: {tot['odom_missed']} (lost on the way, "
                      "or replaced before their process got to it)")

@@ -239,3 +239,32 @@ def test_missed_odometry_is_counted_from_the_worlds_sequence_numbers():
     core.on_odometry(Odometry(src=WORLD_ID, seq=0, t=0.7, body=1, kind="single_integrator",
                               position=(0.0, 0.0), velocity=(0.0, 0.0), heading=None, aux=()))
     assert core.odom_missed == 2                 # another body's odometry is not ours
+
+
+def test_beacons_missed_on_the_way_are_counted_per_sender_before_the_impairment():
+    """Gaps in each sender's beacon sequence are beacons lost before the receive path;
+    the simulated loss is counted apart (dropped_loss), a late beacon is not a gap, a
+    sender far back has restarted, and a departed sender's absence is not loss."""
+    core = AgentCore(AgentParams(agent_id=0))
+    core.on_odometry(odom(0.0))
+    for seq in (0, 1, 4):                       # 2 and 3 lost on the way
+        core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=seq))
+    for seq in (10, 11):
+        core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=seq))
+    assert core.beacons_missed == 2
+    core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=3))    # late: no new gap
+    core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=5))
+    assert core.beacons_missed == 2
+    core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=200))  # 188 lost (a partition)
+    assert core.beacons_missed == 190
+    core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=0))    # sender 2 restarted
+    core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=1))
+    assert core.beacons_missed == 190
+    core.peer_departed(1)
+    core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=50))   # back after leaving
+    assert core.beacons_missed == 190
+    core.link.set_config(ImpairmentConfig(loss=1.0, seed=1))  # every beacon lost, simulated
+    for seq in (2, 3, 4):
+        core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=seq))
+    assert core.dropped_loss == 3 and core.beacons_missed == 190
+    assert core.status().beacons_missed == 190 == core.counters()["beacons_missed"]

@@ -24,7 +24,7 @@ def status(src, t=1.0, seq=0, table=(1,), expired=0, rejected=0, sent=10, receiv
            final=False, impairment=None, odom_missed=0):
     return AgentStatus(src=src, seq=seq, t=t, kind="single_integrator", sent=sent,
                        received=received, dropped_loss=1, dropped_range=2, rejected=rejected,
-                       outdated=0, expired=expired, odom_missed=odom_missed,
+                       outdated=0, expired=expired, beacons_missed=0, odom_missed=odom_missed,
                        table=tuple(table), neighbours=tuple(table),
                        latency_p50_ms=None, latency_p99_ms=None,
                        impairment=impairment or ImpairmentConfig(), netem_nonce=0, final=final)
