@@ -18,7 +18,9 @@ drain every ``rx_period_s`` handles them in batches; they reach the neighbour ta
 most ``rx_period_s`` late (counted in the measured latency), and an agent acts at its
 control rate, usually 10 Hz, so that delay is a tenth of a period at the default 10 ms.
 If the process stalls for longer than the ring holds, the oldest beacons are dropped,
-which for state broadcasts is the right loss: their senders' newer beacons follow.
+which for state broadcasts is the right loss: their senders' newer beacons follow. Each
+agent counts them, with any other loss on the way, as gaps in the senders' sequence
+numbers (``beacons_missed`` in its status).
 
 Each beacon payload is decoded once per process and offered to every local agent's own
 receive path; co-located agents still hear each other only through Zenoh. A bad payload

@@ -276,7 +276,8 @@ class Bus:
         No Python runs on Zenoh's threads for these samples: for high-rate keys read in
         batches (an agent's beacons, drained every few ms) or of which an observer needs
         only the latest (the monitor's beacons, links, commands). If nobody drains for
-        longer than ``capacity`` samples take to arrive, the oldest are dropped, uncounted.
+        longer than ``capacity`` samples take to arrive, the oldest are dropped; Zenoh
+        does not count them (agents see them as gaps in the senders' sequence numbers).
         """
         sub = self.session.declare_subscriber(key, self._zenoh.handlers.RingChannel(capacity))
         self._declared.append(sub)
