@@ -35,10 +35,24 @@ __all__ = ["Actions", "AgentCore", "AgentParams"]
 
 _T_TOL = 1e-6          # sim-time tolerance when comparing stamps on the world's tick grid
 _LATENCY_CAP = 20_000  # latency samples kept per status period
-_REORDER_WINDOW = 64   # a sender's beacon this many seq numbers back is a restart, not late
+_REORDER_WINDOW = 64   # a message this many seq numbers back means its sender restarted
 
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0     # id · 0.618… mod 1 spreads ids over [0, 1)
+
+
+def sequence_gap(newest: int | None, seq: int) -> tuple[int, int]:
+    """(messages missed, the newest sequence number now) on receiving ``seq`` from a
+    sender whose newest so far is ``newest`` (None: the first). Only a jump forward is a
+    gap; a message a little back arrived late (it was counted when the gap opened), and
+    one more than _REORDER_WINDOW back means the sender restarted its sequence."""
+    if newest is None:
+        return 0, seq
+    if seq > newest:
+        return seq - newest - 1, seq
+    if newest - seq > _REORDER_WINDOW:
+        return 0, seq
+    return 0, newest
 
 
 def next_instant(now: float, phase: float, period: float, tol_s: float = _T_TOL) -> float:
@@ -159,8 +173,8 @@ class AgentCore:
         self.last_neighbours: tuple[int, ...] = ()
         self.seq = {"beacon": 0, "cmd": 0, "links": 0, "status": 0}
         self.sent = self.received = self.dropped_loss = self.dropped_range = 0
-        self.rejected = self.outdated = self.expired = self.odom_missed = 0
-        self.beacons_missed = 0
+        self.rejected = self.outdated = self.expired = self.missed_odometry = 0
+        self.missed_beacons = 0
         self.odom_seq: int | None = None     # the newest odometry sequence number seen
         self.beacon_seq: dict[int, int] = {}  # sender -> the newest beacon seq heard
         self.latencies_ms: list[float] = []
@@ -206,15 +220,9 @@ class AgentCore:
     def _count_missed_beacons(self, src: int, seq: int) -> None:
         """Gaps in a sender's beacon sequence: beacons lost before the receive path (by
         the network, by Zenoh under congestion, or from a full receive ring), counted
-        before the impairment so that simulated loss is not counted twice. A beacon
-        further back than the reorder window means the sender restarted."""
-        last = self.beacon_seq.get(src)
-        if last is None or seq > last:
-            if last is not None:
-                self.beacons_missed += seq - last - 1
-            self.beacon_seq[src] = seq
-        elif last - seq > _REORDER_WINDOW:
-            self.beacon_seq[src] = seq
+        before the impairment so that simulated loss is not counted twice."""
+        missed, self.beacon_seq[src] = sequence_gap(self.beacon_seq.get(src), seq)
+        self.missed_beacons += missed
 
     def _deliver(self, b: Beacon, wall_ns: int | None) -> str:
         if own_dim_mismatch(self.odom, b):
@@ -257,10 +265,8 @@ class AgentCore:
             if msg not in self.faults:
                 self.faults.append(msg)
             return Actions()
-        if self.odom_seq is None or odom.seq > self.odom_seq:
-            if self.odom_seq is not None:
-                self.odom_missed += odom.seq - self.odom_seq - 1
-            self.odom_seq = odom.seq
+        missed, self.odom_seq = sequence_gap(self.odom_seq, odom.seq)
+        self.missed_odometry += missed
         last = self.last_command
         if last is not None and abs(odom.t - last.t) <= _T_TOL:
             # The world sent this time again (it is waiting in lockstep): re-send.
@@ -339,8 +345,8 @@ class AgentCore:
                            sent=self.sent, received=self.received,
                            dropped_loss=self.dropped_loss, dropped_range=self.dropped_range,
                            rejected=self.rejected, outdated=self.outdated,
-                           expired=self.expired, beacons_missed=self.beacons_missed,
-                           odom_missed=self.odom_missed,
+                           expired=self.expired, missed_beacons=self.missed_beacons,
+                           missed_odometry=self.missed_odometry,
                            table=self.table.ids(),
                            neighbours=self.last_neighbours, latency_p50_ms=p50,
                            latency_p99_ms=p99, impairment=self.link.config,
@@ -355,7 +361,7 @@ class AgentCore:
         return {"sent": self.sent, "received": self.received, "dropped_loss": self.dropped_loss,
                 "dropped_range": self.dropped_range, "rejected": self.rejected,
                 "outdated": self.outdated, "expired": self.expired,
-                "beacons_missed": self.beacons_missed, "odom_missed": self.odom_missed}
+                "missed_beacons": self.missed_beacons, "missed_odometry": self.missed_odometry}
 
 
 def own_dim_mismatch(odom: Odometry | None, b: Beacon) -> bool:

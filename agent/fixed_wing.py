@@ -221,13 +221,15 @@ def run(config: FixedWingConfig) -> int:
                 last_fix_t = t_fix
                 odom = odometry_from_telemetry(i, odom_seq, t_fix, tel.position_enu_m,
                                                tel.velocity_enu_mps)
-                odom_seq += 1
                 if odom is None:
                     bad_telemetry += 1
                     if bad_telemetry in (1, 10, 100, 1000):
                         log.warning("agent %d: unusable telemetry (%d so far)", i,
                                     bad_telemetry)
                 else:
+                    # One number per usable fix: unusable ones are counted apart, and
+                    # fixes the link replaced between polls are not odometry missed.
+                    odom_seq += 1
                     sent = _act(core, odom, link, pub_beacon, pub_links, pub_status)
                     if sent and not guided and t_fix >= next_guided_try_t:
                         guided = _enter_guided(link, i)

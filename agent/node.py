@@ -20,7 +20,7 @@ control rate, usually 10 Hz, so that delay is a tenth of a period at the default
 If the process stalls for longer than the ring holds, the oldest beacons are dropped,
 which for state broadcasts is the right loss: their senders' newer beacons follow. Each
 agent counts them, with any other loss on the way, as gaps in the senders' sequence
-numbers (``beacons_missed`` in its status).
+numbers (``missed_beacons`` in its status).
 
 Each beacon payload is decoded once per process and offered to every local agent's own
 receive path; co-located agents still hear each other only through Zenoh. A bad payload

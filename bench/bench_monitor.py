@@ -53,7 +53,13 @@ from comms.messages import (  # noqa: E402
     Links,
     Metrics,
 )
-from comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint  # noqa: E402
+from comms.session import (  # noqa: E402
+    CONTROL,
+    Bus,
+    SessionOptions,
+    free_tcp_port,
+    loopback_endpoint,
+)
 
 
 def publish(bus: Bus, swarm: str, n: int, rate: float, duration_s: float) -> dict:
@@ -61,8 +67,9 @@ def publish(bus: Bus, swarm: str, n: int, rate: float, duration_s: float) -> dic
     pubs = {}
     for i in range(n):
         pubs[i] = (bus.publisher(keys.beacon(swarm, i)), bus.publisher(keys.links(swarm, i)),
-                   bus.publisher(keys.cmd(swarm, i)), bus.publisher(keys.status(swarm, i)))
-    clock = bus.publisher(keys.clock(swarm))
+                   bus.publisher(keys.cmd(swarm, i), CONTROL),
+                   bus.publisher(keys.status(swarm, i)))
+    clock = bus.publisher(keys.clock(swarm), CONTROL)
     metrics = bus.publisher(keys.metrics(swarm))
     imp = ImpairmentConfig(loss=0.1)
     period = 1.0 / rate
@@ -101,7 +108,7 @@ def publish(bus: Bus, swarm: str, n: int, rate: float, duration_s: float) -> dic
                 st.put(codec.encode(AgentStatus(
                     src=i, seq=tick, t=t, kind="single_integrator", sent=tick,
                     received=tick * 9, dropped_loss=tick, dropped_range=0, rejected=0,
-                    outdated=0, expired=0, beacons_missed=0, odom_missed=0,
+                    outdated=0, expired=0, missed_beacons=0, missed_odometry=0,
                     table=((i + 1) % n, (i + 2) % n),
                     neighbours=((i + 1) % n,), latency_p50_ms=1.0, latency_p99_ms=2.0,
                     impairment=imp, netem_nonce=0, final=False)))

@@ -20,7 +20,9 @@ agents' status messages, and it samples the ``rdv up`` process tree with psutil.
    process (median and max over processes; CPU over the steady state, RSS its peak);
    beacon latency, publish → neighbour table, wall clock: the median over agents of each
    agent's median reported p50 / p99 (one report per status period, 0.5 s), and the
-   worst agent's p99.
+   worst agent's p99; what the median agent missed (from its status counters): beacons
+   lost before its receive path, % of those sent to it, and odometry per sim second; and
+   the CPU of the world and of the star's router.
    With ``--topology star,mesh`` every ladder size runs in both of ``rdv up``'s hub
    layouts, one after the other, and the report adds their ratios (mesh / star) per N.
 2. **Several agents per process** (``rdv up --per-process P``): N = 100, 200, 500, ...
@@ -183,6 +185,9 @@ def _tree(up: psutil.Process) -> list[psutil.Process]:
         return []
 
 
+_ROLES = ("agent", "world", "router")     # rdv subcommands the bench tells apart
+
+
 def _role(p: psutil.Process, up_pid: int) -> str | None:
     if p.pid == up_pid:
         return "up"
@@ -195,9 +200,6 @@ def _role(p: psutil.Process, up_pid: int) -> str | None:
         if k + 1 < len(cmd) and cmd[k + 1] in _ROLES:
             return cmd[k + 1]
     return "other"
-
-
-_ROLES = ("agent", "world", "router")
 
 
 def _busy_seconds() -> float:
@@ -261,8 +263,8 @@ class RunResult:
     lag_p95_s: float | None = None
     lag_max_s: float | None = None
     beacons_per_s: float | None = None
-    odom_missed_per_s: float | None = None
-    beacons_missed_pct: float | None = None
+    missed_odometry_per_s: float | None = None
+    missed_beacons_pct: float | None = None
     cpu_med: float | None = None
     cpu_max: float | None = None
     rss_med_mb: float | None = None
@@ -485,9 +487,10 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
             p99s.append(statistics.median(a99))
         lst.sort(key=lambda s: s.t)
         if len(lst) >= 2 and lst[-1].t > lst[0].t:
-            rates_b.append((lst[-1].sent - lst[0].sent) / (lst[-1].t - lst[0].t))
-            missed.append((lst[-1].odom_missed - lst[0].odom_missed) / (lst[-1].t - lst[0].t))
-            gone = lst[-1].beacons_missed - lst[0].beacons_missed
+            span = lst[-1].t - lst[0].t
+            rates_b.append((lst[-1].sent - lst[0].sent) / span)
+            missed.append((lst[-1].missed_odometry - lst[0].missed_odometry) / span)
+            gone = lst[-1].missed_beacons - lst[0].missed_beacons
             heard = lst[-1].received - lst[0].received + gone
             if heard > 0:
                 lost.append(100.0 * gone / heard)
@@ -495,8 +498,8 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
     res.p99_ms = _median(p99s)
     res.p99_worst_ms = max(p99s) if p99s else None
     res.beacons_per_s = _median(rates_b)
-    res.odom_missed_per_s = _median(missed)
-    res.beacons_missed_pct = _median(lost)
+    res.missed_odometry_per_s = _median(missed)
+    res.missed_beacons_pct = _median(lost)
     win = [s for s in samples if s.t >= warmup_s and s.wall < end_wall]
     if len(win) < 2:
         win = [s for s in samples if s.wall < end_wall] or samples
@@ -563,7 +566,7 @@ def row(r: RunResult) -> str:
             f"{_f(r.sim_per_wall, '8.3f'):>8} "
             f"{_f(r.rate_median, '.2f') + '/' + _f(r.rate_min, '.2f'):>12} "
             f"{_f(r.lag_p95_s, '7.2f'):>7} {_f(r.beacons_per_s, '5.1f'):>5} "
-            f"{_f(r.beacons_missed_pct, '5.2f'):>5} {_f(r.odom_missed_per_s, '6.2f'):>6} "
+            f"{_f(r.missed_beacons_pct, '5.2f'):>5} {_f(r.missed_odometry_per_s, '6.2f'):>6} "
             f"{_f(r.cpu_med, '.1f') + '/' + _f(r.cpu_max, '.1f'):>13} "
             f"{_f(r.rss_med_mb, '.1f') + '/' + _f(r.rss_max_mb, '.1f'):>14} "
             f"{_f(r.uss_med_mb, '.0f') + '/' + _f(r.pss_med_mb, '.0f'):>9} "

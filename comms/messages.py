@@ -137,12 +137,13 @@ class AgentStatus:
                     version, NaN/inf, absurd values, spoofed sender).
     outdated:       delivered beacons older than the one already held for that sender.
     expired:        table entries dropped for staleness (sim time).
-    beacons_missed: beacons from others that never reached its receive path (gaps in each
+    missed_beacons: beacons from others that never reached its receive path (gaps in each
                     sender's sequence numbers): lost by the network, by Zenoh under
                     congestion, or from a full receive ring. Not in ``received``.
-    odom_missed:    odometry from its body it never acted on: lost on the way, or replaced
-                    by a newer one before the process got to it (gaps in the world's
-                    sequence numbers). Each may be a skipped control period.
+    missed_odometry: odometry of its body that never reached its control step (gaps in
+                    the body's odometry sequence numbers): lost on the way, undecodable,
+                    or replaced by a newer one before its process got to it. Each may be
+                    a skipped control period.
     table:          ids in its neighbour table; neighbours: ids it used, priority order.
     latency_*_ms:   publish → table latency (wall clock), over the last status period.
     impairment:     the impairment in effect; netem_nonce the last ``rdv netem`` applied.
@@ -162,8 +163,8 @@ class AgentStatus:
     rejected: int
     outdated: int
     expired: int
-    beacons_missed: int
-    odom_missed: int
+    missed_beacons: int
+    missed_odometry: int
     table: tuple[int, ...]
     neighbours: tuple[int, ...]
     latency_p50_ms: float | None

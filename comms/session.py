@@ -52,14 +52,16 @@ ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app
 # priority, two batches deep (transport/link/tx/queue/size), and a put that finds its
 # queue full for 1 ms is dropped (congestion control "drop", the default). An express
 # message has a batch to itself, so when a process's Zenoh thread is late three express
-# puts on one link lose the third: at 50 agent processes on 2 cores, 5-20 % of the
-# world's odometry was lost this way, and each loss cost its agent a control period
-# (the median agent acted at 7 of its 10 Hz; bench_runtime). So nothing is express: a
-# put joins the batch being filled, which leaves at once on an idle link and with the
-# other waiting messages on a busy one. And the control loop (odometry, commands) and
-# the control plane (clock, netem) travel in a queue of their own, above the beacons:
-# they are few, and the beacon flood (N − 1 per agent per period) can neither fill their
-# queue nor hold them up. Everything else (beacons, links, statuses, metrics) is DATA.
+# puts on one link lose the third. At 50 agent processes on 2 cores, with odometry and
+# beacons express and at one priority, about a tenth of the world's odometry was lost
+# this way and as much again arrived behind a newer one; each cost its agent a control
+# period (the median agent acted at 7 of its 10 Hz; bench_runtime). So nothing is
+# express: a put joins the batch being filled, which leaves at once on an idle link and
+# with the other waiting messages on a busy one. And the control loop (odometry,
+# commands) and the control plane (clock, netem) travel in a queue of their own, above
+# the beacons: they are few, so the beacon flood (N − 1 per agent per period) cannot
+# fill their queue, and they leave ahead of any beacon still queued (not of bytes
+# already in the socket). Everything else (beacons, links, statuses, metrics) is DATA.
 CONTROL = "control"
 DATA = "data"
 _PRIORITY = {CONTROL: "INTERACTIVE_HIGH", DATA: "DATA"}

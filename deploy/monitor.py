@@ -11,7 +11,8 @@ through :mod:`deploy.rerun_log` (batches: one call per entity per frame, whateve
 number of messages). Metrics (every row is plotted) and liveliness come by callbacks,
 which only enqueue. Per-agent beacon counters are logged at most once per
 ``--counters-every`` wall seconds per agent; warnings (stale neighbours, rejected
-beacons, isolation, failsafe, restarts) go to each agent's text log as they happen.
+beacons, missed odometry, isolation, failsafe, restarts) go to each agent's text log as
+they happen.
 
 Sinks (any combination; default ``--rrd rdv-<swarm>.rrd`` when none is given):
 ``--rrd FILE`` writes a recording, ``--spawn`` starts a local viewer, ``--connect URL``

@@ -112,8 +112,8 @@ def main(args: argparse.Namespace) -> int:
                 "neighbours": list(statuses[i].neighbours), "sent": statuses[i].sent,
                 "received": statuses[i].received, "dropped": statuses[i].dropped,
                 "rejected": statuses[i].rejected,
-                "beacons_missed": statuses[i].beacons_missed,
-                "odom_missed": statuses[i].odom_missed,
+                "missed_beacons": statuses[i].missed_beacons,
+                "missed_odometry": statuses[i].missed_odometry,
                 "impairment": statuses[i].impairment.describe()} for i in alive}}, indent=2))
         return 0 if alive or info["world"] else 1
     if not alive and not info["world"]:

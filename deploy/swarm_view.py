@@ -179,7 +179,7 @@ def status_events(prev: AgentStatus | None, cur: AgentStatus,
     if rejected > 0:
         out.append(("WARN", f"{rejected} beacon payload(s) rejected (malformed, spoofed "
                             "or absurd)"))
-    missed = cur.odom_missed - (prev.odom_missed if prev else 0)
+    missed = cur.missed_odometry - (prev.missed_odometry if prev else 0)
     if missed > 0:
         out.append(("WARN", f"{missed} odometry message(s) missed (lost on the way or "
                             "replaced before use): control periods may have been skipped"))

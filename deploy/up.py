@@ -756,15 +756,15 @@ def _print_logs(log_q: queue.SimpleQueue, out: TextIO, tty: bool) -> None:
 
 
 def _totals(st: _State) -> dict[str, int]:
-    tot = {"sent": 0, "received": 0, "dropped": 0, "rejected": 0, "beacons_missed": 0,
-           "odom_missed": 0}
+    tot = {"sent": 0, "received": 0, "dropped": 0, "rejected": 0, "missed_beacons": 0,
+           "missed_odometry": 0}
     for s in st.statuses.values():
         tot["sent"] += s.sent
         tot["received"] += s.received
         tot["dropped"] += s.dropped
         tot["rejected"] += s.rejected
-        tot["beacons_missed"] += s.beacons_missed
-        tot["odom_missed"] += s.odom_missed
+        tot["missed_beacons"] += s.missed_beacons
+        tot["missed_odometry"] += s.missed_odometry
     return tot
 
 
@@ -829,8 +829,8 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
             "dropped_loss": s.dropped_loss if s else 0,
             "dropped_range": s.dropped_range if s else 0,
             "rejected": s.rejected if s else 0,
-            "beacons_missed": s.beacons_missed if s else 0,
-            "odom_missed": s.odom_missed if s else 0,
+            "missed_beacons": s.missed_beacons if s else 0,
+            "missed_odometry": s.missed_odometry if s else 0,
             "final_status": bool(s.final) if s else False,
             "exit_code": exit_codes.get(i),
         }
@@ -874,6 +874,7 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
         "agents": agents,
         "totals": {**tot, "loss_fraction": (tot["dropped"] / tot["received"]
                                             if tot["received"] else 0.0)},
+        "rejected_messages": st.bad,
     }
 
 
@@ -895,12 +896,15 @@ def _human(s: dict[str, Any]) -> str:
         f"  beacons sent {tot['sent']}, received {tot['received']}, dropped {tot['dropped']} "
         f"({100 * tot['loss_fraction']:.1f} %), rejected {tot['rejected']}",
     ]
-    if tot["beacons_missed"]:
-        heard = tot["received"] + tot["beacons_missed"]
+    if s["rejected_messages"]:
+        lines.append(f"  messages rdv up rejected (malformed, or of another build's message "
+                     f"version): {s['rejected_messages']}")
+    if tot["missed_beacons"]:
+        heard = tot["received"] + tot["missed_beacons"]
         lines.append(f"  beacons missed on the way (network, Zenoh, receive ring): "
-                     f"{tot['beacons_missed']} ({100 * tot['beacons_missed'] / heard:.2f} %)")
-    if tot["odom_missed"]:
-        lines.append(f"  odometry missed by the agents: {tot['odom_missed']} (lost on the way, "
+                     f"{tot['missed_beacons']} ({100 * tot['missed_beacons'] / heard:.2f} %)")
+    if tot["missed_odometry"]:
+        lines.append(f"  odometry missed by the agents: {tot['missed_odometry']} (lost on the way, "
                      "or replaced before their process got to it)")
     orbit = s.get("orbit")
     if orbit is not None:

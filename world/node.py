@@ -99,6 +99,7 @@ class _World:
         self.swarm = swarm
         self.odom_pubs: dict[int, object] = {}
         self.odom_seq: dict[int, int] = {}
+        self.odom_sent: dict[int, tuple[int, bytes]] = {}   # body -> (tick, its odometry)
         self.pub_clock = bus.publisher(keys.clock(swarm), CONTROL)
         self.pub_metrics = bus.publisher(keys.metrics(swarm))
         self.pub_netem = bus.publisher(keys.netem(swarm), CONTROL)
@@ -179,10 +180,15 @@ class _World:
             log.warning("%s (logged once)", text)
 
     # ------------------------------------------------------------------ publishing
-    def publish_odometry(self, only: set[int] | None = None) -> None:
+    def publish_odometry(self, resend_to: set[int] | None = None) -> None:
+        """The odometry due at this tick (:meth:`WorldCore.odometry_due`), or with
+        ``resend_to`` this tick's odometry of those bodies again. A body that already had
+        this tick's gets the same message, sequence number included: agents count gaps in
+        the sequence as missed odometry, and a re-send is not one."""
         core = self.core
         t = core.t
-        for kind, rows in core.odometry_due() if only is None else self._rows_of(only):
+        due = core.odometry_due() if resend_to is None else self._rows_of(resend_to)
+        for kind, rows in due:
             odo = core.odometry(kind)
             ids = core.ids(kind)
             for r in rows:
@@ -190,14 +196,20 @@ class _World:
                 pub = self.odom_pubs.get(i)
                 if pub is None:
                     continue
+                sent = self.odom_sent.get(i)
+                if sent is not None and sent[0] == core.tick:
+                    pub.put(sent[1])
+                    continue
                 heading = None if odo.headings is None else float(odo.headings[r])
                 msg = Odometry(src=WORLD_ID, seq=self.odom_seq[i], t=t, body=i, kind=kind,
                                position=tuple(odo.positions[r].tolist()),
                                velocity=tuple(odo.velocities[r].tolist()), heading=heading,
                                aux=tuple(odo.aux[r].tolist()))
-                self.odom_seq[i] += 1
                 try:
-                    pub.put(codec.encode(msg))
+                    payload = codec.encode(msg)
+                    pub.put(payload)
+                    self.odom_seq[i] += 1
+                    self.odom_sent[i] = (core.tick, payload)
                 except codec.EncodeError as err:
                     self.log_once(f"odom:{i}", f"cannot publish odometry of body {i}: {err}")
             core.mark_odometry_sent(kind, rows)
@@ -287,7 +299,7 @@ class _World:
                 core.give_up_joins(joins)
             if now >= republish and waiting:
                 # Odometry sent before the agent's subscription reached us is lost: resend.
-                self.publish_odometry(only=set(waiting))
+                self.publish_odometry(resend_to=set(waiting))
                 republish = now + _REPUBLISH_WALL_S
             ends = [republish if waiting else join_deadline, join_deadline]
             if waiting:

@@ -15,7 +15,7 @@ from uav_support import bridge
 
 from comms import codec, keys
 from comms.messages import WORLD_ID, Clock
-from comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
+from comms.session import CONTROL, Bus, SessionOptions, free_tcp_port, loopback_endpoint
 from uav_bridge.link import VehicleLink
 from uav_bridge.mavlink_io import mavlink as mv
 
@@ -28,7 +28,7 @@ DT = 0.05
 def test_bridge_follows_the_world_clock(tmp_path: Path) -> None:
     zport = free_tcp_port()
     world = Bus(SessionOptions(listen=(loopback_endpoint(zport),), multicast=False))
-    pub = world.publisher(keys.clock(SWARM))
+    pub = world.publisher(keys.clock(SWARM), CONTROL)  # as the world sends it
     seq = [0]
 
     def publish(t: float, speed: float = 0.0, rate: float = 0.0) -> None:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from agent.core import AgentCore, AgentParams
+from agent.core import AgentCore, AgentParams, sequence_gap
 from agent.guidance import guidance_and_neighbours
 from comms.config import ConfigError
 from comms.impairment import ImpairmentConfig, ImpairmentUpdate
@@ -229,19 +229,33 @@ def test_missed_odometry_is_counted_from_the_worlds_sequence_numbers():
 
     for seq in range(3):
         core.on_odometry(at(seq, seq * 0.1))
-    assert core.odom_missed == 0
+    assert core.missed_odometry == 0
     core.on_odometry(at(5, 0.5))                 # 3 and 4 never came
-    assert core.odom_missed == 2
+    assert core.missed_odometry == 2
     core.on_odometry(at(4, 0.4))                 # late, out of order: counted once, not again
     core.on_odometry(at(6, 0.6))
-    assert core.odom_missed == 2
-    assert core.status().odom_missed == 2 and core.counters()["odom_missed"] == 2
+    assert core.missed_odometry == 2
+    assert core.status().missed_odometry == 2 and core.counters()["missed_odometry"] == 2
     core.on_odometry(Odometry(src=WORLD_ID, seq=0, t=0.7, body=1, kind="single_integrator",
                               position=(0.0, 0.0), velocity=(0.0, 0.0), heading=None, aux=()))
-    assert core.odom_missed == 2                 # another body's odometry is not ours
+    assert core.missed_odometry == 2                 # another body's odometry is not ours
+    restarted = AgentCore(AgentParams(agent_id=0))
+    for seq in (100, 101, 0, 1, 3):              # the world restarted its sequence at 0
+        restarted.on_odometry(at(seq, 0.1 * seq))
+    assert restarted.missed_odometry == 1        # only 2
 
 
-def test_beacons_missed_on_the_way_are_counted_per_sender_before_the_impairment():
+def test_sequence_gap_by_hand():
+    assert sequence_gap(None, 7) == (0, 7)       # the first message
+    assert sequence_gap(7, 8) == (0, 8)
+    assert sequence_gap(7, 10) == (2, 10)        # 8 and 9 missed
+    assert sequence_gap(10, 9) == (0, 10)        # late, already counted
+    assert sequence_gap(10, 10) == (0, 10)       # a duplicate
+    assert sequence_gap(100, 36) == (0, 100)     # 64 back: still late
+    assert sequence_gap(100, 35) == (0, 35)      # 65 back: the sender restarted
+
+
+def test_missed_beacons_on_the_way_are_counted_per_sender_before_the_impairment():
     """Gaps in each sender's beacon sequence are beacons lost before the receive path;
     the simulated loss is counted apart (dropped_loss), a late beacon is not a gap, a
     sender far back has restarted, and a departed sender's absence is not loss."""
@@ -251,20 +265,20 @@ def test_beacons_missed_on_the_way_are_counted_per_sender_before_the_impairment(
         core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=seq))
     for seq in (10, 11):
         core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=seq))
-    assert core.beacons_missed == 2
+    assert core.missed_beacons == 2
     core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=3))    # late: no new gap
     core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=5))
-    assert core.beacons_missed == 2
+    assert core.missed_beacons == 2
     core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=200))  # 188 lost (a partition)
-    assert core.beacons_missed == 190
+    assert core.missed_beacons == 190
     core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=0))    # sender 2 restarted
     core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=1))
-    assert core.beacons_missed == 190
+    assert core.missed_beacons == 190
     core.peer_departed(1)
     core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=50))   # back after leaving
-    assert core.beacons_missed == 190
+    assert core.missed_beacons == 190
     core.link.set_config(ImpairmentConfig(loss=1.0, seed=1))  # every beacon lost, simulated
     for seq in (2, 3, 4):
         core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=seq))
-    assert core.dropped_loss == 3 and core.beacons_missed == 190
-    assert core.status().beacons_missed == 190 == core.counters()["beacons_missed"]
+    assert core.dropped_loss == 3 and core.missed_beacons == 190
+    assert core.status().missed_beacons == 190 == core.counters()["missed_beacons"]

@@ -21,11 +21,12 @@ def beacon(src, t=1.0, pos=(0.0, 0.0), vel=(0.0, 0.0), kind="single_integrator",
 
 
 def status(src, t=1.0, seq=0, table=(1,), expired=0, rejected=0, sent=10, received=10,
-           final=False, impairment=None, odom_missed=0):
+           final=False, impairment=None, missed_odometry=0):
     return AgentStatus(src=src, seq=seq, t=t, kind="single_integrator", sent=sent,
                        received=received, dropped_loss=1, dropped_range=2, rejected=rejected,
-                       outdated=0, expired=expired, beacons_missed=0, odom_missed=odom_missed,
-                       table=tuple(table), neighbours=tuple(table),
+                       outdated=0, expired=expired, missed_beacons=0,
+                       missed_odometry=missed_odometry, table=tuple(table),
+                       neighbours=tuple(table),
                        latency_p50_ms=None, latency_p99_ms=None,
                        impairment=impairment or ImpairmentConfig(), netem_nonce=0, final=final)
 
@@ -121,7 +122,7 @@ def test_status_events():
                             ever_heard=False) == []
     restart = sv.status_events(status(3, sent=10), status(3, t=2.0, sent=1))
     assert restart[0] == ("WARN", "counters went back: the agent restarted")
-    missed = sv.status_events(first, status(3, t=2.0, odom_missed=3))
+    missed = sv.status_events(first, status(3, t=2.0, missed_odometry=3))
     assert missed[0][0] == "WARN" and "3 odometry message(s) missed" in missed[0][1]
     imp = sv.status_events(first, status(3, t=2.0, impairment=ImpairmentConfig(loss=0.5)))
     assert imp[0][0] == "INFO" and "loss 0.5" in imp[0][1]

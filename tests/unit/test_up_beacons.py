@@ -1,16 +1,18 @@
-"""rdv up's orbit criterion takes only well-formed beacons from the scenario's aircraft
-(a bad one is counted, never a crash of the launcher)."""
+"""rdv up takes only well-formed messages: the orbit criterion only the scenario's
+aircraft's own beacons, and statuses only of this build's version (a bad one is
+counted, never a crash of the launcher)."""
 
 from __future__ import annotations
 
 import queue
 
+import msgpack
 import pytest
 
 from comms import codec, keys
 from comms.messages import Beacon, Clock
 from deploy.scenario import load_scenario
-from deploy.up import _BEACON, _pump, _State
+from deploy.up import _BEACON, _STATUS, _pump, _State
 
 pytestmark = pytest.mark.unit
 
@@ -38,3 +40,14 @@ def test_only_the_aircrafts_own_well_formed_beacons_are_kept():
     _pump(inbox, st, scn, 0.0)
     assert set(st.beacons) == {1}
     assert st.bad == 4
+
+
+def test_a_status_of_another_message_version_is_counted_not_used():
+    """A host on another build sends statuses of another version: rdv up rejects and
+    counts them (its summary reports rejected_messages) rather than crash or use them."""
+    st = _State()
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    old = msgpack.packb({"T": "status", "v": 1, "src": 3, "seq": 0, "t": 1.0})
+    inbox.put((_STATUS, keys.status("s", 3), old))
+    _pump(inbox, st, load_scenario("ten"), 0.0)
+    assert st.bad == 1 and st.statuses == {}
