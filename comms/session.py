@@ -26,11 +26,11 @@ import socket
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from comms.config import ConfigError
 
-__all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions",
+__all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions", "Traffic",
            "add_session_arguments", "build_config", "check_listen_free",
            "endpoints_are_loopback", "free_tcp_port", "loopback_endpoint",
            "options_from_args", "split_endpoint"]
@@ -62,8 +62,9 @@ ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app
 # the beacons: they are few, so the beacon flood (N − 1 per agent per period) cannot
 # fill their queue, and they leave ahead of any beacon still queued (not of bytes
 # already in the socket). Everything else (beacons, links, statuses, metrics) is DATA.
-CONTROL = "control"
-DATA = "data"
+Traffic = Literal["control", "data"]
+CONTROL: Traffic = "control"
+DATA: Traffic = "data"
 _PRIORITY = {CONTROL: "INTERACTIVE_HIGH", DATA: "DATA"}
 log = logging.getLogger("rdv.session")
 
@@ -225,21 +226,21 @@ class Bus:
         self._declared: list[Any] = []
 
     # -- publishing
-    def _priority(self, traffic: str) -> Any:
+    def _priority(self, traffic: Traffic) -> Any:
         try:
             return getattr(self._zenoh.Priority, _PRIORITY[traffic])
         except KeyError:
             raise ValueError(f"traffic class must be one of {sorted(_PRIORITY)}, "
                              f"got {traffic!r}") from None
 
-    def publisher(self, key: str, traffic: str = DATA) -> Publisher:
+    def publisher(self, key: str, traffic: Traffic = DATA) -> Publisher:
         """A publisher on ``key`` in traffic class ``traffic`` (CONTROL or DATA)."""
         pub = self.session.declare_publisher(key, priority=self._priority(traffic),
                                              express=False)
         self._declared.append(pub)
         return Publisher(pub, key)
 
-    def put(self, key: str, payload: bytes, traffic: str = DATA) -> None:
+    def put(self, key: str, payload: bytes, traffic: Traffic = DATA) -> None:
         self.session.put(key, payload, priority=self._priority(traffic), express=False)
 
     # -- subscribing
