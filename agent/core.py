@@ -35,24 +35,41 @@ __all__ = ["Actions", "AgentCore", "AgentParams"]
 
 _T_TOL = 1e-6          # sim-time tolerance when comparing stamps on the world's tick grid
 _LATENCY_CAP = 20_000  # latency samples kept per status period
-_REORDER_WINDOW = 64   # a message this many seq numbers back means its sender restarted
+_REORDER_WINDOW = 64   # a message more than this many seq numbers back is not just late
+_MAX_GAP = 1 << 16     # a longer jump forward is a resync (a sender's bug), not loss
 
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0     # id · 0.618… mod 1 spreads ids over [0, 1)
 
 
-def sequence_gap(newest: int | None, seq: int) -> tuple[int, int]:
-    """(messages missed, the newest sequence number now) on receiving ``seq`` from a
-    sender whose newest so far is ``newest`` (None: the first). Only a jump forward is a
-    gap; a message a little back arrived late (it was counted when the gap opened), and
-    one more than _REORDER_WINDOW back means the sender restarted its sequence."""
-    if newest is None:
-        return 0, seq
+SeqState = tuple[int, int | None]   # (newest sequence number, restart candidate)
+
+
+def sequence_gap(state: SeqState | None, seq: int) -> tuple[int, SeqState]:
+    """(messages missed, the new state) on receiving ``seq`` from one sender, whose
+    state is ``state`` (None before its first message).
+
+    A jump forward by k > 1 is k − 1 missed messages; a jump of more than _MAX_GAP is a
+    resync, not loss (no radio loses 65,536 messages in a row; a sender's bug, or a
+    forged number, must not wreck the counter). A message at most _REORDER_WINDOW back
+    arrived late or twice: it is not counted again (a reordered message was counted as
+    missed when the gap opened). One further back may be a restarted sender: it becomes
+    the restart candidate, and the sender's sequence restarts there only if its next
+    message follows on from it, so one stray message does not reset the sequence.
+    The counts are lower bounds: losses before a sender's first message, after its last,
+    or while it was gone are not seen.
+    """
+    if state is None:
+        return 0, (seq, None)
+    newest, candidate = state
     if seq > newest:
-        return seq - newest - 1, seq
-    if newest - seq > _REORDER_WINDOW:
-        return 0, seq
-    return 0, newest
+        gap = seq - newest - 1
+        return (0 if gap > _MAX_GAP else gap), (seq, None)
+    if newest - seq <= _REORDER_WINDOW:
+        return 0, state
+    if candidate is not None and 0 < seq - candidate <= _REORDER_WINDOW:
+        return seq - candidate - 1, (seq, None)      # the restart is confirmed
+    return 0, (newest, seq)
 
 
 def next_instant(now: float, phase: float, period: float, tol_s: float = _T_TOL) -> float:
@@ -175,8 +192,8 @@ class AgentCore:
         self.sent = self.received = self.dropped_loss = self.dropped_range = 0
         self.rejected = self.outdated = self.expired = self.missed_odometry = 0
         self.missed_beacons = 0
-        self.odom_seq: int | None = None     # the newest odometry sequence number seen
-        self.beacon_seq: dict[int, int] = {}  # sender -> the newest beacon seq heard
+        self.odom_seq: SeqState | None = None          # the world's odometry sequence
+        self.beacon_seq: dict[int, SeqState] = {}      # sender -> its beacon sequence
         self.latencies_ms: list[float] = []
         self.faults: list[str] = []   # one-line descriptions the process logs once each
 
@@ -189,6 +206,7 @@ class AgentCore:
         """Run one validated beacon through the receive path; return what happened."""
         if b.src == self.id:
             return "self"
+        self._count_missed_beacons(b.src, b.seq)     # a beacon rejected below did arrive
         own = self.odom
         if own is not None and len(b.position) != len(own.position):
             self.rejected += 1
@@ -197,7 +215,6 @@ class AgentCore:
             self.rejected += 1
             return "rejected"
         self.received += 1
-        self._count_missed_beacons(b.src, b.seq)
         if own is not None and not math.isinf(self.link.config.range_m):
             d = math.dist(b.position, own.position)
         else:

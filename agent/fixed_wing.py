@@ -33,7 +33,7 @@ from dataclasses import dataclass, field, replace
 
 from agent.control import ned_velocity_setpoint
 from agent.core import AgentCore, AgentParams
-from agent.node import FINAL_LINGER_S, on_beacon
+from agent.node import FINAL_LINGER_S, on_beacon, put_message
 from comms import codec, keys
 from comms.config import ConfigError
 from comms.messages import MAX_ABS_POSITION_M, Netem, Odometry
@@ -294,12 +294,10 @@ def _act(core: AgentCore, odom: Odometry, link, pub_beacon, pub_links, pub_statu
             log.warning("agent %d: control step failed (%d so far): %s", core.id,
                         _FAILED_STEPS[0], err)
         return False
-    if out.beacon is not None:
-        pub_beacon.put(codec.encode(out.beacon))
-    if out.links is not None:
-        pub_links.put(codec.encode(out.links))
-    if out.status is not None:
-        pub_status.put(codec.encode(out.status))
+    for pub, msg in ((pub_beacon, out.beacon), (pub_links, out.links),
+                     (pub_status, out.status)):
+        if msg is not None:
+            put_message(pub, msg, core.faults)
     cmd = out.command
     if cmd is None or len(cmd.u) != 5 or not all(math.isfinite(x) for x in cmd.u):
         return False

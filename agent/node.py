@@ -41,9 +41,9 @@ from dataclasses import dataclass, field
 from agent.core import Actions, AgentCore, AgentParams
 from comms import codec, keys
 from comms.config import ConfigError
-from comms.messages import Beacon, Netem, Odometry
+from comms.messages import Beacon, Message, Netem, Odometry
 from comms.proc import SourceLog, install_stop_signals, parent_alive
-from comms.session import CONTROL, Bus, SessionOptions
+from comms.session import CONTROL, Bus, Publisher, SessionOptions
 
 __all__ = ["AgentProcessConfig", "run"]
 
@@ -93,15 +93,27 @@ class _Agent:
         self.faults_logged = 0
 
     def publish(self, out: Actions) -> None:
-        # Beacon first: the command is what releases the world in lockstep.
-        if out.beacon is not None:
-            self.pub_beacon.put(codec.encode(out.beacon))
-        if out.links is not None:
-            self.pub_links.put(codec.encode(out.links))
-        if out.status is not None:
-            self.pub_status.put(codec.encode(out.status))
-        if out.command is not None:
-            self.pub_cmd.put(codec.encode(out.command))
+        # Beacon first: it is put before the command that releases the world in lockstep
+        # (the command, at CONTROL priority, can still leave ahead of it).
+        faults = self.core.faults
+        for pub, msg in ((self.pub_beacon, out.beacon), (self.pub_links, out.links),
+                         (self.pub_status, out.status), (self.pub_cmd, out.command)):
+            if msg is not None:
+                put_message(pub, msg, faults)
+
+
+def put_message(pub: Publisher, msg: Message, faults: list[str]) -> bool:
+    """Encode and publish ``msg``. One that cannot go on the wire (a value out of the
+    codec's range) is skipped, never raised: the first such failure per message type is
+    described in ``faults``, which the process logs."""
+    try:
+        pub.put(codec.encode(msg))
+        return True
+    except codec.EncodeError as err:
+        what = f"cannot publish a {type(msg).TYPE} message"
+        if not any(f.startswith(what) for f in faults):
+            faults.append(f"{what} (skipped; only the first is logged): {err}")
+        return False
 
 
 def run(config: AgentProcessConfig) -> int:

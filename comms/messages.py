@@ -139,11 +139,15 @@ class AgentStatus:
     expired:        table entries dropped for staleness (sim time).
     missed_beacons: beacons from others that never reached its receive path (gaps in each
                     sender's sequence numbers): lost by the network, by Zenoh under
-                    congestion, or from a full receive ring. Not in ``received``.
+                    congestion, or from a full receive ring (one that arrives out of
+                    order is counted here too, when its gap opens).
     missed_odometry: odometry of its body that never reached its control step (gaps in
                     the body's odometry sequence numbers): lost on the way, undecodable,
                     or replaced by a newer one before its process got to it. Each may be
                     a skipped control period.
+                    Both are lower bounds (see agent.core.sequence_gap): what a sender
+                    sent before its first message heard, after its last or while it was
+                    gone is not seen.
     table:          ids in its neighbour table; neighbours: ids it used, priority order.
     latency_*_ms:   publish → table latency (wall clock), over the last status period.
     impairment:     the impairment in effect; netem_nonce the last ``rdv netem`` applied.
@@ -151,7 +155,7 @@ class AgentStatus:
     """
 
     TYPE: ClassVar[str] = "status"
-    VERSION: ClassVar[int] = 2
+    VERSION: ClassVar[int] = 3
     src: int
     seq: int
     t: float

@@ -19,6 +19,7 @@ from comms.config import ConfigError
 from comms.impairment import GilbertElliott, ImpairmentUpdate
 from comms.messages import TOOL_ID, AgentStatus, Clock, Netem
 from comms.session import CONTROL, Bus, add_session_arguments, options_from_args
+from deploy.status import SETTLE_S
 
 __all__ = ["add_arguments", "main", "update_from_args"]
 
@@ -70,6 +71,27 @@ def update_from_args(args: argparse.Namespace) -> ImpairmentUpdate:
         raise ConfigError(flags.get(err.field, err.field), str(err).split(": ", 1)[-1]) from None
 
 
+def _alive_agents(bus: Bus, swarm: str, deadline: float, wanted: int | None) -> set[int]:
+    """The agents alive now, by liveliness queries repeated until none is new for
+    SETTLE_S (and ``wanted``, if given, is among them), or until ``deadline``.
+
+    One query is not enough in a mesh of peers: a peer that just joined hears (and
+    reaches) only the peers it is linked to so far, and links to the others come over
+    the next second or so. Through a router the first query already has them all."""
+    alive: set[int] = set()
+    settled_at = time.monotonic() + SETTLE_S
+    while True:
+        found = {i for k in bus.alive_tokens(keys.alive_all(swarm))
+                 if (i := keys.agent_id_from_key(k)) is not None}
+        now = time.monotonic()
+        if not found <= alive:
+            alive |= found
+            settled_at = now + SETTLE_S
+        if now >= deadline or (now >= settled_at and (wanted is None or wanted in alive)):
+            return alive
+        time.sleep(0.2)   # between queries: a poll of the swarm's presence, not a sync
+
+
 def main(args: argparse.Namespace) -> int:
     update = update_from_args(args)
     if update.empty and not args.reset:
@@ -100,8 +122,7 @@ def main(args: argparse.Namespace) -> int:
         if clock is None:
             print(f"rdv netem: no world clock from swarm {args.swarm!r} within {args.wait:g} s")
             return 1
-        alive = {keys.agent_id_from_key(k) for k in bus.alive_tokens(keys.alive_all(args.swarm))}
-        alive.discard(None)
+        alive = _alive_agents(bus, args.swarm, deadline, args.agent)
         targets = alive if args.agent is None else alive & {args.agent}
         if not targets:
             print(f"rdv netem: no alive agent to change (alive: {sorted(alive)})")

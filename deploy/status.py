@@ -18,9 +18,10 @@ from comms.config import ConfigError
 from comms.messages import AgentStatus, Clock, Metrics
 from comms.session import Bus, add_session_arguments, options_from_args
 
-__all__ = ["FIND_S", "add_arguments", "collect", "main"]
+__all__ = ["FIND_S", "SETTLE_S", "add_arguments", "collect", "main"]
 
 FIND_S = 15.0   # wall seconds to hear anything from the swarm before "not found"
+SETTLE_S = 1.0  # wall seconds with no new agent before the alive set counts as complete
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,7 +44,8 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     status is in, or ``wait_s`` wall seconds after the first message; a swarm that says
     nothing for ``find_s`` (at least ``wait_s``) wall seconds is reported as not found.
     Joining a mesh of peers can take seconds on a loaded machine, so the two waits are
-    separate.
+    separate; and a newly joined peer hears only the peers it is linked to so far, so
+    it also waits until no new agent has appeared for SETTLE_S.
     """
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     bus.subscribe(keys.statuses_all(swarm), lambda k, p: inbox.put(("status", p)))
@@ -56,8 +58,10 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     world = heard = False
     statuses: dict[int, AgentStatus] = {}
     clock = metrics = None
+    settled_at = time.monotonic() + SETTLE_S
     while time.monotonic() < deadline:
-        if heard and set(statuses) >= alive and (clock is not None or not world):
+        if heard and set(statuses) >= alive and (clock is not None or not world) and \
+                time.monotonic() >= settled_at:
             break
         try:
             kind, payload = inbox.get(timeout=0.1)
@@ -66,6 +70,8 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
         if kind == "alive":
             i = keys.agent_id_from_key(payload[0])
             if i is not None:
+                if payload[1] and i not in alive:
+                    settled_at = time.monotonic() + SETTLE_S
                 (alive.add if payload[1] else alive.discard)(i)
             continue
         if kind == "world":

@@ -901,8 +901,9 @@ def _human(s: dict[str, Any]) -> str:
                      f"version): {s['rejected_messages']}")
     if tot["missed_beacons"]:
         heard = tot["received"] + tot["missed_beacons"]
-        lines.append(f"  beacons missed on the way (network, Zenoh, receive ring): "
-                     f"{tot['missed_beacons']} ({100 * tot['missed_beacons'] / heard:.2f} %)")
+        lines.append(f"  beacons missed on the way (network, Zenoh, receive ring; summed "
+                     f"over receivers): {tot['missed_beacons']} "
+                     f"({100 * tot['missed_beacons'] / heard:.2f} %)")
     if tot["missed_odometry"]:
         lines.append(f"  odometry missed by the agents: {tot['missed_odometry']} (lost on the way, "
                      "or replaced before their process got to it)")

@@ -143,6 +143,7 @@ class _World:
             if payload:
                 self.on_join(agent_id)
             elif self.core.remove_body(agent_id):
+                self.odom_sent.pop(agent_id, None)   # a body back at this tick is new
                 log.info("t=%.2f s: agent %d left; body removed (%d present)", self.core.t,
                          agent_id, len(self.core.kind_of))
         elif kind == _NETEM:

@@ -68,9 +68,12 @@ def test_ten_agents_converge_inside_their_initial_hull(tmp_path):
         assert a["exit_code"] == 0 and a["final_status"], (i, a)
         assert a["travelled_m"] > 1.0
         assert a["sent"] > 10 and a["dropped"] == 0 and a["rejected"] == 0
-        # lockstep on loopback: nothing lost on the way, and a re-sent odometry (the
-        # world waiting for a command) is the same message, not a gap
-        assert a["missed_beacons"] == 0 and a["missed_odometry"] == 0, (i, a)
+        # Lockstep on loopback: nothing lost on the way, and a re-sent odometry (the
+        # world waiting for a command) is the same message, not a gap. Unless an agent
+        # stalled past the lockstep deadline (a loaded machine): the world then steps on
+        # without it, and its odometry piles up.
+        if "sent no command within" not in text:
+            assert a["missed_beacons"] == 0 and a["missed_odometry"] == 0, (i, a, text[-3000:])
         # all-to-all on a perfect channel: it heard about 9 beacons for each it sent
         assert 8.0 * a["sent"] <= a["received"] <= 9.0 * a["sent"] + 9 * 3, (i, a)
     assert "CONVERGED" in text and "[world]" in text and "[agent 3]" in text

@@ -11,6 +11,7 @@ import pytest
 
 from agent.core import AgentCore, AgentParams, sequence_gap
 from agent.guidance import guidance_and_neighbours
+from agent.node import put_message
 from comms.config import ConfigError
 from comms.impairment import ImpairmentConfig, ImpairmentUpdate
 from comms.messages import TOOL_ID, WORLD_ID, Beacon, Netem, Odometry
@@ -246,13 +247,20 @@ def test_missed_odometry_is_counted_from_the_worlds_sequence_numbers():
 
 
 def test_sequence_gap_by_hand():
-    assert sequence_gap(None, 7) == (0, 7)       # the first message
-    assert sequence_gap(7, 8) == (0, 8)
-    assert sequence_gap(7, 10) == (2, 10)        # 8 and 9 missed
-    assert sequence_gap(10, 9) == (0, 10)        # late, already counted
-    assert sequence_gap(10, 10) == (0, 10)       # a duplicate
-    assert sequence_gap(100, 36) == (0, 100)     # 64 back: still late
-    assert sequence_gap(100, 35) == (0, 35)      # 65 back: the sender restarted
+    assert sequence_gap(None, 7) == (0, (7, None))           # the first message
+    assert sequence_gap((7, None), 8) == (0, (8, None))
+    assert sequence_gap((7, None), 10) == (2, (10, None))    # 8 and 9 missed
+    assert sequence_gap((10, None), 9) == (0, (10, None))    # late, already counted
+    assert sequence_gap((10, None), 10) == (0, (10, None))   # a duplicate
+    assert sequence_gap((100, None), 36) == (0, (100, None)) # 64 back: still late
+    # 65 back: perhaps a restart; it is one only if the next message follows on
+    assert sequence_gap((100, None), 35) == (0, (100, 35))
+    assert sequence_gap((100, 20), 22) == (1, (22, None))    # restarted at 20; 21 missed
+    assert sequence_gap((100, 20), 101) == (0, (101, None))  # 20 was a stray
+    # a jump beyond 2**16 is a resync, not loss (a forged or broken number)
+    assert sequence_gap((5, None), 2**62) == (0, (2**62, None))
+    assert sequence_gap((5, None), 5 + 2**16 + 1) == (2**16, (5 + 2**16 + 1, None))
+
 
 
 def test_missed_beacons_on_the_way_are_counted_per_sender_before_the_impairment():
@@ -269,7 +277,7 @@ def test_missed_beacons_on_the_way_are_counted_per_sender_before_the_impairment(
     core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=3))    # late: no new gap
     core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=5))
     assert core.missed_beacons == 2
-    core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=200))  # 188 lost (a partition)
+    core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=200))  # 188 lost (a burst)
     assert core.missed_beacons == 190
     core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=0))    # sender 2 restarted
     core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=1))
@@ -282,3 +290,31 @@ def test_missed_beacons_on_the_way_are_counted_per_sender_before_the_impairment(
         core.receive_beacon(beacon(2, 0.0, (2.0, 0.0), seq=seq))
     assert core.dropped_loss == 3 and core.missed_beacons == 190
     assert core.status().missed_beacons == 190 == core.counters()["missed_beacons"]
+
+
+def test_a_rejected_beacon_arrived_so_it_is_not_also_missed():
+    core = AgentCore(AgentParams(agent_id=0))
+    core.on_odometry(odom(0.0))
+    core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=0))
+    assert core.receive_beacon(beacon(1, 0.0, (1.0, 0.0, 5.0), seq=1)) == "rejected"  # 3-D
+    core.receive_beacon(beacon(1, 0.0, (1.0, 0.0), seq=2))
+    assert core.rejected == 1 and core.missed_beacons == 0
+
+
+def test_a_message_that_cannot_be_encoded_is_skipped_and_described_once():
+    class Recorder:
+        def __init__(self):
+            self.payloads = []
+
+        def put(self, payload):
+            self.payloads.append(payload)
+
+    core = AgentCore(AgentParams(agent_id=0))
+    core.on_odometry(odom(0.0))
+    pub, faults = Recorder(), []
+    assert put_message(pub, core.status(), faults) and len(pub.payloads) == 1
+    core.sent = 2**64                      # beyond what the codec carries
+    assert not put_message(pub, core.status(), faults)
+    assert not put_message(pub, core.status(), faults)
+    assert len(pub.payloads) == 1 and len(faults) == 1
+    assert faults[0].startswith("cannot publish a status message")
