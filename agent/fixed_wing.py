@@ -255,10 +255,7 @@ def run(config: FixedWingConfig) -> int:
                  stop_reason, link.setpoints_sent, span,
                  link.setpoints_sent / span if span > 0 else 0.0, bad_telemetry, silences,
                  clock_jumps)
-        try:
-            pub_status.put(codec.encode(core.status(final=True)))
-        except codec.EncodeError:
-            pass
+        put_message(pub_status, core.status(final=True), core.faults)
         return 0
     finally:
         link.close()

@@ -198,10 +198,7 @@ def run(config: AgentProcessConfig) -> int:
                     stop_reason = "parent exited"
         log.info("agents %s stopping (%s)", _ids_text(ids), stop_reason)
         for a in local:
-            try:
-                a.pub_status.put(codec.encode(a.core.status(final=True)))
-            except codec.EncodeError:
-                pass
+            put_message(a.pub_status, a.core.status(final=True), a.core.faults)
         return 0
     finally:
         bus.close(linger_s=FINAL_LINGER_S if stop_reason is not None else 0.0)
