@@ -516,9 +516,10 @@ def analyse(res: RunResult, rec: Recorder, samples: list[Sample], warmup_s: floa
         cpu = {pid: 100.0 * (last[pid].cpu[pid] - first[pid].cpu[pid])
                / (last[pid].wall - first[pid].wall)
                for pid in first if last[pid].wall - first[pid].wall >= 0.5 * dw}
-        agent_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "agent"]
-        world_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "world"]
-        router_cpu = [v for pid, v in cpu.items() if last[pid].role.get(pid) == "router"]
+        def cpu_of(role: str) -> list[float]:
+            return [v for pid, v in cpu.items() if last[pid].role.get(pid) == role]
+
+        agent_cpu, world_cpu, router_cpu = cpu_of("agent"), cpu_of("world"), cpu_of("router")
         res.cpu_med = _median(agent_cpu)
         res.cpu_max = max(agent_cpu) if agent_cpu else None
         res.world_cpu = world_cpu[0] if world_cpu else None
@@ -632,8 +633,8 @@ columns: /proc agents per process; procs agent processes; mode 1x real time or l
   agent, % of those sent to it); miss/s odometry messages an agent missed per sim s (lost
   on the way or replaced before use; median agent); CPU% of one core per agent process
   over the steady state; RSS MB peak per agent process; USS/PSS MB median per agent
-  process (one sample); world% the world's CPU; router% the star hub's CPU (rdv router;
-  - in a mesh);
+  process (one sample); world% the world's CPU; router% the star hub's CPU (rdv
+  router; "-" in a mesh);
   p50/p99 ms median over agents of their median reported latency percentiles (publish ->
   neighbour table, wall clock); p99 max the worst agent; load1 s→e 1-min load average at
   start and end (includes this run's own processes); other% machine busy share (% of all
