@@ -4,11 +4,11 @@
     .venv/bin/python bench/bench_guidance.py --quick    # a smoke run
 
 For N ∈ {200, 2400, 10 000, 100 000}, L ∈ {1, 5} and ε = 1 m it times one whole-swarm
-guidance step of :func:`agent.guidance.swarm_guidance`, side by side in the same run with
+guidance step of :func:`rdv.math.guidance.swarm_guidance`, side by side in the same run with
 a dense O(N²) NumPy version of the same step (full distance matrix, one vectorised
 selection per row), and prints the median of several repeats and the ratio. The dense
 version is skipped where its N × N matrices would not fit in memory. It then times full
-runs to convergence (``world.sim.run``), including the fig11 setting (N = 2400, L = 1,
+runs to convergence (``rdv.world.sim.run``), including the fig11 setting (N = 2400, L = 1,
 ε = 1 in the 30 m box) against its 60 s target.
 
 Start positions are uniform at the density of the paper's table 1 (200 agents in
@@ -26,8 +26,8 @@ import time
 
 import numpy as np
 
-from agent.guidance import swarm_guidance
-from world.sim import SimConfig, run
+from rdv.math.guidance import swarm_guidance
+from rdv.world.sim import SimConfig, run
 
 
 def dense_step(X: np.ndarray, eps: float, L: int) -> np.ndarray:

@@ -39,12 +39,9 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-
-from comms import codec, keys  # noqa: E402
-from comms.impairment import ImpairmentConfig  # noqa: E402
-from comms.messages import (  # noqa: E402
+from rdv.comms import codec, keys
+from rdv.comms.impairment import ImpairmentConfig
+from rdv.comms.messages import (
     WORLD_ID,
     AgentStatus,
     Beacon,
@@ -53,13 +50,15 @@ from comms.messages import (  # noqa: E402
     Links,
     Metrics,
 )
-from comms.session import (  # noqa: E402
+from rdv.comms.session import (
     CONTROL,
     Bus,
     SessionOptions,
     free_tcp_port,
     loopback_endpoint,
 )
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def publish(bus: Bus, swarm: str, n: int, rate: float, duration_s: float) -> dict:
@@ -138,7 +137,7 @@ def main() -> int:
         rrd = Path(tmp) / "bench.rrd"
         log = (Path(tmp) / "monitor.log").open("w+")
         mon = subprocess.Popen(
-            [sys.executable, "-m", "deploy.cli", "monitor", "--swarm", swarm, "--rrd", str(rrd),
+            [sys.executable, "-m", "rdv.deploy.cli", "monitor", "--swarm", swarm, "--rrd", str(rrd),
              "--listen", loopback_endpoint(port), "--no-multicast", "--stats-json",
              str(stats_path)],
             cwd=REPO, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)

@@ -63,14 +63,13 @@ from pathlib import Path
 import numpy as np
 import psutil
 
+from rdv.comms import codec, keys
+from rdv.comms.messages import AgentStatus, Clock
+from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
+
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
-from comms import codec, keys  # noqa: E402
-from comms.messages import AgentStatus, Clock  # noqa: E402
-from comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint  # noqa: E402
-
-RDV = [sys.executable, "-m", "deploy.cli"]
+RDV = [sys.executable, "-m", "rdv.deploy.cli"]
 BOX_M = 40.0
 RT_RATE_MIN = 0.95
 RT_LAG_MAX_S = 0.3
@@ -195,8 +194,8 @@ def _role(p: psutil.Process, up_pid: int) -> str | None:
         cmd = p.cmdline()
     except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
         return None
-    if "deploy.cli" in cmd:
-        k = cmd.index("deploy.cli")
+    if "rdv.deploy.cli" in cmd:
+        k = cmd.index("rdv.deploy.cli")
         if k + 1 < len(cmd) and cmd[k + 1] in _ROLES:
             return cmd[k + 1]
     return "other"

@@ -23,12 +23,12 @@ from typing import Any
 
 import psutil
 
-from comms import codec, keys
-from comms.messages import AgentStatus, Clock, Links, Metrics
-from comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
+from rdv.comms import codec, keys
+from rdv.comms.messages import AgentStatus, Clock, Links, Metrics
+from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
 
 REPO = Path(__file__).resolve().parents[2]
-RDV = [sys.executable, "-m", "deploy.cli"]
+RDV = [sys.executable, "-m", "rdv.deploy.cli"]
 
 
 class Observer:

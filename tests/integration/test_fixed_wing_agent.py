@@ -19,8 +19,8 @@ import pytest
 from swarm_support import Observer, Procs
 from uav_support import free_udp_port, wait_until
 
-from comms import codec, keys
-from comms.messages import Beacon
+from rdv.comms import codec, keys
+from rdv.comms.messages import Beacon
 
 pytestmark = pytest.mark.integration
 

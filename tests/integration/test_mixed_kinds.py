@@ -5,8 +5,8 @@ process holding all ten agents with the world's metrics read from the bus, where
 swarm must converge and stay converged.
 
 Skipped until the dynamical kinds are registered in the agent and world registries
-(agent/controllers.py and world/bodies.py each merge the entries of
-agent/control_kinds.py and world/body_kinds.py)."""
+(rdv/agent/controllers.py and rdv/world/bodies.py each merge the entries of
+rdv/agent/control_kinds.py and rdv/world/body_kinds.py)."""
 
 from __future__ import annotations
 
@@ -22,19 +22,19 @@ import pytest
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = ROOT / "deploy" / "scenarios" / "mixed.toml"
+SCENARIO = ROOT / "src" / "rdv" / "deploy" / "scenarios" / "mixed.toml"
 KINDS = ("double_integrator", "car")
 
 
 def _registered() -> bool:
-    from agent.controllers import CONTROLLERS
-    from world.bodies import BODIES
+    from rdv.agent.controllers import CONTROLLERS
+    from rdv.world.bodies import BODIES
 
     return all(k in CONTROLLERS and k in BODIES for k in KINDS)
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "deploy.cli", *args], cwd=ROOT,
+    return subprocess.Popen([sys.executable, "-m", "rdv.deploy.cli", *args], cwd=ROOT,
                             stdout=log.open("w"), stderr=subprocess.STDOUT,
                             start_new_session=True)
 
@@ -74,9 +74,9 @@ def test_mixed_kinds_converge_with_rdv_up(tmp_path):
 def test_mixed_kinds_converge_as_processes(tmp_path):
     if not _registered():
         pytest.skip("double_integrator/car not registered in agent.controllers / world.bodies")
-    from comms import codec, keys
-    from comms.messages import Metrics
-    from comms.session import Bus, SessionOptions, free_tcp_port
+    from rdv.comms import codec, keys
+    from rdv.comms.messages import Metrics
+    from rdv.comms.session import Bus, SessionOptions, free_tcp_port
 
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -115,7 +115,7 @@ def test_mixed_kinds_converge_as_processes(tmp_path):
     import numpy as np
     from scipy.spatial.distance import pdist
 
-    from deploy.scenario import load_scenario
+    from rdv.deploy.scenario import load_scenario
 
     start = np.array([a.pose.position for a in load_scenario(SCENARIO).agents])
     assert pdist(start).max() > 30.0

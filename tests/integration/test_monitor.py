@@ -13,6 +13,7 @@ import os
 import secrets
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -20,11 +21,11 @@ import numpy as np
 import pytest
 from swarm_support import RDV, TEN, Procs, scenario_text
 
-from comms.session import free_tcp_port, loopback_endpoint
+from rdv.comms.session import free_tcp_port, loopback_endpoint
 
 pytestmark = pytest.mark.integration
 
-RERUN = str(Path(__file__).resolve().parents[2] / ".venv" / "bin" / "rerun")
+RERUN = str(Path(sys.executable).with_name("rerun"))
 N = 6
 
 
@@ -78,7 +79,7 @@ def recorded_run(tmp_path):
 
 @pytest.mark.timeout(200)
 def test_monitor_recording_of_a_multi_process_run(recorded_run):
-    from deploy.rerun_log import read_recording
+    from rdv.deploy.rerun_log import read_recording
 
     rrd, summary, stats = recorded_run
     assert summary["converged"]
@@ -134,7 +135,7 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
 def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path):
     """No display: `rdv up` records to rdv-<swarm>.rrd and prints the command that opens
     it (--no-monitor is checked in tests/unit/test_monitor_config.py)."""
-    from deploy.rerun_log import read_recording
+    from rdv.deploy.rerun_log import read_recording
 
     scn = tmp_path / "four.toml"
     scn.write_text(scenario_text(TEN[:4]))
@@ -166,9 +167,9 @@ def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path
 @pytest.mark.timeout(120)
 def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_path):
     """Garbage, a spoofed sender and a valid beacon, published straight to the monitor."""
-    from comms import codec, keys
-    from comms.messages import Beacon
-    from comms.session import Bus, SessionOptions
+    from rdv.comms import codec, keys
+    from rdv.comms.messages import Beacon
+    from rdv.comms.session import Bus, SessionOptions
 
     swarm = f"monbad-{secrets.token_hex(4)}"
     port = free_tcp_port()
@@ -216,7 +217,7 @@ def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_pat
         assert log.count(f"bad message from {key}:") == 1, log
     assert "does not match the key" in log
     verify(tmp_path / "b.rrd")
-    from deploy.rerun_log import read_recording
+    from rdv.deploy.rerun_log import read_recording
 
     texts = [t[0] for t in read_recording(tmp_path / "b.rrd")["/monitor/log"]["TextLog:text"]]
     assert sum(t.startswith("bad message from") for t in texts) == 3, texts

@@ -1,4 +1,4 @@
-"""deploy/rerun_log.py against the real Rerun SDK: frames of a mixed ground/air swarm go
+"""rdv/deploy/rerun_log.py against the real Rerun SDK: frames of a mixed ground/air swarm go
 to the right entities (map for the ground, 3-D with attitude for the aircraft), and the
 file reads back with Rerun's own reader."""
 
@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import math
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
-from swarm_support import REPO
 
-from comms.messages import Beacon, Command, Links
-from deploy import rerun_log as rl
-from deploy.swarm_view import SwarmState, Trails
+from rdv.comms.messages import Beacon, Command, Links
+from rdv.deploy import rerun_log as rl
+from rdv.deploy.swarm_view import SwarmState, Trails
 
 pytestmark = pytest.mark.integration
 
@@ -46,7 +47,7 @@ def test_ground_on_the_map_aircraft_in_3d_with_attitude(tmp_path):
     out.beacons(0.4, 1, 40, 2)
     out.agent_text(0.4, 7, "WARN", "stale neighbour")
     out.close()
-    r = subprocess.run([str(REPO / ".venv" / "bin" / "rerun"), "rrd", "verify", str(path)],
+    r = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     d = rl.read_recording(path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from swarm_support import RDV, REPO
 
 pytestmark = pytest.mark.integration
 
-RERUN = str(REPO / ".venv" / "bin" / "rerun")
+RERUN = str(Path(sys.executable).with_name("rerun"))
 
 
 def rdv(*args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess:
@@ -30,7 +31,7 @@ def verify(path: Path) -> None:
 
 @pytest.mark.timeout(120)
 def test_sim_rrd_contents(tmp_path):
-    from deploy.rerun_log import read_recording
+    from rdv.deploy.rerun_log import read_recording
 
     rrd = tmp_path / "sim.rrd"
     r = rdv("sim", "--agents", "20", "--max-steps", "200", "--seed", "3", "--rrd", str(rrd),

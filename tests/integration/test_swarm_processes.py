@@ -17,9 +17,9 @@ import msgpack
 import pytest
 from swarm_support import RDV, REPO, TEN, Observer, Procs, scenario_text
 
-from comms import codec, keys
-from comms.messages import Beacon
-from comms.session import free_tcp_port, loopback_endpoint
+from rdv.comms import codec, keys
+from rdv.comms.messages import Beacon
+from rdv.comms.session import free_tcp_port, loopback_endpoint
 
 pytestmark = pytest.mark.integration
 DELTA = 0.1

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from uav_support import bridge, free_udp_port
 
-from uav_bridge.geodesy import GeodeticPoint
-from uav_bridge.link import VehicleLink
-from uav_bridge.mavlink_io import mavlink as mv
+from rdv.uav_bridge.geodesy import GeodeticPoint
+from rdv.uav_bridge.link import VehicleLink
+from rdv.uav_bridge.mavlink_io import mavlink as mv
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

@@ -13,11 +13,11 @@ from pathlib import Path
 import pytest
 from uav_support import bridge
 
-from comms import codec, keys
-from comms.messages import WORLD_ID, Clock
-from comms.session import CONTROL, Bus, SessionOptions, free_tcp_port, loopback_endpoint
-from uav_bridge.link import VehicleLink
-from uav_bridge.mavlink_io import mavlink as mv
+from rdv.comms import codec, keys
+from rdv.comms.messages import WORLD_ID, Clock
+from rdv.comms.session import CONTROL, Bus, SessionOptions, free_tcp_port, loopback_endpoint
+from rdv.uav_bridge.link import VehicleLink
+from rdv.uav_bridge.mavlink_io import mavlink as mv
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
-from uav_bridge.inner_loops import altitude_hold_gamma
-from uav_bridge.jsbsim_backend import JSBSimBackend, available_aircraft
-from uav_bridge.state import BackendError, FlightTarget, InitialCondition
+from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.uav_bridge.inner_loops import altitude_hold_gamma
+from rdv.uav_bridge.jsbsim_backend import JSBSimBackend, available_aircraft
+from rdv.uav_bridge.state import BackendError, FlightTarget, InitialCondition
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

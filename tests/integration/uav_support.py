@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from deploy.up import free_udp_port  # noqa: F401  (re-exported for the UAV tests)
+from rdv.deploy.up import free_udp_port  # noqa: F401  (re-exported for the UAV tests)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -51,7 +51,7 @@ def bridge(tmp_path: Path, *args: str, sysid: int = 42, swarm: str = "test"
            ) -> Iterator[BridgeProcess]:
     """Start ``rdv uav-bridge --swarm SWARM --id SYSID ARGS...``; always stopped after."""
     stats = tmp_path / f"bridge-{sysid}-{time.monotonic_ns()}.json"
-    cmd = [sys.executable, "-m", "deploy.cli", "uav-bridge", "--swarm", swarm, "--id",
+    cmd = [sys.executable, "-m", "rdv.deploy.cli", "uav-bridge", "--swarm", swarm, "--id",
            str(sysid), "--stats-json", str(stats), *args]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,

@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from agent.core import AgentCore, AgentParams, sequence_gap
-from agent.guidance import guidance_and_neighbours
-from agent.node import put_message
-from comms.config import ConfigError
-from comms.impairment import ImpairmentConfig, ImpairmentUpdate
-from comms.messages import TOOL_ID, WORLD_ID, Beacon, Netem, Odometry
+from rdv.agent.core import AgentCore, AgentParams, sequence_gap
+from rdv.agent.node import put_message
+from rdv.comms.config import ConfigError
+from rdv.comms.impairment import ImpairmentConfig, ImpairmentUpdate
+from rdv.comms.messages import TOOL_ID, WORLD_ID, Beacon, Netem, Odometry
+from rdv.math.guidance import guidance_and_neighbours
 
 pytestmark = pytest.mark.unit
 
@@ -185,7 +185,7 @@ def test_latency_is_reported_in_status():
 
 
 def test_next_instant_is_on_the_agents_grid_and_a_reached_instant_counts():
-    from agent.core import next_instant
+    from rdv.agent.core import next_instant
 
     assert next_instant(0.0, 0.03, 0.1) == pytest.approx(0.03)
     assert next_instant(0.03, 0.03, 0.1) == pytest.approx(0.13)
@@ -209,7 +209,7 @@ def test_agents_are_spread_over_the_control_period_by_id():
 
 
 def test_agent_process_config_takes_a_beacon_drain_period_in_0_to_1_s():
-    from agent.node import RX_PERIOD_S, AgentProcessConfig
+    from rdv.agent.node import RX_PERIOD_S, AgentProcessConfig
 
     agents = (AgentParams(agent_id=0),)
     assert AgentProcessConfig(swarm="s", agents=agents).rx_period_s == RX_PERIOD_S == 0.01

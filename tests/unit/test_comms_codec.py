@@ -9,9 +9,9 @@ import msgpack
 import numpy as np
 import pytest
 
-from comms import codec
-from comms import messages as m
-from comms.impairment import GilbertElliott, ImpairmentConfig, ImpairmentUpdate
+from rdv.comms import codec
+from rdv.comms import messages as m
+from rdv.comms.impairment import GilbertElliott, ImpairmentConfig, ImpairmentUpdate
 
 pytestmark = pytest.mark.unit
 

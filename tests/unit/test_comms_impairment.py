@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from comms.config import ConfigError
-from comms.impairment import (
+from rdv.comms.config import ConfigError
+from rdv.comms.impairment import (
     DelayLine,
     GilbertElliott,
     ImpairmentConfig,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from comms import keys
+from rdv.comms import keys
 
 pytestmark = pytest.mark.unit
 

@@ -1,5 +1,5 @@
 """Shared Zenoh options (flags helper and config builder) and the import boundaries:
-only comms/session.py imports zenoh, and the pure modules never load it."""
+only rdv/comms/session.py imports zenoh, and the pure modules never load it."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from comms.config import ConfigError
-from comms.session import (
+from rdv.comms.config import ConfigError
+from rdv.comms.session import (
     CONTROL,
     DATA,
     Bus,
@@ -72,18 +72,19 @@ def test_loopback_detection():
 def test_only_comms_session_imports_zenoh():
     pattern = re.compile(r"^\s*(import zenoh|from zenoh)", re.M)
     offenders = []
-    for pkg in ("comms", "agent", "world", "deploy", "uav_bridge"):
-        for path in (ROOT / pkg).rglob("*.py"):
-            if pattern.search(path.read_text()) and path != ROOT / "comms" / "session.py":
-                offenders.append(str(path.relative_to(ROOT)))
+    src = ROOT / "src" / "rdv"
+    for path in src.rglob("*.py"):
+        if pattern.search(path.read_text()) and path != src / "comms" / "session.py":
+            offenders.append(str(path.relative_to(ROOT)))
     assert offenders == []
 
 
 def test_pure_and_config_modules_do_not_load_zenoh():
-    code = ("import sys; import agent.guidance, agent.core, agent.neighbours, "
-            "agent.controllers, world.core, world.bodies, world.metrics, comms.codec, "
-            "comms.impairment, comms.keys, comms.session, deploy.scenario, agent.cli, "
-            "world.cli; assert 'zenoh' not in sys.modules, 'zenoh loaded'")
+    code = ("import sys; import rdv.math.guidance, rdv.agent.core, rdv.agent.neighbours, "
+            "rdv.agent.controllers, rdv.world.core, rdv.world.bodies, rdv.math.metrics, "
+            "rdv.comms.codec, rdv.comms.impairment, rdv.comms.keys, rdv.comms.session, "
+            "rdv.deploy.scenario, rdv.agent.cli, rdv.world.cli; "
+            "assert 'zenoh' not in sys.modules, 'zenoh loaded'")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=60)
 
 

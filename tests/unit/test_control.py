@@ -1,4 +1,4 @@
-"""Controllers of agent/control.py on small hand-checkable cases."""
+"""Controllers of rdv/math/control.py on small hand-checkable cases."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from agent.control import (
+from rdv.math.control import (
     AircraftGains,
     CarGains,
     DoubleIntegratorGains,
@@ -22,7 +22,7 @@ from agent.control import (
     flight_jacobian_u,
     nadf_damping,
 )
-from world.dynamics import (
+from rdv.math.dynamics import (
     AC_LAMBDA,
     AC_V,
     AC_Z,

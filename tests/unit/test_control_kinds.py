@@ -1,4 +1,4 @@
-"""Registry entries for the dynamical kinds (agent/control_kinds.py, world/body_kinds.py),
+"""Registry entries for the dynamical kinds (rdv/agent/control_kinds.py, rdv/world/body_kinds.py),
 driven in-process as the agent and world processes drive them: each agent builds an
 OdomView from its body's odometry, computes its guidance from the positions it hears and
 its command with its ControllerSpec; the world steps each kind with its BodySpec."""
@@ -10,13 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from agent.control_kinds import controller_specs, lambda_from_odometry
-from agent.controllers import CONTROLLERS, OdomView
-from agent.guidance import guidance_and_neighbours
-from comms.config import ConfigError
-from world.bodies import BODIES, InitialPose
-from world.body_kinds import body_specs
-from world.sim import SimConfig, run
+from rdv.agent.control_kinds import controller_specs, lambda_from_odometry
+from rdv.agent.controllers import CONTROLLERS, OdomView
+from rdv.comms.config import ConfigError
+from rdv.math.guidance import guidance_and_neighbours
+from rdv.world.bodies import BODIES, InitialPose
+from rdv.world.body_kinds import body_specs
+from rdv.world.sim import SimConfig, run
 
 pytestmark = pytest.mark.unit
 
@@ -144,15 +144,15 @@ def test_mixed_scenario_loads_with_the_kinds_registered():
     import subprocess
     import sys
     code = (
-        "from agent.controllers import CONTROLLERS\n"
-        "from agent.control_kinds import controller_specs\n"
+        "from rdv.agent.controllers import CONTROLLERS\n"
+        "from rdv.agent.control_kinds import controller_specs\n"
         "CONTROLLERS.update(controller_specs())\n"
-        "from world.bodies import BODIES\n"
-        "from world.body_kinds import body_specs\n"
+        "from rdv.world.bodies import BODIES\n"
+        "from rdv.world.body_kinds import body_specs\n"
         "BODIES.update(body_specs())\n"
         "from pathlib import Path\n"
-        "from deploy.scenario import load_scenario\n"
-        "s = load_scenario(Path('deploy/scenarios/mixed.toml'))\n"
+        "from rdv.deploy.scenario import load_scenario\n"
+        "s = load_scenario(Path('src/rdv/deploy/scenarios/mixed.toml'))\n"
         "kinds = sorted(a.params.kind for a in s.agents)\n"
         "assert kinds.count('double_integrator') == 4, kinds\n"
         "assert kinds.count('car') == 3 and kinds.count('single_integrator') == 3, kinds\n")

@@ -1,4 +1,4 @@
-"""Bodies of world/dynamics.py on small hand-checkable cases."""
+"""Bodies of rdv/math/dynamics.py on small hand-checkable cases."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from world.dynamics import (
+from rdv.math.dynamics import (
     AC_GAMMA,
     AC_POS,
     AC_PSI,
@@ -169,7 +169,7 @@ def test_aircraft_thrust_accelerates_and_guards_hold():
 
 
 def test_pure_modules_import_no_middleware():
-    code = ("import sys, world.dynamics, agent.control; "
+    code = ("import sys, rdv.math.dynamics, rdv.math.control; "
             "bad = [m for m in ('zenoh', 'pymavlink', 'jsbsim', 'rerun') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

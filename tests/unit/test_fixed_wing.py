@@ -12,7 +12,12 @@ import textwrap
 import numpy as np
 import pytest
 
-from agent.control import (
+from rdv.agent.control_kinds import _fw_params, fixed_wing_command
+from rdv.agent.controllers import CONTROLLERS, OdomView
+from rdv.agent.fixed_wing import odometry_from_telemetry
+from rdv.comms.config import ConfigError
+from rdv.deploy.scenario import load_scenario
+from rdv.math.control import (
     aircraft_aim_velocity,
     aircraft_setpoints,
     aircraft_trim,
@@ -24,14 +29,9 @@ from agent.control import (
     orbit_centres,
     orbit_turn_rate,
 )
-from agent.control_kinds import _fw_params, fixed_wing_command
-from agent.controllers import CONTROLLERS, OdomView
-from agent.fixed_wing import odometry_from_telemetry
-from agent.guidance import guidance_and_neighbours
-from comms.config import ConfigError
-from deploy.scenario import load_scenario
-from world.dynamics import flight_velocity
-from world.metrics import enclosing_circle, orbit_convergence
+from rdv.math.dynamics import flight_velocity
+from rdv.math.guidance import guidance_and_neighbours
+from rdv.math.metrics import enclosing_circle, orbit_convergence
 
 pytestmark = pytest.mark.unit
 
@@ -176,7 +176,7 @@ def test_a_left_turn_in_enu_banks_left_in_ned():
     bank atan(V·yaw_rate/g) is then −η: left wing down (NED roll is right-wing-down +)."""
     from types import SimpleNamespace
 
-    from uav_bridge.inner_loops import course_hold_bank
+    from rdv.uav_bridge.inner_loops import course_hold_bank
 
     eta = math.radians(25.0)
     psi_dot = G * math.tan(eta) / 50.0
@@ -200,8 +200,8 @@ def test_odometry_from_telemetry_rejects_what_is_unusable():
 def test_geodetic_fix_to_the_swarm_enu_frame():
     """The link's local frame: one geodetic origin; 1 km east and 2 km north of it,
     300 m above, is ENU (1000, 2000, 300) to a few cm."""
-    from uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned, ned_to_geodetic
-    from uav_bridge.link import Telemetry
+    from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned, ned_to_geodetic
+    from rdv.uav_bridge.link import Telemetry
 
     origin = GeodeticPoint.from_degrees(47.4, 8.5, 400.0)
     lat, lon, alt = ned_to_geodetic(2000.0, 1000.0, -300.0, origin)
@@ -351,7 +351,7 @@ def test_bad_aircraft_scenarios_name_the_file_and_field(tmp_path, edit, field):
 
 
 def cli_args(**kw):
-    from agent.cli import add_arguments
+    from rdv.agent.cli import add_arguments
 
     p = argparse.ArgumentParser()
     add_arguments(p)
@@ -362,8 +362,8 @@ def cli_args(**kw):
 
 
 def test_agent_cli_builds_a_fixed_wing_config(tmp_path):
-    from agent.cli import config_from_args
-    from agent.fixed_wing import FixedWingConfig
+    from rdv.agent.cli import config_from_args
+    from rdv.agent.fixed_wing import FixedWingConfig
 
     path = write(tmp_path, AIR)
     cfg = config_from_args(cli_args(swarm="s", id=2, scenario=path,
@@ -387,7 +387,7 @@ def test_agent_cli_builds_a_fixed_wing_config(tmp_path):
     ({"id": 2, "mavlink": "udpout:127.0.0.1:1"}, "--mavlink"),
 ])
 def test_agent_cli_rejects_bad_fixed_wing_flags(kw, field):
-    from agent.cli import config_from_args
+    from rdv.agent.cli import config_from_args
 
     with pytest.raises(ConfigError) as err:
         config_from_args(cli_args(swarm="s", **kw))
@@ -395,8 +395,8 @@ def test_agent_cli_rejects_bad_fixed_wing_flags(kw, field):
 
 
 def test_rdv_up_starts_each_bridge_at_the_scenario_pose():
-    from deploy.up import vehicle_bridge_args
-    from uav_bridge.geodesy import GeodeticPoint, geodetic_to_enu
+    from rdv.deploy.up import vehicle_bridge_args
+    from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_enu
 
     s = load_scenario("aircraft")
     a = s.agent(2)                                  # [5000, 500, 700], heading π (west)
@@ -416,7 +416,7 @@ def test_rdv_up_starts_each_bridge_at_the_scenario_pose():
 
 
 def test_rdv_up_refuses_lockstep_for_aircraft():
-    from deploy.up import UpConfig
+    from rdv.deploy.up import UpConfig
 
     s = load_scenario("aircraft")
     with pytest.raises(ConfigError) as err:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agent import _kernels
-from agent.guidance import (
+from rdv.math import kernels
+from rdv.math.guidance import (
     guidance,
     guidance_and_neighbours,
     priority_order,
@@ -202,7 +202,7 @@ def test_forms_agree_in_other_dimensions(dim):
 
 
 def test_forms_agree_on_the_multithreaded_path():
-    n = _kernels.PARALLEL_MIN_AGENTS + 500
+    n = kernels.PARALLEL_MIN_AGENTS + 500
     rng = np.random.default_rng(11)
     X = rng.uniform(0, 30, (n, 2))
     rows = rng.choice(n, 60, replace=False)

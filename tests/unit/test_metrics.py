@@ -1,4 +1,4 @@
-"""world/metrics.py against brute force and hand-checked cases."""
+"""rdv/math/metrics.py against brute force and hand-checked cases."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from world import metrics
+from rdv.math import metrics
 
 pytestmark = pytest.mark.unit
 
@@ -93,8 +93,8 @@ def test_path_lengths_and_travel_stats():
     assert stats.offset_m == pytest.approx(np.hypot(1.5, 0.5))
 
 
-PURE = ["agent/guidance.py", "agent/_kernels.py", "agent/control.py", "world/dynamics.py",
-        "world/metrics.py"]
+PURE = ["src/rdv/math/guidance.py", "src/rdv/math/kernels.py", "src/rdv/math/control.py",
+        "src/rdv/math/dynamics.py", "src/rdv/math/metrics.py"]
 FORBIDDEN = {"zenoh", "pymavlink", "jsbsim", "rerun", "socket", "msgpack"}
 
 

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from comms.config import ConfigError
-from deploy.cli import build_parser
-from deploy.monitor import config_from_args
+from rdv.comms.config import ConfigError
+from rdv.deploy.cli import build_parser
+from rdv.deploy.monitor import config_from_args
 
 pytestmark = pytest.mark.unit
 
@@ -54,7 +54,7 @@ def test_bad_flags_are_config_errors_naming_the_flag(argv, flag):
 
 
 def test_up_starts_the_monitor_unless_told_not_to(monkeypatch):
-    from deploy import up
+    from rdv.deploy import up
 
     def up_cfg(*argv: str):
         return up.config_from_args(build_parser("up").parse_args(["up", "ten", *argv]))

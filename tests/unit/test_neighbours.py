@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agent.neighbours import NeighbourTable
-from comms.messages import Beacon
+from rdv.agent.neighbours import NeighbourTable
+from rdv.comms.messages import Beacon
 
 pytestmark = pytest.mark.unit
 

@@ -1,4 +1,4 @@
-"""The whole-swarm simulator with dynamical agents (world/sim.py, world/sim_cli.py)."""
+"""The whole-swarm simulator with dynamical agents (rdv/world/sim.py, rdv/world/sim_cli.py)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from agent.control import nadf_damping
-from agent.guidance import guidance_and_neighbours, swarm_guidance
-from comms.config import ConfigError
-from deploy.cli import main as rdv
-from world import metrics
-from world.dynamics import CarParams
-from world.sim import (
+from rdv.comms.config import ConfigError
+from rdv.deploy.cli import main as rdv
+from rdv.math import metrics
+from rdv.math.control import nadf_damping
+from rdv.math.dynamics import CarParams
+from rdv.math.guidance import guidance_and_neighbours, swarm_guidance
+from rdv.world.sim import (
     SimConfig,
     _diameter,
     _heard_guidance,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from comms.config import ConfigError
-from world.sim import SimConfig, initial_positions, load_positions, run
+from rdv.comms.config import ConfigError
+from rdv.world.sim import SimConfig, initial_positions, load_positions, run
 
 pytestmark = pytest.mark.unit
 

@@ -1,4 +1,4 @@
-"""deploy/swarm_view.py: the monitor's pure part (frames, attitude, edges, events)."""
+"""rdv/deploy/swarm_view.py: the monitor's pure part (frames, attitude, edges, events)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from comms.impairment import ImpairmentConfig
-from comms.messages import AgentStatus, Beacon, Command, Links
-from deploy import swarm_view as sv
+from rdv.comms.impairment import ImpairmentConfig
+from rdv.comms.messages import AgentStatus, Beacon, Command, Links
+from rdv.deploy import swarm_view as sv
 
 pytestmark = pytest.mark.unit
 

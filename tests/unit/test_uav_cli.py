@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from comms.config import ConfigError
-from deploy.cli import COMMANDS, build_parser
-from uav_bridge.cli import config_from_args
+from rdv.comms.config import ConfigError
+from rdv.deploy.cli import COMMANDS, build_parser
+from rdv.uav_bridge.cli import config_from_args
 
 pytestmark = pytest.mark.unit
 
@@ -21,7 +21,7 @@ def config(*extra: str):  # type: ignore[no-untyped-def]
 
 
 def test_registered() -> None:
-    assert COMMANDS["uav-bridge"][0] == "uav_bridge.cli"
+    assert COMMANDS["uav-bridge"][0] == "rdv.uav_bridge.cli"
 
 
 def test_defaults_and_si_conversion() -> None:

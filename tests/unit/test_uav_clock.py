@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from uav_bridge.clock import FollowedClock, PacedClock
+from rdv.uav_bridge.clock import FollowedClock, PacedClock
 
 pytestmark = pytest.mark.unit
 
@@ -79,9 +79,9 @@ class FakeBus:
 def test_world_clock_subscriber() -> None:
     import time as _time
 
-    from comms import codec, keys
-    from comms.messages import WORLD_ID, Clock
-    from uav_bridge.world_clock import WorldClockSubscriber
+    from rdv.comms import codec, keys
+    from rdv.comms.messages import WORLD_ID, Clock
+    from rdv.uav_bridge.world_clock import WorldClockSubscriber
 
     wall = FakeWall()
     bus = FakeBus()

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from uav_bridge.geodesy import (
+from rdv.uav_bridge.geodesy import (
     WGS84_A_M,
     WGS84_E2,
     WGS84_F,

@@ -9,7 +9,7 @@ import pytest
 
 pytestmark = pytest.mark.unit
 
-PKG = Path(__file__).resolve().parents[2] / "uav_bridge"
+PKG = Path(__file__).resolve().parents[2] / "src" / "rdv" / "uav_bridge"
 
 
 def imported_roots(path: Path) -> set[str]:

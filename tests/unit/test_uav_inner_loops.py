@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import pytest
 
-from uav_bridge.inner_loops import (
+from rdv.uav_bridge.inner_loops import (
     G_MPS2,
     Envelope,
     SurfaceGains,
@@ -22,7 +22,7 @@ from uav_bridge.inner_loops import (
     surface_autopilot_step,
     wrap_pi,
 )
-from uav_bridge.state import AircraftState, FlightTarget
+from rdv.uav_bridge.state import AircraftState, FlightTarget
 
 pytestmark = pytest.mark.unit
 

@@ -12,11 +12,11 @@ from typing import Any
 
 import pytest
 
-from uav_bridge import wire
-from uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
-from uav_bridge.link import VehicleLink
-from uav_bridge.mavlink_io import MavEndpoint
-from uav_bridge.mavlink_io import mavlink as mv
+from rdv.uav_bridge import wire
+from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.uav_bridge.link import VehicleLink
+from rdv.uav_bridge.mavlink_io import MavEndpoint
+from rdv.uav_bridge.mavlink_io import mavlink as mv
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(20)]
 

@@ -11,12 +11,12 @@ from typing import Any
 
 import pytest
 
-from uav_bridge import wire
-from uav_bridge.geodesy import GeodeticPoint
-from uav_bridge.inner_loops import Envelope
-from uav_bridge.mavlink_io import mavlink as mv
-from uav_bridge.state import AircraftState
-from uav_bridge.vehicle import (
+from rdv.uav_bridge import wire
+from rdv.uav_bridge.geodesy import GeodeticPoint
+from rdv.uav_bridge.inner_loops import Envelope
+from rdv.uav_bridge.mavlink_io import mavlink as mv
+from rdv.uav_bridge.state import AircraftState
+from rdv.uav_bridge.vehicle import (
     FAILSAFE_HEALTH_BIT,
     FORCE_DISARM_MAGIC,
     MODE_FBWB,

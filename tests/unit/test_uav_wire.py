@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from uav_bridge import wire
+from rdv.uav_bridge import wire
 
 pytestmark = pytest.mark.unit
 

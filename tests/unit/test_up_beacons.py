@@ -9,10 +9,10 @@ import queue
 import msgpack
 import pytest
 
-from comms import codec, keys
-from comms.messages import Beacon, Clock
-from deploy.scenario import load_scenario
-from deploy.up import _BEACON, _STATUS, _pump, _State
+from rdv.comms import codec, keys
+from rdv.comms.messages import Beacon, Clock
+from rdv.deploy.scenario import load_scenario
+from rdv.deploy.up import _BEACON, _STATUS, _pump, _State
 
 pytestmark = pytest.mark.unit
 

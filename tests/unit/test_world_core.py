@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comms.config import ConfigError
-from comms.impairment import ImpairmentUpdate
-from comms.messages import TOOL_ID, Command, Netem
-from world.bodies import InitialPose
-from world.core import BodyInit, WorldCore, WorldParams
-from world.node import NetemMemory
+from rdv.comms.config import ConfigError
+from rdv.comms.impairment import ImpairmentUpdate
+from rdv.comms.messages import TOOL_ID, Command, Netem
+from rdv.world.bodies import InitialPose
+from rdv.world.core import BodyInit, WorldCore, WorldParams
+from rdv.world.node import NetemMemory
 
 pytestmark = pytest.mark.unit
 

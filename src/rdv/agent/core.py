@@ -1,0 +1,385 @@
+"""One agent's logic, with no I/O: receive path, neighbour table, guidance, command.
+
+The agent process (:mod:`rdv.agent.node`) feeds an :class:`AgentCore` the messages it
+receives and publishes what the core returns; several cores can share one process, each
+with its own state and table. The core never integrates its own commands: its position
+is its body's odometry.
+
+Sim time: the core's clock is the time stamp of its latest odometry. It acts (guidance
+and command) on the first odometry at or after its next control time, publishes a
+beacon when its beacon period has elapsed, and a status a few times per sim second.
+
+Receive path for a beacon from another agent:
+dimension/future checks → impairment (range, loss, delay; :mod:`rdv.comms.impairment`) →
+delay line (sim time) → neighbour table (:mod:`rdv.agent.neighbours`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rdv.agent.controllers import CONTROLLERS, OdomView
+from rdv.agent.neighbours import NeighbourTable
+from rdv.comms.config import ConfigError, field_float, field_int
+from rdv.comms.impairment import DelayLine, ImpairmentConfig, LinkImpairment
+from rdv.comms.messages import AgentStatus, Beacon, Command, Links, Netem, Odometry
+from rdv.math.guidance import guidance_and_neighbours
+
+__all__ = ["Actions", "AgentCore", "AgentParams"]
+
+_T_TOL = 1e-6          # sim-time tolerance when comparing stamps on the world's tick grid
+_LATENCY_CAP = 20_000  # latency samples kept per status period
+_REORDER_WINDOW = 64   # a message more than this many seq numbers back is not just late
+_MAX_GAP = 1 << 16     # a longer jump forward is a resync (a sender's bug), not loss
+
+
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0     # id · 0.618… mod 1 spreads ids over [0, 1)
+
+
+SeqState = tuple[int, int | None]   # (newest sequence number, restart candidate)
+
+
+def sequence_gap(state: SeqState | None, seq: int) -> tuple[int, SeqState]:
+    """(messages missed, the new state) on receiving ``seq`` from one sender, whose
+    state is ``state`` (None before its first message).
+
+    A jump forward by k > 1 is k − 1 missed messages; a jump of more than _MAX_GAP is a
+    resync, not loss (no radio loses 65,536 messages in a row; a sender's bug, or a
+    forged number, must not wreck the counter). A message at most _REORDER_WINDOW back
+    arrived late or twice: it is not counted again (a reordered message was counted as
+    missed when the gap opened). One further back may be a restarted sender: it becomes
+    the restart candidate, and the sender's sequence restarts there only if its next
+    message follows on from it, so one stray message does not reset the sequence.
+    The counts are lower bounds: losses before a sender's first message, after its last,
+    or while it was gone are not seen.
+    """
+    if state is None:
+        return 0, (seq, None)
+    newest, candidate = state
+    if seq > newest:
+        gap = seq - newest - 1
+        return (0 if gap > _MAX_GAP else gap), (seq, None)
+    if newest - seq <= _REORDER_WINDOW:
+        return 0, state
+    if candidate is not None and 0 < seq - candidate <= _REORDER_WINDOW:
+        return seq - candidate - 1, (seq, None)      # the restart is confirmed
+    return 0, (newest, seq)
+
+
+def next_instant(now: float, phase: float, period: float, tol_s: float = _T_TOL) -> float:
+    """The first instant φ + k·T (k integer) after ``now + tol_s``: an instant within
+    ``tol_s`` of ``now`` counts as reached (the tolerance of acting on it), so the next
+    one is a whole period on."""
+    k = math.floor((now + tol_s - phase) / period)
+    return phase + (k + 1) * period
+
+
+@dataclass(frozen=True)
+class AgentParams:
+    """Everything one agent needs. Lengths in metres, times in sim seconds, rates in Hz.
+
+    eps_m, L, gains   ε, L and a_ij of eq. 4 (gains: one value, or one per rank 1..L).
+    rate_hz           beacon rate (the issue's --rate).
+    control_rate_hz   guidance + command rate; None means the beacon rate. Must be ≥ it.
+    stale_s           a table entry older than this (sim time) is dropped.
+    status_rate_hz    status messages per sim second.
+    max_future_s      beacons stamped further than this ahead of the agent's clock are
+                      absurd and rejected.
+    control           the kind's control parameters (see agent.controllers).
+    impairment        the receive-path impairment at start (the scenario's).
+    phase_s           the agent acts (guidance, command, beacon) at t = phase_s + k·T,
+                      T the control period; None spreads the agents over the period by
+                      id (golden-ratio sequence), so a swarm's beacons do not all leave
+                      in one instant and every receiver drains them as they come rather
+                      than in one burst of N − 1.
+    """
+
+    agent_id: int
+    kind: str = "single_integrator"
+    eps_m: float = 1.0
+    L: int = 1
+    gains: tuple[float, ...] = (1.0,)
+    rate_hz: float = 10.0
+    control_rate_hz: float | None = None
+    stale_s: float = 2.0
+    status_rate_hz: float = 2.0
+    max_future_s: float = 5.0
+    control: tuple[tuple[str, Any], ...] = ()
+    impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
+    phase_s: float | None = None
+
+    def __post_init__(self) -> None:
+        field_int(self.agent_id, "id", min_value=0, max_value=2**31 - 1)
+        if self.kind not in CONTROLLERS:
+            raise ConfigError("kind", f"unknown kind {self.kind!r}; this build has "
+                              f"{', '.join(sorted(CONTROLLERS))}")
+        field_float(self.eps_m, "eps", min_value=0.0)
+        field_int(self.L, "L", min_value=1)
+        if not isinstance(self.gains, tuple) or len(self.gains) not in (1, self.L):
+            raise ConfigError("gains", f"must be one value or L = {self.L} values, "
+                              f"got {self.gains!r}")
+        for g in self.gains:
+            field_float(g, "gains", min_value=0.0, min_exclusive=True)
+        field_float(self.rate_hz, "rate", min_value=0.0, min_exclusive=True, max_value=1000.0)
+        if self.control_rate_hz is not None:
+            field_float(self.control_rate_hz, "control_rate", min_value=self.rate_hz,
+                        max_value=1000.0)
+        field_float(self.stale_s, "stale", min_value=0.0, min_exclusive=True)
+        field_float(self.status_rate_hz, "status_rate", min_value=0.0, min_exclusive=True)
+        field_float(self.max_future_s, "max_future", min_value=0.0)
+        if not isinstance(self.impairment, ImpairmentConfig):
+            raise ConfigError("impairment", "must be an ImpairmentConfig")
+        CONTROLLERS[self.kind].make_params(dict(self.control))
+        if self.phase_s is not None:
+            field_float(self.phase_s, "phase", min_value=0.0)
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / (self.control_rate_hz or self.rate_hz)
+
+    @property
+    def control_phase_s(self) -> float:
+        """φ in [0, T): the offset of this agent's control instants φ + k·T."""
+        T = self.control_period_s
+        if self.phase_s is not None:
+            return math.fmod(self.phase_s, T)
+        return math.fmod(self.agent_id * _GOLDEN, 1.0) * T
+
+    @property
+    def beacon_period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass
+class Actions:
+    """What the core wants published after an odometry message (None: nothing)."""
+
+    command: Command | None = None
+    beacon: Beacon | None = None
+    links: Links | None = None
+    status: AgentStatus | None = None
+
+
+class AgentCore:
+    """The state of one agent. All inputs are validated messages (see comms.codec)."""
+
+    def __init__(self, params: AgentParams) -> None:
+        self.p = params
+        self.id = params.agent_id
+        self.spec = CONTROLLERS[params.kind]
+        self.control_params = self.spec.make_params(dict(params.control))
+        self.control_state: Any = None
+        self.gains = np.asarray(params.gains, dtype=np.float64)
+        self.table = NeighbourTable(self.id, params.stale_s)
+        self.link = LinkImpairment(self.id, params.impairment)
+        self.delay = DelayLine()
+        self.base_impairment = params.impairment
+        self.netem_nonce = 0
+        self.odom: Odometry | None = None
+        self.now = 0.0
+        self.next_control_t = -math.inf
+        self.next_beacon_t = -math.inf
+        self.next_status_t = -math.inf
+        self.last_command: Command | None = None
+        self.last_neighbours: tuple[int, ...] = ()
+        self.seq = {"beacon": 0, "cmd": 0, "links": 0, "status": 0}
+        self.sent = self.received = self.dropped_loss = self.dropped_range = 0
+        self.rejected = self.outdated = self.expired = self.missed_odometry = 0
+        self.missed_beacons = 0
+        self.odom_seq: SeqState | None = None          # the world's odometry sequence
+        self.beacon_seq: dict[int, SeqState] = {}      # sender -> its beacon sequence
+        self.latencies_ms: list[float] = []
+        self.faults: list[str] = []   # one-line descriptions the process logs once each
+
+    # ------------------------------------------------------------------ receive path
+    def reject(self) -> None:
+        """A payload on a beacon key failed validation (the process logs it)."""
+        self.rejected += 1
+
+    def receive_beacon(self, b: Beacon, wall_ns: int | None = None) -> str:
+        """Run one validated beacon through the receive path; return what happened."""
+        if b.src == self.id:
+            return "self"
+        self._count_missed_beacons(b.src, b.seq)     # a beacon rejected below did arrive
+        own = self.odom
+        if own is not None and len(b.position) != len(own.position):
+            self.rejected += 1
+            return "rejected"
+        if b.t > self.now + self.p.max_future_s and own is not None:
+            self.rejected += 1
+            return "rejected"
+        self.received += 1
+        if own is not None and not math.isinf(self.link.config.range_m):
+            d = math.dist(b.position, own.position)
+        else:
+            d = 0.0
+        verdict = self.link.judge(b.src, b.seq, b.t, d)
+        if not verdict.delivered:
+            if verdict.reason == "range":
+                self.dropped_range += 1
+            else:
+                self.dropped_loss += 1
+            return verdict.reason
+        # Due by our clock, or not delayed at all: a beacon stamped after our latest
+        # odometry is the sender's present (our clock only moves with our odometry, and
+        # senders act at other phases), not news from the future.
+        if verdict.deliver_t <= max(self.now, b.t) + _T_TOL:
+            return self._deliver(b, wall_ns)
+        self.delay.push(verdict.deliver_t, b.src, b)
+        return "delayed"
+
+    def _count_missed_beacons(self, src: int, seq: int) -> None:
+        """Gaps in a sender's beacon sequence: beacons lost before the receive path (by
+        the network, by Zenoh under congestion, or from a full receive ring), counted
+        before the impairment so that simulated loss is not counted twice."""
+        missed, self.beacon_seq[src] = sequence_gap(self.beacon_seq.get(src), seq)
+        self.missed_beacons += missed
+
+    def _deliver(self, b: Beacon, wall_ns: int | None) -> str:
+        if own_dim_mismatch(self.odom, b):
+            self.rejected += 1
+            return "rejected"
+        result = self.table.offer(b)
+        if result == "outdated":
+            self.outdated += 1
+        elif result in ("new", "updated") and len(self.latencies_ms) < _LATENCY_CAP:
+            now_ns = time.time_ns() if wall_ns is None else wall_ns
+            self.latencies_ms.append(max(0.0, (now_ns - b.wall_ns) / 1e6))
+        return result
+
+    def peer_departed(self, agent_id: int) -> None:
+        """That agent's liveliness token went away: drop it now."""
+        if agent_id == self.id:
+            return
+        self.table.depart(agent_id, self.now)
+        self.delay.purge(agent_id)
+        self.link.forget(agent_id)
+        self.beacon_seq.pop(agent_id, None)   # its absence is not loss
+
+    def apply_netem(self, msg: Netem) -> bool:
+        """Apply a run-time impairment change addressed to everyone or to this agent."""
+        if msg.target is not None and msg.target != self.id:
+            return False
+        cfg = self.base_impairment if msg.reset else self.link.config
+        self.link.set_config(msg.update.apply(cfg))
+        self.netem_nonce = msg.nonce
+        self.next_status_t = -math.inf   # acknowledge in the next status
+        return True
+
+    # ------------------------------------------------------------------ acting
+    def on_odometry(self, odom: Odometry, wall_ns: int | None = None) -> Actions:
+        """Take the body's odometry; act if a control period has elapsed."""
+        if odom.body != self.id:
+            return Actions()
+        if odom.kind != self.p.kind:
+            msg = f"odometry says body kind {odom.kind!r}, agent is {self.p.kind!r}"
+            if msg not in self.faults:
+                self.faults.append(msg)
+            return Actions()
+        missed, self.odom_seq = sequence_gap(self.odom_seq, odom.seq)
+        self.missed_odometry += missed
+        last = self.last_command
+        if last is not None and abs(odom.t - last.t) <= _T_TOL:
+            # The world sent this time again (it is waiting in lockstep): re-send.
+            return Actions(command=last)
+        if odom.t + _T_TOL < self.now:
+            return Actions()                      # an older odometry, out of order
+        self.odom = odom
+        self.now = odom.t
+        if self.now + _T_TOL < self.next_control_t:
+            return Actions()
+        return self._act(wall_ns)
+
+    def _act(self, wall_ns: int | None) -> Actions:
+        odom = self.odom
+        assert odom is not None
+        now = self.now
+        for b in self.delay.pop_due(now + _T_TOL):
+            self._deliver(b, wall_ns)
+        self.expired += len(self.table.expire(now))
+        dim = len(odom.position)
+        if self.table.dim_unchecked:
+            # Beacons that arrived before the first odometry could not be checked then.
+            for i in self.table.ids():
+                held = self.table.get(i)
+                if held is not None and len(held.position) != dim:
+                    self.table.depart(i, -math.inf)
+                    self.rejected += 1
+            self.table.dim_unchecked = False
+        own = np.asarray(odom.position, dtype=np.float64)
+        ids, positions = self.table.snapshot(dim)
+        gains = self.gains if self.gains.size == self.p.L else float(self.gains[0])
+        point = self.spec.guidance_point
+        if point is None:
+            uc, chosen = guidance_and_neighbours(own, positions, self.p.eps_m, self.p.L, gains)
+        else:   # e.g. fixed wing: the guidance runs on orbit centres (agent.controllers)
+            vel = np.array([self.table.get(int(i)).velocity for i in ids],
+                           dtype=np.float64).reshape(len(ids), dim)
+            own_v = np.asarray(odom.velocity, dtype=np.float64)
+            uc, chosen = guidance_and_neighbours(
+                point(own[None, :], own_v[None, :], self.control_params)[0],
+                point(positions, vel, self.control_params), self.p.eps_m, self.p.L, gains)
+        view = OdomView(t=now, position=own,
+                        velocity=np.asarray(odom.velocity, dtype=np.float64),
+                        heading=odom.heading, aux=np.asarray(odom.aux, dtype=np.float64))
+        u, self.control_state = self.spec.command(uc, view, self.control_params,
+                                                  self.control_state)
+        self.last_neighbours = tuple(int(i) for i in ids[chosen])
+        self.next_control_t = next_instant(now, self.p.control_phase_s,
+                                           self.p.control_period_s)
+        out = Actions()
+        if now + _T_TOL >= self.next_beacon_t:
+            self.next_beacon_t = now + self.p.beacon_period_s
+            out.beacon = Beacon(src=self.id, seq=self._next("beacon"), t=now, kind=self.p.kind,
+                                position=odom.position, velocity=odom.velocity,
+                                heading=odom.heading, wall_ns=time.time_ns())
+            self.sent += 1
+            out.links = Links(src=self.id, seq=self._next("links"), t=now,
+                              neighbours=self.last_neighbours,
+                              guidance=tuple(float(x) for x in uc))
+        if now + _T_TOL >= self.next_status_t:
+            self.next_status_t = now + 1.0 / self.p.status_rate_hz
+            out.status = self.status()
+        out.command = Command(src=self.id, seq=self._next("cmd"), t=now, kind=self.p.kind,
+                              u=tuple(float(x) for x in u), next_t=self.next_control_t)
+        self.last_command = out.command
+        return out
+
+    def status(self, final: bool = False) -> AgentStatus:
+        lat = self.latencies_ms
+        p50 = p99 = None
+        if lat:
+            arr = np.asarray(lat)
+            p50, p99 = (float(x) for x in np.percentile(arr, [50.0, 99.0]))
+        self.latencies_ms = []
+        return AgentStatus(src=self.id, seq=self._next("status"), t=self.now, kind=self.p.kind,
+                           sent=self.sent, received=self.received,
+                           dropped_loss=self.dropped_loss, dropped_range=self.dropped_range,
+                           rejected=self.rejected, outdated=self.outdated,
+                           expired=self.expired, missed_beacons=self.missed_beacons,
+                           missed_odometry=self.missed_odometry,
+                           table=self.table.ids(),
+                           neighbours=self.last_neighbours, latency_p50_ms=p50,
+                           latency_p99_ms=p99, impairment=self.link.config,
+                           netem_nonce=self.netem_nonce, final=final)
+
+    def _next(self, stream: str) -> int:
+        n = self.seq[stream]
+        self.seq[stream] = n + 1
+        return n
+
+    def counters(self) -> Mapping[str, int]:
+        return {"sent": self.sent, "received": self.received, "dropped_loss": self.dropped_loss,
+                "dropped_range": self.dropped_range, "rejected": self.rejected,
+                "outdated": self.outdated, "expired": self.expired,
+                "missed_beacons": self.missed_beacons, "missed_odometry": self.missed_odometry}
+
+
+def own_dim_mismatch(odom: Odometry | None, b: Beacon) -> bool:
+    return odom is not None and len(b.position) != len(odom.position)

@@ -1,0 +1,390 @@
+"""The one module that talks to Zenoh: shared command-line flags, config, and a small bus.
+
+Every process takes the same four options::
+
+    --mode {peer,client,router}   Zenoh mode (default peer)
+    --connect ENDPOINT ...        endpoints to connect to, e.g. tcp/192.168.1.10:7447
+    --listen ENDPOINT ...         endpoints to listen on, e.g. tcp/127.0.0.1:7447
+    --no-multicast                turn multicast scouting off (use explicit endpoints)
+
+The defaults (peer mode, multicast scouting on, no endpoints) work on one machine with no
+router. Tests and ``rdv up`` use explicit ``tcp/127.0.0.1:PORT`` endpoints with
+multicast off.
+
+:class:`Bus` wraps one Zenoh session so that callers see only ``str`` keys and ``bytes``
+payloads: Zenoh types never leave this module. Subscriber callbacks run on Zenoh's
+threads holding the GIL; keep them short (the processes only enqueue).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import socket
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from rdv.comms.config import ConfigError
+
+__all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions", "Traffic",
+           "add_session_arguments", "build_config", "check_listen_free",
+           "endpoints_are_loopback", "free_tcp_port", "loopback_endpoint",
+           "options_from_args", "split_endpoint"]
+
+MODES = ("peer", "client", "router")
+
+# Zenoh's own threads: by default five tokio runtimes (rx with 2 workers, tx, net, acc,
+# app), six threads per process. Ours each carry one small session, and a machine runs
+# dozens of them, so all Zenoh work goes to one runtime with one worker: fewer thread
+# wake-ups and context switches per message, and less memory. On the project's 2-core
+# machine this cut the CPU of 30 agent processes by about a third (bench_runtime). Set
+# ZENOH_RUNTIME yourself (RON, see the zenoh-runtime crate) to override it. A router
+# keeps Zenoh's default runtimes: it carries every link of a star, and with one worker
+# its fan-out queued behind itself (agents then got odometry late and acted at 6 Hz).
+ZENOH_RUNTIME = ("(rx: (handover: app), acc: (handover: app), tx: (handover: app), "
+                 "net: (handover: app), app: (worker_threads: 1))")
+
+# Traffic classes, by Zenoh priority. Zenoh gives every link one transmit queue per
+# priority, two batches deep (transport/link/tx/queue/size), and a put that finds its
+# queue full for 1 ms is dropped (congestion control "drop", the default). An express
+# message has a batch to itself, so when a process's Zenoh thread is late three express
+# puts on one link lose the third. At 50 agent processes on 2 cores, with odometry and
+# beacons express and at one priority, about a tenth of the world's odometry was lost
+# this way and as much again arrived behind a newer one; each cost its agent a control
+# period (the median agent acted at 7 of its 10 Hz; bench_runtime). So nothing is
+# express: a put joins the batch being filled, which leaves at once on an idle link and
+# with the other waiting messages on a busy one. And the control loop (odometry,
+# commands) and the control plane (clock, netem) travel in a queue of their own, above
+# the beacons: they are few, so the beacon flood (N − 1 per agent per period) cannot
+# fill their queue, and they leave ahead of any beacon still queued (not of bytes
+# already in the socket). Everything else (beacons, links, statuses, metrics) is DATA.
+Traffic = Literal["control", "data"]
+CONTROL: Traffic = "control"
+DATA: Traffic = "data"
+_PRIORITY = {CONTROL: "INTERACTIVE_HIGH", DATA: "DATA"}
+log = logging.getLogger("rdv.session")
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    """How one process joins the Zenoh network."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    multicast: bool = True
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError("--mode", f"must be one of {', '.join(MODES)}, got {self.mode!r}")
+        for flag, eps in (("--connect", self.connect), ("--listen", self.listen)):
+            for ep in eps:
+                proto, sep, addr = ep.partition("/")
+                if not sep or not proto or not addr:
+                    raise ConfigError(flag, f"endpoint must look like tcp/HOST:PORT, got {ep!r}")
+        if self.mode == "client" and not self.connect and not self.multicast:
+            raise ConfigError("--connect", "client mode with --no-multicast needs a --connect "
+                              "endpoint (a router or peer to join)")
+
+    def to_args(self) -> list[str]:
+        """The command-line flags that reproduce these options (for child processes)."""
+        out = ["--mode", self.mode]
+        if self.connect:
+            out += ["--connect", *self.connect]
+        if self.listen:
+            out += ["--listen", *self.listen]
+        if not self.multicast:
+            out.append("--no-multicast")
+        return out
+
+
+def add_session_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --mode/--connect/--listen/--no-multicast to ``parser``."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", choices=MODES, default="peer", help="Zenoh mode (default: peer)")
+    g.add_argument("--connect", nargs="+", action="extend", default=[], metavar="ENDPOINT",
+                   help="endpoints to connect to, e.g. tcp/10.0.0.1:7447")
+    g.add_argument("--listen", nargs="+", action="extend", default=[], metavar="ENDPOINT",
+                   help="endpoints to listen on, e.g. tcp/0.0.0.0:7447")
+    g.add_argument("--no-multicast", action="store_true",
+                   help="disable multicast scouting (then use --connect/--listen)")
+
+
+def options_from_args(args: argparse.Namespace) -> SessionOptions:
+    return SessionOptions(mode=args.mode, connect=tuple(args.connect), listen=tuple(args.listen),
+                          multicast=not args.no_multicast)
+
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (bind to port 0 and read it back)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def loopback_endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def build_config(opts: SessionOptions) -> Any:
+    """The zenoh.Config for ``opts``."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(opts.mode))
+    if opts.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
+    if opts.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(opts.multicast))
+    return conf
+
+
+class Publisher:
+    """A declared publisher: ``put(payload: bytes)``."""
+
+    __slots__ = ("_pub", "key")
+
+    def __init__(self, pub: Any, key: str) -> None:
+        self._pub = pub
+        self.key = key
+
+    def put(self, payload: bytes) -> None:
+        self._pub.put(payload)
+
+    def undeclare(self) -> None:
+        try:
+            self._pub.undeclare()
+        except Exception:  # already closed with the session
+            pass
+
+
+class Pull:
+    """A pull subscription (:meth:`Bus.subscribe_newest`): ``drain()`` → [(key, bytes)]."""
+
+    __slots__ = ("_sub",)
+
+    def __init__(self, sub: Any) -> None:
+        self._sub = sub
+
+    def drain(self, max_count: int = 1 << 20) -> list[tuple[str, bytes]]:
+        """The buffered samples, oldest first (at most ``max_count``), without blocking."""
+        out = []
+        recv = self._sub.try_recv
+        while len(out) < max_count:
+            sample = recv()
+            if sample is None:
+                break
+            out.append((str(sample.key_expr), sample.payload.to_bytes()))
+        return out
+
+
+def _safe(fn: Callable[..., None], what: str) -> Callable[..., None]:
+    def wrapped(*a: Any) -> None:
+        try:
+            fn(*a)
+        except Exception:  # never let an exception unwind into Zenoh's thread
+            log.exception("callback for %s failed", what)
+    return wrapped
+
+
+class Bus:
+    """One Zenoh session, with str keys and bytes payloads.
+
+    Client mode retries opening until ``open_timeout_s`` (a router that is still
+    starting); peer mode opens at once and keeps trying its --connect endpoints.
+    """
+
+    def __init__(self, opts: SessionOptions, open_timeout_s: float = 30.0) -> None:
+        # Read by Zenoh once, when the process first uses it.
+        if opts.mode != "router":
+            os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
+        elif os.environ.get("ZENOH_RUNTIME") == ZENOH_RUNTIME:
+            del os.environ["ZENOH_RUNTIME"]     # inherited from a launcher: see ZENOH_RUNTIME
+        import zenoh
+
+        self._zenoh = zenoh
+        self.options = opts
+        deadline = time.monotonic() + open_timeout_s
+        delay = 0.05
+        while True:
+            try:
+                self.session = zenoh.open(build_config(opts))
+                break
+            except zenoh.ZError as err:
+                # Only a client has something to wait for (its router); a peer or a
+                # router that cannot open (say, its --listen port is taken) fails now.
+                if opts.mode != "client" or time.monotonic() + delay > deadline:
+                    raise ConnectionError(f"cannot open a Zenoh session ({opts.mode}, "
+                                          f"connect {list(opts.connect)}): {err}") from None
+                time.sleep(delay)   # retry back-off while the router starts, not a sync
+                delay = min(1.0, delay * 2)
+        self._declared: list[Any] = []
+
+    # -- publishing
+    def _priority(self, traffic: Traffic) -> Any:
+        try:
+            return getattr(self._zenoh.Priority, _PRIORITY[traffic])
+        except KeyError:
+            raise ValueError(f"traffic class must be one of {sorted(_PRIORITY)}, "
+                             f"got {traffic!r}") from None
+
+    def publisher(self, key: str, traffic: Traffic = DATA) -> Publisher:
+        """A publisher on ``key`` in traffic class ``traffic`` (CONTROL or DATA)."""
+        pub = self.session.declare_publisher(key, priority=self._priority(traffic),
+                                             express=False)
+        self._declared.append(pub)
+        return Publisher(pub, key)
+
+    def put(self, key: str, payload: bytes, traffic: Traffic = DATA) -> None:
+        self.session.put(key, payload, priority=self._priority(traffic), express=False)
+
+    # -- subscribing
+    def _handler(self, fn: Callable[[Any], None]) -> Any:
+        """``fn`` run on the Zenoh thread that received the sample (``indirect=False``).
+
+        zenoh-python's default runs each subscriber's callbacks on a Python thread of
+        its own, fed through a channel: one more thread wake-up per sample, and one more
+        thread per subscriber (an agent process with 100 agents has 100 odometry
+        subscribers). Our callbacks are short (they enqueue, or decode and store under a
+        lock never held across a Zenoh call), so running them in place is safe and
+        measurably cheaper (see ``bench/bench_runtime.py``). Zenoh's own calls release
+        the GIL while they wait, so a callback waiting for the GIL cannot deadlock them.
+        A callback must never block for long: it holds up that Zenoh thread.
+        """
+        try:
+            return self._zenoh.handlers.Callback(fn, indirect=False)
+        except TypeError:   # a zenoh-python without the (unstable) option
+            return fn
+
+    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> Any:
+        """Call ``callback(key, payload)`` for each sample on ``key`` (may be a wildcard)."""
+        cb = _safe(callback, key)
+
+        def on_sample(sample: Any) -> None:
+            cb(str(sample.key_expr), sample.payload.to_bytes())
+
+        sub = self.session.declare_subscriber(key, self._handler(on_sample))
+        self._declared.append(sub)
+        return sub
+
+    def subscribe_newest(self, key: str, capacity: int) -> Pull:
+        """Samples on ``key`` buffered inside Zenoh, the newest ``capacity`` kept (older
+        ones dropped), for a caller that pulls them (:meth:`Pull.drain`) once per period.
+
+        No Python runs on Zenoh's threads for these samples: for high-rate keys read in
+        batches (an agent's beacons, drained every few ms) or of which an observer needs
+        only the latest (the monitor's beacons, links, commands). If nobody drains for
+        longer than ``capacity`` samples take to arrive, the oldest are dropped; Zenoh
+        does not count them (agents see them as gaps in the senders' sequence numbers).
+        """
+        sub = self.session.declare_subscriber(key, self._zenoh.handlers.RingChannel(capacity))
+        self._declared.append(sub)
+        return Pull(sub)
+
+    def subscribe_liveliness(self, key: str, callback: Callable[[str, bool], None],
+                             history: bool = True) -> Any:
+        """Call ``callback(key, alive)`` as tokens matching ``key`` appear and vanish.
+
+        With ``history`` the tokens already present are reported first.
+        """
+        cb = _safe(callback, key)
+        put = self._zenoh.SampleKind.PUT
+
+        def on_sample(sample: Any) -> None:
+            cb(str(sample.key_expr), sample.kind == put)
+
+        sub = self.session.liveliness().declare_subscriber(key, self._handler(on_sample),
+                                                           history=history)
+        self._declared.append(sub)
+        return sub
+
+    def declare_token(self, key: str) -> Any:
+        token = self.session.liveliness().declare_token(key)
+        self._declared.append(token)
+        return token
+
+    def alive_tokens(self, key: str, timeout_s: float = 2.0) -> list[str]:
+        """Keys of the liveliness tokens matching ``key`` now (a liveliness query)."""
+        out = []
+        for reply in self.session.liveliness().get(key, timeout=timeout_s):
+            ok = getattr(reply, "ok", None)
+            if ok is not None:
+                out.append(str(ok.key_expr))
+        return sorted(out)
+
+    # -- info and teardown
+    def peer_count(self) -> int:
+        info = self.session.info
+        return len(info.peers_zid()) + len(info.routers_zid())
+
+    def zid(self) -> str:
+        return str(self.session.info.zid())
+
+    def undeclare(self, entity: Any) -> None:
+        try:
+            entity.undeclare()
+        except Exception:
+            pass
+
+    def close(self, linger_s: float = 0.0) -> None:
+        """Undeclare everything and close the session.
+
+        ``linger_s``: first give the transport that long to send what was just put.
+        Zenoh has no flush, and a session closed right after a put can drop it with the
+        link (seen for an agent's final status through a router, about 1 stop in 30).
+        """
+        if linger_s > 0.0:
+            time.sleep(linger_s)
+        for entity in reversed(self._declared):
+            self.undeclare(entity)
+        self._declared.clear()
+        try:
+            self.session.close()
+        except Exception:
+            pass
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def split_endpoint(ep: str) -> tuple[str, str, str]:
+    """``"tcp/[::1]:7447"`` → ("tcp", "::1", "7447"); the port is "" when there is none."""
+    proto, _, addr = ep.partition("/")
+    host, sep, port = addr.rpartition(":")
+    if not sep:
+        host, port = addr, ""
+    return proto, host.strip("[]"), port
+
+
+def endpoints_are_loopback(endpoints: Sequence[str]) -> bool:
+    """True if every endpoint's host is 127.x.y.z, ::1 or localhost."""
+    for ep in endpoints:
+        host = split_endpoint(ep)[1]
+        if not (host.startswith("127.") or host in ("::1", "localhost")):
+            return False
+    return True
+
+
+def check_listen_free(endpoints: Sequence[str]) -> None:
+    """ConfigError(--listen) if a tcp endpoint's address is taken (or not ours to bind),
+    so a launcher can say so before it starts anything."""
+    for ep in endpoints:
+        proto, host, port = split_endpoint(ep)
+        if proto != "tcp" or not port.isdigit() or int(port) == 0:
+            continue
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((host, int(port)))
+            except OSError as err:
+                raise ConfigError("--listen", f"cannot listen on {ep}: {err.strerror or err}"
+                                  ) from None

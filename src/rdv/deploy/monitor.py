@@ -1,0 +1,433 @@
+"""``rdv monitor --swarm NAME [--spawn | --connect URL | --rrd FILE.rrd | --serve]``
+
+The swarm in Rerun. The monitor is an observer like any other: it subscribes to the
+swarm's keys (beacons, links, commands, statuses, metrics, clock, liveliness) and has no
+other access to the processes. Once per frame period (wall clock, ``--hz``, default
+10) it pulls the high-rate samples (beacons, links, commands, statuses, clock) that
+Zenoh buffered meanwhile (no Python runs on Zenoh's threads for them, and there is no
+backlog to fall behind on), keeps the newest per key, decodes only those into a
+:class:`rdv.deploy.swarm_view.SwarmState` and logs one frame on the ``sim_time`` timeline
+through :mod:`rdv.deploy.rerun_log` (batches: one call per entity per frame, whatever the
+number of messages). Metrics (every row is plotted) and liveliness come by callbacks,
+which only enqueue. Per-agent beacon counters are logged at most once per
+``--counters-every`` wall seconds per agent; warnings (stale neighbours, rejected
+beacons, missed odometry, isolation, failsafe, restarts) go to each agent's text log as
+they happen.
+
+Sinks (any combination; default ``--rrd rdv-<swarm>.rrd`` when none is given):
+``--rrd FILE`` writes a recording, ``--spawn`` starts a local viewer, ``--connect URL``
+(or ``--viewer URL``) streams to a viewer (``rerun+http://HOST:9876/proxy``; Zenoh
+endpoints such as ``tcp/HOST:PORT`` given to ``--connect`` still go to Zenoh), ``--serve``
+runs a gRPC server in this process and prints its URL (open it with ``rerun URL``).
+
+Bad payloads are counted and logged once per source key; they never stop the monitor.
+It stops on SIGINT/SIGTERM (up to 1.5 s later, while the world and the agents it sees
+stop too; at once on a second signal or when there are none), when its launcher
+(``rdv up``) dies, after ``--duration`` wall seconds, or (``--exit-with-world``) once
+the world it saw has gone (and its agents, or 3 s later); it then closes the recording
+and prints a one-line summary (``--stats-json`` also writes it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import queue
+import resource
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rdv.comms import codec, keys
+from rdv.comms.config import ConfigError, field_float
+from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Metrics
+from rdv.comms.proc import (
+    SourceLog,
+    configure_logging,
+    install_stop_signals,
+    parent_alive,
+    parent_pid_from_env,
+)
+from rdv.comms.session import Bus, SessionOptions, add_session_arguments, options_from_args
+from rdv.deploy.swarm_view import SwarmState, Trails, impairment_ranges
+
+__all__ = ["MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
+
+log = logging.getLogger("rdv.monitor")
+
+_BEACON, _LINKS, _CMD, _STATUS, _METRICS, _CLOCK, _ALIVE, _WORLD, _STOP = range(9)
+_TYPES = {_BEACON: Beacon, _LINKS: Links, _CMD: Command, _STATUS: AgentStatus,
+          _METRICS: Metrics, _CLOCK: Clock}
+_PER_AGENT = (_BEACON, _LINKS, _CMD, _STATUS)
+_SIGNAL_GRACE_S = 1.5       # after SIGINT/SIGTERM, while the world and agents stop too
+_KEEP = 100_000              # per-frame figures kept for the summary (hours at 10 Hz)
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    swarm: str
+    rrd: Path | None = None
+    spawn: bool = False
+    connect_url: str | None = None
+    serve: bool = False
+    session: SessionOptions = field(default_factory=SessionOptions)
+    hz: float = 10.0
+    duration_s: float | None = None
+    exit_with_world: bool = False
+    eps_m: float = 1.0
+    eps_by_id: tuple[tuple[int, float], ...] = ()
+    command_timeout_s: float = 0.5
+    counters_every_s: float = 1.0
+    trail_every_s: float = 0.5
+    buffer: int = 16384           # samples Zenoh keeps per high-rate key expression
+    stats_json: Path | None = None
+    parent_pid: int | None = None
+    air: bool = True
+
+    def __post_init__(self) -> None:
+        try:
+            keys.check_swarm(self.swarm)
+        except ValueError as err:
+            raise ConfigError("--swarm", str(err)) from None
+        field_float(self.hz, "--hz", min_value=0.0, min_exclusive=True)
+        if self.duration_s is not None:
+            field_float(self.duration_s, "--duration", min_value=0.0, min_exclusive=True)
+        field_float(self.counters_every_s, "--counters-every", min_value=0.0)
+        if self.rrd is not None and self.rrd.suffix != ".rrd":
+            raise ConfigError("--rrd", f"the recording file must end in .rrd, got {self.rrd}")
+        if self.connect_url is not None and "://" not in self.connect_url:
+            raise ConfigError("--viewer", "a viewer URL looks like "
+                              f"rerun+http://127.0.0.1:9876/proxy, got {self.connect_url!r}")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--swarm", required=True)
+    p.add_argument("--scenario", default=None,
+                   help="scenario TOML or name: per-agent ε and the failsafe timeout")
+    s = p.add_argument_group("where the recording goes (any combination)")
+    s.add_argument("--rrd", type=Path, default=None, metavar="FILE.rrd",
+                   help="write a recording file (default when no other sink is given: "
+                        "rdv-<swarm>.rrd)")
+    s.add_argument("--spawn", action="store_true", help="spawn a local Rerun viewer")
+    s.add_argument("--viewer", dest="viewer_url", default=None, metavar="URL",
+                   help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy "
+                        "(--connect URL does the same: an address with :// is a viewer's, "
+                        "one like tcp/HOST:PORT a Zenoh endpoint)")
+    s.add_argument("--serve", action="store_true",
+                   help="serve the recording over gRPC from this process (URL printed)")
+    p.add_argument("--hz", type=float, default=10.0, help="frames per wall second (default 10)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S wall seconds")
+    p.add_argument("--exit-with-world", action="store_true",
+                   help="stop once the world process (seen at least once) has gone")
+    p.add_argument("--counters-every", type=float, default=1.0, metavar="S",
+                   help="log each agent's beacon counters at most every S wall seconds")
+    p.add_argument("--stats-json", type=Path, default=None, metavar="PATH",
+                   help="write the run summary (frames, messages, CPU, lag) as JSON")
+    p.add_argument("--log-level", default="INFO",
+                   choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_session_arguments(p)
+
+
+def config_from_args(args: argparse.Namespace) -> MonitorConfig:
+    eps, by_id, timeout, air = 1.0, (), 0.5, True
+    if args.scenario:
+        from rdv.deploy.scenario import load_scenario
+
+        scn = load_scenario(args.scenario)
+        eps = scn.metrics_eps_m
+        by_id = tuple((a.agent_id, a.params.eps_m) for a in scn.agents)
+        timeout = scn.world.command_timeout_s
+        air = scn.dim == 3
+    # --connect takes both kinds of address: a viewer URL (it has "://") for Rerun, and
+    # Zenoh endpoints (tcp/HOST:PORT) for the session.
+    viewer = args.viewer_url
+    urls = [c for c in args.connect if "://" in c]
+    args.connect = [c for c in args.connect if "://" not in c]
+    if urls:
+        if len(urls) > 1 or viewer is not None:
+            raise ConfigError("--connect", "give one viewer URL")
+        viewer = urls[0]
+    rrd = args.rrd
+    if rrd is None and not (args.spawn or viewer or args.serve):
+        rrd = Path(f"rdv-{args.swarm}.rrd")
+    return MonitorConfig(swarm=args.swarm, rrd=rrd, spawn=args.spawn,
+                         connect_url=viewer, serve=args.serve,
+                         session=options_from_args(args), hz=args.hz, duration_s=args.duration,
+                         exit_with_world=args.exit_with_world, eps_m=eps, eps_by_id=by_id,
+                         command_timeout_s=timeout, counters_every_s=args.counters_every,
+                         stats_json=args.stats_json, parent_pid=parent_pid_from_env(),
+                         air=air)
+
+
+def main(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    configure_logging(args.log_level)
+    return run(config)
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def run(config: MonitorConfig) -> int:
+    """Watch the swarm until stopped; returns 0."""
+    from rdv.deploy import rerun_log
+
+    sw = config.swarm
+    spec = rerun_log.SinkSpec(rrd=config.rrd, spawn=config.spawn, connect=config.connect_url,
+                              serve=config.serve)
+    rec, url = rerun_log.open_recording(spec, air=config.air, name=f"rdv swarm {sw}")
+    out = rerun_log.MonitorLog(rec, air=config.air)
+    if url:
+        here = url.replace("0.0.0.0", "127.0.0.1")   # it listens on every interface
+        print(f"rdv monitor: serving the recording at {url}  (open it with: rerun {here}, "
+              "or from another host with its address)", flush=True)
+    if config.rrd is not None:
+        print(f"rdv monitor: recording swarm {sw!r} to {config.rrd}  (open it with: rerun "
+              f"{config.rrd})", flush=True)
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    install_stop_signals(inbox, _STOP)
+    st = SwarmState(default_eps_m=config.eps_m, eps_by_id=dict(config.eps_by_id))
+    trails = Trails(every_s=config.trail_every_s)
+    bad = SourceLog(log, "bad message")
+    try:
+        bus = Bus(config.session)
+    except BaseException:
+        out.close()          # the file still gets its footer
+        raise
+    n_msgs = 0
+    frames = 0
+    lags_ms: list[float] = []          # beacon publish → pulled for this frame (wall)
+    lag_p50: deque[float] = deque(maxlen=_KEEP)   # per frame: median of those
+    lag_p99: deque[float] = deque(maxlen=_KEEP)   # per frame: 99th percentile
+    shown_ms: deque[float] = deque(maxlen=_KEEP)  # per frame, median publish → drawn
+    frame_cpu_ms: deque[float] = deque(maxlen=_KEEP)
+    behind = 0
+    period = 1.0 / config.hz
+    wall0 = time.monotonic()
+    cpu0 = _cpu_s()
+    stop = None
+    try:
+        put = inbox.put
+        # High-rate keys are pulled once per frame from buffers inside Zenoh (the newest
+        # samples kept): no Python on Zenoh's threads for them, no backlog to fall behind
+        # on. Metrics (every row is plotted) and liveliness come by callback.
+        cap = config.buffer
+        pulls = [(_BEACON, bus.subscribe_newest(keys.beacons_all(sw), cap)),
+                 (_LINKS, bus.subscribe_newest(keys.links_all(sw), cap)),
+                 (_CMD, bus.subscribe_newest(keys.cmds_all(sw), cap)),
+                 (_STATUS, bus.subscribe_newest(keys.statuses_all(sw), cap)),
+                 (_CLOCK, bus.subscribe_newest(keys.clock(sw), 64))]
+        bus.subscribe(keys.metrics(sw), lambda k, p: put((_METRICS, k, p)))
+        bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
+        bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
+        log.info("watching swarm %r (%s, %g Hz frames)", sw, config.session.mode, config.hz)
+        metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
+        metrics_t = -1.0
+        imp_logged: dict[str, tuple[float, float]] = {}
+        imp_due = 0.0
+        counters_due: dict[int, float] = {}
+        counters_seq: dict[int, int] = {}
+        world_seen = world_up = False
+        world_gone_at: float | None = None
+        signalled: tuple[str, float] | None = None
+        alive_logged = -1
+        next_frame = time.monotonic() + period
+        next_parent = time.monotonic() + 1.0
+        while stop is None:
+            timeout = max(0.0, next_frame - time.monotonic())
+            try:
+                item = inbox.get(timeout=timeout)
+            except queue.Empty:
+                item = None
+            while item is not None:
+                tag, key, payload = item
+                if tag == _STOP:
+                    if signalled is not None or not (world_up or st.alive_count()):
+                        stop = key                 # a second signal, or nothing to wait for
+                    else:
+                        signalled = (key, time.monotonic())
+                elif tag == _ALIVE:
+                    i = keys.agent_id_from_key(key)
+                    if i is not None:
+                        st.on_alive(i, bool(payload))
+                        if not payload:
+                            out.agent_text(st.t, i, "INFO", "left the swarm (liveliness "
+                                                            "token gone)")
+                elif tag == _WORLD:
+                    world_up = bool(payload)
+                    world_seen = world_seen or world_up
+                    out.monitor_text(st.t, "INFO", f"world {'up' if world_up else 'gone'}")
+                elif tag == _METRICS:
+                    n_msgs += 1
+                    msg = _decode(tag, key, payload, bad, out, st.t)
+                    if msg is not None and msg.t > metrics_t:
+                        metrics_rows.append(msg)
+                        metrics_t = msg.t
+                try:
+                    item = inbox.get_nowait()
+                except queue.Empty:
+                    item = None
+            now = time.monotonic()
+            if now < next_frame and stop is None:
+                continue
+            # ---- one frame
+            c0 = time.process_time()
+            newest: dict[str, tuple[int, bytes]] = {}
+            for tag, pull in pulls:
+                for key, payload in pull.drain():
+                    n_msgs += 1
+                    newest[key] = (tag, payload)     # decimation: the newest per key only
+            got_ns = time.time_ns()
+            for key, (tag, payload) in newest.items():
+                msg = _decode(tag, key, payload, bad, out, st.t)
+                if msg is None:
+                    continue
+                if tag == _BEACON:
+                    st.on_beacon(msg)
+                    if msg.wall_ns:
+                        lags_ms.append((got_ns - msg.wall_ns) / 1e6)
+                elif tag == _LINKS:
+                    st.on_links(msg)
+                elif tag == _CMD:
+                    if st.on_command(msg):
+                        out.agent_text(st.t, msg.src, "INFO", "commanding again (failsafe "
+                                                              "over)")
+                elif tag == _STATUS:
+                    for level, text in st.on_status(msg):
+                        out.agent_text(msg.t, msg.src, level, text)
+                elif tag == _CLOCK:
+                    st.on_clock(msg.t)
+            f = st.frame()
+            if len(f):
+                out.frame(f, trails)
+                frames += 1
+                w = f.beacon_wall_ns[f.fresh & (f.beacon_wall_ns > 0)]
+                if w.size:
+                    shown_ms.append(float(np.median(time.time_ns() - w)) / 1e6)
+            for i, age in st.newly_silent(config.command_timeout_s):
+                out.agent_text(st.t, i, "WARN", f"no command for {age:.2f} s sim: the world "
+                                                "steps its body with the failsafe command")
+            if metrics_rows:
+                out.metrics([m.t for m in metrics_rows], [m.dxm for m in metrics_rows],
+                            [m.diameter for m in metrics_rows],
+                            [float(m.alive) for m in metrics_rows])
+                metrics_rows.clear()
+            n_alive = st.alive_count()
+            if n_alive != alive_logged:
+                out.alive_tokens(st.t, n_alive)
+                alive_logged = n_alive
+            statuses = [a.status for a in st.agents.values()
+                        if a.status is not None and a.alive]
+            ranges = impairment_ranges(s.impairment for s in statuses)
+            if ranges and (ranges != imp_logged or now >= imp_due):
+                out.impairment(st.t, ranges)       # on a change, and once a second
+                imp_logged = ranges
+                imp_due = now + 1.0
+            _counters(st, out, counters_due, counters_seq, now, config.counters_every_s)
+            if lags_ms:
+                lag_p50.append(float(np.median(lags_ms)))
+                lag_p99.append(float(np.percentile(lags_ms, 99)))
+                lags_ms.clear()
+            frame_cpu_ms.append((time.process_time() - c0) * 1e3)
+            now = time.monotonic()
+            next_frame += period
+            if next_frame < now:                     # a frame took longer than the period
+                behind += 1
+                next_frame = now + period
+            if config.duration_s is not None and now - wall0 >= config.duration_s:
+                stop = "duration"
+            if signalled is not None and (not (world_up or st.alive_count()) or
+                                          now - signalled[1] > _SIGNAL_GRACE_S):
+                # stopped by a signal: a short grace while the swarm stops with it (rdv up
+                # signals everyone at once), for the agents' final statuses and departures
+                stop = signalled[0]
+            if config.exit_with_world and world_seen and not world_up:
+                # a short grace for the agents' final statuses and departures
+                if world_gone_at is None:
+                    world_gone_at = now
+                if st.alive_count() == 0 or now - world_gone_at > 3.0:
+                    stop = "world gone"
+            if now >= next_parent:
+                next_parent = now + 1.0
+                if not parent_alive(config.parent_pid):
+                    stop = "launcher gone"
+        # the latest counters of every agent, whatever the throttle
+        _counters(st, out, counters_due, counters_seq, math.inf, 0.0)
+    finally:
+        bus.close()
+        out.close()          # flush, and close the file with its footer
+    wall = time.monotonic() - wall0
+    cpu = _cpu_s() - cpu0
+    stats = {
+        "swarm": sw, "stop": stop, "wall_s": wall, "cpu_s": cpu,
+        "cpu_fraction": cpu / wall if wall > 0 else 0.0, "frames": frames,
+        "messages": n_msgs, "bad_messages": bad.total, "agents_seen": len(st.agents),
+        "frames_behind": behind,
+        # lags: per frame the median (p99) of the beacons taken since the previous frame,
+        # then the median of those over frames; first/last quarter of the run likewise
+        "lag_ms_p50": _med(lag_p50),
+        "lag_ms_p99": _med(lag_p99),
+        "lag_ms_p50_first_quarter": _med(list(lag_p50)[:len(lag_p50) // 4]),
+        "lag_ms_p50_last_quarter": _med(list(lag_p50)[-(len(lag_p50) // 4):]
+                                        if len(lag_p50) >= 4 else []),
+        "shown_lag_ms_p50": _med(shown_ms),
+        "frame_cpu_ms_p50": _med(frame_cpu_ms),
+        "rrd": str(config.rrd) if config.rrd else None,
+    }
+    lag = "-" if stats["lag_ms_p50"] is None else f"{stats['lag_ms_p50']:.1f} ms"
+    print(f"rdv monitor: stopped ({stop}): {frames} frames, {n_msgs} messages "
+          f"({bad.total} bad), {len(st.agents)} agents, CPU {100 * stats['cpu_fraction']:.0f} "
+          f"%, beacon lag median {lag}" + (f"; open it with: rerun {config.rrd}"
+                                           if config.rrd else ""), flush=True)
+    if config.stats_json is not None:
+        config.stats_json.write_text(json.dumps(stats, indent=2) + "\n")
+    return 0
+
+
+def _med(values) -> float | None:
+    return float(np.median(list(values))) if len(values) else None
+
+
+def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int], now: float,
+              every_s: float) -> None:
+    """Log each agent's beacon counters: a new status, at most every ``every_s`` wall
+    seconds per agent (its final status at once)."""
+    for a in st.agents.values():
+        s = a.status
+        if s is None or seq.get(a.agent_id) == s.seq:
+            continue
+        if now < due.get(a.agent_id, 0.0) and not s.final:
+            continue
+        out.beacons(s.t, a.agent_id, s.received, s.dropped)
+        due[a.agent_id] = now + every_s
+        seq[a.agent_id] = s.seq
+
+
+def _decode(tag: int, key: str, payload: bytes, bad: SourceLog, out=None, t: float = 0.0):
+    """The message, or None if it is not valid: counted, and logged once per key (to
+    stderr, and to the recording's ``monitor/log`` when ``out`` is given)."""
+    try:
+        msg = codec.decode(payload, _TYPES[tag])
+    except codec.DecodeError as err:
+        _bad(bad, key, str(err), out, t)
+        return None
+    if tag in _PER_AGENT and keys.agent_id_from_key(key) != msg.src:
+        _bad(bad, key, f"sender {msg.src} does not match the key", out, t)
+        return None
+    return msg
+
+
+def _bad(bad: SourceLog, key: str, detail: str, out, t: float) -> None:
+    first = key not in bad.counts
+    bad(key, detail)
+    if first and out is not None:
+        out.monitor_text(t, "WARN", f"bad message from {key}: {detail} (further ones from "
+                                    "there are only counted)")

@@ -1,0 +1,173 @@
+"""``rdv netem --swarm NAME [--loss P] [--delay S] [--jitter S] [--range M] [--agent ID]``
+
+Change the receive-path impairment of a running swarm (all agents, or ``--agent ID``).
+Only the options given change; ``--reset`` first returns to the scenario's setting.
+It publishes the change, then waits until every targeted alive agent reports it in its
+status (agents apply it at their next control step, within one beacon period), and
+prints when each one did, in sim time. Exit 0 when all acknowledged, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import time
+
+from rdv.comms import codec, keys
+from rdv.comms.config import ConfigError
+from rdv.comms.impairment import GilbertElliott, ImpairmentUpdate
+from rdv.comms.messages import TOOL_ID, AgentStatus, Clock, Netem
+from rdv.comms.session import CONTROL, Bus, add_session_arguments, options_from_args
+from rdv.deploy.status import SETTLE_S
+
+__all__ = ["add_arguments", "main", "update_from_args"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--swarm", required=True)
+    p.add_argument("--agent", type=int, default=None, metavar="ID",
+                   help="change only this agent's receive path (default: every agent)")
+    p.add_argument("--loss", type=float, default=None, metavar="P",
+                   help="independent loss probability, 0..1")
+    p.add_argument("--burst", type=float, nargs="+", default=None,
+                   metavar="P", help="Gilbert–Elliott bursty loss: P_GB P_BG [LOSS_BAD "
+                   "[LOSS_GOOD]] (per beacon; defaults 1 and 0)")
+    p.add_argument("--no-burst", action="store_true", help="remove bursty loss")
+    p.add_argument("--delay", type=float, default=None, metavar="S", help="delay, sim s")
+    p.add_argument("--jitter", type=float, default=None, metavar="S",
+                   help="jitter, sim s (uniform ± around the delay)")
+    p.add_argument("--range", type=float, default=None, metavar="M",
+                   help="communication range, m (inf: unlimited)")
+    p.add_argument("--reset", action="store_true",
+                   help="first return to the scenario's impairment")
+    p.add_argument("--wait", type=float, default=10.0, metavar="S",
+                   help="wall seconds to wait for the swarm and the acknowledgements")
+    add_session_arguments(p)
+
+
+def update_from_args(args: argparse.Namespace) -> ImpairmentUpdate:
+    ge = None
+    if args.burst is not None:
+        vals = list(args.burst)
+        if not 2 <= len(vals) <= 4:
+            raise ConfigError("--burst", "takes P_GB P_BG [LOSS_BAD [LOSS_GOOD]]")
+        p_gb, p_bg = vals[0], vals[1]
+        loss_bad = vals[2] if len(vals) > 2 else 1.0
+        loss_good = vals[3] if len(vals) > 3 else 0.0
+        try:
+            ge = GilbertElliott(p_gb=p_gb, p_bg=p_bg, loss_good=loss_good, loss_bad=loss_bad)
+        except ConfigError as err:
+            raise ConfigError("--burst", str(err)) from None
+    rng = args.range
+    range_off = rng is not None and rng == float("inf")
+    flags = {"loss": "--loss", "delay": "--delay", "jitter": "--jitter", "range": "--range",
+             "ge_off": "--no-burst"}
+    try:
+        return ImpairmentUpdate(loss=args.loss, ge=ge, ge_off=args.no_burst,
+                                delay_s=args.delay, jitter_s=args.jitter,
+                                range_m=None if range_off else rng, range_off=range_off)
+    except ConfigError as err:
+        raise ConfigError(flags.get(err.field, err.field), str(err).split(": ", 1)[-1]) from None
+
+
+def _alive_agents(bus: Bus, swarm: str, deadline: float, wanted: int | None) -> set[int]:
+    """The agents alive now, by liveliness queries repeated until none is new for
+    SETTLE_S (and ``wanted``, if given, is among them), or until ``deadline``.
+
+    One query is not enough in a mesh of peers: a peer that just joined hears (and
+    reaches) only the peers it is linked to so far, and links to the others come over
+    the next second or so. Through a router the first query already has them all."""
+    alive: set[int] = set()
+    settled_at = time.monotonic() + SETTLE_S
+    while True:
+        found = {i for k in bus.alive_tokens(keys.alive_all(swarm))
+                 if (i := keys.agent_id_from_key(k)) is not None}
+        now = time.monotonic()
+        if not found <= alive:
+            alive |= found
+            settled_at = now + SETTLE_S
+        if now >= deadline or (now >= settled_at and (wanted is None or wanted in alive)):
+            return alive
+        time.sleep(0.2)   # between queries: a poll of the swarm's presence, not a sync
+
+
+def main(args: argparse.Namespace) -> int:
+    update = update_from_args(args)
+    if update.empty and not args.reset:
+        raise ConfigError("--loss", "nothing to change (give --loss, --delay, --jitter, "
+                          "--range, --burst, --no-burst or --reset)")
+    try:
+        keys.check_swarm(args.swarm)
+    except ValueError as err:
+        raise ConfigError("--swarm", str(err)) from None
+    opts = options_from_args(args)
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    bus = Bus(opts)
+    try:
+        bus.subscribe(keys.clock(args.swarm), lambda k, p: inbox.put(("clock", p)))
+        bus.subscribe(keys.statuses_all(args.swarm), lambda k, p: inbox.put(("status", p)))
+        deadline = time.monotonic() + args.wait
+        clock = None
+        while clock is None and time.monotonic() < deadline:
+            try:
+                kind, payload = inbox.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if kind == "clock":
+                try:
+                    clock = codec.decode(payload, Clock)
+                except codec.DecodeError:
+                    pass
+        if clock is None:
+            print(f"rdv netem: no world clock from swarm {args.swarm!r} within {args.wait:g} s")
+            return 1
+        alive = _alive_agents(bus, args.swarm, deadline, args.agent)
+        targets = alive if args.agent is None else alive & {args.agent}
+        if not targets:
+            print(f"rdv netem: no alive agent to change (alive: {sorted(alive)})")
+            return 1
+        while True:   # the freshest clock before sending (sent_t ≤ the true send time)
+            try:
+                kind, payload = inbox.get_nowait()
+            except queue.Empty:
+                break
+            if kind == "clock":
+                try:
+                    c = codec.decode(payload, Clock)
+                except codec.DecodeError:
+                    continue
+                clock = c if c.t > clock.t else clock
+        nonce = int.from_bytes(os.urandom(7), "big") or 1
+        msg = Netem(src=TOOL_ID, seq=0, t=clock.t, nonce=nonce, target=args.agent,
+                    reset=args.reset, update=update)
+        bus.put(keys.netem(args.swarm), codec.encode(msg), CONTROL)
+        sent_t = clock.t
+        acked: dict[int, AgentStatus] = {}
+        while set(acked) < targets and time.monotonic() < deadline + args.wait:
+            try:
+                kind, payload = inbox.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if kind == "clock":
+                continue
+            try:
+                s = codec.decode(payload, AgentStatus)
+            except codec.DecodeError:
+                continue
+            if s.netem_nonce == nonce and s.src in targets and s.src not in acked:
+                acked[s.src] = s
+        for i in sorted(targets):
+            s = acked.get(i)
+            if s is None:
+                print(f"  agent {i}: no acknowledgement")
+            else:
+                print(f"  agent {i}: applied at t = {s.t:.3f} s ({s.t - sent_t:+.3f} s after "
+                      f"the change was sent): {s.impairment.describe()}")
+        ok = set(acked) >= targets
+        lag = max((s.t - sent_t for s in acked.values()), default=0.0)
+        print(f"rdv netem: {len(acked)}/{len(targets)} agents applied the change "
+              f"(latest {lag:.3f} s of sim time after it was sent at t = {sent_t:.3f} s)")
+        return 0 if ok else 1
+    finally:
+        bus.close()

@@ -1,0 +1,384 @@
+"""The only module that imports Rerun: recordings, the blueprint, and how a frame is drawn.
+
+Entity layout (timeline ``sim_time``, a duration in sim seconds):
+
+==============================  ==========================================================
+``map/agents``                  Points2D, the ground agents (M ≤ 2), coloured by kind,
+                                labelled by id (one batch per frame)
+``map/trails``                  LineStrips2D, where each ground agent has been
+``map/links``                   LineStrips2D, agent → each neighbour it used (this period)
+``map/eps``                     LineStrips2D, each agent's ε circle (toggle it in the view)
+``map/guidance``, ``map/command``  Arrows2D, guidance Uc and the command vector
+``world3d/agents``              Points3D, every agent (ground ones at z = 0)
+``world3d/links``, ``world3d/trails``  LineStrips3D
+``world3d/aircraft/<id>``       Transform3D (position, attitude) of each aircraft, with a
+                                static box and nose arrow as its body (x fwd, y left, z up)
+``metrics/d_xm``, ``metrics/diameter``, ``metrics/alive``   Scalars (the world's metrics)
+``monitor/alive_tokens``        Scalars, agents whose liveliness token the monitor sees
+``impairment/<setting>``        Scalars (min, max over agents) of loss, delay, jitter, range
+``agents/<id>/beacons``         Scalars (received, dropped), one entity per agent
+``agents/<id>/log``             TextLog, that agent's warnings (stale neighbours, failsafe...)
+``monitor/log``                 TextLog, the monitor's own (bad messages, once per source)
+==============================  ==========================================================
+
+Per-frame data is logged in batches (one call per entity per frame), never one call per
+agent per frame: a per-agent ``log`` costs ~0.2 ms, a 200-agent batch ~0.4 ms.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from rdv.deploy.swarm_view import Frame, Trails, kind_color
+
+__all__ = ["APP_ID", "TIMELINE", "MonitorLog", "SinkSpec", "blueprint", "close_recording",
+           "log_sim_run", "open_recording", "read_recording", "save_sim_rrd"]
+
+APP_ID = "rdv"
+TIMELINE = "sim_time"
+_CIRCLE = 24          # segments of an ε circle
+
+
+@dataclass(frozen=True)
+class SinkSpec:
+    """Where a recording goes: any of a file, a spawned viewer, a viewer at a URL, or a
+    gRPC server of our own (``serve``; its URL is printed)."""
+
+    rrd: Path | None = None
+    spawn: bool = False
+    connect: str | None = None
+    serve: bool = False
+
+    @property
+    def empty(self) -> bool:
+        return self.rrd is None and not self.spawn and self.connect is None and not self.serve
+
+
+def blueprint(air: bool = True) -> rrb.Blueprint:
+    """The layout at launch: map (and 3-D view) left, plots and logs right."""
+    left: list = [rrb.Spatial2DView(origin="/map", name="Map (ground agents)")]
+    if air:
+        left.append(rrb.Spatial3DView(origin="/world3d", name="3-D (aircraft, attitude)"))
+    right = [
+        rrb.TimeSeriesView(origin="/metrics", name="d_xm, diameter, alive",
+                           contents=["+ /metrics/**", "+ /monitor/alive_tokens"]),
+        rrb.TimeSeriesView(origin="/agents", name="Beacons per agent (received, dropped)"),
+        rrb.TimeSeriesView(origin="/impairment", name="Impairment (min, max over agents)"),
+        rrb.TextLogView(origin="/", name="Logs", contents=["+ /agents/**", "+ /monitor/log"]),
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2] if air else None),
+                       rrb.Vertical(*right, row_shares=[2, 2, 1, 2]), column_shares=[3, 2]),
+        rrb.TimePanel(state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
+
+
+def open_recording(spec: SinkSpec, *, air: bool = True, recording_id: str | None = None,
+                   name: str | None = None) -> tuple[rr.RecordingStream, str | None]:
+    """A recording stream writing to every sink of ``spec``; returns it and the URL of its
+    own gRPC server (``serve``), else None."""
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
+    bp = blueprint(air)
+    url = None
+    sinks: list = []
+    if spec.serve:
+        server = rr.GrpcServerSink()
+        url = server.uri
+        sinks.append(server)
+    if spec.spawn:
+        exe = Path(sys.executable).with_name("rerun")     # the venv's viewer, if PATH lacks it
+        rr.spawn(connect=False, executable_path=str(exe) if exe.exists() else None)
+        sinks.append(rr.GrpcSink())
+    if spec.connect is not None:
+        sinks.append(rr.GrpcSink(spec.connect))
+    if spec.rrd is not None:
+        spec.rrd.parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(str(spec.rrd)))
+    rec.set_sinks(*sinks, default_blueprint=bp)
+    if name:
+        rec.send_recording_name(name)
+    return rec, url
+
+
+def close_recording(rec: rr.RecordingStream, timeout_s: float = 30.0) -> None:
+    """Flush and close every sink (a file gets its footer: ``rerun rrd verify`` wants it)."""
+    try:
+        rec.flush(timeout_sec=timeout_s)
+    finally:
+        rec.disconnect()
+
+
+def _rgb(kinds: Sequence[str]) -> np.ndarray:
+    return np.asarray([kind_color(k) for k in kinds], dtype=np.uint8).reshape(-1, 3)
+
+
+def circles(centres: np.ndarray, radii: np.ndarray, segments: int = _CIRCLE) -> np.ndarray:
+    """(N, segments + 1, 2) closed polylines of circles."""
+    a = np.linspace(0.0, 2.0 * math.pi, segments + 1)
+    ring = np.stack([np.cos(a), np.sin(a)], axis=-1)                 # (S+1, 2)
+    return centres[:, None, :2] + radii[:, None, None] * ring[None, :, :]
+
+
+class MonitorLog:
+    """Draws frames and series into one recording (the monitor's side of Rerun)."""
+
+    def __init__(self, rec: rr.RecordingStream, agent_radius_m: float = 0.15,
+                 air: bool = True, trail_frames: int = 5) -> None:
+        self.rec = rec
+        self.trail_frames = max(1, trail_frames)    # trails drawn every this many frames
+        self._frames = 0
+        self.air = air                # also draw the 3-D view (world3d/...)
+        self.radius = agent_radius_m
+        self._aircraft: set[int] = set()
+        self._series: set[int] = set()
+        self._static_done = False
+
+    def _static(self) -> None:
+        if self._static_done:
+            return
+        r = self.rec
+        r.log("map/links", rr.LineStrips2D.from_fields(colors=[(120, 120, 120, 140)],
+                                                       radii=0.02), static=True)
+        r.log("map/eps", rr.LineStrips2D.from_fields(colors=[(90, 90, 90, 80)], radii=0.01),
+              static=True)
+        r.log("map/guidance", rr.Arrows2D.from_fields(colors=[(255, 200, 0)]), static=True)
+        r.log("map/command", rr.Arrows2D.from_fields(colors=[(255, 80, 255)]), static=True)
+        r.log("world3d/links", rr.LineStrips3D.from_fields(colors=[(120, 120, 120, 140)]),
+              static=True)
+        for name, color in (("d_xm", (230, 57, 70)), ("diameter", (66, 135, 245)),
+                            ("alive", (46, 184, 92))):
+            r.log(f"metrics/{name}", rr.SeriesLines(colors=[color], names=[name]), static=True)
+        r.log("monitor/alive_tokens", rr.SeriesLines(colors=[(150, 150, 150)],
+                                                     names=["alive tokens"]), static=True)
+        for name in ("loss", "delay_s", "jitter_s", "range_m"):
+            r.log(f"impairment/{name}", rr.SeriesLines(names=[f"{name} min", f"{name} max"]),
+                  static=True)
+        self._static_done = True
+
+    def time(self, t: float) -> None:
+        self.rec.set_time(TIMELINE, duration=float(t))
+
+    def frame(self, f: Frame, trails: Trails | None = None) -> None:
+        """Everything positional at ``f.t``: one batch per entity."""
+        self._static()
+        r = self.rec
+        self.time(f.t)
+        labels = [str(i) for i in f.ids.tolist()]
+        rgb = _rgb(f.kinds)
+        g = f.ground
+        gi = np.flatnonzero(g)
+        p2 = f.positions[gi, :2]
+        r.log("map/agents", rr.Points2D(p2, colors=rgb[gi], radii=self.radius,
+                                        labels=[labels[k] for k in gi], show_labels=True))
+        r.log("map/eps", rr.LineStrips2D(circles(p2, f.eps[gi])))
+        e = f.edges
+        if e.size:
+            eg = e[g[e[:, 0]] & g[e[:, 1]]]
+            strips = np.stack([f.positions[eg[:, 0], :2], f.positions[eg[:, 1], :2]], axis=1)
+        else:
+            strips = np.zeros((0, 2, 2))
+        r.log("map/links", rr.LineStrips2D(strips))
+        for ent, vec in (("map/guidance", f.guidance), ("map/command", f.command)):
+            ok = gi[np.isfinite(vec[gi]).all(axis=1)]
+            r.log(ent, rr.Arrows2D(origins=f.positions[ok, :2], vectors=vec[ok, :2]))
+        self._frames += 1
+        if trails is not None:
+            trails.update(f)
+        draw_trails = trails is not None and self._frames % self.trail_frames == 1 % \
+            self.trail_frames
+        if draw_trails:
+            tr = trails.strips(f.ids.tolist())
+            r.log("map/trails", rr.LineStrips2D([tr[k][:, :2] for k in gi], colors=rgb[gi],
+                                                radii=0.03))
+        if not (self.air or f.air.any()):
+            return
+        # 3-D: every agent, all edges, and each aircraft's pose
+        r.log("world3d/agents", rr.Points3D(f.positions, colors=rgb, radii=self.radius,
+                                            labels=labels, show_labels=bool(f.air.any())))
+        s3 = np.stack([f.positions[e[:, 0]], f.positions[e[:, 1]]], axis=1) if e.size else \
+            np.zeros((0, 2, 3))
+        r.log("world3d/links", rr.LineStrips3D(s3))
+        if draw_trails:
+            ai = np.flatnonzero(f.air)
+            if ai.size:
+                r.log("world3d/trails", rr.LineStrips3D([tr[k] for k in ai], colors=rgb[ai]))
+        ai = np.flatnonzero(f.air)
+        if ai.size:
+            q = f.quaternions()
+            for k in ai:
+                i = int(f.ids[k])
+                path = f"world3d/aircraft/{i}"
+                if i not in self._aircraft:
+                    self._aircraft.add(i)
+                    span = max(1.0, 20.0 * self.radius)
+                    r.log(f"{path}/body", rr.Boxes3D(half_sizes=[[span, span * 0.8, span * 0.1]],
+                                                     colors=[rgb[k]]), static=True)
+                    r.log(f"{path}/nose", rr.Arrows3D(vectors=[[2.0 * span, 0.0, 0.0]],
+                                                      colors=[rgb[k]]), static=True)
+                r.log(path, rr.Transform3D(translation=f.positions[k], quaternion=q[k]))
+
+    def metrics(self, t: Sequence[float], dxm: Sequence[float], diameter: Sequence[float],
+                alive: Sequence[float]) -> None:
+        """Every metrics row since the last frame, in one column batch per series."""
+        self._static()
+        if not len(t):
+            return
+        tc = rr.TimeColumn(TIMELINE, duration=np.asarray(t, dtype=np.float64))
+        for name, v in (("d_xm", dxm), ("diameter", diameter), ("alive", alive)):
+            self.rec.send_columns(f"metrics/{name}", indexes=[tc], columns=rr.Scalars.columns(
+                scalars=np.asarray(v, dtype=np.float64)))
+
+    def alive_tokens(self, t: float, n: int) -> None:
+        self._static()
+        self.time(t)
+        self.rec.log("monitor/alive_tokens", rr.Scalars(float(n)))
+
+    def impairment(self, t: float, ranges: dict[str, tuple[float, float]]) -> None:
+        self._static()
+        self.time(t)
+        for name, (lo, hi) in ranges.items():
+            self.rec.log(f"impairment/{name}", rr.Scalars([lo, hi]))
+
+    def beacons(self, t: float, agent_id: int, received: int, dropped: int) -> None:
+        self.time(t)
+        path = f"agents/{agent_id}/beacons"
+        if agent_id not in self._series:
+            self._series.add(agent_id)
+            self.rec.log(path, rr.SeriesLines(names=[f"{agent_id} received",
+                                                     f"{agent_id} dropped"]), static=True)
+        self.rec.log(path, rr.Scalars([float(received), float(dropped)]))
+
+    def agent_text(self, t: float, agent_id: int, level: str, text: str) -> None:
+        self.time(t)
+        self.rec.log(f"agents/{agent_id}/log", rr.TextLog(text, level=level))
+
+    def monitor_text(self, t: float, level: str, text: str) -> None:
+        self.time(t)
+        self.rec.log("monitor/log", rr.TextLog(text, level=level))
+
+    def flush(self) -> None:
+        self.rec.flush()
+
+    def close(self) -> None:
+        close_recording(self.rec)
+
+
+def log_sim_run(rec: rr.RecordingStream, times_s: np.ndarray, positions_m: np.ndarray,
+                kinds: Sequence[str], eps_m: np.ndarray, *, guidance: np.ndarray | None = None,
+                metric_times_s: np.ndarray | None = None,
+                metrics: dict[str, np.ndarray] | None = None,
+                trail_points: int = 200, agent_radius_m: float = 0.15) -> None:
+    """A whole-swarm run in column batches (``send_columns``): a handful of calls in all.
+
+    times_s (T,), positions_m (T, N, M) with M ≤ 3, kinds (N,), eps_m (N,), guidance
+    (T, N, M) or None; metrics: name → (T',) series at ``metric_times_s`` (T',).
+    Colours, labels and radii are static (they do not change during a run).
+    """
+    T, N, M = positions_m.shape
+    ids = [str(i) for i in range(N)]
+    rgb = _rgb(kinds)
+    tcol = rr.TimeColumn(TIMELINE, duration=np.asarray(times_s, dtype=np.float64))
+    air = M == 3
+    if not air:
+        p2 = positions_m if M == 2 else np.concatenate([positions_m, np.zeros((T, N, 1))], 2)
+        rec.log("map/agents", rr.Points2D.from_fields(colors=rgb, labels=ids,
+                                                      radii=agent_radius_m,
+                                                      show_labels=N <= 60), static=True)
+        rec.send_columns("map/agents", indexes=[tcol], columns=rr.Points2D.columns(
+            positions=p2.reshape(T * N, 2)).partition([N] * T))
+        eps = np.broadcast_to(np.asarray(eps_m, dtype=np.float64), (N,))
+        if N * T <= 200_000:            # ε circles cost 25 points each: small runs only
+            ring = np.linspace(0.0, 2.0 * math.pi, _CIRCLE + 1)
+            ring = np.stack([np.cos(ring), np.sin(ring)], -1)
+            pts = p2[:, :, None, :] + eps[None, :, None, None] * ring[None, None]  # T,N,S,2
+            rec.log("map/eps", rr.LineStrips2D.from_fields(colors=[(90, 90, 90, 80)],
+                                                           radii=0.01), static=True)
+            rec.send_columns("map/eps", indexes=[tcol], columns=rr.LineStrips2D.columns(
+                strips=list(pts.reshape(T * N, _CIRCLE + 1, 2))).partition([N] * T))
+        if guidance is not None:
+            g2 = guidance[..., :2] if M == 2 else np.concatenate(
+                [guidance, np.zeros((T, N, 1))], 2)
+            rec.log("map/guidance", rr.Arrows2D.from_fields(colors=[(255, 200, 0)]),
+                    static=True)
+            rec.send_columns("map/guidance", indexes=[tcol], columns=rr.Arrows2D.columns(
+                origins=p2.reshape(T * N, 2), vectors=g2.reshape(T * N, 2)).partition([N] * T))
+        if trail_points > 1 and T > 1:
+            # Trails: each agent's whole path (at most ``trail_points`` samples), static,
+            # so the moving points run along them (one call, not one per step).
+            k = np.unique(np.round(np.linspace(0, T - 1, min(T, trail_points))).astype(int))
+            rec.log("map/trails", rr.LineStrips2D(list(np.swapaxes(p2[k], 0, 1)), colors=rgb,
+                                                  radii=0.03), static=True)
+    else:
+        rec.log("world3d/agents", rr.Points3D.from_fields(colors=rgb, labels=ids,
+                                                          radii=agent_radius_m), static=True)
+        rec.send_columns("world3d/agents", indexes=[tcol], columns=rr.Points3D.columns(
+            positions=positions_m.reshape(T * N, 3)).partition([N] * T))
+    if metrics:
+        mt = rr.TimeColumn(TIMELINE, duration=np.asarray(metric_times_s, dtype=np.float64))
+        for name, series in metrics.items():
+            rec.log(f"metrics/{name}", rr.SeriesLines(names=[name]), static=True)
+            rec.send_columns(f"metrics/{name}", indexes=[mt],
+                             columns=rr.Scalars.columns(scalars=np.asarray(series, np.float64)))
+
+
+def read_recording(path: Path | str) -> dict[str, dict[str, list]]:
+    """A recording's contents by entity, through Rerun's own reader (``rerun.chunk``).
+
+    Returns ``{entity path: {"sim_time": [s, ...], "<Archetype:component>": [row, ...],
+    "static:<Archetype:component>": [row, ...]}}``; rows are Python lists (one per logged
+    row, in file order). For tests and tools; it loads the whole file.
+    """
+    from rerun.chunk import RrdReader
+
+    out: dict[str, dict[str, list]] = {}
+    for chunk in RrdReader(str(path)).stream():
+        rb = chunk.to_record_batch()
+        ent = out.setdefault(chunk.entity_path, {})
+        names = rb.schema.names
+        for name in names:
+            if name.startswith("rerun.controls") or name == "log_time":
+                continue
+            col = rb.column(name)
+            if name == TIMELINE:
+                values = [v / 1e9 for v in col.cast("int64").to_pylist()]
+            else:
+                values = col.to_pylist()
+            key = f"static:{name}" if chunk.is_static and name != TIMELINE else name
+            ent.setdefault(key, []).extend(values)
+    return out
+
+
+_SIM_KINDS = {"single": "single_integrator", "double": "double_integrator", "car": "car",
+              "pointmass_aircraft": "pointmass_aircraft"}
+
+
+def save_sim_rrd(result, path: Path, name: str | None = None) -> Path:
+    """Write a whole-swarm run (:class:`rdv.world.sim.SimResult` with a recorded trajectory) to
+    ``path`` in column batches; returns the path."""
+    cfg = result.config
+    P = np.asarray(result.trajectory_m, dtype=np.float64)
+    if P.ndim != 3 or P.shape[0] == 0:
+        raise ValueError("the run kept no trajectory (record_every = 0)")
+    _, N, M = P.shape
+    rec, _ = open_recording(SinkSpec(rrd=Path(path)), air=M == 3,
+                            name=name or f"rdv sim: {N} agents, ε = {cfg.eps_m:g}, L = {cfg.L}")
+    kind = _SIM_KINDS.get(cfg.dynamics, cfg.dynamics)
+    dt = float(cfg.dt_s)
+    steps = np.arange(np.asarray(result.diameter_m).size)
+    log_sim_run(rec, np.asarray(result.trajectory_steps, dtype=np.float64) * dt, P,
+                [kind] * N, np.full(N, float(cfg.eps_m)),
+                guidance=result.guidance_trajectory, metric_times_s=steps * dt,
+                metrics={"diameter": np.asarray(result.diameter_m),
+                         "d_xm": np.asarray(result.dxm_m)})
+    close_recording(rec)
+    return Path(path)

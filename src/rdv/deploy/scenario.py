@@ -1,0 +1,567 @@
+"""Scenario files (TOML): the swarm, the world's rules, impairment, convergence.
+
+``load_scenario(path)`` returns a validated, frozen :class:`Scenario`, or raises
+ConfigError naming the file and the field (``ten.toml: agents[3].eps: must be ≥ 0``).
+Unknown keys are errors too, so a typo never passes silently. Shipped scenarios live in
+``deploy/scenarios/`` and can be named without the path: ``rdv up ten``.
+
+Format (every key optional except the agents; units: m, s, Hz)::
+
+    name = "ten"                  # default: the file's stem
+    description = "..."
+    dim = 2                       # M, 1..3
+
+    [world]
+    dt = 0.01                     # integration step, sim s (100 Hz)
+    speed = 0.0                   # default for `rdv up` (0: lockstep, as fast as possible)
+    odom_rate = 10.0              # odometry per sim second (more when agents ask)
+    metrics_rate = 4.0
+    clock_rate = 10.0
+    command_timeout = 0.5         # failsafe: zero command when the latest is older
+    lockstep_deadline = 2.0       # wall s to wait for one agent's command in lockstep
+    start_timeout = 60.0          # wall s to wait for the agents to join
+    [world.bodies.double_integrator]   # per-kind body parameters (when the kind has any)
+
+    [convergence]
+    delta = 0.1                   # δ: converged when the diameter ≤ δ ...
+    hold = 1.0                    # ... for this long (sim s)
+    timeout = 300.0               # sim s; `rdv up --timeout` overrides
+    eps = 1.0                     # ε for d_xm (default: the agents' ε if shared, else min)
+
+    [agent_defaults]              # for every agent unless it says otherwise
+    kind = "single_integrator"
+    eps = 1.0
+    L = 1
+    gains = 1.0                   # or one per rank: [1.0, 0.5]
+    rate = 10.0                   # beacon rate
+    control_rate = 10.0           # guidance/command rate (≥ rate; default: rate)
+    stale = 2.0                   # neighbour-table staleness, sim s
+    [agent_defaults.control]      # the kind's controller parameters
+
+    [impairment]                  # every agent's receive path
+    loss = 0.0
+    delay = 0.0
+    jitter = 0.0
+    range = 15.0                  # omit for unlimited
+    seed = 0
+    [impairment.gilbert_elliott]
+    p_gb = 0.05
+    p_bg = 0.3
+    loss_good = 0.0
+    loss_bad = 1.0
+
+    geodetic_origin = [47.4, 8.5, 400.0]   # lat°, lon°, alt m: the swarm's one local
+                                  # ENU frame (required with fixed_wing agents)
+
+    [[agents]]                    # explicit agents ...
+    id = 0
+    position = [1.0, 2.0]
+    heading = 0.0                 # optional
+    join_at = 0.0                 # sim s; `rdv up` starts it then (late join)
+    # and any [agent_defaults] key to override it
+
+Fixed-wing agents (``kind = "fixed_wing"``) fly a MAVLink vehicle (a ``rdv uav-bridge``
+that ``rdv up`` starts for each), not a world body: they need ``dim = 3``, a
+``geodetic_origin``, ids 1..254 (the MAVLink system id) and a position whose z is the
+altitude above the origin (held throughout, so the scenario separates them); heading
+is ENU (counter-clockwise from east). Extra keys, also in [agent_defaults]:
+``aircraft`` (JSBSim model, default "c172x"), ``airspeed`` (start TAS m/s, default the
+control's cruise_mps), ``backend`` ("jsbsim" or "pointmass"). Every fixed-wing agent
+must share one loiter radius. Convergence for them: every aircraft within R + δ of one
+common centre (world.metrics.orbit_convergence), held for ``hold``.
+
+    [random_agents]               # ... and/or generated ones (after the explicit ones)
+    count = 30
+    box = 30.0                    # uniform in [0, box]^M (or [lo, hi])
+    seed = 1
+    first_id = 0
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rdv.agent.controllers import CONTROLLERS
+from rdv.agent.core import AgentParams
+from rdv.comms.config import ConfigError, field_float, field_int
+from rdv.comms.impairment import GilbertElliott, ImpairmentConfig
+from rdv.comms.messages import MAX_ABS_POSITION_M
+from rdv.uav_bridge.geodesy import GeodeticPoint
+from rdv.world.bodies import BODIES, InitialPose
+from rdv.world.core import BodyInit, WorldParams
+
+__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "WorldSettings",
+           "find_scenario", "load_scenario", "parse_scenario", "shipped_scenarios"]
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+VEHICLE_KINDS = ("fixed_wing",)       # agents whose body is a MAVLink vehicle, not the world's
+KINDS = tuple(sorted((set(BODIES) & set(CONTROLLERS)) | set(VEHICLE_KINDS)))
+BACKENDS = ("jsbsim", "pointmass")
+
+
+@dataclass(frozen=True)
+class WorldSettings:
+    dt_s: float = 0.01
+    speed: float = 0.0
+    odom_rate_hz: float = 10.0
+    metrics_rate_hz: float = 4.0
+    clock_rate_hz: float = 10.0
+    command_timeout_s: float = 0.5
+    lockstep_deadline_wall_s: float = 2.0
+    start_timeout_wall_s: float = 60.0
+    body_params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+
+
+@dataclass(frozen=True)
+class Convergence:
+    delta_m: float = 0.1
+    hold_s: float = 1.0
+    timeout_s: float = 300.0
+    eps_m: float | None = None
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """The simulated vehicle of a fixed-wing agent (what `rdv up` starts a bridge with)."""
+
+    aircraft: str = "c172x"
+    airspeed_mps: float = 50.0
+    backend: str = "jsbsim"
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One agent: its parameters (which include its impairment), pose and join time."""
+
+    params: AgentParams
+    pose: InitialPose
+    join_at_s: float = 0.0
+    vehicle: VehicleSpec | None = None
+
+    @property
+    def agent_id(self) -> int:
+        return self.params.agent_id
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    dim: int
+    agents: tuple[AgentSpec, ...]
+    world: WorldSettings = field(default_factory=WorldSettings)
+    convergence: Convergence = field(default_factory=Convergence)
+    impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
+    description: str = ""
+    geodetic_origin: GeodeticPoint | None = None
+
+    @property
+    def vehicle_agents(self) -> tuple[AgentSpec, ...]:
+        """The agents that fly a MAVLink vehicle (no world body)."""
+        return tuple(a for a in self.agents if a.params.kind in VEHICLE_KINDS)
+
+    @functools.cached_property
+    def vehicle_ids(self) -> frozenset[int]:
+        """The ids of :attr:`vehicle_agents`."""
+        return frozenset(a.agent_id for a in self.vehicle_agents)
+
+    @property
+    def loiter_radius_m(self) -> float | None:
+        """The fixed-wing agents' common orbit radius R (None without such agents)."""
+        v = self.vehicle_agents
+        return _loiter_radius(v[0].params) if v else None
+
+    def agent(self, agent_id: int) -> AgentSpec:
+        for a in self.agents:
+            if a.agent_id == agent_id:
+                return a
+        raise KeyError(agent_id)
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        return tuple(a.agent_id for a in self.agents)
+
+    @property
+    def metrics_eps_m(self) -> float:
+        if self.convergence.eps_m is not None:
+            return self.convergence.eps_m
+        return min((a.params.eps_m for a in self.agents), default=0.0)
+
+    def world_params(self, speed: float | None = None, max_time_s: float | None = None
+                     ) -> WorldParams:
+        w = self.world
+        return WorldParams(
+            dim=self.dim,
+            bodies=tuple(BodyInit(a.agent_id, a.params.kind, a.pose, a.join_at_s)
+                         for a in self.agents if a.params.kind not in VEHICLE_KINDS),
+            dt_s=w.dt_s, speed=w.speed if speed is None else speed,
+            odom_rate_hz=w.odom_rate_hz, clock_rate_hz=w.clock_rate_hz,
+            metrics_rate_hz=w.metrics_rate_hz, command_timeout_s=w.command_timeout_s,
+            lockstep_deadline_wall_s=w.lockstep_deadline_wall_s,
+            start_timeout_wall_s=w.start_timeout_wall_s, metrics_eps_m=self.metrics_eps_m,
+            body_params=w.body_params, max_time_s=max_time_s)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def shipped_scenarios() -> list[Path]:
+    return sorted(SCENARIO_DIR.glob("*.toml"))
+
+
+def find_scenario(name_or_path: str | Path) -> Path:
+    """A path as given, or the shipped scenario of that name (``ten`` → scenarios/ten.toml)."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    for cand in (SCENARIO_DIR / p.name, SCENARIO_DIR / f"{p.name}.toml"):
+        if cand.is_file() and str(p.parent) in ("", "."):
+            return cand
+    names = ", ".join(s.stem for s in shipped_scenarios())
+    raise ConfigError("scenario", f"no such file: {name_or_path} (shipped: {names})")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    p = find_scenario(path)
+    src = str(p)
+    try:
+        with open(p, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError("toml", f"not valid TOML ({err})", src) from None
+    except OSError as err:
+        raise ConfigError("scenario", f"cannot read ({err.strerror})", src) from None
+    return parse_scenario(data, src, default_name=p.stem)
+
+
+class _Ctx:
+    """Reads one TOML table, naming the file and dotted field in every error."""
+
+    def __init__(self, data: Any, where: str, source: str) -> None:
+        self.where = where
+        self.source = source
+        if not isinstance(data, dict):
+            raise ConfigError(where or "scenario", "must be a table", source)
+        self.data = data
+
+    def path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def error(self, key: str, message: str) -> ConfigError:
+        return ConfigError(self.path(key), message, self.source)
+
+    def only(self, allowed: tuple[str, ...]) -> None:
+        for k in self.data:
+            if k not in allowed:
+                raise self.error(k, f"unknown key (allowed: {', '.join(allowed)})")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def get(self, key: str, check: Callable[[Any, str], Any], default: Any = None) -> Any:
+        if key not in self.data:
+            return default
+        try:
+            return check(self.data[key], self.path(key))
+        except ConfigError as err:
+            raise ConfigError(err.field, str(err).split(": ", 1)[-1], self.source) from None
+
+    def sub(self, key: str) -> _Ctx | None:
+        if key not in self.data:
+            return None
+        return _Ctx(self.data[key], self.path(key), self.source)
+
+
+def _num(lo: float | None = None, hi: float | None = None, lo_excl: bool = False
+         ) -> Callable[[Any, str], float]:
+    return lambda v, f: field_float(v, f, min_value=lo, max_value=hi, min_exclusive=lo_excl)
+
+
+def _integer(lo: int | None = None, hi: int | None = None) -> Callable[[Any, str], int]:
+    return lambda v, f: field_int(v, f, min_value=lo, max_value=hi)
+
+
+def _string(v: Any, f: str) -> str:
+    if not isinstance(v, str):
+        raise ConfigError(f, f"must be a string, got {v!r}")
+    return v
+
+
+def _kind(v: Any, f: str) -> str:
+    if v not in KINDS:
+        raise ConfigError(f, f"unknown kind {v!r}; known: {', '.join(KINDS)}")
+    return v
+
+
+def _vector(dim: int) -> Callable[[Any, str], tuple[float, ...]]:
+    def check(v: Any, f: str) -> tuple[float, ...]:
+        if not isinstance(v, list) or len(v) != dim:
+            raise ConfigError(f, f"must be a list of {dim} numbers (dim = {dim}), got {v!r}")
+        return tuple(field_float(x, f, min_value=-MAX_ABS_POSITION_M,
+                                 max_value=MAX_ABS_POSITION_M) for x in v)
+    return check
+
+
+def _gains(v: Any, f: str) -> tuple[float, ...]:
+    vals = v if isinstance(v, list) else [v]
+    if not vals:
+        raise ConfigError(f, "must be a number or a non-empty list")
+    return tuple(field_float(x, f, min_value=0.0, min_exclusive=True) for x in vals)
+
+
+_AGENT_KEYS = ("kind", "eps", "L", "gains", "rate", "control_rate", "stale", "control")
+_VEHICLE_KEYS = ("aircraft", "airspeed", "backend")
+
+
+def _vehicle_fields(ctx: _Ctx) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if ctx.has("aircraft"):
+        out["aircraft"] = ctx.get("aircraft", _string)
+    if ctx.has("airspeed"):
+        out["airspeed_mps"] = ctx.get("airspeed", _num(10.0, 150.0))
+    if ctx.has("backend"):
+        def backend(v: Any, f: str) -> str:
+            if v not in BACKENDS:
+                raise ConfigError(f, f"must be one of {', '.join(BACKENDS)}, got {v!r}")
+            return v
+        out["backend"] = ctx.get("backend", backend)
+    return out
+
+
+def _loiter_radius(params: AgentParams) -> float:
+    return float(CONTROLLERS[params.kind].make_params(dict(params.control)).loiter_radius_m)
+
+
+def _geodetic_origin(v: Any, f: str) -> GeodeticPoint:
+    if not isinstance(v, list) or len(v) not in (2, 3):
+        raise ConfigError(f, f"must be [lat_deg, lon_deg] or [lat_deg, lon_deg, alt_m], got {v!r}")
+    lat = field_float(v[0], f, min_value=-89.0, max_value=89.0)
+    lon = field_float(v[1], f, min_value=-180.0, max_value=180.0)
+    alt = field_float(v[2], f, min_value=-500.0, max_value=9000.0) if len(v) == 3 else 0.0
+    return GeodeticPoint.from_degrees(lat, lon, alt)
+
+
+def _agent_fields(ctx: _Ctx) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    if ctx.has("kind"):
+        out["kind"] = ctx.get("kind", _kind)
+    if ctx.has("eps"):
+        out["eps_m"] = ctx.get("eps", _num(0.0))
+    if ctx.has("L"):
+        out["L"] = ctx.get("L", _integer(1, 10_000))
+    if ctx.has("gains"):
+        out["gains"] = ctx.get("gains", _gains)
+    if ctx.has("rate"):
+        out["rate_hz"] = ctx.get("rate", _num(0.0, 1000.0, lo_excl=True))
+    if ctx.has("control_rate"):
+        out["control_rate_hz"] = ctx.get("control_rate", _num(0.0, 1000.0, lo_excl=True))
+    if ctx.has("stale"):
+        out["stale_s"] = ctx.get("stale", _num(0.0, lo_excl=True))
+    control = ctx.sub("control")
+    if control is not None:
+        out["control"] = tuple(sorted(control.data.items()))
+    return out
+
+
+def _impairment(ctx: _Ctx | None) -> ImpairmentConfig:
+    if ctx is None:
+        return ImpairmentConfig()
+    ctx.only(("loss", "delay", "jitter", "range", "seed", "gilbert_elliott"))
+    ge = None
+    gctx = ctx.sub("gilbert_elliott")
+    if gctx is not None:
+        gctx.only(("p_gb", "p_bg", "loss_good", "loss_bad"))
+        for k in ("p_gb", "p_bg"):
+            if not gctx.has(k):
+                raise gctx.error(k, "required")
+        prob = _num(0.0, 1.0)
+        try:
+            ge = GilbertElliott(p_gb=gctx.get("p_gb", prob), p_bg=gctx.get("p_bg", prob),
+                                loss_good=gctx.get("loss_good", prob, 0.0),
+                                loss_bad=gctx.get("loss_bad", prob, 1.0))
+        except ConfigError as err:
+            raise gctx.error(err.field, str(err).split(": ", 1)[-1]) from None
+    return ImpairmentConfig(loss=ctx.get("loss", _num(0.0, 1.0), 0.0), ge=ge,
+                            delay_s=ctx.get("delay", _num(0.0, 1e6), 0.0),
+                            jitter_s=ctx.get("jitter", _num(0.0, 1e6), 0.0),
+                            range_m=ctx.get("range", _num(0.0, lo_excl=True), math.inf),
+                            seed=ctx.get("seed", _integer(0, 2**63 - 1), 0))
+
+
+def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "scenario"
+                   ) -> Scenario:
+    """Validate a parsed TOML document (see the module docstring for the format)."""
+    top = _Ctx(dict(data), "", source)
+    top.only(("name", "description", "dim", "world", "convergence", "agent_defaults",
+              "impairment", "agents", "random_agents", "geodetic_origin"))
+    origin = top.get("geodetic_origin", _geodetic_origin, None)
+    name = top.get("name", _string, default_name)
+    dim = top.get("dim", _integer(1, 3), 2)
+
+    world = WorldSettings()
+    wctx = top.sub("world")
+    if wctx is not None:
+        wctx.only(("dt", "speed", "odom_rate", "metrics_rate", "clock_rate", "command_timeout",
+                   "lockstep_deadline", "start_timeout", "bodies"))
+        rate = _num(0.0, 10_000.0, lo_excl=True)
+        body_params: list[tuple[str, tuple[tuple[str, Any], ...]]] = []
+        bctx = wctx.sub("bodies")
+        if bctx is not None:
+            for kind, table in bctx.data.items():
+                _kind(kind, bctx.path(kind))
+                kctx = _Ctx(table, bctx.path(kind), source)
+                try:
+                    BODIES[kind].make_params(dict(kctx.data))
+                except ConfigError as err:
+                    raise kctx.error(err.field, str(err).split(": ", 1)[-1]) from None
+                body_params.append((kind, tuple(sorted(kctx.data.items()))))
+        world = WorldSettings(
+            dt_s=wctx.get("dt", _num(0.0, 10.0, lo_excl=True), 0.01),
+            speed=wctx.get("speed", _num(0.0, 1e6), 0.0),
+            odom_rate_hz=wctx.get("odom_rate", rate, 10.0),
+            metrics_rate_hz=wctx.get("metrics_rate", rate, 4.0),
+            clock_rate_hz=wctx.get("clock_rate", rate, 10.0),
+            command_timeout_s=wctx.get("command_timeout", _num(0.0, lo_excl=True), 0.5),
+            lockstep_deadline_wall_s=wctx.get("lockstep_deadline", _num(0.0, lo_excl=True), 2.0),
+            start_timeout_wall_s=wctx.get("start_timeout", _num(0.0), 60.0),
+            body_params=tuple(body_params))
+
+    conv = Convergence()
+    cctx = top.sub("convergence")
+    if cctx is not None:
+        cctx.only(("delta", "hold", "timeout", "eps"))
+        conv = Convergence(delta_m=cctx.get("delta", _num(0.0, lo_excl=True), 0.1),
+                           hold_s=cctx.get("hold", _num(0.0), 1.0),
+                           timeout_s=cctx.get("timeout", _num(0.0, lo_excl=True), 300.0),
+                           eps_m=cctx.get("eps", _num(0.0), None))
+
+    impairment = _impairment(top.sub("impairment"))
+    defaults: dict[str, Any] = {}
+    vehicle_defaults: dict[str, Any] = {}
+    dctx = top.sub("agent_defaults")
+    if dctx is not None:
+        dctx.only((*_AGENT_KEYS, *_VEHICLE_KEYS))
+        defaults = _agent_fields(dctx)
+        vehicle_defaults = _vehicle_fields(dctx)
+
+    raw: list[tuple[str, dict[str, Any], InitialPose, float]] = []
+    vehicle_fields: dict[str, dict[str, Any]] = {}
+    agents_data = data.get("agents", [])
+    if not isinstance(agents_data, list):
+        raise ConfigError("agents", "must be an array of tables ([[agents]])", source)
+    seen: dict[int, str] = {}
+    for n, entry in enumerate(agents_data):
+        actx = _Ctx(entry, f"agents[{n}]", source)
+        actx.only(("id", "position", "heading", "velocity", "join_at", *_AGENT_KEYS,
+                   *_VEHICLE_KEYS))
+        vehicle_fields[actx.where] = {**vehicle_defaults, **_vehicle_fields(actx)}
+        for k in ("id", "position"):
+            if not actx.has(k):
+                raise actx.error(k, "required")
+        agent_id = actx.get("id", _integer(0, 2**31 - 1))
+        if agent_id in seen:
+            raise actx.error("id", f"{agent_id} is already used by {seen[agent_id]}")
+        seen[agent_id] = actx.where
+        pose = InitialPose(position=actx.get("position", _vector(dim)),
+                           heading=actx.get("heading", _num(-2 * math.pi, 2 * math.pi)),
+                           velocity=actx.get("velocity", _vector(dim)))
+        fields_ = {**defaults, **_agent_fields(actx), "agent_id": agent_id}
+        raw.append((actx.where, fields_, pose, actx.get("join_at", _num(0.0), 0.0)))
+
+    rctx = top.sub("random_agents")
+    if rctx is not None:
+        rctx.only(("count", "box", "seed", "first_id"))
+        if not rctx.has("count"):
+            raise rctx.error("count", "required")
+        count = rctx.get("count", _integer(1, 100_000))
+        box = rctx.get("box", _box, (0.0, 30.0))
+        seed = rctx.get("seed", _integer(0, 2**63 - 1), 0)
+        first = rctx.get("first_id", _integer(0, 2**31 - 1), 0)
+        rng = np.random.default_rng(seed)
+        pos = rng.uniform(box[0], box[1], size=(count, dim))
+        for k in range(count):
+            agent_id = first + k
+            if agent_id in seen:
+                raise rctx.error("first_id", f"generated id {agent_id} is already used by "
+                                 f"{seen[agent_id]}")
+            seen[agent_id] = f"random_agents[{k}]"
+            raw.append((f"random_agents[{k}]", {**defaults, "agent_id": agent_id},
+                        InitialPose(position=tuple(pos[k].tolist())), 0.0))
+    if not raw:
+        raise ConfigError("agents", "the scenario has no agents ([[agents]] or "
+                          "[random_agents])", source)
+
+    agents = []
+    for where, fields_, pose, join_at in raw:
+        try:
+            params = AgentParams(**fields_, impairment=impairment)
+        except ConfigError as err:
+            raise ConfigError(f"{where}.{err.field}", str(err).split(": ", 1)[-1],
+                              source) from None
+        vehicle = None
+        if params.kind in VEHICLE_KINDS:
+            vehicle = _vehicle_spec(where, params, pose, dim, origin,
+                                    vehicle_fields.get(where, vehicle_defaults), source)
+        agents.append(AgentSpec(params=params, pose=pose, join_at_s=join_at, vehicle=vehicle))
+    if not any(a.join_at_s == 0.0 for a in agents):
+        raise ConfigError("agents", "at least one agent must start at join_at = 0", source)
+    radii = {a.agent_id: _loiter_radius(a.params) for a in agents
+             if a.params.kind in VEHICLE_KINDS}
+    if len({round(r, 6) for r in radii.values()}) > 1:
+        raise ConfigError("agent_defaults.control.loiter_radius_m", "every fixed_wing agent "
+                          "must share one loiter radius (their neighbours' orbit centres are "
+                          f"computed with it); got {radii}", source)
+    return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
+                    convergence=conv, impairment=impairment,
+                    description=top.get("description", _string, ""), geodetic_origin=origin)
+
+
+def _vehicle_spec(where: str, params: AgentParams, pose: InitialPose, dim: int,
+                  origin: GeodeticPoint | None, fields_: dict[str, Any], source: str
+                  ) -> VehicleSpec:
+    """Check a fixed-wing agent against what its bridge can fly; its VehicleSpec."""
+    if dim != 3:
+        raise ConfigError("dim", f"{where} is fixed_wing: the scenario needs dim = 3 "
+                          f"(x east, y north, z up), got {dim}", source)
+    if origin is None:
+        raise ConfigError("geodetic_origin", f"required: {where} is fixed_wing and the "
+                          "swarm's local frame needs one geodetic origin", source)
+    if not 1 <= params.agent_id <= 254:
+        raise ConfigError(f"{where}.id", "a fixed_wing agent's id is its vehicle's MAVLink "
+                          f"system id, 1..254; got {params.agent_id}", source)
+    alt = origin.alt_m + pose.position[2]
+    if not 30.0 <= alt <= 4000.0:
+        raise ConfigError(f"{where}.position", f"altitude {alt:g} m MSL (origin + z) must be "
+                          "in [30, 4000] m", source)
+    cruise = CONTROLLERS[params.kind].make_params(dict(params.control)).cruise_mps
+    spec = VehicleSpec(**{"airspeed_mps": cruise, **fields_})
+    if spec.backend == "jsbsim":
+        from rdv.uav_bridge.jsbsim_backend import AIRFRAMES
+
+        if spec.aircraft not in AIRFRAMES:
+            raise ConfigError(f"{where}.aircraft", f"no tuned bridge for {spec.aircraft!r}; "
+                              f"supported: {', '.join(sorted(AIRFRAMES))}", source)
+    elif spec.aircraft not in ("c172x", "c172p"):
+        raise ConfigError(f"{where}.aircraft", "the point-mass backend models c172x or "
+                          f"c172p, got {spec.aircraft!r}", source)
+    return spec
+
+
+def _box(v: Any, f: str) -> tuple[float, float]:
+    if isinstance(v, list):
+        if len(v) != 2:
+            raise ConfigError(f, f"must be a size or [lo, hi], got {v!r}")
+        lo, hi = (field_float(x, f) for x in v)
+    else:
+        lo, hi = 0.0, field_float(v, f, min_value=0.0, min_exclusive=True)
+    if not hi > lo:
+        raise ConfigError(f, f"needs hi > lo, got {v!r}")
+    return lo, hi

@@ -1,0 +1,141 @@
+"""``rdv status --swarm NAME [--wait S] [--json]``: who is alive, and their tables.
+
+It asks Zenoh for the swarm's liveliness tokens (the world's and each agent's), then
+listens to the agents' status messages until it has one from every alive agent (or
+``--wait`` wall seconds pass) and prints one line per agent: table size (neighbours
+heard), the neighbours used, and the beacon counters. Exit 0 if the swarm was found.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import queue
+import time
+
+from rdv.comms import codec, keys
+from rdv.comms.config import ConfigError
+from rdv.comms.messages import AgentStatus, Clock, Metrics
+from rdv.comms.session import Bus, add_session_arguments, options_from_args
+
+__all__ = ["FIND_S", "SETTLE_S", "add_arguments", "collect", "main"]
+
+FIND_S = 15.0   # wall seconds to hear anything from the swarm before "not found"
+SETTLE_S = 1.0  # wall seconds with no new agent before the alive set counts as complete
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--swarm", required=True)
+    p.add_argument("--wait", type=float, default=5.0, metavar="S",
+                   help="wall seconds to wait, once the swarm is heard, for every alive agent's "
+                        f"status (default 5; the swarm itself is waited for up to {FIND_S:g} s)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_session_arguments(p)
+
+
+def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict:
+    """Alive agents, world presence, latest status per agent, latest clock and metrics.
+
+    Presence comes from liveliness subscribers (with history), and from one liveliness
+    query once the first message from the swarm has arrived: a query sent earlier, before
+    this session has exchanged declarations with the swarm, would find nothing, and the
+    subscriber's history can arrive after that first message. It returns once a message
+    from the swarm has been heard (so declarations have arrived) and every alive rdv.agent's
+    status is in, or ``wait_s`` wall seconds after the first message; a swarm that says
+    nothing for ``find_s`` (at least ``wait_s``) wall seconds is reported as not found.
+    Joining a mesh of peers can take seconds on a loaded machine, so the two waits are
+    separate; and a newly joined peer hears only the peers it is linked to so far, so
+    it also waits until no new agent has appeared for SETTLE_S.
+    """
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    bus.subscribe(keys.statuses_all(swarm), lambda k, p: inbox.put(("status", p)))
+    bus.subscribe(keys.clock(swarm), lambda k, p: inbox.put(("clock", p)))
+    bus.subscribe(keys.metrics(swarm), lambda k, p: inbox.put(("metrics", p)))
+    bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: inbox.put(("alive", (k, a))))
+    bus.subscribe_liveliness(keys.world_alive(swarm), lambda k, a: inbox.put(("world", a)))
+    deadline = time.monotonic() + max(wait_s, find_s)
+    alive: set[int] = set()
+    world = heard = False
+    statuses: dict[int, AgentStatus] = {}
+    clock = metrics = None
+    settled_at = time.monotonic() + SETTLE_S
+    while time.monotonic() < deadline:
+        if heard and set(statuses) >= alive and (clock is not None or not world) and \
+                time.monotonic() >= settled_at:
+            break
+        try:
+            kind, payload = inbox.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        if kind == "alive":
+            i = keys.agent_id_from_key(payload[0])
+            if i is not None:
+                if payload[1] and i not in alive:
+                    settled_at = time.monotonic() + SETTLE_S
+                (alive.add if payload[1] else alive.discard)(i)
+            continue
+        if kind == "world":
+            world = bool(payload)
+            continue
+        try:
+            if kind == "status":
+                s = codec.decode(payload, AgentStatus)
+                statuses[s.src] = s
+            elif kind == "clock":
+                clock = codec.decode(payload, Clock)
+            else:
+                metrics = codec.decode(payload, Metrics)
+        except codec.DecodeError:
+            continue
+        if not heard:
+            heard = True
+            deadline = time.monotonic() + wait_s
+            # Declarations have been exchanged now, so a liveliness query finds every
+            # token; the subscriber's history alone can arrive after this first message.
+            for key in bus.alive_tokens(keys.alive_all(swarm)):
+                i = keys.agent_id_from_key(key)
+                if i is not None:
+                    alive.add(i)
+    return {"alive": sorted(alive), "world": world,
+            "statuses": {i: s for i, s in statuses.items() if i in alive}, "clock": clock,
+            "metrics": metrics}
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        keys.check_swarm(args.swarm)
+    except ValueError as err:
+        raise ConfigError("--swarm", str(err)) from None
+    with Bus(options_from_args(args)) as bus:
+        info = collect(bus, args.swarm, args.wait)
+    alive, statuses, clock = info["alive"], info["statuses"], info["clock"]
+    if args.json:
+        print(json.dumps({
+            "swarm": args.swarm, "world": info["world"], "t": clock.t if clock else None,
+            "alive": alive,
+            "agents": {str(i): None if i not in statuses else {
+                "t": statuses[i].t, "kind": statuses[i].kind, "table": list(statuses[i].table),
+                "neighbours": list(statuses[i].neighbours), "sent": statuses[i].sent,
+                "received": statuses[i].received, "dropped": statuses[i].dropped,
+                "rejected": statuses[i].rejected,
+                "missed_beacons": statuses[i].missed_beacons,
+                "missed_odometry": statuses[i].missed_odometry,
+                "impairment": statuses[i].impairment.describe()} for i in alive}}, indent=2))
+        return 0 if alive or info["world"] else 1
+    if not alive and not info["world"]:
+        print(f"rdv status: no swarm {args.swarm!r} found (no world, no agents)")
+        return 1
+    t = f"t = {clock.t:.2f} s" if clock else "no clock yet"
+    print(f"swarm {args.swarm!r}: world {'up' if info['world'] else 'DOWN'} ({t}), "
+          f"{len(alive)} agents alive")
+    print(f"  {'id':>5} {'kind':<18} {'table':>5} {'used':<12} {'sent':>7} {'rx':>8} "
+          f"{'dropped':>8} {'rejected':>8}  impairment")
+    for i in alive:
+        s = statuses.get(i)
+        if s is None:
+            print(f"  {i:>5} (no status within {args.wait:g} s)")
+            continue
+        used = ",".join(map(str, s.neighbours)) or "-"
+        print(f"  {i:>5} {s.kind:<18} {len(s.table):>5} {used:<12} {s.sent:>7} {s.received:>8} "
+              f"{s.dropped:>8} {s.rejected:>8}  {s.impairment.describe()}")
+    return 0

@@ -1,0 +1,104 @@
+"""Sim clocks for the bridge: who decides how far the flight model may run.
+
+The bridge steps its flight model in fixed sim-time steps; a :class:`SimClock` says up to
+which sim time it may step *now* (:meth:`SimClock.horizon_s`) and how long the loop may
+block on its socket before asking again (:meth:`SimClock.wait_hint_s`). Every delay
+and timeout in the bridge (telemetry intervals, the setpoint failsafe, link loss) is
+measured in this sim time.
+
+* :class:`PacedClock` is the bridge's own pacer: sim time runs at ``speed`` × wall time
+  (1 = real time), or as fast as the CPU allows with ``speed = 0``.
+* :class:`FollowedClock` follows an external sim clock given as any zero-argument callable
+  returning the latest time (or None before the first tick): the bridge never steps past
+  it. It has no transport dependency.
+* :class:`rdv.uav_bridge.world_clock.WorldClockSubscriber` (``--clock world``) is the same
+  idea for the world process's clock over Zenoh, with a bounded extrapolation between
+  clock messages when the world runs paced.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Protocol
+
+__all__ = ["FollowedClock", "PacedClock", "SimClock"]
+
+
+class SimClock(Protocol):
+    def start_s(self) -> float | None:
+        """The sim time of the bridge's first step, or None while not yet known."""
+        ...
+
+    def horizon_s(self) -> float:
+        """The sim time up to which the bridge may step now (inf: no limit)."""
+        ...
+
+    def wait_hint_s(self, next_step_s: float) -> float:
+        """Wall seconds to block on I/O before the step at ``next_step_s`` may run;
+        0 when it is due now. The bridge asks before every step."""
+        ...
+
+
+class PacedClock:
+    """Sim time = start + speed × (wall − wall at start); ``speed = 0`` runs unpaced.
+
+    If the bridge falls behind by more than ``max_lag_s`` of sim time (a stalled CPU, a
+    debugger), the clock slips rather than letting the model sprint to catch up; slips are
+    counted in :attr:`slips`.
+    """
+
+    def __init__(self, speed: float, *, start_s: float = 0.0, max_lag_s: float = 0.5,
+                 wall: Callable[[], float] = time.monotonic) -> None:
+        if not (speed >= 0.0 and math.isfinite(speed)):
+            raise ValueError(f"speed must be a finite number ≥ 0, got {speed}")
+        self.speed = speed
+        self._wall = wall
+        self._wall0 = wall()
+        self._start = start_s
+        self.max_lag_s = max_lag_s
+        self.slips = 0
+
+    def start_s(self) -> float | None:
+        return self._start
+
+    def horizon_s(self) -> float:
+        if self.speed == 0.0:
+            return math.inf
+        return self._start + self.speed * (self._wall() - self._wall0)
+
+    def wait_hint_s(self, next_step_s: float) -> float:
+        if self.speed == 0.0:
+            return 0.0
+        h = self.horizon_s()
+        lag = h - next_step_s
+        if lag > self.max_lag_s:
+            # Re-anchor so that next_step_s is due now.
+            self._wall0 += lag / self.speed
+            self.slips += 1
+            return 0.0
+        return max(0.0, (next_step_s - h) / self.speed)
+
+
+class FollowedClock:
+    """Follow an external sim clock: step no further than the latest time received.
+
+    ``latest`` returns the most recent external sim time in seconds, or None before the
+    first one arrives. The bridge's sim time then *is* the external time (its first step
+    starts at the first time received).
+    """
+
+    def __init__(self, latest: Callable[[], float | None], *, poll_s: float = 0.002) -> None:
+        self._latest = latest
+        self.poll_s = poll_s
+
+    def start_s(self) -> float | None:
+        return self._latest()
+
+    def horizon_s(self) -> float:
+        t = self._latest()
+        return -math.inf if t is None else t
+
+    def wait_hint_s(self, next_step_s: float) -> float:
+        return 0.0 if self.horizon_s() >= next_step_s else self.poll_s

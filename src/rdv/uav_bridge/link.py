@@ -1,0 +1,374 @@
+"""Companion-computer side of the MAVLink link: what a fixed-wing agent uses to fly.
+
+:class:`VehicleLink` talks to one vehicle (the bridge, or a real autopilot speaking the
+same messages) the way a companion computer talks to its flight controller:
+
+1. connect (``udpin:`` to listen for a vehicle that sends to us, ``udpout:`` to reach one
+   that listens) and :meth:`~VehicleLink.wait_heartbeat` for the autopilot (component 1);
+2. :meth:`~VehicleLink.set_message_interval` for the telemetry it needs;
+3. :meth:`~VehicleLink.arm` and :meth:`~VehicleLink.set_mode` ("GUIDED");
+4. set a setpoint (:meth:`~VehicleLink.set_attitude` or
+   :meth:`~VehicleLink.set_velocity_ned`) and call :meth:`~VehicleLink.tick` often: it
+   re-sends the latest setpoint at ``setpoint_rate_hz`` (≥ 10 Hz by default 20 Hz) and a
+   HEARTBEAT at 1 Hz, as offboard control requires;
+5. read :attr:`~VehicleLink.telemetry`, always in SI: geodetic position, the position in
+   a local NED/ENU frame at a geodetic ``origin`` (the swarm's), velocity, attitude,
+   airspeed, mode, armed and failsafe state.
+
+Time base: by default the setpoint stream runs on the *vehicle's* clock (the
+``time_boot_ms`` of its telemetry), so its rate holds in sim time whatever the bridge's
+speed-up; an agent on the swarm clock passes ``now_s`` to :meth:`~VehicleLink.tick`.
+Command round trips (waiting for COMMAND_ACK) use wall time, and keep streaming meanwhile.
+
+Everything MAVLink-specific goes through :mod:`rdv.uav_bridge.mavlink_io` (the pymavlink
+adapter) and :mod:`rdv.uav_bridge.wire` (unit scalings).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+from rdv.uav_bridge import wire
+from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.uav_bridge.mavlink_io import MavEndpoint
+from rdv.uav_bridge.mavlink_io import mavlink as mv
+from rdv.uav_bridge.vehicle import FAILSAFE_HEALTH_BIT, FORCE_DISARM_MAGIC, MODE_FBWB, MODE_GUIDED
+
+__all__ = ["MODES", "CommandTimeout", "Telemetry", "VehicleLink"]
+
+MODES = {"FBWB": MODE_FBWB, "GUIDED": MODE_GUIDED}
+
+_VEL_ONLY_MASK = (1 | 2 | 4) | (64 | 128 | 256) | 1024          # ignore pos, acc, yaw
+_YAW_RATE_IGNORE = 2048
+_ATT_RATES_IGNORE = 1 | 2 | 4
+_ATT_THROTTLE_IGNORE = 64
+
+
+class CommandTimeout(TimeoutError):
+    """No COMMAND_ACK arrived for a command after all retries."""
+
+
+@dataclass(slots=True)
+class Telemetry:
+    """The latest telemetry, SI. ``None`` until the message carrying it has arrived."""
+
+    vehicle_time_s: float | None = None   # time_boot_ms of the latest timed message
+    lat_rad: float | None = None
+    lon_rad: float | None = None
+    alt_m: float | None = None            # MSL (= WGS-84 here)
+    north_m: float | None = None          # relative to the link's origin
+    east_m: float | None = None
+    down_m: float | None = None
+    v_north_mps: float | None = None
+    v_east_mps: float | None = None
+    v_down_mps: float | None = None
+    roll_rad: float | None = None
+    pitch_rad: float | None = None
+    yaw_rad: float | None = None
+    roll_rate_rps: float | None = None
+    pitch_rate_rps: float | None = None
+    yaw_rate_rps: float | None = None
+    airspeed_mps: float | None = None     # VFR_HUD airspeed (equivalent/calibrated)
+    groundspeed_mps: float | None = None
+    climb_rate_mps: float | None = None
+    throttle: float | None = None         # 0..1
+    armed: bool | None = None
+    mode: int | None = None
+    system_status: int | None = None
+    failsafe: bool | None = None          # SYS_STATUS health bit / MAV_STATE_CRITICAL
+    position_time_s: float | None = None  # vehicle time of the last GLOBAL_POSITION_INT
+    attitude_time_s: float | None = None
+
+    @property
+    def position_enu_m(self) -> tuple[float, float, float] | None:
+        if self.north_m is None or self.east_m is None or self.down_m is None:
+            return None
+        return self.east_m, self.north_m, -self.down_m
+
+    @property
+    def velocity_enu_mps(self) -> tuple[float, float, float] | None:
+        if self.v_north_mps is None or self.v_east_mps is None or self.v_down_mps is None:
+            return None
+        return self.v_east_mps, self.v_north_mps, -self.v_down_mps
+
+    @property
+    def mode_name(self) -> str | None:
+        if self.mode is None:
+            return None
+        return {v: k for k, v in MODES.items()}.get(self.mode, f"MODE({self.mode})")
+
+
+class VehicleLink:
+    """A companion computer's MAVLink client for one vehicle (see the module docstring)."""
+
+    def __init__(self, url: str, *, signing_key: bytes | None = None,
+                 source_system: int = 255, source_component: int = 191,
+                 origin: GeodeticPoint | None = None, setpoint_rate_hz: float = 20.0,
+                 heartbeat_rate_hz: float = 1.0,
+                 wall: Callable[[], float] = time.monotonic) -> None:
+        if not setpoint_rate_hz >= 10.0:
+            raise ValueError("setpoint_rate_hz must be ≥ 10 (offboard streams need it)")
+        self.endpoint = MavEndpoint(url, source_system=source_system,
+                                    source_component=source_component,
+                                    signing_key=signing_key)
+        self.mav = self.endpoint.mav
+        self.origin = origin
+        self.target_system: int | None = None
+        self.target_component = 1
+        self.telemetry = Telemetry()
+        self.statustexts: collections.deque[tuple[int, str]] = collections.deque(maxlen=200)
+        self.autopilot_version: Any = None
+        self.last_message: dict[str, Any] = {}
+        self.message_counts: collections.Counter[str] = collections.Counter()
+        self._acks: dict[int, Any] = {}
+        self._wall = wall
+        self._setpoint_period_s = 1.0 / setpoint_rate_hz
+        self._heartbeat_period_s = 1.0 / heartbeat_rate_hz
+        self._setpoint: Callable[[int], Any] | None = None
+        self._next_setpoint_s = -math.inf
+        self._next_heartbeat_s = -math.inf
+        self._last_tick_s: float | None = None
+        self.setpoints_sent = 0
+
+    # ------------------------------------------------------------------ receive
+
+    def poll(self, timeout_s: float = 0.0) -> int:
+        """Receive and digest what is queued (waiting up to ``timeout_s``); returns count."""
+        msgs = self.endpoint.recv(timeout_s)
+        for m in msgs:
+            self._digest(m)
+        return len(msgs)
+
+    def _digest(self, m: Any) -> None:
+        kind = m.get_type()
+        self.message_counts[kind] += 1
+        self.last_message[kind] = m
+        src_sys, src_comp = m.get_srcSystem(), m.get_srcComponent()
+        if kind == "HEARTBEAT":
+            if src_comp != self.target_component or m.type == mv.MAV_TYPE_GCS:
+                return
+            if self.target_system is None:
+                self.target_system = src_sys
+            if src_sys != self.target_system:
+                return
+            t = self.telemetry
+            t.armed = bool(m.base_mode & mv.MAV_MODE_FLAG_SAFETY_ARMED)
+            t.mode = int(m.custom_mode)
+            t.system_status = int(m.system_status)
+            return
+        if self.target_system is not None and src_sys != self.target_system:
+            return
+        t = self.telemetry
+        if kind == "GLOBAL_POSITION_INT":
+            self._vehicle_time(m.time_boot_ms)
+            t.lat_rad, t.lon_rad = wire.from_deg_e7(m.lat), wire.from_deg_e7(m.lon)
+            t.alt_m = m.alt * 1e-3
+            t.v_north_mps, t.v_east_mps, t.v_down_mps = m.vx * 0.01, m.vy * 0.01, m.vz * 0.01
+            if self.origin is None:       # no origin given: the first fix, at 0 m
+                self.origin = GeodeticPoint(t.lat_rad, t.lon_rad, 0.0)
+            t.north_m, t.east_m, t.down_m = geodetic_to_ned(t.lat_rad, t.lon_rad, t.alt_m,
+                                                            self.origin)
+            t.position_time_s = m.time_boot_ms * 1e-3
+        elif kind == "ATTITUDE":
+            self._vehicle_time(m.time_boot_ms)
+            t.roll_rad, t.pitch_rad, t.yaw_rad = m.roll, m.pitch, m.yaw
+            t.roll_rate_rps, t.pitch_rate_rps, t.yaw_rate_rps = (m.rollspeed, m.pitchspeed,
+                                                                 m.yawspeed)
+            t.attitude_time_s = m.time_boot_ms * 1e-3
+        elif kind == "VFR_HUD":
+            t.airspeed_mps, t.groundspeed_mps = m.airspeed, m.groundspeed
+            t.climb_rate_mps, t.throttle = m.climb, m.throttle / 100.0
+        elif kind == "LOCAL_POSITION_NED":
+            self._vehicle_time(m.time_boot_ms)
+        elif kind == "SYS_STATUS":
+            t.failsafe = not bool(m.onboard_control_sensors_health & FAILSAFE_HEALTH_BIT)
+        elif kind == "STATUSTEXT":
+            text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else m.text
+            self.statustexts.append((int(m.severity), str(text).rstrip("\x00")))
+        elif kind == "COMMAND_ACK":
+            self._acks[int(m.command)] = m
+        elif kind == "AUTOPILOT_VERSION":
+            self.autopilot_version = m
+
+    def _vehicle_time(self, time_boot_ms: int) -> None:
+        self.telemetry.vehicle_time_s = time_boot_ms * 1e-3
+
+    def snapshot(self) -> Telemetry:
+        """A copy of the latest telemetry (the live object changes on every poll)."""
+        return replace(self.telemetry)
+
+    def wait_heartbeat(self, timeout_s: float = 10.0) -> int:
+        """Wait (wall time) for the autopilot's HEARTBEAT; returns its system id."""
+        deadline = self._wall() + timeout_s
+        while self._wall() < deadline:
+            self._send_heartbeat()          # a udpin vehicle learns us from this
+            end = min(deadline, self._wall() + 0.2)
+            while self._wall() < end:
+                self.poll(max(0.0, min(0.05, end - self._wall())))
+                if self.target_system is not None and self.telemetry.mode is not None:
+                    return self.target_system
+        raise TimeoutError(f"no autopilot heartbeat on {self.endpoint.url} in {timeout_s} s")
+
+    def wait_for(self, predicate: Callable[[Telemetry], bool], timeout_s: float) -> bool:
+        """Poll (and keep streaming) until ``predicate(telemetry)`` or the wall deadline."""
+        deadline = self._wall() + timeout_s
+        while self._wall() < deadline:
+            self.poll(0.005)
+            self.tick()
+            if predicate(self.telemetry):
+                return True
+        return False
+
+    # ------------------------------------------------------------------ commands
+
+    def _require_target(self) -> int:
+        if self.target_system is None:
+            raise RuntimeError("no vehicle yet: call wait_heartbeat() first")
+        return self.target_system
+
+    def command(self, command: int, *params: float, timeout_s: float = 1.0, retries: int = 3
+                ) -> int:
+        """COMMAND_LONG; returns the MAV_RESULT of its COMMAND_ACK (retransmits on silence)."""
+        sysid = self._require_target()
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        if len(p) != 7:
+            raise ValueError("a COMMAND_LONG has at most 7 parameters")
+        for confirmation in range(retries):
+            self._acks.pop(command, None)
+            self.endpoint.send(self.mav.command_long_encode(
+                sysid, self.target_component, command, confirmation, *p))
+            deadline = self._wall() + timeout_s
+            while self._wall() < deadline:
+                self.poll(0.005)
+                self.tick()
+                ack = self._acks.pop(command, None)
+                if ack is not None:
+                    return int(ack.result)
+        raise CommandTimeout(f"no COMMAND_ACK for command {command}")
+
+    def command_int(self, command: int, p1: float = 0.0, p2: float = 0.0, p3: float = 0.0,
+                    p4: float = 0.0, x: int = 0, y: int = 0, z: float = 0.0, *,
+                    frame: int = 0, timeout_s: float = 1.0, retries: int = 3) -> int:
+        """COMMAND_INT; returns the MAV_RESULT of its COMMAND_ACK."""
+        sysid = self._require_target()
+        for _ in range(retries):
+            self._acks.pop(command, None)
+            self.endpoint.send(self.mav.command_int_encode(
+                sysid, self.target_component, frame, command, 0, 0, p1, p2, p3, p4, x, y, z))
+            deadline = self._wall() + timeout_s
+            while self._wall() < deadline:
+                self.poll(0.005)
+                self.tick()
+                ack = self._acks.pop(command, None)
+                if ack is not None:
+                    return int(ack.result)
+        raise CommandTimeout(f"no COMMAND_ACK for command {command}")
+
+    def set_message_interval(self, message: int | str, rate_hz: float) -> int:
+        """Ask for ``message`` (id or name) at ``rate_hz`` (0 → off)."""
+        msg_id = message if isinstance(message, int) else getattr(
+            mv, f"MAVLINK_MSG_ID_{message.upper()}")
+        interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
+        return self.command(mv.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+
+    def request_message(self, message: int | str) -> int:
+        msg_id = message if isinstance(message, int) else getattr(
+            mv, f"MAVLINK_MSG_ID_{message.upper()}")
+        return self.command(mv.MAV_CMD_REQUEST_MESSAGE, msg_id)
+
+    def arm(self) -> int:
+        return self.command(mv.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+
+    def disarm(self, *, force: bool = False) -> int:
+        return self.command(mv.MAV_CMD_COMPONENT_ARM_DISARM, 0.0,
+                            float(FORCE_DISARM_MAGIC) if force else 0.0)
+
+    def set_mode(self, mode: str | int) -> int:
+        """MAV_CMD_DO_SET_MODE with an ArduPlane custom mode ("GUIDED", "FBWB" or a number)."""
+        number = MODES[mode.upper()] if isinstance(mode, str) else int(mode)
+        return self.command(mv.MAV_CMD_DO_SET_MODE, mv.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                            number)
+
+    def set_speed(self, speed_mps: float, *, ground: bool = False) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED: equivalent airspeed (default) or ground speed."""
+        kind = mv.SPEED_TYPE_GROUNDSPEED if ground else mv.SPEED_TYPE_AIRSPEED
+        return self.command(mv.MAV_CMD_DO_CHANGE_SPEED, kind, speed_mps, -1.0)
+
+    # ------------------------------------------------------------------ setpoints
+
+    def set_attitude(self, roll_rad: float, pitch_rad: float, throttle: float | None = None
+                     ) -> None:
+        """Stream SET_ATTITUDE_TARGET: bank and pitch; throttle 0..1, or None to let the
+        vehicle's autothrottle hold its target airspeed. Sent now and then on every tick."""
+        q = wire.quaternion_from_euler(roll_rad, pitch_rad, 0.0)
+        mask = _ATT_RATES_IGNORE | (_ATT_THROTTLE_IGNORE if throttle is None else 0)
+        thrust = 0.0 if throttle is None else float(throttle)
+
+        def make(sysid: int) -> Any:
+            return self.mav.set_attitude_target_encode(self._time_ms(), sysid,
+                                                       self.target_component, mask, q,
+                                                       0.0, 0.0, 0.0, thrust)
+        self._set_stream(make)
+
+    def set_velocity_ned(self, v_north_mps: float, v_east_mps: float, v_down_mps: float,
+                         turn_rate_rps: float | None = None) -> None:
+        """Stream SET_POSITION_TARGET_LOCAL_NED (velocity only): the vehicle flies the
+        course, flight-path angle and true airspeed of this vector; ``turn_rate_rps`` (the
+        yaw_rate field) is a turn-rate feed-forward."""
+        mask = _VEL_ONLY_MASK | (_YAW_RATE_IGNORE if turn_rate_rps is None else 0)
+        rate = 0.0 if turn_rate_rps is None else float(turn_rate_rps)
+
+        def make(sysid: int) -> Any:
+            return self.mav.set_position_target_local_ned_encode(
+                self._time_ms(), sysid, self.target_component, mv.MAV_FRAME_LOCAL_NED, mask,
+                0.0, 0.0, 0.0, v_north_mps, v_east_mps, v_down_mps, 0.0, 0.0, 0.0, 0.0, rate)
+        self._set_stream(make)
+
+    def stop_setpoints(self) -> None:
+        """Stop streaming (the vehicle fails safe after its setpoint timeout)."""
+        self._setpoint = None
+
+    def _set_stream(self, make: Callable[[int], Any]) -> None:
+        self._setpoint = make
+        self._next_setpoint_s = -math.inf
+        self.tick()
+
+    def _time_ms(self) -> int:
+        t = self.telemetry.vehicle_time_s
+        return int((t if t is not None else self._wall()) * 1000.0) & 0xFFFFFFFF
+
+    def _send_heartbeat(self) -> None:
+        self.endpoint.send(self.mav.heartbeat_encode(
+            mv.MAV_TYPE_ONBOARD_CONTROLLER, mv.MAV_AUTOPILOT_INVALID, 0, 0,
+            mv.MAV_STATE_ACTIVE, 3))
+
+    def tick(self, now_s: float | None = None) -> None:
+        """Send the HEARTBEAT and the current setpoint if due at ``now_s``.
+
+        ``now_s`` defaults to the vehicle's clock (its latest telemetry time), or wall time
+        before any telemetry. A clock that jumps backwards resets the schedule.
+        """
+        if now_s is None:
+            now_s = self.telemetry.vehicle_time_s
+            if now_s is None:
+                now_s = self._wall()
+        if self._last_tick_s is not None and now_s < self._last_tick_s:
+            self._next_setpoint_s = self._next_heartbeat_s = -math.inf
+        self._last_tick_s = now_s
+        if now_s >= self._next_heartbeat_s:
+            self._send_heartbeat()
+            self._next_heartbeat_s = now_s + self._heartbeat_period_s
+        if (self._setpoint is not None and self.target_system is not None
+                and now_s >= self._next_setpoint_s):
+            self.endpoint.send(self._setpoint(self.target_system))
+            self.setpoints_sent += 1
+            nxt = self._next_setpoint_s + self._setpoint_period_s
+            self._next_setpoint_s = nxt if nxt > now_s else now_s + self._setpoint_period_s
+
+    def close(self) -> None:
+        self.endpoint.close()

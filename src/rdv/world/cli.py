@@ -1,0 +1,60 @@
+"""``rdv world --swarm NAME --scenario FILE [--speed K] [zenoh options]``: the world process.
+
+Parse flags, load the scenario into a :class:`rdv.world.core.WorldParams`, run.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from rdv.comms.config import ConfigError
+from rdv.comms.proc import parent_pid_from_env
+from rdv.comms.session import add_session_arguments, options_from_args
+
+__all__ = ["add_arguments", "config_from_args", "main"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--swarm", required=True, help="swarm name (keys live under rdv/<swarm>/)")
+    p.add_argument("--scenario", required=True, metavar="FILE",
+                   help="scenario TOML (a path, or the name of a shipped scenario)")
+    p.add_argument("--speed", type=float, default=None, metavar="K",
+                   help="sim seconds per wall second; 0: lockstep, as fast as the agents "
+                        "allow (default: the scenario's)")
+    p.add_argument("--max-time", type=float, default=None, metavar="S",
+                   help="stop after S sim seconds (default: run until stopped)")
+    p.add_argument("--quorum", type=int, default=None, metavar="N",
+                   help="hold the clock until N agents joined (default: every agent the "
+                        "scenario starts at t = 0)")
+    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_session_arguments(p)
+
+
+def config_from_args(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from rdv.deploy.scenario import load_scenario
+    from rdv.world.node import WorldConfig
+
+    scn = load_scenario(args.scenario)
+    if args.speed is not None and not (args.speed >= 0.0):
+        raise ConfigError("--speed", f"must be ≥ 0, got {args.speed}")
+    params = scn.world_params(speed=args.speed, max_time_s=args.max_time)
+    if args.quorum is not None:
+        if args.quorum < 0:
+            raise ConfigError("--quorum", f"must be ≥ 0, got {args.quorum}")
+        params = replace(params, start_quorum=args.quorum)
+    return WorldConfig(swarm=args.swarm, params=params, session=options_from_args(args),
+                       parent_pid=parent_pid_from_env())
+
+
+def main(args: argparse.Namespace) -> int:
+    from rdv.comms.proc import configure_logging
+    from rdv.world.node import run
+
+    config = config_from_args(args)
+    configure_logging(args.log_level)
+    try:
+        return run(config)
+    except ConnectionError as err:
+        raise ConfigError("--connect", str(err)) from None

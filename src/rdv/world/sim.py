@@ -1,0 +1,892 @@
+"""The whole-swarm simulator: N agents running the rendezvous guidance (eq. 4) in one
+process, with single-integrator, double-integrator (eqs. 33-36), car-like (eqs. 47-50)
+or point-mass aircraft (eqs. 57-64) bodies.
+
+It uses the very functions the agent and world processes use: the guidance of
+:mod:`rdv.math.guidance`, the controllers of :mod:`rdv.math.control` and the bodies of
+:mod:`rdv.math.dynamics`. Each step is a sampled-data loop, as in the processes: every agent
+measures its own state, hears (possibly delayed) positions of the others, computes its
+guidance and its control, and the bodies integrate that control held over the step.
+
+Options beyond the paper's protocol (section V): a fixed directed communication graph
+instead of the nearest-neighbour choice (``graph``; ``"cycle"`` is Fig. 19), a delay on
+what agents hear of each other, per-component actuator saturation, external drift
+forces, and a leader driven along a path (cooperative tracking, Fig. 30).
+
+``run(config)`` is the entry point; ``rdv.world.sim_cli`` is its command-line shell.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rdv.comms.config import ConfigError, field_float, field_int
+from rdv.math import metrics
+from rdv.math.control import (
+    AircraftGains,
+    CarGains,
+    DoubleIntegratorGains,
+    aircraft_control_step,
+    aircraft_trim,
+    car_control,
+    double_integrator_control,
+)
+from rdv.math.dynamics import (
+    AC_GAMMA,
+    AC_LAMBDA,
+    AC_POS,
+    AC_PSI,
+    AC_V,
+    INTEGRATORS,
+    POSE_THETA,
+    POSE_XY,
+    CarParams,
+    PointMassAircraftParams,
+    car_step,
+    double_integrator_step,
+    pointmass_aircraft_step,
+    rk4_step,
+    saturate,
+    single_integrator_step,
+)
+from rdv.math.guidance import check_positions, guidance_and_neighbours, swarm_guidance
+
+__all__ = [
+    "DYNAMICS",
+    "LEADER_PATHS",
+    "SimConfig",
+    "SimResult",
+    "StepInfo",
+    "initial_positions",
+    "leader_state",
+    "load_array",
+    "load_graph",
+    "load_positions",
+    "resolve_graph",
+    "run",
+]
+
+DYNAMICS = ("single", "double", "car", "pointmass_aircraft")
+LEADER_PATHS = ("linear", "sine")
+
+# Names of the control components each body records, and of its state columns.
+CONTROL_NAMES = {
+    "single": None,               # U = Uc, a velocity per axis: ("u_x", "u_y", ...)
+    "double": None,               # U, a force per unit mass per axis
+    "car": ("wheel_speed_radps", "steer_rad"),
+    "pointmass_aircraft": ("F_T_N", "F_N_N", "bank_rad"),
+}
+
+Graph = tuple[tuple[int, ...], ...]
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Parameters of one whole-swarm run. Lengths in metres, times in seconds.
+
+    n_agents, dim    N agents in M dimensions. N is ignored when ``init_path`` is given;
+                     M defaults to 2 (3 for the aircraft), or to the file's M (and must
+                     match it when given). Cars need M = 2, aircraft M = 3.
+    box_m            side of the box [0, box]^M of the uniform random start.
+    eps_m, L, gain   ε, L and the gain a_ij (scalar, every rank) of eq. 4.
+    dt_s             integration step, which is also the control period; the paper's
+                     "time steps" count these.
+    delta_m          δ of eq. 26: converged when the diameter is ≤ δ ...
+    hold_s           ... and has stayed ≤ δ for this long (None: 0 for single
+                     integrators, which cannot overshoot, 2 s for the other bodies).
+    max_steps        give up after this many steps.
+    seed             seed of numpy.random.default_rng for the start positions.
+    init_path        optional .npy / .csv file of start positions, shape (N, M).
+    integrator       single integrators only: "euler" (default, as the paper counts
+                     steps) or "rk4". Other bodies use their own exact/RK4 steps.
+    stall_window_s   stop early, not converged, when the diameter has shrunk by less than
+                     a relative 1e-9 over this much sim time (0 disables; never with a
+                     leader, whose swarm is meant to keep moving).
+    record_every     keep every k-th state for the trajectory (0: only first and last).
+
+    dynamics         "single" (Ẋ = Uc), "double" (Ẍ = U, eqs. 34-36), "car" (eqs. 47-50)
+                     or "pointmass_aircraft" (eqs. 57-64).
+    b, Kd            double integrator: damping b (1/s) and NADF K_d (1/s; 0 = eq. 34).
+    K1, K2           car: vc = K1·|Uc|, turn rate K2·wrap(arg Uc − θ) (eq. 50).
+    saturation       single/double: per-component actuator limit |U_k| ≤ this (None: off).
+    drift            single/double: external drift, a velocity (single) or a force per
+                     unit mass (double), one row per agent (N, M) or one row for all.
+    delay_s          agents hear the others' positions this many seconds old (rounded to
+                     whole steps); before t = 0 they hear the start positions.
+    graph            None: the priority nearest-neighbour protocol (eq. 4). "cycle":
+                     agent i follows agent i+1 mod N (Fig. 19). A path: a graph file
+                     (see load_graph). Or a tuple of out-neighbour tuples, one per agent.
+                     With a graph, agent i uses all of its graph neighbours (L = |N(i)|).
+    leader_path      None, "linear" or "sine": the last agent (index N−1) is driven along
+                     X0 + (v·t, 0, ...) or X0 + (v·t, A·sin(2πt/T), 0, ...) and ignores
+                     its guidance; the others track it (Fig. 30).
+    leader_speed_mps, leader_amplitude_m, leader_period_s   v, A, T of that path.
+    heading_rad      cars and aircraft: initial heading θ / ψ of every agent.
+    airspeed_mps     aircraft: initial airspeed v (level flight, trimmed).
+    car              car geometry and limits (the same for body and controller model).
+    aircraft, aircraft_gains   point-mass aircraft body and gradient-law gains/limits.
+    diverge_factor   stop, diverged, when the diameter exceeds this × its initial value.
+    dxm_every_s      with a fixed graph or a delay the guidance does not yield d_xm for
+                     free, so d_xm is evaluated every this many seconds of sim time and
+                     held in between (0: every step).
+    """
+
+    n_agents: int = 200
+    dim: int | None = None
+    box_m: float = 30.0
+    eps_m: float = 1.0
+    L: int = 1
+    gain: float = 1.0
+    dt_s: float = 0.02
+    delta_m: float = 0.1
+    max_steps: int = 20_000
+    seed: int = 0
+    init_path: Path | None = None
+    integrator: str = "euler"
+    stall_window_s: float = 20.0
+    record_every: int = 0
+    dynamics: str = "single"
+    b: float = 2.0
+    Kd: float = 0.0
+    K1: float = 0.5
+    K2: float = 4.0
+    saturation: float | None = None
+    drift: tuple[tuple[float, ...], ...] | None = None
+    delay_s: float = 0.0
+    graph: str | Path | Graph | None = None
+    leader_path: str | None = None
+    leader_speed_mps: float = 0.2
+    leader_amplitude_m: float = 1.0
+    leader_period_s: float = 10.0
+    hold_s: float | None = None
+    heading_rad: float = 0.0
+    airspeed_mps: float = 20.0
+    car: CarParams = field(default_factory=CarParams)
+    aircraft: PointMassAircraftParams = field(default_factory=PointMassAircraftParams)
+    aircraft_gains: AircraftGains = field(default_factory=AircraftGains)
+    diverge_factor: float = 1e3
+    dxm_every_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        field_int(self.n_agents, "agents", min_value=1)
+        if self.dim is not None:
+            field_int(self.dim, "dim", min_value=1)
+        field_float(self.box_m, "box", min_value=0.0, min_exclusive=True)
+        field_float(self.eps_m, "eps", min_value=0.0)
+        field_int(self.L, "L", min_value=1)
+        field_float(self.gain, "gain", min_value=0.0, min_exclusive=True)
+        field_float(self.dt_s, "dt", min_value=0.0, min_exclusive=True)
+        field_float(self.delta_m, "delta", min_value=0.0, min_exclusive=True)
+        field_int(self.max_steps, "max-steps", min_value=0)
+        field_int(self.seed, "seed", min_value=0)
+        field_float(self.stall_window_s, "stall-window", min_value=0.0)
+        field_int(self.record_every, "record-every", min_value=0)
+        if self.integrator not in INTEGRATORS:
+            raise ConfigError("integrator", f"must be one of {sorted(INTEGRATORS)}, "
+                              f"got {self.integrator!r}")
+        if self.dynamics not in DYNAMICS:
+            raise ConfigError("dynamics", f"must be one of {list(DYNAMICS)}, "
+                              f"got {self.dynamics!r}")
+        field_float(self.b, "b", min_value=0.0)
+        field_float(self.Kd, "Kd", min_value=0.0)
+        field_float(self.K1, "K1", min_value=0.0, min_exclusive=True)
+        field_float(self.K2, "K2", min_value=0.0, min_exclusive=True)
+        if self.saturation is not None:
+            field_float(self.saturation, "saturation", min_value=0.0, min_exclusive=True)
+        field_float(self.delay_s, "delay", min_value=0.0)
+        if self.leader_path is not None and self.leader_path not in LEADER_PATHS:
+            raise ConfigError("leader-path", f"must be one of {list(LEADER_PATHS)}, "
+                              f"got {self.leader_path!r}")
+        field_float(self.leader_speed_mps, "leader-speed")
+        field_float(self.leader_amplitude_m, "leader-amplitude")
+        field_float(self.leader_period_s, "leader-period", min_value=0.0, min_exclusive=True)
+        if self.hold_s is not None:
+            field_float(self.hold_s, "hold", min_value=0.0)
+        field_float(self.heading_rad, "heading")
+        field_float(self.airspeed_mps, "airspeed", min_value=0.0, min_exclusive=True)
+        field_float(self.diverge_factor, "diverge-factor", min_value=1.0, min_exclusive=True)
+        field_float(self.dxm_every_s, "dxm-every", min_value=0.0)
+        self._check_combinations()
+
+    def _check_combinations(self) -> None:
+        dyn = self.dynamics
+        if self.integrator != "euler" and (dyn != "single" or self.delay_s > 0.0
+                                           or self.saturation is not None
+                                           or self.drift is not None or self.leader_path):
+            raise ConfigError("integrator", "rk4 is only for single integrators without "
+                              "delay, saturation, drift or leader (the other runs are "
+                              "sampled-data loops: the control is held over each step)")
+        if dyn in ("car", "pointmass_aircraft"):
+            for name, value in (("saturation", self.saturation), ("drift", self.drift)):
+                if value is not None:
+                    raise ConfigError(name, f"applies to single and double integrators, "
+                                      f"not to --dynamics {dyn}")
+        need = {"car": 2, "pointmass_aircraft": 3}.get(dyn)
+        if need is not None and self.dim is not None and self.dim != need:
+            raise ConfigError("dim", f"--dynamics {dyn} needs M = {need}, got {self.dim}")
+        if dyn == "pointmass_aircraft" and self.leader_path is not None:
+            raise ConfigError("leader-path", "is not supported for aircraft")
+        if dyn == "double" and self.dt_s * (self.b + self.Kd) >= 2.0:
+            raise ConfigError("dt", f"dt·(b + Kd) = {self.dt_s * (self.b + self.Kd):.3g} ≥ 2: "
+                              "the sampled damping would diverge; use dt < "
+                              f"{2.0 / (self.b + self.Kd):.3g} s")
+        if self.drift is not None:
+            arr = np.asarray(self.drift, dtype=np.float64)
+            if arr.ndim != 2 or not np.isfinite(arr).all():
+                raise ConfigError("drift", f"must be finite rows (N, M) or (1, M); got shape "
+                                  f"{arr.shape}")
+        if isinstance(self.graph, str | Path) and str(self.graph) != "cycle" \
+                and not Path(self.graph).is_file():
+            raise ConfigError("graph", f"must be 'cycle' or a graph file; no such file: "
+                              f"{self.graph}")
+
+    @property
+    def default_dim(self) -> int:
+        return 3 if self.dynamics == "pointmass_aircraft" else 2
+
+    @property
+    def hold_time_s(self) -> float:
+        if self.hold_s is not None:
+            return self.hold_s
+        return 0.0 if self.dynamics == "single" else 2.0
+
+    @property
+    def delay_steps(self) -> int:
+        return round(self.delay_s / self.dt_s)
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What the progress callback sees after each step."""
+
+    step: int
+    time_s: float
+    diameter_m: float
+    dxm_m: float
+
+
+@dataclass
+class SimResult:
+    """Outcome of a run. Series are sampled at steps 0..steps (length steps + 1).
+
+    effort_m: per step, the largest |component| of any agent's applied control (after
+    saturation; the leader excluded), in the body's control units. command_max: the
+    same before saturation. tracking_error_m: with a leader, the largest distance of a
+    follower from the leader per step (else None).
+
+    Recorded at ``trajectory_steps``: positions ``trajectory_m`` (T, N, M), full body
+    states ``state_trajectory`` (T, N, S) with columns ``state_names``, applied controls
+    ``control_trajectory`` (T, N, C) with columns ``control_names``, and the guidance
+    ``guidance_trajectory`` (T, N, M).
+    """
+
+    config: SimConfig
+    converged: bool
+    stalled: bool
+    steps: int
+    Tc_steps: int | None
+    diameter_m: np.ndarray
+    dxm_m: np.ndarray
+    travelled_m: np.ndarray
+    initial_m: np.ndarray
+    final_m: np.ndarray
+    trajectory_steps: np.ndarray = field(repr=False)
+    trajectory_m: np.ndarray = field(repr=False)
+    diverged: bool = False
+    effort_m: np.ndarray | None = field(default=None, repr=False)
+    command_max: np.ndarray | None = field(default=None, repr=False)
+    control_max_abs: np.ndarray | None = None
+    tracking_error_m: np.ndarray | None = field(default=None, repr=False)
+    state_names: tuple[str, ...] = ()
+    control_names: tuple[str, ...] = ()
+    state_trajectory: np.ndarray | None = field(default=None, repr=False)
+    control_trajectory: np.ndarray | None = field(default=None, repr=False)
+    guidance_trajectory: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def Tc_time_s(self) -> float | None:
+        return None if self.Tc_steps is None else self.Tc_steps * self.config.dt_s
+
+    @property
+    def time_s(self) -> np.ndarray:
+        """Times of the per-step series (steps + 1,), seconds."""
+        return np.arange(self.steps + 1) * self.config.dt_s
+
+    def summary(self) -> dict:
+        """The machine-readable summary (JSON-ready)."""
+        travel = metrics.travel_stats(self.travelled_m, self.initial_m, self.final_m)
+        c = self.config
+        out = {
+            "converged": self.converged,
+            "stalled": self.stalled,
+            "steps": self.steps,
+            "time_s": self.steps * c.dt_s,
+            "dt_s": c.dt_s,
+            "Tc_steps": self.Tc_steps,
+            "Tc_time": self.Tc_time_s,
+            "n_agents": int(self.initial_m.shape[0]),
+            "dim": int(self.initial_m.shape[1]),
+            "eps": c.eps_m,
+            "L": c.L,
+            "gain": c.gain,
+            "delta": c.delta_m,
+            "integrator": c.integrator,
+            "seed": c.seed,
+            "dxm_initial": float(self.dxm_m[0]),
+            "dxm_max": float(self.dxm_m.max()),
+            "diameter_initial": float(self.diameter_m[0]),
+            "diameter_final": float(self.diameter_m[-1]),
+            "dL": travel.dL_m,
+            "Delta": travel.Delta_m,
+            "meeting_point": travel.meeting_point_m.tolist(),
+            "centroid_initial": travel.centroid_initial_m.tolist(),
+            "meeting_offset": travel.offset_m,
+            # Dynamical agents (section IV-V).
+            "dynamics": c.dynamics,
+            "diverged": self.diverged,
+            "diameter_max": float(self.diameter_m.max()),
+            "hold_s": c.hold_time_s,
+            "graph": _graph_label(c.graph),
+            "delay_s": c.delay_steps * c.dt_s,
+            "saturation": c.saturation,
+            "drift": c.drift is not None,
+            "leader_path": c.leader_path,
+        }
+        if c.dynamics == "double":
+            out.update(b=c.b, Kd=c.Kd)
+        if c.dynamics == "car":
+            out.update(K1=c.K1, K2=c.K2)
+        if self.effort_m is not None and self.effort_m.size:
+            out["max_control_effort"] = float(self.effort_m.max())
+            out["max_control_command"] = float(self.command_max.max())
+            out["control_names"] = list(self.control_names)
+            out["control_max_abs"] = [float(x) for x in self.control_max_abs]
+        if self.tracking_error_m is not None:
+            half = self.tracking_error_m[self.tracking_error_m.size // 2:]
+            out["tracking_error_max_m"] = float(self.tracking_error_m.max())
+            out["tracking_error_final_m"] = float(self.tracking_error_m[-1])
+            out["tracking_error_late_max_m"] = float(half.max())
+        return out
+
+
+def _graph_label(graph: str | Path | Graph | None) -> str | None:
+    if graph is None or isinstance(graph, str | Path):
+        return None if graph is None else str(graph)
+    return "custom"
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def load_array(path: Path, where: str) -> np.ndarray:
+    """A 2-D float array from a .npy or .csv file; ConfigError naming ``where`` if not."""
+    if not path.is_file():
+        raise ConfigError(where, f"no such file: {path}")
+    try:
+        if path.suffix.lower() == ".npy":
+            arr = np.load(path, allow_pickle=False)
+        elif path.suffix.lower() == ".csv":
+            arr = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+        else:
+            raise ConfigError(where, f"{path}: unsupported file type {path.suffix!r} "
+                              "(use .npy or .csv)")
+    except ConfigError:
+        raise
+    except (ValueError, OSError, EOFError) as err:
+        first = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise ConfigError(where, f"{path}: cannot read ({first})") from None
+    if arr.ndim != 2:
+        raise ConfigError(where, f"{path}: must have shape (N, M); got {arr.shape}")
+    return arr
+
+
+def load_positions(path: Path, dim: int | None = None) -> np.ndarray:
+    """Start positions from a .npy or .csv file, shape (N, M); ConfigError if unusable."""
+    where = "init"
+    arr = load_array(path, where)
+    if dim is not None and arr.shape[1] != dim:
+        raise ConfigError(where, f"{path}: has M = {arr.shape[1]} columns but --dim is {dim}")
+    if arr.shape[0] < 1:
+        raise ConfigError(where, f"{path}: holds no positions")
+    try:
+        return check_positions(arr, str(path))
+    except ValueError as err:
+        raise ConfigError(where, str(err)) from None
+
+
+def load_graph(path: Path) -> Graph:
+    """A fixed directed graph from a text file: one line per agent that hears anyone,
+    ``i j [k ...]`` (whitespace or commas) meaning agent i follows agents j, k, ...
+    (0-based). '#' starts a comment. Agents not listed hear nobody (Uc = 0)."""
+    where = "graph"
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ConfigError(where, f"{path}: cannot read ({err.strerror})") from None
+    edges: dict[int, list[int]] = {}
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].replace(",", " ").split()
+        if not line:
+            continue
+        try:
+            ids = [int(tok) for tok in line]
+        except ValueError:
+            raise ConfigError(where, f"{path}:{lineno}: expected integers 'i j ...', "
+                              f"got {raw.strip()!r}") from None
+        if any(k < 0 for k in ids):
+            raise ConfigError(where, f"{path}:{lineno}: agent indices must be ≥ 0")
+        edges.setdefault(ids[0], []).extend(ids[1:])
+    n = max([i for i in edges] + [j for js in edges.values() for j in js], default=-1) + 1
+    return tuple(tuple(edges.get(i, ())) for i in range(n))
+
+
+def resolve_graph(graph: str | Path | Graph | None, n: int) -> list[np.ndarray] | None:
+    """Out-neighbour index arrays, one per agent, or None for the nearest-neighbour
+    protocol. Validates against N agents (ConfigError on a bad graph)."""
+    if graph is None:
+        return None
+    if isinstance(graph, str | Path):
+        if str(graph) == "cycle":
+            return [np.array([(i + 1) % n]) for i in range(n)]
+        graph = load_graph(Path(graph))
+    if len(graph) > n:
+        raise ConfigError("graph", f"names agent {len(graph) - 1} but there are only {n}")
+    out = []
+    for i in range(n):
+        nb = np.asarray(graph[i] if i < len(graph) else (), dtype=np.intp)
+        if nb.size and (nb.min() < 0 or nb.max() >= n):
+            raise ConfigError("graph", f"agent {i} follows an agent outside 0..{n - 1}")
+        if (nb == i).any():
+            raise ConfigError("graph", f"agent {i} follows itself")
+        if np.unique(nb).size != nb.size:
+            raise ConfigError("graph", f"agent {i} lists a neighbour twice")
+        out.append(nb)
+    return out
+
+
+def initial_positions(config: SimConfig) -> np.ndarray:
+    """Uniform random positions in [0, box]^M from default_rng(seed), or the init file."""
+    need = {"car": 2, "pointmass_aircraft": 3}.get(config.dynamics)
+    if config.init_path is not None:
+        return load_positions(Path(config.init_path), config.dim or need)
+    rng = np.random.default_rng(config.seed)
+    return rng.uniform(0.0, config.box_m, size=(config.n_agents,
+                                                config.dim or config.default_dim))
+
+
+def leader_state(config: SimConfig, start_m: np.ndarray, t_s: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Position (M,) m and velocity (M,) m/s of the driven leader at time t_s.
+
+    linear: X0 + (v·t, 0, ...); sine: X0 + (v·t, A·sin(2πt/T), 0, ...).
+    """
+    m = start_m.shape[0]
+    pos, vel = start_m.astype(np.float64).copy(), np.zeros(m)
+    v = config.leader_speed_mps
+    pos[0] += v * t_s
+    vel[0] = v
+    if config.leader_path == "sine" and m > 1:
+        w = 2.0 * math.pi / config.leader_period_s
+        pos[1] += config.leader_amplitude_m * math.sin(w * t_s)
+        vel[1] = config.leader_amplitude_m * w * math.cos(w * t_s)
+    return pos, vel
+
+
+# --------------------------------------------------------------------------- bodies
+# Each body holds its explicit state and wires one controller of agent.control to one
+# step function of world.dynamics. ``control(uc)`` returns (command, applied) (N, C).
+
+
+class _Body:
+    state_names: tuple[str, ...]
+    control_names: tuple[str, ...]
+
+    def positions(self) -> np.ndarray: ...
+    def state(self) -> np.ndarray: ...
+    def control(self, uc: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+    def advance(self, command: np.ndarray, dt_s: float) -> None: ...
+    def drive(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None: ...
+
+
+def _axis_names(prefix: str, m: int) -> tuple[str, ...]:
+    axes = "xyz" if m <= 3 else [str(k) for k in range(m)]
+    return tuple(f"{prefix}_{a}" for a in axes[:m])
+
+
+class _Single(_Body):
+    def __init__(self, X: np.ndarray, config: SimConfig, drift: np.ndarray | None,
+                 field_uc: Callable[[np.ndarray], np.ndarray] | None) -> None:
+        self.X, self.sat, self.drift, self.field_uc = X, config.saturation, drift, field_uc
+        m = X.shape[1]
+        self.state_names = _axis_names("pos_m", m)
+        self.control_names = _axis_names("u_mps", m)
+
+    def positions(self) -> np.ndarray:
+        return self.X
+
+    def state(self) -> np.ndarray:
+        return self.X.copy()
+
+    def control(self, uc):
+        return uc, saturate(uc, self.sat)
+
+    def advance(self, command, dt_s):
+        if self.field_uc is not None:        # rk4: the guidance is re-evaluated inside
+            self.X = rk4_step(self.field_uc, self.X, dt_s, command)
+        else:
+            self.X = single_integrator_step(self.X, command, dt_s, saturation=self.sat,
+                                            drift=self.drift)
+
+    def drive(self, i, pos, vel):
+        self.X[i] = pos
+
+
+class _Double(_Body):
+    def __init__(self, X: np.ndarray, V: np.ndarray, config: SimConfig,
+                 drift: np.ndarray | None) -> None:
+        self.X, self.V, self.sat, self.drift = X, V, config.saturation, drift
+        self.gains = DoubleIntegratorGains(b=config.b, Kd=config.Kd)
+        m = X.shape[1]
+        self.state_names = _axis_names("pos_m", m) + _axis_names("vel_mps", m)
+        self.control_names = _axis_names("u_mps2", m)
+
+    def positions(self):
+        return self.X
+
+    def state(self):
+        return np.concatenate([self.X, self.V], axis=1)
+
+    def control(self, uc):
+        cmd = double_integrator_control(self.V, uc, self.gains)
+        return cmd, saturate(cmd, self.sat)
+
+    def advance(self, command, dt_s):
+        self.X, self.V = double_integrator_step(self.X, self.V, command, dt_s,
+                                                saturation=self.sat, drift=self.drift)
+
+    def drive(self, i, pos, vel):
+        self.X[i], self.V[i] = pos, vel
+
+
+class _Car(_Body):
+    state_names = ("x_m", "y_m", "theta_rad")
+    control_names = CONTROL_NAMES["car"]
+
+    def __init__(self, pose: np.ndarray, config: SimConfig) -> None:
+        self.pose, self.params = pose, config.car
+        self.gains = CarGains(K1=config.K1, K2=config.K2)
+
+    def positions(self):
+        return self.pose[:, POSE_XY]
+
+    def state(self):
+        return self.pose.copy()
+
+    def control(self, uc):
+        wheel, steer = car_control(self.pose, uc, self.gains, self.params)
+        cmd = np.stack([wheel, steer], axis=1)
+        return cmd, cmd
+
+    def advance(self, command, dt_s):
+        self.pose = car_step(self.pose, command[:, 0], command[:, 1], dt_s, self.params)
+
+    def drive(self, i, pos, vel):
+        self.pose[i, POSE_XY] = pos
+        if np.hypot(vel[0], vel[1]) > 0.0:
+            self.pose[i, POSE_THETA] = math.atan2(vel[1], vel[0])
+
+
+class _Aircraft(_Body):
+    state_names = ("x_m", "y_m", "z_m", "v_mps", "gamma_rad", "psi_rad")
+    control_names = CONTROL_NAMES["pointmass_aircraft"]
+
+    def __init__(self, state: np.ndarray, U: np.ndarray, config: SimConfig) -> None:
+        self.s, self.U = state, U
+        self.params, self.gains = config.aircraft, config.aircraft_gains
+        self.dt_s = config.dt_s
+
+    def positions(self):
+        return self.s[:, AC_POS]
+
+    def state(self):
+        return self.s.copy()
+
+    def control(self, uc):
+        # The controller's state is U itself (eq. 62): integrate it over one period.
+        cmd = aircraft_control_step(self.s[:, AC_LAMBDA], self.U, uc, self.dt_s,
+                                    self.gains, self.params)
+        return cmd, cmd
+
+    def advance(self, command, dt_s):
+        self.U = command
+        self.s = pointmass_aircraft_step(self.s, command, dt_s, self.params)
+
+    def drive(self, i, pos, vel):  # pragma: no cover - rejected by SimConfig
+        raise NotImplementedError
+
+
+def _make_body(config: SimConfig, X: np.ndarray, initial_state: np.ndarray | None,
+               drift: np.ndarray | None, field_uc) -> _Body:
+    n, m = X.shape
+    dyn = config.dynamics
+    if dyn == "single":
+        return _Single(X, config, drift, field_uc if config.integrator == "rk4" else None)
+    if dyn == "double":
+        V = np.zeros((n, m)) if initial_state is None else _state_part(initial_state, (n, m))
+        return _Double(X, V.copy(), config, drift)
+    if dyn == "car":
+        if m != 2:
+            raise ConfigError("dim", f"cars move in the plane (M = 2); got M = {m}")
+        if initial_state is not None:
+            theta = _state_part(initial_state, (n,))
+        else:
+            theta = np.full(n, config.heading_rad)
+        return _Car(np.column_stack([X, theta]), config)
+    if m != 3:
+        raise ConfigError("dim", f"aircraft fly in 3-D (M = 3); got M = {m}")
+    if initial_state is not None:
+        lam = _state_part(initial_state, (n, 3))
+    else:
+        lam = np.column_stack([np.full(n, config.airspeed_mps), np.zeros(n),
+                               np.full(n, config.heading_rad)])
+    s = np.empty((n, 6))
+    s[:, AC_POS] = X
+    s[:, AC_V], s[:, AC_GAMMA], s[:, AC_PSI] = lam[:, 0], lam[:, 1], lam[:, 2]
+    return _Aircraft(s, aircraft_trim(lam, config.aircraft), config)
+
+
+def _state_part(arr: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(arr, dtype=np.float64)
+    if a.shape != shape or not np.isfinite(a).all():
+        raise ConfigError("initial-state", f"must be finite with shape {shape}; got {a.shape}")
+    return a.copy()
+
+
+# --------------------------------------------------------------------------- guidance
+
+
+def _heard_guidance(X: np.ndarray, heard: np.ndarray, nbrs: list[np.ndarray] | None,
+                    eps: float, L: int, gain: float) -> np.ndarray:
+    """Uc_i for every agent from what it hears: own position X[i], the others' positions
+    as heard (``heard``, possibly delayed), restricted to the graph neighbours if any.
+
+    Exactly the agent process's computation (agent.guidance.guidance_and_neighbours on
+    its neighbour table), one agent at a time. The fast path for a graph in which each
+    agent follows exactly one other (the Fig. 19 cycle) evaluates the same expression,
+    a·(X_j − X_i), for all rows at once; a unit test checks it is bit-identical.
+    """
+    n = X.shape[0]
+    if nbrs is not None and all(nb.size == 1 for nb in nbrs):
+        j = np.concatenate(nbrs)
+        return gain * (heard[j] - X)
+    uc = np.zeros_like(X)
+    others = np.arange(n)
+    for i in range(n):
+        if nbrs is None:
+            table = heard[others != i]
+            Li = L
+        else:
+            table = heard[nbrs[i]]
+            Li = max(1, nbrs[i].size)
+        if table.shape[0]:
+            uc[i] = guidance_and_neighbours(X[i], table, eps, Li, gain)[0]
+    return uc
+
+
+# --------------------------------------------------------------------------- run
+
+_SMALL_N = 16
+
+
+def _small_swarm_guidance(X: np.ndarray, eps: float, L: int, gain: float
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """swarm_guidance(X).uc and .distances[:, 0] for a handful of agents, by the one-agent
+    form (agent.guidance.guidance_and_neighbours on each agent's table of all others),
+    which the guidance module guarantees equal bit for bit, and which is much cheaper
+    than the whole-swarm form's set-up at this size. The first neighbour's distance is
+    computed as the guidance module does (squares summed in dimension order, then sqrt).
+    A unit test checks both against swarm_guidance."""
+    n, m = X.shape
+    uc = np.zeros_like(X)
+    first = np.zeros(n, dtype=np.intp)
+    idx = np.arange(n)
+    for i in range(n):
+        others = idx[idx != i]
+        uc[i], order = guidance_and_neighbours(X[i], X[others], eps, L, gain)
+        first[i] = others[order[0]]
+    diff = X[first] - X
+    sq = diff[:, 0] * diff[:, 0]
+    for k in range(1, m):
+        sq = sq + diff[:, k] * diff[:, k]
+    return uc, np.sqrt(sq)
+
+
+def _diameter(pos: np.ndarray) -> float:
+    """metrics.diameter, with a shortcut for a handful of agents (the section V runs),
+    where building a convex hull costs more than comparing every pair. The pair distance
+    is computed by the same expression metrics uses, so the value is identical (a unit
+    test checks this)."""
+    if pos.shape[0] > _SMALL_N:
+        return metrics.diameter(pos)
+    if pos.shape[0] < 2:
+        return 0.0
+    diff = pos[:, None, :] - pos[None, :, :]
+    return float(np.sqrt((diff * diff).sum(axis=-1)).max())
+
+
+
+def run(config: SimConfig, initial_m: np.ndarray | None = None,
+        on_step: Callable[[StepInfo], None] | None = None, *,
+        initial_state: np.ndarray | None = None) -> SimResult:
+    """Run the swarm until converged (diameter ≤ δ held for hold_s), stalled, diverged,
+    or max_steps.
+
+    initial_m (N, M) start positions (default: :func:`initial_positions`).
+    initial_state: the rest of each body's start state — velocities (N, M) for double
+    integrators, headings θ (N,) for cars, λ = (v, γ, ψ) (N, 3) for aircraft — default
+    at rest / ``heading_rad`` / trimmed level flight at ``airspeed_mps``.
+    """
+    X = initial_positions(config) if initial_m is None else check_positions(initial_m)
+    X = X.copy()
+    n, m = X.shape
+    dt, eps, L, gain = config.dt_s, config.eps_m, config.L, config.gain
+    nbrs = resolve_graph(config.graph, n)
+    drift = None
+    if config.drift is not None:
+        drift = np.asarray(config.drift, dtype=np.float64)
+        if drift.shape[1] != m or drift.shape[0] not in (1, n):
+            raise ConfigError("drift", f"must have shape ({n}, {m}) or (1, {m}); got "
+                              f"{drift.shape}")
+    delay = config.delay_steps
+    leader = n - 1 if config.leader_path is not None and n > 1 else None
+
+    def field_uc(pos: np.ndarray) -> np.ndarray:   # rk4 only: no delay, no leader
+        if nbrs is None:
+            return swarm_guidance(pos, eps, L, gain).uc
+        return _heard_guidance(pos, pos, nbrs, eps, L, gain)
+
+    body = _make_body(config, X, initial_state, drift, field_uc)
+    initial = body.positions().copy()
+    history: deque[np.ndarray] = deque(maxlen=delay + 1)
+
+    dxm_stride = max(1, round(config.dxm_every_s / dt))
+    dxm_held = [0.0]
+
+    def guide(pos: np.ndarray, k: int) -> tuple[np.ndarray, float]:
+        """Uc (N, M) from what each agent hears, and d_xm of the true positions."""
+        history.append(pos.copy())
+        heard = history[0] if len(history) > delay else initial
+        if nbrs is None and delay == 0:
+            if 1 < n <= _SMALL_N:
+                uc, nearest = _small_swarm_guidance(pos, eps, L, gain)
+                return uc, metrics.dxm_from_nearest(nearest, eps)
+            sg = swarm_guidance(pos, eps, L, gain)
+            return sg.uc, metrics.dxm_from_nearest(sg.distances[:, 0], eps)
+        if n > 1 and k % dxm_stride == 0:
+            dxm_held[0] = (metrics.dxm_from_nearest(_small_swarm_guidance(pos, eps, 1, 1.0)[1],
+                                                    eps)
+                           if n <= _SMALL_N else metrics.dxm(pos, eps))
+        return _heard_guidance(pos, heard, nbrs, eps, L, gain), dxm_held[0]
+
+    followers = np.ones(n, dtype=bool)
+    if leader is not None:
+        followers[leader] = False
+    stall_steps = (math.ceil(config.stall_window_s / dt)
+                   if config.stall_window_s > 0 and leader is None else 0)
+    hold_steps = math.ceil(config.hold_time_s / dt - 1e-9)
+
+    diam: list[float] = []
+    dxm: list[float] = []
+    effort: list[float] = []
+    command_max: list[float] = []
+    track: list[float] = []
+    ctrl_abs = None
+    travelled = np.zeros(n)
+    rec_steps: list[int] = []
+    rec_pos: list[np.ndarray] = []
+    rec_state: list[np.ndarray] = []
+    rec_ctrl: list[np.ndarray] = []
+    rec_uc: list[np.ndarray] = []
+
+    step = 0
+    stalled = diverged = converged = False
+    streak_start: int | None = None
+    while True:
+        pos = body.positions()
+        uc, d_xm = guide(pos, step)
+        cmd, applied = body.control(uc)
+        diam.append(_diameter(pos))
+        dxm.append(d_xm if n > 1 else 0.0)
+        a_f = np.abs(applied[followers])
+        effort.append(float(a_f.max()) if a_f.size else 0.0)
+        command_max.append(float(np.abs(cmd[followers]).max()) if a_f.size else 0.0)
+        if a_f.size:
+            top = a_f.max(axis=0)
+            ctrl_abs = top if ctrl_abs is None else np.maximum(ctrl_abs, top)
+        if leader is not None:
+            gap = pos[followers] - pos[leader]
+            track.append(float(np.sqrt((gap * gap).sum(axis=1)).max()))
+        if step > 0 and on_step is not None:
+            on_step(StepInfo(step, step * dt, diam[-1], dxm[-1]))
+
+        if diam[-1] <= config.delta_m:
+            streak_start = step if streak_start is None else streak_start
+        else:
+            streak_start = None
+        converged = streak_start is not None and step - streak_start >= hold_steps
+        if not math.isfinite(diam[-1]) or diam[-1] > config.diverge_factor * max(
+                diam[0], config.delta_m):
+            diverged = True
+        if stall_steps and step >= stall_steps and not converged:
+            before = diam[-1 - stall_steps]
+            stalled = before - diam[-1] <= 1e-9 * before
+        done = converged or diverged or stalled or step >= config.max_steps or n < 2
+        if step == 0 or done or (config.record_every and step % config.record_every == 0):
+            rec_steps.append(step)
+            rec_pos.append(pos.copy())
+            rec_state.append(body.state())
+            rec_ctrl.append(applied.copy())
+            rec_uc.append(uc.copy())
+        if done:
+            break
+
+        body.advance(cmd, dt)
+        step += 1
+        if leader is not None:
+            p_l, v_l = leader_state(config, initial[leader], step * dt)
+            body.drive(leader, p_l, v_l)
+        move = body.positions() - pos
+        travelled += np.sqrt((move * move).sum(axis=1))
+
+    diam_arr = np.asarray(diam)
+    names = body.control_names
+    return SimResult(
+        config=config,
+        converged=bool(converged),
+        stalled=bool(stalled),
+        steps=step,
+        Tc_steps=metrics.convergence_index(diam_arr, config.delta_m),
+        diameter_m=diam_arr,
+        dxm_m=np.asarray(dxm),
+        travelled_m=travelled,
+        initial_m=initial,
+        final_m=body.positions().copy(),
+        trajectory_steps=np.asarray(rec_steps),
+        trajectory_m=np.stack(rec_pos),
+        diverged=diverged,
+        effort_m=np.asarray(effort),
+        command_max=np.asarray(command_max),
+        control_max_abs=(np.zeros(len(names)) if ctrl_abs is None else ctrl_abs),
+        tracking_error_m=np.asarray(track) if leader is not None else None,
+        state_names=tuple(body.state_names),
+        control_names=tuple(names),
+        state_trajectory=np.stack(rec_state),
+        control_trajectory=np.stack(rec_ctrl),
+        guidance_trajectory=np.stack(rec_uc),
+    )
