@@ -11,7 +11,8 @@ pytestmark = pytest.mark.unit
 PER_AGENT = (keys.beacon, keys.cmd, keys.odom, keys.links, keys.status, keys.alive)
 WILDCARDS = (keys.beacons_all, keys.cmds_all, keys.odoms_all, keys.links_all,
              keys.statuses_all, keys.alive_all)
-SWARM_WIDE = (keys.clock, keys.metrics, keys.netem, keys.world_alive)
+SWARM_WIDE = (keys.clock, keys.metrics, keys.netem, keys.netem_replay, keys.netem_all,
+              keys.world_alive)
 
 
 def test_every_key_lives_under_its_swarm():
@@ -51,7 +52,10 @@ def test_bad_agent_ids_are_refused(bad):
 @pytest.mark.parametrize(("key", "expected"), [
     ("rdv/s/agent/0/beacon", 0),
     ("rdv/s/agent/42/cmd", 42),
-    ("rdv/s/alive/2147483647", 2**31 - 1),
+    ("rdv/s/agent/2147483647/alive", 2**31 - 1),
+    ("rdv/s/world/odom/5", 5),
+    ("rdv/s/world/odom/5/x", None),
+    ("rdv/s/alive/3", None),
     ("rdv/s/agent/01/beacon", None),
     ("rdv/s/agent/-1/beacon", None),
     ("rdv/s/agent/x/beacon", None),
@@ -62,3 +66,39 @@ def test_bad_agent_ids_are_refused(bad):
 ])
 def test_agent_id_from_key(key, expected):
     assert keys.agent_id_from_key(key) == expected
+
+
+def test_every_key_has_one_owner_prefix_and_sender():
+    """Each access-control rule is one key expression: every key a process writes lies
+    under its owner's prefix, and sender_of names the src that owner stamps."""
+    from rdv.comms.messages import TOOL_ID, WORLD_ID
+
+    def under(key, prefix):
+        return key.startswith(prefix.removesuffix("**"))
+
+    for fn in (keys.beacon, keys.cmd, keys.links, keys.status, keys.alive):
+        k = fn("s", 7)
+        assert under(k, keys.owned_prefix("s", "agent", 7))
+        assert not under(k, keys.owned_prefix("s", "agent", 70))
+        assert not under(k, keys.owned_prefix("s", "world"))
+        assert keys.sender_of(k) == 7
+    for k in (keys.odom("s", 7), keys.clock("s"), keys.metrics("s"), keys.netem_replay("s"),
+              keys.world_alive("s")):
+        assert under(k, keys.owned_prefix("s", "world"))
+        assert not under(k, keys.owned_prefix("s", "agent", 7))
+        assert keys.sender_of(k) == WORLD_ID
+    assert under(keys.netem("s"), keys.owned_prefix("s", "ctl"))
+    assert keys.sender_of(keys.netem("s")) == TOOL_ID
+    assert keys.sender_of("rdv/s/elsewhere/x") is None
+    assert keys.sender_of("zzz/s/agent/1/beacon") is None
+    with pytest.raises(ValueError):
+        keys.owned_prefix("s", "agent")
+    with pytest.raises(ValueError):
+        keys.owned_prefix("s", "monitor")
+
+
+def test_netem_all_matches_the_operator_and_the_world_replay_only():
+    import re
+    pattern = re.compile("^" + re.escape(keys.netem_all("s")).replace(r"\*", "[^/]+") + "$")
+    assert pattern.match(keys.netem("s")) and pattern.match(keys.netem_replay("s"))
+    assert not pattern.match(keys.beacon("s", 1))

@@ -174,7 +174,7 @@ def run(config: FixedWingConfig) -> int:
         bus = Bus(config.session)
         put = inbox.put
         bus.subscribe(keys.beacons_all(swarm), lambda k, p: put((_BEACON, k, p)))
-        bus.subscribe(keys.netem(swarm), lambda k, p: put((_NETEM, k, p)))
+        bus.subscribe(keys.netem_all(swarm), lambda k, p: put((_NETEM, k, p)))
         bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
         pub_beacon = bus.publisher(keys.beacon(swarm, i))
         pub_links = bus.publisher(keys.links(swarm, i))

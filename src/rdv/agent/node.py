@@ -130,7 +130,7 @@ def run(config: AgentProcessConfig) -> int:
     try:
         put = inbox.put
         beacons = bus.subscribe_newest(keys.beacons_all(swarm), BEACON_RING)
-        bus.subscribe(keys.netem(swarm), lambda k, p: put((_NETEM, k, p)))
+        bus.subscribe(keys.netem_all(swarm), lambda k, p: put((_NETEM, k, p)))
         bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
         for params in config.agents:
             i = params.agent_id

@@ -4,26 +4,36 @@ Two swarms with different names never see each other's traffic. Agent ids are in
 in [0, MAX_AGENT_ID]. The ``*_all`` functions give the wildcard matching that key for
 every agent.
 
+The layout is by owner: every key a process may write lies under one prefix of its own,
+so each access-control rule is one key expression (:func:`owned_prefix`):
+
+* agent <id> owns ``rdv/<swarm>/agent/<id>/**``;
+* the world owns ``rdv/<swarm>/world/**``;
+* the operator (``rdv netem``) owns ``rdv/<swarm>/ctl/**``.
+
 =========================================  ============  =================================
 key                                        message       published by
 =========================================  ============  =================================
 ``rdv/<swarm>/agent/<id>/beacon``          Beacon        agent <id>, at its beacon rate
 ``rdv/<swarm>/agent/<id>/cmd``             Command       agent <id>, at its control rate
-``rdv/<swarm>/agent/<id>/odom``            Odometry      world, for body <id>
 ``rdv/<swarm>/agent/<id>/links``           Links         agent <id> (neighbours it used)
 ``rdv/<swarm>/agent/<id>/status``          AgentStatus   agent <id> (counters, table)
-``rdv/<swarm>/alive/<id>``                 (liveliness)  agent <id>, while it runs
+``rdv/<swarm>/agent/<id>/alive``           (liveliness)  agent <id>, while it runs
+``rdv/<swarm>/world/odom/<id>``            Odometry      world, for body <id>
+``rdv/<swarm>/world/clock``                Clock         world
+``rdv/<swarm>/world/metrics``              Metrics       world (ground truth)
+``rdv/<swarm>/world/netem``                Netem         world: replays of the changes so
+                                                         far, to agents that join later
 ``rdv/<swarm>/world/alive``                (liveliness)  the world, while it runs
-``rdv/<swarm>/clock``                      Clock         world
-``rdv/<swarm>/metrics``                    Metrics       world (ground truth)
-``rdv/<swarm>/netem``                      Netem         ``rdv netem`` (and the world, to
-                                                         replay it to agents that join)
+``rdv/<swarm>/ctl/netem``                  Netem         ``rdv netem`` (the operator)
 =========================================  ============  =================================
 """
 
 from __future__ import annotations
 
 import re
+
+from rdv.comms.messages import TOOL_ID, WORLD_ID
 
 __all__ = [
     "MAX_AGENT_ID",
@@ -42,9 +52,13 @@ __all__ = [
     "links_all",
     "metrics",
     "netem",
+    "netem_all",
+    "netem_replay",
     "odom",
     "odoms_all",
+    "owned_prefix",
     "root",
+    "sender_of",
     "status",
     "statuses_all",
     "world_alive",
@@ -78,6 +92,18 @@ def root(swarm: str) -> str:
     return f"{PREFIX}/{check_swarm(swarm)}"
 
 
+def owned_prefix(swarm: str, owner: str, agent_id: int | None = None) -> str:
+    """The key expression an owner may write: ``owner`` ∈ {"agent", "world", "ctl"}
+    (agent needs ``agent_id``). Every key below is under exactly one of these."""
+    if owner == "agent":
+        if agent_id is None:
+            raise ValueError("an agent's prefix needs its id")
+        return f"{root(swarm)}/agent/{check_agent_id(agent_id)}/**"
+    if owner in ("world", "ctl"):
+        return f"{root(swarm)}/{owner}/**"
+    raise ValueError(f"owner must be agent, world or ctl; got {owner!r}")
+
+
 def _agent(swarm: str, agent_id: int, leaf: str) -> str:
     return f"{root(swarm)}/agent/{check_agent_id(agent_id)}/{leaf}"
 
@@ -102,14 +128,6 @@ def cmds_all(swarm: str) -> str:
     return _all(swarm, "cmd")
 
 
-def odom(swarm: str, agent_id: int) -> str:
-    return _agent(swarm, agent_id, "odom")
-
-
-def odoms_all(swarm: str) -> str:
-    return _all(swarm, "odom")
-
-
 def links(swarm: str, agent_id: int) -> str:
     return _agent(swarm, agent_id, "links")
 
@@ -127,11 +145,19 @@ def statuses_all(swarm: str) -> str:
 
 
 def alive(swarm: str, agent_id: int) -> str:
-    return f"{root(swarm)}/alive/{check_agent_id(agent_id)}"
+    return _agent(swarm, agent_id, "alive")
 
 
 def alive_all(swarm: str) -> str:
-    return f"{root(swarm)}/alive/*"
+    return _all(swarm, "alive")
+
+
+def odom(swarm: str, agent_id: int) -> str:
+    return f"{root(swarm)}/world/odom/{check_agent_id(agent_id)}"
+
+
+def odoms_all(swarm: str) -> str:
+    return f"{root(swarm)}/world/odom/*"
 
 
 def world_alive(swarm: str) -> str:
@@ -139,29 +165,64 @@ def world_alive(swarm: str) -> str:
 
 
 def clock(swarm: str) -> str:
-    return f"{root(swarm)}/clock"
+    return f"{root(swarm)}/world/clock"
 
 
 def metrics(swarm: str) -> str:
-    return f"{root(swarm)}/metrics"
+    return f"{root(swarm)}/world/metrics"
+
+
+def netem_replay(swarm: str) -> str:
+    return f"{root(swarm)}/world/netem"
 
 
 def netem(swarm: str) -> str:
-    return f"{root(swarm)}/netem"
+    return f"{root(swarm)}/ctl/netem"
+
+
+def netem_all(swarm: str) -> str:
+    """The operator's changes and the world's replays of them."""
+    return f"{root(swarm)}/*/netem"
+
+
+def _id_chunk(chunk: str) -> int | None:
+    if chunk.isascii() and chunk.isdigit() and len(chunk) <= 10 and (
+            chunk == "0" or not chunk.startswith("0")):
+        value = int(chunk)
+        if value <= MAX_AGENT_ID:
+            return value
+    return None
 
 
 def agent_id_from_key(key: str) -> int | None:
-    """The agent id in ``rdv/<swarm>/agent/<id>/...`` or ``rdv/<swarm>/alive/<id>``.
+    """The agent id in ``rdv/<swarm>/agent/<id>/...`` or ``rdv/<swarm>/world/odom/<id>``.
 
     Returns None when the key has no well-formed id there (the caller counts that as a
     malformed message, never crashes on it).
     """
     parts = key.split("/")
-    if len(parts) >= 4 and parts[0] == PREFIX and parts[2] in ("agent", "alive"):
-        chunk = parts[3]
-        if chunk.isascii() and chunk.isdigit() and len(chunk) <= 10 and (
-                chunk == "0" or not chunk.startswith("0")):
-            value = int(chunk)
-            if value <= MAX_AGENT_ID:
-                return value
+    if len(parts) < 4 or parts[0] != PREFIX:
+        return None
+    if parts[2] == "agent":
+        return _id_chunk(parts[3])
+    if len(parts) == 5 and parts[2:4] == ["world", "odom"]:
+        return _id_chunk(parts[4])
+    return None
+
+
+def sender_of(key: str) -> int | None:
+    """The ``src`` a message on ``key`` must carry: the agent's id under ``agent/<id>/``,
+    WORLD_ID under ``world/``, TOOL_ID under ``ctl/``; None for a key outside the layout.
+
+    With access control, only the owner of a prefix can write under it, so a message
+    whose ``src`` differs from this is a forgery (or a bug) and is rejected."""
+    parts = key.split("/")
+    if len(parts) < 4 or parts[0] != PREFIX:
+        return None
+    if parts[2] == "agent":
+        return _id_chunk(parts[3])
+    if parts[2] == "world":
+        return WORLD_ID
+    if parts[2] == "ctl":
+        return TOOL_ID
     return None

@@ -102,7 +102,7 @@ class _World:
         self.odom_sent: dict[int, tuple[int, bytes]] = {}   # body -> (tick, its odometry)
         self.pub_clock = bus.publisher(keys.clock(swarm), CONTROL)
         self.pub_metrics = bus.publisher(keys.metrics(swarm))
-        self.pub_netem = bus.publisher(keys.netem(swarm), CONTROL)
+        self.pub_netem = bus.publisher(keys.netem_replay(swarm), CONTROL)
         self.seq = {"clock": 0, "metrics": 0, "netem": 0}
         self.netem = NetemMemory()
         self.bad_cmd = SourceLog(log, "bad command")
