@@ -40,7 +40,7 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     query once the first message from the swarm has arrived: a query sent earlier, before
     this session has exchanged declarations with the swarm, would find nothing, and the
     subscriber's history can arrive after that first message. It returns once a message
-    from the swarm has been heard (so declarations have arrived) and every alive rdv.agent's
+    from the swarm has been heard (so declarations have arrived) and every alive agent's
     status is in, or ``wait_s`` wall seconds after the first message; a swarm that says
     nothing for ``find_s`` (at least ``wait_s``) wall seconds is reported as not found.
     Joining a mesh of peers can take seconds on a loaded machine, so the two waits are

@@ -1,0 +1,131 @@
+"""The swarm PKI: identities, CA and leaf certificates, file modes, and the checks that name
+the file at fault."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from cryptography import x509
+from cryptography.x509.oid import ExtendedKeyUsageOID
+
+from rdv.comms import pki
+from rdv.comms.pki import Credentials, Identity, PkiError
+
+pytestmark = pytest.mark.unit
+
+
+@pytest.fixture
+def ca_dir(tmp_path):
+    d = tmp_path / "pki"
+    pki.init_ca(d, "s1")
+    return d
+
+
+def test_common_names_round_trip_and_name_the_role():
+    for ident in (Identity("s1", "agent", 3), Identity("s1", "world"),
+                  Identity("s1", "operator"), Identity("s1", "monitor"),
+                  Identity("s1", "router")):
+        assert Identity.from_common_name(ident.common_name) == ident
+    assert Identity("s1", "agent", 3).common_name == "rdv/s1/agent/3"
+    assert Identity("s1", "world").file_stem == "world"
+    assert Identity("s1", "agent", 12).file_stem == "agent-12"
+
+
+@pytest.mark.parametrize("args", [("s1", "agent"), ("s1", "world", 2), ("s1", "pilot"),
+                                  ("a/b", "world"), ("s1", "agent", -1)])
+def test_bad_identities_are_refused(args):
+    with pytest.raises(ValueError):
+        Identity(*args)
+
+
+@pytest.mark.parametrize("cn", ["rdv/s1/agent", "rdv/s1/agent/x", "rdv/s1/pilot", "x/s1/world",
+                                "rdv/s1/world/3/4", ""])
+def test_foreign_common_names_are_refused(cn):
+    with pytest.raises(ValueError):
+        Identity.from_common_name(cn)
+
+
+def test_a_ca_and_a_leaf_check_out_with_private_modes(ca_dir):
+    assert pki.ca_swarm(ca_dir) == "s1"
+    assert ca_dir.stat().st_mode & 0o777 == 0o700
+    assert (ca_dir / pki.CA_KEY).stat().st_mode & 0o777 == 0o600
+    creds = pki.issue(ca_dir, Identity("s1", "agent", 3), hosts=["10.0.0.7", "field.local"])
+    assert creds.key.stat().st_mode & 0o777 == 0o600
+    assert creds.check() == Identity("s1", "agent", 3)
+    cert = x509.load_pem_x509_certificate(creds.cert.read_bytes())
+    eku = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
+    assert {ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH} <= set(eku)
+    san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert {str(ip) for ip in san.get_values_for_type(x509.IPAddress)} >= {"127.0.0.1",
+                                                                            "10.0.0.7"}
+    assert "field.local" in san.get_values_for_type(x509.DNSName)
+    assert not cert.extensions.get_extension_for_class(x509.BasicConstraints).value.ca
+
+
+def test_load_credentials_insists_on_the_identity(ca_dir):
+    pki.issue(ca_dir, Identity("s1", "agent", 3))
+    assert pki.load_credentials(ca_dir, Identity("s1", "agent", 3)).cert.name == "agent-3.crt"
+    os.rename(ca_dir / "agent-3.crt", ca_dir / "agent-4.crt")
+    os.rename(ca_dir / "agent-3.key", ca_dir / "agent-4.key")
+    with pytest.raises(PkiError, match="agent-4.crt: is rdv/s1/agent/3, not rdv/s1/agent/4"):
+        pki.load_credentials(ca_dir, Identity("s1", "agent", 4))
+
+
+def test_another_cas_certificate_is_refused_naming_the_file(ca_dir, tmp_path):
+    other = tmp_path / "other"
+    pki.init_ca(other, "s1")
+    creds = pki.issue(other, Identity("s1", "world"))
+    with pytest.raises(PkiError, match=r"world\.crt: not signed by the CA"):
+        Credentials(ca=ca_dir / pki.CA_CERT, cert=creds.cert, key=creds.key).check()
+
+
+def test_a_key_that_others_can_read_is_refused(ca_dir):
+    creds = pki.issue(ca_dir, Identity("s1", "monitor"))
+    os.chmod(creds.key, 0o644)
+    with pytest.raises(PkiError, match="readable by others"):
+        creds.check()
+
+
+def test_a_key_of_another_certificate_is_refused(ca_dir):
+    a = pki.issue(ca_dir, Identity("s1", "agent", 1))
+    b = pki.issue(ca_dir, Identity("s1", "agent", 2))
+    with pytest.raises(PkiError, match="is not the key of"):
+        Credentials(ca=a.ca, cert=a.cert, key=b.key).check()
+
+
+def test_missing_and_garbage_files_are_one_line_errors(ca_dir):
+    with pytest.raises(PkiError, match="agent-9.crt: no such file"):
+        pki.load_credentials(ca_dir, Identity("s1", "agent", 9))
+    (ca_dir / "junk.crt").write_text("not a certificate")
+    with pytest.raises(PkiError, match="junk.crt: is not a PEM certificate"):
+        Credentials(ca=ca_dir / pki.CA_CERT, cert=ca_dir / "junk.crt",
+                    key=ca_dir / pki.CA_KEY).check()
+
+
+def test_nothing_is_overwritten(ca_dir):
+    with pytest.raises(PkiError, match="exists already"):
+        pki.init_ca(ca_dir, "s1")
+    pki.issue(ca_dir, Identity("s1", "world"))
+    with pytest.raises(PkiError, match="exists already"):
+        pki.issue(ca_dir, Identity("s1", "world"))
+
+
+def test_a_ca_issues_only_for_its_swarm(ca_dir):
+    with pytest.raises(PkiError, match="CA of swarm 's1', not 's2'"):
+        pki.issue(ca_dir, Identity("s2", "world"))
+
+
+def test_private_dir_refuses_a_non_directory(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("")
+    with pytest.raises((PkiError, FileExistsError)):
+        pki.private_dir(f)
+
+
+def test_private_dir_tightens_a_loose_own_directory(tmp_path):
+    d = tmp_path / "loose"
+    d.mkdir(mode=0o755)
+    os.chmod(d, 0o755)
+    pki.private_dir(d)
+    assert d.stat().st_mode & 0o777 == 0o700
