@@ -68,7 +68,7 @@ def test_load_credentials_insists_on_the_identity(ca_dir):
     assert pki.load_credentials(ca_dir, Identity("s1", "agent", 3)).cert.name == "agent-3.crt"
     os.rename(ca_dir / "agent-3.crt", ca_dir / "agent-4.crt")
     os.rename(ca_dir / "agent-3.key", ca_dir / "agent-4.key")
-    with pytest.raises(PkiError, match="agent-4.crt: is rdv/s1/agent/3, not rdv/s1/agent/4"):
+    with pytest.raises(PkiError, match=r"agent-4\.crt: is rdv/s1/agent/3, not rdv/s1/agent/4"):
         pki.load_credentials(ca_dir, Identity("s1", "agent", 4))
 
 
@@ -95,10 +95,10 @@ def test_a_key_of_another_certificate_is_refused(ca_dir):
 
 
 def test_missing_and_garbage_files_are_one_line_errors(ca_dir):
-    with pytest.raises(PkiError, match="agent-9.crt: no such file"):
+    with pytest.raises(PkiError, match=r"agent-9\.crt: no such file"):
         pki.load_credentials(ca_dir, Identity("s1", "agent", 9))
     (ca_dir / "junk.crt").write_text("not a certificate")
-    with pytest.raises(PkiError, match="junk.crt: is not a PEM certificate"):
+    with pytest.raises(PkiError, match=r"junk\.crt: is not a PEM certificate"):
         Credentials(ca=ca_dir / pki.CA_CERT, cert=ca_dir / "junk.crt",
                     key=ca_dir / pki.CA_KEY).check()
 
