@@ -47,7 +47,7 @@ from rdv.comms import keys
 from rdv.comms.config import ConfigError
 
 __all__ = ["CA_CERT", "CA_KEY", "ROLES", "Credentials", "Identity", "PkiError", "ca_swarm",
-           "init_ca", "issue", "load_credentials", "private_dir"]
+           "init_ca", "issue", "load_credentials", "not_valid_after", "private_dir"]
 
 ROLES = ("agent", "world", "operator", "monitor", "router")
 CA_CERT = "ca.crt"
@@ -63,8 +63,8 @@ _CN_RE = re.compile(r"^rdv/(?P<swarm>[^/]+)/(?P<role>agent|world|operator|monito
 class PkiError(ConfigError):
     """A PKI file that is missing, unreadable, unsafe or does not fit; names the file."""
 
-    def __init__(self, path: Path | str, message: str, field: str = "--pki") -> None:
-        super().__init__(field, f"{path}: {message}")
+    def __init__(self, path: Path | str, message: str) -> None:
+        super().__init__(str(path), message)
         self.path = Path(path)
 
 
@@ -217,7 +217,10 @@ def _cert_pem(cert: x509.Certificate) -> bytes:
 def init_ca(directory: Path, swarm: str, days: int = CA_DAYS) -> Path:
     """Create the swarm's CA in ``directory`` (a new or empty private directory): ``ca.crt``
     and ``ca.key``. Returns the certificate's path."""
-    keys.check_swarm(swarm)
+    try:
+        keys.check_swarm(swarm)
+    except ValueError as err:
+        raise ConfigError("--swarm", str(err)) from None
     directory = private_dir(Path(directory))
     for name in (CA_CERT, CA_KEY):
         if (directory / name).exists():
@@ -311,6 +314,11 @@ def issue(directory: Path, identity: Identity, hosts: Iterable[str] = (),
     _write_new(key_path, _key_pem(key), 0o600)
     _write_new(cert_path, _cert_pem(cert), 0o644)
     return Credentials(ca=directory / CA_CERT, cert=cert_path, key=key_path)
+
+
+def not_valid_after(cert_path: Path) -> _dt.datetime:
+    """When the certificate at ``cert_path`` expires (UTC)."""
+    return _read_cert(cert_path).not_valid_after_utc
 
 
 def load_credentials(directory: Path, identity: Identity) -> Credentials:

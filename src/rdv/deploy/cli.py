@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "status": ("rdv.deploy.status", "list a running swarm's alive agents and their tables"),
     "monitor": ("rdv.deploy.monitor", "watch a swarm in Rerun (live viewer, or a .rrd recording)"),
     "router": ("rdv.deploy.router", "run a Zenoh router (for agents on several hosts)"),
+    "pki": ("rdv.deploy.pki", "certificates for a swarm on several hosts (CA, one per process)"),
 }
 
 
