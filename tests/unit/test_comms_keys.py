@@ -102,3 +102,22 @@ def test_netem_all_matches_the_operator_and_the_world_replay_only():
     pattern = re.compile("^" + re.escape(keys.netem_all("s")).replace(r"\*", "[^/]+") + "$")
     assert pattern.match(keys.netem("s")) and pattern.match(keys.netem_replay("s"))
     assert not pattern.match(keys.beacon("s", 1))
+
+
+@pytest.mark.parametrize(("text", "ids"), [("3", (3,)), ("0-3,7,10-11", (0, 1, 2, 3, 7, 10, 11)),
+                                           (" 5 , 1-2", (5, 1, 2))])
+def test_parse_ids(text, ids):
+    assert keys.parse_ids(text) == ids
+
+
+@pytest.mark.parametrize("text", ["", "a", "3-1", "1,1", "1-", "-1", "0-100000", "2147483648",
+                                  "1.5", "1--3"])
+def test_parse_ids_refuses(text):
+    with pytest.raises(ValueError):
+        keys.parse_ids(text)
+
+
+@pytest.mark.parametrize("ids", [(0,), (0, 1, 2, 5), (9, 7, 8), (1, 3, 5), (4, 5, 6, 7, 20, 21)])
+def test_format_ids_is_the_inverse_of_parse_ids(ids):
+    assert keys.parse_ids(keys.format_ids(ids)) == tuple(sorted(ids))
+    assert keys.format_ids((0, 1, 2, 5)) == "0-2,5"

@@ -23,24 +23,32 @@ def ca_dir(tmp_path):
 
 
 def test_common_names_round_trip_and_name_the_role():
-    for ident in (Identity("s1", "agent", 3), Identity("s1", "world"),
+    for ident in (Identity.agent("s1", 3), Identity("s1", "world"),
                   Identity("s1", "operator"), Identity("s1", "monitor"),
                   Identity("s1", "router")):
         assert Identity.from_common_name(ident.common_name) == ident
-    assert Identity("s1", "agent", 3).common_name == "rdv/s1/agent/3"
+    assert Identity.agent("s1", 3).common_name == "rdv/s1/agent/3"
     assert Identity("s1", "world").file_stem == "world"
-    assert Identity("s1", "agent", 12).file_stem == "agent-12"
+    assert Identity.agent("s1", 12).file_stem == "agent-12"
 
 
-@pytest.mark.parametrize("args", [("s1", "agent"), ("s1", "world", 2), ("s1", "pilot"),
-                                  ("a/b", "world"), ("s1", "agent", -1)])
+def test_a_group_identity_names_its_ids_compactly():
+    ident = Identity.agent("s1", 7, 5, 6, 9)
+    assert ident.common_name == "rdv/s1/agent/5-7,9"
+    assert Identity.from_common_name("rdv/s1/agent/5-7,9") == ident
+
+
+@pytest.mark.parametrize("args", [("s1", "agent"), ("s1", "world", (2,)), ("s1", "pilot"),
+                                  ("a/b", "world"), ("s1", "agent", (-1,)),
+                                  ("s1", "agent", (3, 2)), ("s1", "agent", (2, 2))])
 def test_bad_identities_are_refused(args):
     with pytest.raises(ValueError):
         Identity(*args)
 
 
 @pytest.mark.parametrize("cn", ["rdv/s1/agent", "rdv/s1/agent/x", "rdv/s1/pilot", "x/s1/world",
-                                "rdv/s1/world/3/4", ""])
+                                "rdv/s1/world/3/4", "", "rdv/s1/world/3", "rdv/s1/agent/3,1",
+                                "rdv/s1/agent/1,2", "rdv/s1/agent/03"])
 def test_foreign_common_names_are_refused(cn):
     with pytest.raises(ValueError):
         Identity.from_common_name(cn)
@@ -50,9 +58,9 @@ def test_a_ca_and_a_leaf_check_out_with_private_modes(ca_dir):
     assert pki.ca_swarm(ca_dir) == "s1"
     assert ca_dir.stat().st_mode & 0o777 == 0o700
     assert (ca_dir / pki.CA_KEY).stat().st_mode & 0o777 == 0o600
-    creds = pki.issue(ca_dir, Identity("s1", "agent", 3), hosts=["10.0.0.7", "field.local"])
+    creds = pki.issue(ca_dir, Identity.agent("s1", 3), hosts=["10.0.0.7", "field.local"])
     assert creds.key.stat().st_mode & 0o777 == 0o600
-    assert creds.check() == Identity("s1", "agent", 3)
+    assert creds.check() == Identity.agent("s1", 3)
     cert = x509.load_pem_x509_certificate(creds.cert.read_bytes())
     eku = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
     assert {ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH} <= set(eku)
@@ -64,12 +72,12 @@ def test_a_ca_and_a_leaf_check_out_with_private_modes(ca_dir):
 
 
 def test_load_credentials_insists_on_the_identity(ca_dir):
-    pki.issue(ca_dir, Identity("s1", "agent", 3))
-    assert pki.load_credentials(ca_dir, Identity("s1", "agent", 3)).cert.name == "agent-3.crt"
+    pki.issue(ca_dir, Identity.agent("s1", 3))
+    assert pki.load_credentials(ca_dir, Identity.agent("s1", 3)).cert.name == "agent-3.crt"
     os.rename(ca_dir / "agent-3.crt", ca_dir / "agent-4.crt")
     os.rename(ca_dir / "agent-3.key", ca_dir / "agent-4.key")
     with pytest.raises(PkiError, match=r"agent-4\.crt: is rdv/s1/agent/3, not rdv/s1/agent/4"):
-        pki.load_credentials(ca_dir, Identity("s1", "agent", 4))
+        pki.load_credentials(ca_dir, Identity.agent("s1", 4))
 
 
 def test_another_cas_certificate_is_refused_naming_the_file(ca_dir, tmp_path):
@@ -88,15 +96,15 @@ def test_a_key_that_others_can_read_is_refused(ca_dir):
 
 
 def test_a_key_of_another_certificate_is_refused(ca_dir):
-    a = pki.issue(ca_dir, Identity("s1", "agent", 1))
-    b = pki.issue(ca_dir, Identity("s1", "agent", 2))
+    a = pki.issue(ca_dir, Identity.agent("s1", 1))
+    b = pki.issue(ca_dir, Identity.agent("s1", 2))
     with pytest.raises(PkiError, match="is not the key of"):
         Credentials(ca=a.ca, cert=a.cert, key=b.key).check()
 
 
 def test_missing_and_garbage_files_are_one_line_errors(ca_dir):
     with pytest.raises(PkiError, match=r"agent-9\.crt: no such file"):
-        pki.load_credentials(ca_dir, Identity("s1", "agent", 9))
+        pki.load_credentials(ca_dir, Identity.agent("s1", 9))
     (ca_dir / "junk.crt").write_text("not a certificate")
     with pytest.raises(PkiError, match=r"junk\.crt: is not a PEM certificate"):
         Credentials(ca=ca_dir / pki.CA_CERT, cert=ca_dir / "junk.crt",

@@ -16,7 +16,7 @@ def test_init_issue_show(tmp_path, capsys):
     assert rdv(["pki", "issue", str(d), "--role", "agent", "--ids", "0-2"]) == 0
     assert rdv(["pki", "issue", str(d), "--role", "router", "--host", "10.0.0.1"]) == 0
     assert rdv(["pki", "issue", str(d), "--role", "operator"]) == 0
-    for ident in (pki.Identity("field1", "agent", 2), pki.Identity("field1", "router"),
+    for ident in (pki.Identity.agent("field1", 2), pki.Identity("field1", "router"),
                   pki.Identity("field1", "operator")):
         pki.load_credentials(d, ident)
     capsys.readouterr()

@@ -15,6 +15,7 @@ import argparse
 
 from rdv.agent.core import AgentParams
 from rdv.agent.node import RX_PERIOD_S
+from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.proc import parent_pid_from_env
 from rdv.comms.session import add_session_arguments, options_from_args
@@ -23,22 +24,11 @@ __all__ = ["add_arguments", "config_from_args", "main", "parse_ids"]
 
 
 def parse_ids(text: str) -> tuple[int, ...]:
-    """``"0-3,7,10-11"`` → (0, 1, 2, 3, 7, 10, 11); ConfigError on bad syntax."""
-    out: list[int] = []
+    """``"0-3,7,10-11"`` → (0, 1, 2, 3, 7, 10, 11); ConfigError(--ids) on bad syntax."""
     try:
-        for part in text.split(","):
-            part = part.strip()
-            lo, sep, hi = part.partition("-")
-            a = int(lo)
-            b = int(hi) if sep else a
-            if a < 0 or b < a or b - a > 100_000:
-                raise ValueError
-            out.extend(range(a, b + 1))
-    except ValueError:
-        raise ConfigError("--ids", f"must look like 0-99 or 1,2,5-7; got {text!r}") from None
-    if len(set(out)) != len(out):
-        raise ConfigError("--ids", f"an id appears twice in {text!r}")
-    return tuple(out)
+        return keys.parse_ids(text)
+    except ValueError as err:
+        raise ConfigError("--ids", str(err)) from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -48,6 +48,7 @@ __all__ = [
     "clock",
     "cmd",
     "cmds_all",
+    "format_ids",
     "links",
     "links_all",
     "metrics",
@@ -57,6 +58,7 @@ __all__ = [
     "odom",
     "odoms_all",
     "owned_prefix",
+    "parse_ids",
     "root",
     "sender_of",
     "status",
@@ -86,6 +88,42 @@ def check_agent_id(agent_id: int) -> int:
             0 <= agent_id <= MAX_AGENT_ID):
         raise ValueError(f"agent id must be an integer in [0, {MAX_AGENT_ID}]; got {agent_id!r}")
     return agent_id
+
+
+MAX_IDS_IN_RANGE = 100_000
+
+
+def parse_ids(text: str) -> tuple[int, ...]:
+    """``"0-3,7,10-11"`` → (0, 1, 2, 3, 7, 10, 11), in the order given; ValueError on bad
+    syntax, a repeated id, or a range of more than MAX_IDS_IN_RANGE ids."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        if not lo.isdigit() or (sep and not hi.isdigit()):
+            raise ValueError(f"must look like 0-99 or 1,2,5-7; got {text!r}")
+        a = int(lo)
+        b = int(hi) if sep else a
+        if b < a or b - a >= MAX_IDS_IN_RANGE or b > MAX_AGENT_ID:
+            raise ValueError(f"must look like 0-99 or 1,2,5-7 (ranges ascending, ids ≤ "
+                             f"{MAX_AGENT_ID}); got {text!r}")
+        out.extend(range(a, b + 1))
+    if len(set(out)) != len(out):
+        raise ValueError(f"an id appears twice in {text!r}")
+    return tuple(out)
+
+
+def format_ids(ids: tuple[int, ...] | list[int]) -> str:
+    """The shortest :func:`parse_ids` text for ``ids`` (sorted): (0, 1, 2, 5) → "0-2,5"."""
+    s = sorted(set(ids))
+    parts = []
+    i = 0
+    while i < len(s):
+        j = i
+        while j + 1 < len(s) and s[j + 1] == s[j] + 1:
+            j += 1
+        parts.append(str(s[i]) if i == j else f"{s[i]}-{s[j]}")
+        i = j + 1
+    return ",".join(parts)
 
 
 def root(swarm: str) -> str:

@@ -8,7 +8,8 @@ common name (CN), which names a role:
 ===========  ==============================  =========================================
 role         common name                     may write (see :mod:`rdv.comms.acl`)
 ===========  ==============================  =========================================
-agent        ``rdv/<swarm>/agent/<id>``      ``rdv/<swarm>/agent/<id>/**``
+agent        ``rdv/<swarm>/agent/<ids>``     ``rdv/<swarm>/agent/<id>/**`` for each id
+                                             (one id, or a process's several: "5-9")
 world        ``rdv/<swarm>/world``           ``rdv/<swarm>/world/**``
 operator     ``rdv/<swarm>/operator``        ``rdv/<swarm>/ctl/**`` (``rdv netem``)
 monitor      ``rdv/<swarm>/monitor``         nothing: it only reads (monitor, status,
@@ -57,7 +58,7 @@ LEAF_DAYS = 825
 _ORG = "nn-rendezvous"
 _LOCAL_SANS = ("127.0.0.1", "::1", "localhost")
 _CN_RE = re.compile(r"^rdv/(?P<swarm>[^/]+)/(?P<role>agent|world|operator|monitor|router)"
-                    r"(?:/(?P<id>\d+))?$")
+                    r"(?:/(?P<ids>[0-9,-]+))?$")
 
 
 class PkiError(ConfigError):
@@ -70,37 +71,47 @@ class PkiError(ConfigError):
 
 @dataclass(frozen=True)
 class Identity:
-    """Who a certificate says its holder is: a role of one swarm (agents with their id)."""
+    """Who a certificate says its holder is: a role of one swarm; an agent identity names
+    the agent ids its process carries (one, or several sharing one session)."""
 
     swarm: str
     role: str
-    agent_id: int | None = None
+    agent_ids: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         keys.check_swarm(self.swarm)
         if self.role not in ROLES:
             raise ValueError(f"role must be one of {', '.join(ROLES)}; got {self.role!r}")
-        if (self.role == "agent") != (self.agent_id is not None):
-            raise ValueError("an agent identity needs its id, and only an agent has one")
-        if self.agent_id is not None:
-            keys.check_agent_id(self.agent_id)
+        if (self.role == "agent") != bool(self.agent_ids):
+            raise ValueError("an agent identity needs its ids, and only an agent has any")
+        for i in self.agent_ids:
+            keys.check_agent_id(i)
+        if tuple(sorted(set(self.agent_ids))) != self.agent_ids:
+            raise ValueError(f"agent ids must be ascending and distinct: {self.agent_ids}")
+
+    @classmethod
+    def agent(cls, swarm: str, *agent_ids: int) -> Identity:
+        return cls(swarm, "agent", tuple(sorted(agent_ids)))
 
     @property
     def common_name(self) -> str:
-        tail = f"/{self.agent_id}" if self.agent_id is not None else ""
+        tail = f"/{keys.format_ids(self.agent_ids)}" if self.agent_ids else ""
         return f"rdv/{self.swarm}/{self.role}{tail}"
 
     @property
     def file_stem(self) -> str:
-        return f"agent-{self.agent_id}" if self.agent_id is not None else self.role
+        return f"agent-{keys.format_ids(self.agent_ids)}" if self.agent_ids else self.role
 
     @classmethod
     def from_common_name(cls, cn: str) -> Identity:
         m = _CN_RE.match(cn)
-        if m is None:
+        if m is None or (m["role"] == "agent") != (m["ids"] is not None):
             raise ValueError(f"not an nn-rendezvous common name: {cn!r}")
-        agent_id = int(m["id"]) if m["id"] is not None else None
-        return cls(m["swarm"], m["role"], agent_id)
+        ids = keys.parse_ids(m["ids"]) if m["ids"] is not None else ()
+        ident = cls(m["swarm"], m["role"], tuple(sorted(ids)))
+        if ident.common_name != cn:
+            raise ValueError(f"not a canonical nn-rendezvous common name: {cn!r}")
+        return ident
 
 
 @dataclass(frozen=True)

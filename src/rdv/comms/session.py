@@ -1,15 +1,18 @@
 """The one module that talks to Zenoh: shared command-line flags, config, and a small bus.
 
-Every process takes the same four options::
+Every process takes the same options::
 
-    --mode {peer,client,router}   Zenoh mode (default peer)
-    --connect ENDPOINT ...        endpoints to connect to, e.g. tcp/192.168.1.10:7447
-    --listen ENDPOINT ...         endpoints to listen on, e.g. tcp/127.0.0.1:7447
+    --mode {peer,client,router}   Zenoh mode (default peer; client when it joins a local run)
+    --connect ENDPOINT ...        endpoints to connect to, e.g. tls/192.168.1.10:7447
+    --listen ENDPOINT ...         endpoints to listen on, e.g. tls/127.0.0.1:7447
     --no-multicast                turn multicast scouting off (use explicit endpoints)
+    --pki DIR | --cert F --key F --ca F    its credentials (rdv.comms.security)
+    --insecure                    plain tcp, no authentication, no access control
 
-The defaults (peer mode, multicast scouting on, no endpoints) work on one machine with no
-router. Tests and ``rdv up`` use explicit ``tcp/127.0.0.1:PORT`` endpoints with
-multicast off.
+A secure session (the default) speaks only TLS with mutual authentication: its endpoints
+are ``tls/``, it presents its certificate and accepts only peers whose certificate the
+swarm's CA signed. With no credential flags a process joins the local ``rdv up`` of its
+swarm, if one runs (its credentials and hub endpoint, rdv.comms.security.local_run_dir).
 
 :class:`Bus` wraps one Zenoh session so that callers see only ``str`` keys and ``bytes``
 payloads: Zenoh types never leave this module. Subscriber callbacks run on Zenoh's
@@ -26,9 +29,18 @@ import socket
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal
 
 from rdv.comms.config import ConfigError
+from rdv.comms.pki import Identity
+from rdv.comms.security import (
+    Security,
+    local_run_dir,
+    read_hub,
+    resolve_security,
+    tls_config,
+)
 
 __all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions", "Traffic",
            "add_session_arguments", "build_config", "check_listen_free",
@@ -77,21 +89,39 @@ class SessionOptions:
     connect: tuple[str, ...] = ()
     listen: tuple[str, ...] = ()
     multicast: bool = True
+    security: Security | None = None      # None: --insecure (plain tcp)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ConfigError("--mode", f"must be one of {', '.join(MODES)}, got {self.mode!r}")
+        link = "tls" if self.security is not None else "tcp"
         for flag, eps in (("--connect", self.connect), ("--listen", self.listen)):
             for ep in eps:
                 proto, sep, addr = ep.partition("/")
                 if not sep or not proto or not addr:
-                    raise ConfigError(flag, f"endpoint must look like tcp/HOST:PORT, got {ep!r}")
+                    raise ConfigError(flag, f"endpoint must look like {link}/HOST:PORT, got "
+                                      f"{ep!r}")
+                if self.security is not None and proto != "tls":
+                    raise ConfigError(flag, f"a secure session speaks only TLS: use "
+                                      f"tls/{addr} (or --insecure), not {ep!r}")
+                if self.security is None and proto == "tls":
+                    raise ConfigError(flag, f"{ep!r} needs credentials (--pki DIR or "
+                                      "--cert/--key/--ca); --insecure speaks tcp/")
         if self.mode == "client" and not self.connect and not self.multicast:
             raise ConfigError("--connect", "client mode with --no-multicast needs a --connect "
                               "endpoint (a router or peer to join)")
 
-    def to_args(self) -> list[str]:
-        """The command-line flags that reproduce these options (for child processes)."""
+    @property
+    def link_protocol(self) -> str:
+        """The one link protocol of this session: ``tls``, or ``tcp`` when insecure."""
+        return "tcp" if self.security is None else "tls"
+
+    def endpoint(self, host: str, port: int) -> str:
+        return f"{self.link_protocol}/{host}:{port}"
+
+    def to_args(self, pki_dir: Path | None = None) -> list[str]:
+        """The command-line flags that reproduce these options for a child process, which
+        takes its own credentials from ``pki_dir`` (given when secure)."""
         out = ["--mode", self.mode]
         if self.connect:
             out += ["--connect", *self.connect]
@@ -99,24 +129,59 @@ class SessionOptions:
             out += ["--listen", *self.listen]
         if not self.multicast:
             out.append("--no-multicast")
+        if self.security is None:
+            out.append("--insecure")
+        elif pki_dir is not None:
+            out += ["--pki", str(pki_dir)]
+        else:
+            raise ValueError("a secure child needs the PKI directory of its credentials")
         return out
 
 
 def add_session_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add --mode/--connect/--listen/--no-multicast to ``parser``."""
+    """Add the Zenoh and security flags (see the module docstring) to ``parser``."""
     g = parser.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=MODES, default="peer", help="Zenoh mode (default: peer)")
+    g.add_argument("--mode", choices=MODES, default=None,
+                   help="Zenoh mode (default: peer, or client of a local rdv up's hub)")
     g.add_argument("--connect", nargs="+", action="extend", default=[], metavar="ENDPOINT",
-                   help="endpoints to connect to, e.g. tcp/10.0.0.1:7447")
+                   help="endpoints to connect to, e.g. tls/10.0.0.1:7447")
     g.add_argument("--listen", nargs="+", action="extend", default=[], metavar="ENDPOINT",
-                   help="endpoints to listen on, e.g. tcp/0.0.0.0:7447")
+                   help="endpoints to listen on, e.g. tls/0.0.0.0:7447")
     g.add_argument("--no-multicast", action="store_true",
                    help="disable multicast scouting (then use --connect/--listen)")
+    s = parser.add_argument_group("security (default: mutual TLS with the swarm's CA)")
+    s.add_argument("--pki", type=Path, default=None, metavar="DIR",
+                   help="a PKI directory (rdv pki) holding this process's certificate")
+    s.add_argument("--cert", type=Path, default=None, metavar="FILE",
+                   help="this process's certificate (PEM); with --key and --ca")
+    s.add_argument("--key", type=Path, default=None, metavar="FILE", help="its private key")
+    s.add_argument("--ca", type=Path, default=None, metavar="FILE",
+                   help="the swarm CA's certificate")
+    s.add_argument("--insecure", action="store_true",
+                   help="no TLS, no authentication, no access control (plain tcp)")
 
 
-def options_from_args(args: argparse.Namespace) -> SessionOptions:
-    return SessionOptions(mode=args.mode, connect=tuple(args.connect), listen=tuple(args.listen),
-                          multicast=not args.no_multicast)
+def options_from_args(args: argparse.Namespace, identity: Identity | None = None, *,
+                      reader: bool = False) -> SessionOptions:
+    """The session options of a process that is ``identity`` (a ``reader`` only subscribes
+    and may use any certificate of its swarm), from the flags of add_session_arguments.
+
+    With no credential flags and no --connect, a process joins its swarm's local run: it
+    takes its credentials there and becomes a client of that run's hub."""
+    swarm = getattr(args, "swarm", None) if identity is None else identity.swarm
+    security = resolve_security(swarm=swarm, identity=identity, insecure=args.insecure,
+                                pki_dir=args.pki, cert=args.cert, key=args.key, ca=args.ca,
+                                reader=reader)
+    mode, connect, multicast = args.mode, tuple(args.connect), not args.no_multicast
+    uses_local_run = (security is not None and swarm is not None and args.pki is None
+                      and args.cert is None)
+    if uses_local_run and not connect:
+        hub = read_hub(local_run_dir(swarm))
+        if hub:
+            connect, multicast = hub, False
+            mode = mode or "client"
+    return SessionOptions(mode=mode or "peer", connect=connect, listen=tuple(args.listen),
+                          multicast=multicast, security=security)
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:
@@ -126,8 +191,8 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
         return int(s.getsockname()[1])
 
 
-def loopback_endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
+def loopback_endpoint(port: int, protocol: str = "tcp") -> str:
+    return f"{protocol}/127.0.0.1:{port}"
 
 
 def build_config(opts: SessionOptions) -> Any:
@@ -141,6 +206,18 @@ def build_config(opts: SessionOptions) -> Any:
     if opts.listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(opts.multicast))
+    sec = opts.security
+    if sec is not None:
+        # Only TLS links, in both directions: without this a peer also listens on plain
+        # tcp/[::]:0 by default, and others that learn that locator (gossip, scouting)
+        # would reach it around the TLS and the router's access control.
+        conf.insert_json5("transport/link/protocols", json.dumps(["tls"]))
+        if not opts.listen and opts.mode != "client":
+            conf.insert_json5("listen/endpoints", json.dumps([]))
+        conf.insert_json5("transport/link/tls",
+                          json.dumps(tls_config(sec, listening=bool(opts.listen))))
+        if sec.access_control is not None:
+            conf.insert_json5("access_control", json.dumps(dict(sec.access_control)))
     return conf
 
 

@@ -18,7 +18,7 @@ import datetime as _dt
 import sys
 from pathlib import Path
 
-from rdv.comms import pki
+from rdv.comms import keys, pki
 from rdv.comms.config import ConfigError
 
 __all__ = ["add_arguments", "main"]
@@ -37,7 +37,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     issue.add_argument("--role", required=True, choices=pki.ROLES)
     who = issue.add_mutually_exclusive_group()
     who.add_argument("--id", type=int, help="agent: its id")
-    who.add_argument("--ids", help="agent: several ids, e.g. 0-29 or 1,4,7")
+    who.add_argument("--ids", help="agent: several ids, e.g. 0-29 or 1,4,7: one certificate "
+                     "each, or with --group one for a process that carries them all")
+    issue.add_argument("--group", action="store_true",
+                       help="agent: one certificate for all of --ids (one process)")
     issue.add_argument("--host", nargs="+", action="extend", default=[], metavar="HOST",
                        help="IP addresses or DNS names to put in the certificate (for a "
                             "router or a listening peer that others reach by name)")
@@ -60,16 +63,18 @@ def main(args: argparse.Namespace) -> int:
         if args.role == "agent":
             if args.id is None and args.ids is None:
                 raise ConfigError("--id", "an agent certificate needs --id or --ids")
-            from rdv.agent.cli import parse_ids
-
-            ids: tuple[int | None, ...] = (args.id,) if args.id is not None else parse_ids(args.ids)
-        else:
-            if args.id is not None or args.ids is not None:
-                raise ConfigError("--id", f"only an agent has an id, not a {args.role}")
-            ids = (None,)
-        for i in ids:
             try:
-                ident = pki.Identity(swarm, args.role, i)
+                ids = (args.id,) if args.id is not None else keys.parse_ids(args.ids)
+            except ValueError as err:
+                raise ConfigError("--ids", str(err)) from None
+            groups: list[tuple[int, ...]] = [ids] if args.group else [(i,) for i in ids]
+        else:
+            if args.id is not None or args.ids is not None or args.group:
+                raise ConfigError("--id", f"only an agent has an id, not a {args.role}")
+            groups = [()]
+        for group in groups:
+            try:
+                ident = pki.Identity(swarm, args.role, tuple(sorted(group)))
             except ValueError as err:
                 raise ConfigError("--id", str(err)) from None
             creds = pki.issue(args.dir, ident, hosts=args.host, days=args.days)
