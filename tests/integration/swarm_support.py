@@ -1,9 +1,11 @@
 """Process and Zenoh helpers for the swarm integration tests (not a test module).
 
-* :class:`Observer` is a Zenoh session in the test process. It listens on a fresh
-  ``tcp/127.0.0.1:PORT`` (multicast off) and is the hub the world and the agents connect
-  to; it records what the swarm publishes, and :meth:`Observer.wait_for` blocks on a
-  condition variable (woken by each message) until a predicate holds or a deadline.
+* :class:`Observer` is a Zenoh session in the test process. By default it is the swarm's
+  router: it listens on a fresh ``tls/127.0.0.1:PORT`` (multicast off) with mutual TLS
+  and the swarm's access control, and the world and the agents connect to it as clients
+  with certificates from the test's own PKI (:func:`make_pki`). It records what the
+  swarm publishes, and :meth:`Observer.wait_for` blocks on a condition variable (woken
+  by each message) until a predicate holds or a deadline.
 * :class:`Procs` starts ``rdv`` children with ``start_new_session=True`` (each its own
   process group), logs each to a file, and stops them by signalling the group.
 """
@@ -23,19 +25,47 @@ from typing import Any
 
 import psutil
 
-from rdv.comms import codec, keys
+from rdv.comms import codec, keys, pki
+from rdv.comms.acl import access_control
 from rdv.comms.messages import AgentStatus, Clock, Links, Metrics
+from rdv.comms.pki import Identity
+from rdv.comms.security import Security
 from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
 
 REPO = Path(__file__).resolve().parents[2]
 RDV = [sys.executable, "-m", "rdv.deploy.cli"]
 
 
-class Observer:
-    """The test's own Zenoh session: hub for the swarm, recorder of what it publishes."""
+DEFAULT_GROUPS: tuple[tuple[int, ...], ...] = (*((i,) for i in range(16)), tuple(range(10)))
 
-    def __init__(self, swarm: str, mode: str = "peer", connect: tuple[str, ...] = ()) -> None:
+
+def make_pki(directory: Path, swarm: str,
+             agent_groups: tuple[tuple[int, ...], ...] = DEFAULT_GROUPS) -> Path:
+    """A PKI for one test: a CA, the fixed roles, and one certificate per agent group."""
+    pki.init_ca(directory, swarm)
+    for role in ("router", "world", "operator", "monitor"):
+        pki.issue(directory, Identity(swarm, role))
+    for group in agent_groups:
+        pki.issue(directory, Identity.agent(swarm, *group))
+    return directory
+
+
+def security_of(pki_dir: Path, identity: Identity, agent_groups=None) -> Security:
+    acl = (access_control(identity.swarm, agent_groups) if agent_groups is not None
+           else None)
+    return Security(credentials=pki.load_credentials(pki_dir, identity), identity=identity,
+                    access_control=acl)
+
+
+class Observer:
+    """The test's own Zenoh session: the swarm's router (by default) or a client of one,
+    and the recorder of what the swarm publishes."""
+
+    def __init__(self, swarm: str, pki_dir: Path, mode: str = "router",
+                 connect: tuple[str, ...] = (),
+                 agent_groups: tuple[tuple[int, ...], ...] = DEFAULT_GROUPS) -> None:
         self.swarm = swarm
+        self.pki_dir = pki_dir
         self.cond = threading.Condition()
         self.metrics: list[Metrics] = []
         self.statuses: dict[int, list[AgentStatus]] = {}
@@ -44,14 +74,18 @@ class Observer:
         self.alive: set[int] = set()
         self.ever_alive: set[int] = set()
         self.world_up = False
-        if mode == "peer":
+        if mode == "router":
             self.port = free_tcp_port()
-            self.endpoint = loopback_endpoint(self.port)
-            opts = SessionOptions(listen=(self.endpoint,), connect=connect, multicast=False)
+            self.endpoint = loopback_endpoint(self.port, "tls")
+            opts = SessionOptions(mode="router", listen=(self.endpoint,), connect=connect,
+                                  multicast=False,
+                                  security=security_of(pki_dir, Identity(swarm, "router"),
+                                                       agent_groups))
         else:
             self.port = 0
             self.endpoint = connect[0]
-            opts = SessionOptions(mode=mode, connect=connect, multicast=False)
+            opts = SessionOptions(mode=mode, connect=connect, multicast=False,
+                                  security=security_of(pki_dir, Identity(swarm, "monitor")))
         self.bus = Bus(opts)
         b = self.bus
         b.subscribe(keys.metrics(swarm), self._on(Metrics, self._metrics))
@@ -130,7 +164,9 @@ class Observer:
         return m if m is not None and m.alive == n and m.diameter <= delta else None
 
     def child_args(self) -> list[str]:
-        return ["--connect", self.endpoint, "--listen", "tcp/127.0.0.1:0", "--no-multicast"]
+        """Flags of a child that joins through this observer, with its credentials."""
+        return ["--mode", "client", "--connect", self.endpoint, "--no-multicast",
+                "--pki", str(self.pki_dir)]
 
     def close(self) -> None:
         self.bus.close()

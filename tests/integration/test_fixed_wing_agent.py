@@ -16,7 +16,7 @@ import signal
 import threading
 
 import pytest
-from swarm_support import Observer, Procs
+from swarm_support import Observer, Procs, make_pki
 from uav_support import free_udp_port, wait_until
 
 from rdv.comms import codec, keys
@@ -39,7 +39,7 @@ def bridge_args(swarm: str, port: int) -> list[str]:
 @pytest.mark.timeout(120)
 def test_agent_publishes_its_enu_pose_survives_a_dead_vehicle_and_resumes(tmp_path):
     swarm = f"fwa-{secrets.token_hex(4)}"
-    obs = Observer(swarm)
+    obs = Observer(swarm, make_pki(tmp_path / "pki", swarm, ((5,),)))
     procs = Procs(tmp_path)
     beacons: list[Beacon] = []
 

@@ -83,7 +83,7 @@ def test_mixed_kinds_converge_as_processes(tmp_path):
     swarm = f"mixed{os.getpid()}"
     t_max = 40.0
     world = _start(["world", "--swarm", swarm, "--scenario", str(SCENARIO), "--speed", "0",
-                    "--max-time", str(t_max), "--listen", ep, "--no-multicast"],
+                    "--max-time", str(t_max), "--listen", ep, "--no-multicast", "--insecure"],
                    tmp_path / "world.log")
     agents = None
     samples: list[tuple[float, float, int]] = []
@@ -92,7 +92,7 @@ def test_mixed_kinds_converge_as_processes(tmp_path):
             bus.subscribe(keys.metrics(swarm), lambda k, p: samples.append(
                 (lambda m: (m.t, m.diameter, m.alive))(codec.decode(p, Metrics))))
             agents = _start(["agent", "--swarm", swarm, "--ids", "0-9", "--scenario",
-                             str(SCENARIO), "--connect", ep, "--no-multicast"],
+                             str(SCENARIO), "--connect", ep, "--no-multicast", "--insecure"],
                             tmp_path / "agents.log")
             deadline = time.monotonic() + 200.0
             while world.poll() is None and time.monotonic() < deadline:

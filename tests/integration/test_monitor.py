@@ -59,11 +59,12 @@ def recorded_run(tmp_path):
     try:
         procs.start("monitor", ["monitor", "--swarm", swarm, "--scenario", str(scn),
                                 "--rrd", str(rrd), "--listen", loopback_endpoint(port),
-                                "--no-multicast", "--exit-with-world", "--stats-json",
+                                "--no-multicast", "--insecure", "--exit-with-world", "--stats-json",
                                 str(stats), "--duration", "120"])
         wait_for_text(procs, "monitor", "watching swarm", 60)
         up = procs.start("up", ["up", str(scn), "--swarm", swarm, "--connect",
-                                loopback_endpoint(port), "--no-multicast", "--no-monitor",
+                                loopback_endpoint(port), "--no-multicast", "--insecure",
+                                "--no-monitor",
                                 "--json", str(summary)])
         up.wait(timeout=120)
         procs.expected_dead.add("up")
@@ -179,7 +180,7 @@ def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_pat
     try:
         procs.start("monitor", ["monitor", "--swarm", swarm, "--rrd", str(tmp_path / "b.rrd"),
                                 "--listen", loopback_endpoint(port), "--no-multicast",
-                                "--stats-json", str(stats), "--duration", "60"])
+                                "--insecure", "--stats-json", str(stats), "--duration", "60"])
         wait_for_text(procs, "monitor", "watching swarm", 60)
         bus = Bus(SessionOptions(connect=(loopback_endpoint(port),), multicast=False))
 

@@ -15,7 +15,7 @@ import subprocess
 
 import msgpack
 import pytest
-from swarm_support import RDV, REPO, TEN, Observer, Procs, scenario_text
+from swarm_support import RDV, REPO, TEN, Observer, Procs, make_pki, scenario_text
 
 from rdv.comms import codec, keys
 from rdv.comms.messages import Beacon
@@ -30,7 +30,7 @@ def env(tmp_path, request):
     swarm = f"t{os.getpid()}-{request.node.name[-20:].strip('_')}".replace("[", "").replace(
         "]", "")
     procs = Procs(tmp_path)
-    obs = Observer(swarm)
+    obs = Observer(swarm, make_pki(tmp_path / "pki", swarm))
     try:
         yield obs, procs, tmp_path
     finally:
@@ -133,7 +133,7 @@ def test_netem_at_run_time_and_status(env):
     start_swarm(obs, procs, scn, range(4), world_args=["--speed", "2", "--quorum", "4"])
     obs.wait_for(lambda: all(obs.statuses.get(i) and len(obs.statuses[i][-1].table) == 3
                              for i in range(4)), 60, "full tables", procs)
-    z = [*obs.child_args()[:2], "--no-multicast"]
+    z = obs.child_args()
 
     st = subprocess.run([*RDV, "status", "--swarm", obs.swarm, "--json", *z], cwd=REPO,
                         capture_output=True, text=True, timeout=60)
@@ -197,19 +197,22 @@ def test_many_agents_in_one_process_talk_over_zenoh(env):
 
 @pytest.mark.timeout(120)
 def test_router_and_client_mode_like_two_hosts(tmp_path):
-    """`rdv router` in the middle; world, agents (two processes, "two hosts") and the
-    observer all in client mode connecting to it."""
+    """`rdv router` in the middle, with mutual TLS and the swarm's access control; world,
+    agents (two processes, "two hosts") and the observer all clients of it."""
     port = free_tcp_port()
-    router_ep = loopback_endpoint(port)
+    router_ep = loopback_endpoint(port, "tls")
     procs = Procs(tmp_path)
-    procs.start("router", ["router", "--listen", router_ep, "--no-multicast"])
+    swarm = f"router{os.getpid()}"
+    pki_dir = make_pki(tmp_path / "pki", swarm, ((0, 1, 2), (3, 4, 5)))
+    scn = tmp_path / "six.toml"
+    scn.write_text(scenario_text(TEN[:6]))
+    procs.start("router", ["router", "--listen", router_ep, "--no-multicast", "--swarm", swarm,
+                           "--scenario", str(scn), "--agent-group", "0-2", "3-5",
+                           "--pki", str(pki_dir)])
     obs = None
     try:
-        swarm = f"router{os.getpid()}"
-        obs = Observer(swarm, mode="client", connect=(router_ep,))
-        scn = tmp_path / "six.toml"
-        scn.write_text(scenario_text(TEN[:6]))
-        z = ["--mode", "client", "--connect", router_ep, "--no-multicast"]
+        obs = Observer(swarm, pki_dir, mode="client", connect=(router_ep,))
+        z = ["--connect", router_ep, "--no-multicast", "--pki", str(pki_dir)]
         procs.start("world", ["world", "--swarm", swarm, "--scenario", str(scn), *z])
         obs.wait_for(lambda: obs.world_up, 60, "the world", procs)
         procs.start("host_a", ["agent", "--swarm", swarm, "--scenario", str(scn), "--ids",

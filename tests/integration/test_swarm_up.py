@@ -175,10 +175,12 @@ def test_bad_scenario_is_one_line_naming_the_field_and_exit_2(tmp_path):
 
 @pytest.mark.timeout(120)
 def test_ten_agents_converge_in_a_peer_mesh_too(tmp_path):
-    status, text, s = up(tmp_path, "ten", "--topology", "mesh")
+    """Insecure only: peers are linked around any router, so no access control holds."""
+    status, text, s = up(tmp_path, "ten", "--topology", "mesh", "--insecure")
     assert status == 0, text[-4000:]
     assert s["converged"] and s["alive"] == 10
     assert "(mesh)" in text and "[router]" not in text
+    assert text.startswith("rdv up: INSECURE")
     for i, a in s["agents"].items():
         assert a["exit_code"] == 0 and a["final_status"], (i, a)
         assert 8.0 * a["sent"] <= a["received"] <= 9.0 * a["sent"] + 9 * 3, (i, a)
@@ -189,7 +191,7 @@ def test_a_taken_hub_port_is_one_line_naming_listen_and_exit_2():
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
-        ep = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        ep = f"tls/127.0.0.1:{taken.getsockname()[1]}"
         p = subprocess.run([*RDV, "up", "ten", "--no-multicast", "--no-monitor", "--listen", ep],
                            cwd=REPO, capture_output=True, text=True, timeout=50)
     assert p.returncode == 2, p.stdout + p.stderr

@@ -40,7 +40,8 @@ def test_bridge_follows_the_world_clock(tmp_path: Path) -> None:
     port = link.endpoint.local_address[1]
     try:
         with bridge(tmp_path, "--mavlink", f"udpout:127.0.0.1:{port}", "--clock", "world",
-                    "--connect", loopback_endpoint(zport), "--no-multicast", "--backend",
+                    "--connect", loopback_endpoint(zport), "--no-multicast", "--insecure",
+                    "--backend",
                     "pointmass", sysid=31, swarm=SWARM) as b:
             # The bridge waits for the world's first tick; it starts its sim time there.
             deadline = time.monotonic() + 20.0

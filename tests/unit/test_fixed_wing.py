@@ -355,7 +355,7 @@ def cli_args(**kw):
 
     p = argparse.ArgumentParser()
     add_arguments(p)
-    argv = []
+    argv = ["--insecure"]
     for k, v in kw.items():
         argv += [f"--{k.replace('_', '-')}", str(v)]
     return p.parse_args(argv)

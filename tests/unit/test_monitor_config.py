@@ -14,7 +14,7 @@ pytestmark = pytest.mark.unit
 
 
 def cfg(*argv: str):
-    return config_from_args(build_parser("monitor").parse_args(["monitor", *argv]))
+    return config_from_args(build_parser("monitor").parse_args(["monitor", "--insecure", *argv]))
 
 
 def test_default_sink_is_a_file_named_after_the_swarm():

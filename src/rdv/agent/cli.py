@@ -18,7 +18,7 @@ from rdv.agent.node import RX_PERIOD_S
 from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.proc import parent_pid_from_env
-from rdv.comms.session import add_session_arguments, options_from_args
+from rdv.comms.session import add_session_arguments, identity_of, options_from_args
 
 __all__ = ["add_arguments", "config_from_args", "main", "parse_ids"]
 
@@ -98,8 +98,8 @@ def config_from_args(args: argparse.Namespace):
         return _fixed_wing_config(args, agents, scn if args.scenario else None)
     if args.mavlink is not None:
         raise ConfigError("--mavlink", "only a fixed_wing agent flies a MAVLink vehicle")
-    return AgentProcessConfig(swarm=args.swarm, agents=tuple(agents),
-                              session=options_from_args(args),
+    session = options_from_args(args, identity_of("agent", args.swarm, ids))
+    return AgentProcessConfig(swarm=args.swarm, agents=tuple(agents), session=session,
                               parent_pid=parent_pid_from_env(), rx_period_s=args.rx_period)
 
 
@@ -126,7 +126,9 @@ def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn)
                           "(--origin, or geodetic_origin in the scenario)")
     key = signing_key_option(args.signing_key)
     return FixedWingConfig(swarm=args.swarm, params=agents[0], mavlink=args.mavlink,
-                           origin=origin, session=options_from_args(args),
+                           origin=origin,
+                           session=options_from_args(args, identity_of("agent", args.swarm,
+                                                                       [agents[0].agent_id])),
                            parent_pid=parent_pid_from_env(), signing_key=key)
 
 

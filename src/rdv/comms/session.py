@@ -2,7 +2,7 @@
 
 Every process takes the same options::
 
-    --mode {peer,client,router}   Zenoh mode (default peer; client when it joins a local run)
+    --mode {peer,client,router}   Zenoh mode (default: client of a router when secure, else peer)
     --connect ENDPOINT ...        endpoints to connect to, e.g. tls/192.168.1.10:7447
     --listen ENDPOINT ...         endpoints to listen on, e.g. tls/127.0.0.1:7447
     --no-multicast                turn multicast scouting off (use explicit endpoints)
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.pki import Identity
 from rdv.comms.security import (
@@ -43,8 +44,9 @@ from rdv.comms.security import (
 )
 
 __all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions", "Traffic",
-           "add_session_arguments", "build_config", "check_listen_free",
-           "endpoints_are_loopback", "free_tcp_port", "loopback_endpoint",
+           "add_security_arguments", "add_session_arguments", "build_config", "check_endpoints",
+           "check_listen_free",
+           "endpoints_are_loopback", "free_tcp_port", "identity_of", "loopback_endpoint",
            "options_from_args", "split_endpoint"]
 
 MODES = ("peer", "client", "router")
@@ -94,19 +96,14 @@ class SessionOptions:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ConfigError("--mode", f"must be one of {', '.join(MODES)}, got {self.mode!r}")
-        link = "tls" if self.security is not None else "tcp"
-        for flag, eps in (("--connect", self.connect), ("--listen", self.listen)):
-            for ep in eps:
-                proto, sep, addr = ep.partition("/")
-                if not sep or not proto or not addr:
-                    raise ConfigError(flag, f"endpoint must look like {link}/HOST:PORT, got "
-                                      f"{ep!r}")
-                if self.security is not None and proto != "tls":
-                    raise ConfigError(flag, f"a secure session speaks only TLS: use "
-                                      f"tls/{addr} (or --insecure), not {ep!r}")
-                if self.security is None and proto == "tls":
-                    raise ConfigError(flag, f"{ep!r} needs credentials (--pki DIR or "
-                                      "--cert/--key/--ca); --insecure speaks tcp/")
+        check_endpoints("--connect", self.connect, secure=self.security is not None)
+        check_endpoints("--listen", self.listen, secure=self.security is not None)
+        if self.security is not None and self.mode == "peer":
+            # A peer may be linked directly to other peers (gossip tells it where they
+            # listen), and that traffic never passes the router's access control.
+            raise ConfigError("--mode", "a secure process is a client of the swarm's router "
+                              "(a peer could be linked to others around the router's access "
+                              "control); use --mode client, or --insecure")
         if self.mode == "client" and not self.connect and not self.multicast:
             raise ConfigError("--connect", "client mode with --no-multicast needs a --connect "
                               "endpoint (a router or peer to join)")
@@ -138,17 +135,39 @@ class SessionOptions:
         return out
 
 
+def check_endpoints(flag: str, endpoints: Sequence[str], *, secure: bool) -> None:
+    """ConfigError(flag) unless every endpoint looks like PROTO/ADDRESS with the session's
+    one link protocol: ``tls`` when secure, ``tcp`` (or another plain one) when not."""
+    link = "tls" if secure else "tcp"
+    for ep in endpoints:
+        proto, sep, addr = ep.partition("/")
+        if not sep or not proto or not addr:
+            raise ConfigError(flag, f"endpoint must look like {link}/HOST:PORT, got {ep!r}")
+        if secure and proto != "tls":
+            raise ConfigError(flag, f"a secure session speaks only TLS: use tls/{addr} (or "
+                              f"--insecure), not {ep!r}")
+        if not secure and proto == "tls":
+            raise ConfigError(flag, f"{ep!r} needs credentials (--pki DIR or "
+                              "--cert/--key/--ca); --insecure speaks tcp/")
+
+
 def add_session_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the Zenoh and security flags (see the module docstring) to ``parser``."""
     g = parser.add_argument_group("zenoh")
     g.add_argument("--mode", choices=MODES, default=None,
-                   help="Zenoh mode (default: peer, or client of a local rdv up's hub)")
+                   help="Zenoh mode (default: client of a router when secure, peer with "
+                        "--insecure)")
     g.add_argument("--connect", nargs="+", action="extend", default=[], metavar="ENDPOINT",
                    help="endpoints to connect to, e.g. tls/10.0.0.1:7447")
     g.add_argument("--listen", nargs="+", action="extend", default=[], metavar="ENDPOINT",
                    help="endpoints to listen on, e.g. tls/0.0.0.0:7447")
     g.add_argument("--no-multicast", action="store_true",
                    help="disable multicast scouting (then use --connect/--listen)")
+    add_security_arguments(parser)
+
+
+def add_security_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add --pki, --cert/--key/--ca and --insecure to ``parser``."""
     s = parser.add_argument_group("security (default: mutual TLS with the swarm's CA)")
     s.add_argument("--pki", type=Path, default=None, metavar="DIR",
                    help="a PKI directory (rdv pki) holding this process's certificate")
@@ -159,6 +178,18 @@ def add_session_arguments(parser: argparse.ArgumentParser) -> None:
                    help="the swarm CA's certificate")
     s.add_argument("--insecure", action="store_true",
                    help="no TLS, no authentication, no access control (plain tcp)")
+
+
+def identity_of(role: str, swarm: str, agent_ids: Sequence[int] = ()) -> Identity:
+    """The identity of a process (ConfigError naming --swarm or --id when it cannot be)."""
+    try:
+        keys.check_swarm(swarm)
+    except ValueError as err:
+        raise ConfigError("--swarm", str(err)) from None
+    try:
+        return Identity(swarm, role, tuple(sorted(agent_ids)))
+    except ValueError as err:
+        raise ConfigError("--id", str(err)) from None
 
 
 def options_from_args(args: argparse.Namespace, identity: Identity | None = None, *,
@@ -179,8 +210,9 @@ def options_from_args(args: argparse.Namespace, identity: Identity | None = None
         hub = read_hub(local_run_dir(swarm))
         if hub:
             connect, multicast = hub, False
-            mode = mode or "client"
-    return SessionOptions(mode=mode or "peer", connect=connect, listen=tuple(args.listen),
+    if mode is None:
+        mode = "peer" if security is None else "client"
+    return SessionOptions(mode=mode, connect=connect, listen=tuple(args.listen),
                           multicast=multicast, security=security)
 
 
@@ -212,8 +244,6 @@ def build_config(opts: SessionOptions) -> Any:
         # tcp/[::]:0 by default, and others that learn that locator (gossip, scouting)
         # would reach it around the TLS and the router's access control.
         conf.insert_json5("transport/link/protocols", json.dumps(["tls"]))
-        if not opts.listen and opts.mode != "client":
-            conf.insert_json5("listen/endpoints", json.dumps([]))
         conf.insert_json5("transport/link/tls",
                           json.dumps(tls_config(sec, listening=bool(opts.listen))))
         if sec.access_control is not None:
@@ -396,8 +426,16 @@ class Bus:
 
     # -- info and teardown
     def peer_count(self) -> int:
+        """Peers and routers this session has a transport to (clients are not counted)."""
         info = self.session.info
         return len(info.peers_zid()) + len(info.routers_zid())
+
+    def session_count(self) -> int:
+        """Sessions of any mode (clients too) this session has a transport to."""
+        try:
+            return len(list(self.session.info.transports()))
+        except AttributeError:      # a zenoh-python without the (unstable) transports()
+            return self.peer_count()
 
     def zid(self) -> str:
         return str(self.session.info.zid())
@@ -455,7 +493,7 @@ def check_listen_free(endpoints: Sequence[str]) -> None:
     so a launcher can say so before it starts anything."""
     for ep in endpoints:
         proto, host, port = split_endpoint(ep)
-        if proto != "tcp" or not port.isdigit() or int(port) == 0:
+        if proto not in ("tcp", "tls") or not port.isdigit() or int(port) == 0:
             continue
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
         with socket.socket(family, socket.SOCK_STREAM) as s:

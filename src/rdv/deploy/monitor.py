@@ -53,7 +53,13 @@ from rdv.comms.proc import (
     parent_alive,
     parent_pid_from_env,
 )
-from rdv.comms.session import Bus, SessionOptions, add_session_arguments, options_from_args
+from rdv.comms.session import (
+    Bus,
+    SessionOptions,
+    add_session_arguments,
+    identity_of,
+    options_from_args,
+)
 from rdv.deploy.swarm_view import SwarmState, Trails, impairment_ranges
 
 __all__ = ["MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
@@ -158,7 +164,9 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
         rrd = Path(f"rdv-{args.swarm}.rrd")
     return MonitorConfig(swarm=args.swarm, rrd=rrd, spawn=args.spawn,
                          connect_url=viewer, serve=args.serve,
-                         session=options_from_args(args), hz=args.hz, duration_s=args.duration,
+                         session=options_from_args(args, identity_of("monitor", args.swarm),
+                                                   reader=True),
+                         hz=args.hz, duration_s=args.duration,
                          exit_with_world=args.exit_with_world, eps_m=eps, eps_by_id=by_id,
                          command_timeout_s=timeout, counters_every_s=args.counters_every,
                          stats_json=args.stats_json, parent_pid=parent_pid_from_env(),

@@ -18,7 +18,13 @@ from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import GilbertElliott, ImpairmentUpdate
 from rdv.comms.messages import TOOL_ID, AgentStatus, Clock, Netem
-from rdv.comms.session import CONTROL, Bus, add_session_arguments, options_from_args
+from rdv.comms.session import (
+    CONTROL,
+    Bus,
+    add_session_arguments,
+    identity_of,
+    options_from_args,
+)
 from rdv.deploy.status import SETTLE_S
 
 __all__ = ["add_arguments", "main", "update_from_args"]
@@ -101,7 +107,7 @@ def main(args: argparse.Namespace) -> int:
         keys.check_swarm(args.swarm)
     except ValueError as err:
         raise ConfigError("--swarm", str(err)) from None
-    opts = options_from_args(args)
+    opts = options_from_args(args, identity_of("operator", args.swarm))
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     bus = Bus(opts)
     try:

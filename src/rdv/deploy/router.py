@@ -1,8 +1,15 @@
-"""``rdv router [--listen ENDPOINT ...] [--connect ENDPOINT ...] [--no-multicast]``
+"""``rdv router``: a Zenoh router, the meeting point of a swarm's processes.
 
-A Zenoh router in a Python session (router mode), for agents on several hosts: every
-process of the swarm ``--connect``s to it (peers or clients) and it routes between them.
-It runs until Ctrl-C / SIGTERM.
+    rdv router --swarm S --pki DIR --scenario ten --listen tls/0.0.0.0:7447
+    rdv router --insecure --listen tcp/127.0.0.1:7447
+
+Every process of the swarm connects to it (as a client, or a peer) and it routes between
+them. Secure (the default), it speaks only mutual TLS with the swarm's CA and enforces
+the swarm's access control (:mod:`rdv.comms.acl`): each agent of the scenario writes
+only its own keys (``--agent-group 5-9`` for a process that carries agents 5-9 on one
+certificate), the world its own, the operator only netem, and the rest only read. It
+refuses to listen on a non-loopback address without TLS unless ``--insecure`` is given.
+It runs until Ctrl-C / SIGTERM (or the death of the ``rdv up`` that started it).
 """
 
 from __future__ import annotations
@@ -11,6 +18,8 @@ import argparse
 import logging
 import queue
 
+from rdv.comms import keys
+from rdv.comms.acl import access_control
 from rdv.comms.config import ConfigError
 from rdv.comms.proc import (
     configure_logging,
@@ -18,27 +27,95 @@ from rdv.comms.proc import (
     parent_alive,
     parent_pid_from_env,
 )
-from rdv.comms.session import Bus, SessionOptions
+from rdv.comms.security import Security, resolve_security
+from rdv.comms.session import (
+    Bus,
+    SessionOptions,
+    add_security_arguments,
+    endpoints_are_loopback,
+    identity_of,
+)
 
-__all__ = ["DEFAULT_LISTEN", "add_arguments", "main"]
+__all__ = ["DEFAULT_LISTEN_HOST", "add_arguments", "main"]
 
-DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
+DEFAULT_LISTEN_HOST = "0.0.0.0"
+DEFAULT_PORT = 7447
 log = logging.getLogger("rdv.router")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--swarm", default=None, help="the swarm it serves (needed when secure)")
+    p.add_argument("--scenario", default=None, metavar="FILE",
+                   help="the swarm's scenario: its agents get write access to their keys")
+    p.add_argument("--agent-group", nargs="+", action="extend", default=[], metavar="IDS",
+                   help="agents that share one process and certificate, e.g. 5-9")
     p.add_argument("--listen", nargs="+", action="extend", default=[], metavar="ENDPOINT",
-                   help=f"endpoints to listen on (default {DEFAULT_LISTEN})")
+                   help=f"endpoints to listen on (default tls/{DEFAULT_LISTEN_HOST}:"
+                        f"{DEFAULT_PORT}, tcp/ with --insecure)")
     p.add_argument("--connect", nargs="+", action="extend", default=[], metavar="ENDPOINT",
                    help="other routers to connect to")
     p.add_argument("--no-multicast", action="store_true", help="disable multicast scouting")
+    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_security_arguments(p)
+
+
+def agent_groups(scenario_ids: tuple[int, ...], group_texts: list[str]
+                 ) -> list[tuple[int, ...]]:
+    """The certificates' agent groups: each ``--agent-group`` text, then every other id of
+    the scenario alone. ConfigError if an id is in two groups."""
+    groups: list[tuple[int, ...]] = []
+    seen: set[int] = set()
+    for text in group_texts:
+        try:
+            ids = keys.parse_ids(text)
+        except ValueError as err:
+            raise ConfigError("--agent-group", str(err)) from None
+        if seen & set(ids):
+            raise ConfigError("--agent-group", f"agent {min(seen & set(ids))} is in two groups")
+        seen |= set(ids)
+        groups.append(tuple(sorted(ids)))
+    return groups + [(i,) for i in scenario_ids if i not in seen]
+
+
+def options_from_args(args: argparse.Namespace) -> SessionOptions:
+    listen = tuple(args.listen)
+    if args.insecure:
+        resolve_security(swarm=args.swarm, identity=None, insecure=True, pki_dir=args.pki,
+                         cert=args.cert, key=args.key, ca=args.ca)
+        return SessionOptions(mode="router", connect=tuple(args.connect),
+                              listen=listen or (f"tcp/{DEFAULT_LISTEN_HOST}:{DEFAULT_PORT}",),
+                              multicast=not args.no_multicast)
+    if args.swarm is None:
+        raise ConfigError("--swarm", "a secure router serves one swarm: give --swarm (or "
+                          "--insecure)")
+    identity = identity_of("router", args.swarm)
+    scenario_ids: tuple[int, ...] = ()
+    if args.scenario is not None:
+        from rdv.deploy.scenario import load_scenario
+
+        scenario_ids = load_scenario(args.scenario).ids
+    elif not args.agent_group:
+        log.warning("no --scenario or --agent-group: no agent may write to swarm %r",
+                    args.swarm)
+    sec = resolve_security(swarm=args.swarm, identity=identity, insecure=False,
+                           pki_dir=args.pki, cert=args.cert, key=args.key, ca=args.ca)
+    assert sec is not None
+    acl = access_control(args.swarm, agent_groups(scenario_ids, args.agent_group))
+    sec = Security(credentials=sec.credentials, identity=sec.identity, access_control=acl)
+    return SessionOptions(mode="router", connect=tuple(args.connect),
+                          listen=listen or (f"tls/{DEFAULT_LISTEN_HOST}:{DEFAULT_PORT}",),
+                          multicast=not args.no_multicast, security=sec)
 
 
 def main(args: argparse.Namespace) -> int:
-    opts = SessionOptions(mode="router", connect=tuple(args.connect),
-                          listen=tuple(args.listen) or (DEFAULT_LISTEN,),
-                          multicast=not args.no_multicast)
-    configure_logging("INFO")
+    opts = options_from_args(args)
+    if opts.security is None and not endpoints_are_loopback(opts.listen):
+        raise ConfigError("--listen", f"will not listen on {', '.join(opts.listen)} without "
+                          "TLS: give credentials (--pki DIR), a loopback address, or "
+                          "--insecure to accept anyone on the network")
+    configure_logging(args.log_level)
+    if opts.security is None:
+        log.warning("INSECURE: no TLS, no authentication, no access control")
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     install_stop_signals(inbox, 0)
     try:
@@ -47,7 +124,10 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--listen", str(err)) from None
     parent = parent_pid_from_env()
     try:
-        log.info("router up: zid %s, listening on %s%s", bus.zid(), ", ".join(opts.listen),
+        what = (f"swarm {args.swarm!r}, mutual TLS and access control" if opts.security
+                else "insecure")
+        log.info("router up (%s): zid %s, listening on %s%s", what, bus.zid(),
+                 ", ".join(opts.listen),
                  f", connected to {', '.join(opts.connect)}" if opts.connect else "")
         print("router ready", flush=True)
         last = -1
@@ -59,7 +139,7 @@ def main(args: argparse.Namespace) -> int:
                 pass
             if not parent_alive(parent):
                 break
-            n = bus.peer_count()
+            n = bus.session_count()
             if n != last:
                 log.info("%d sessions connected", n)
                 last = n

@@ -16,7 +16,7 @@ import time
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.messages import AgentStatus, Clock, Metrics
-from rdv.comms.session import Bus, add_session_arguments, options_from_args
+from rdv.comms.session import Bus, add_session_arguments, identity_of, options_from_args
 
 __all__ = ["FIND_S", "SETTLE_S", "add_arguments", "collect", "main"]
 
@@ -106,7 +106,8 @@ def main(args: argparse.Namespace) -> int:
         keys.check_swarm(args.swarm)
     except ValueError as err:
         raise ConfigError("--swarm", str(err)) from None
-    with Bus(options_from_args(args)) as bus:
+    opts = options_from_args(args, identity_of("monitor", args.swarm), reader=True)
+    with Bus(opts) as bus:
         info = collect(bus, args.swarm, args.wait)
     alive, statuses, clock = info["alive"], info["statuses"], info["clock"]
     if args.json:

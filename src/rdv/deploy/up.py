@@ -38,6 +38,7 @@ clock, and in lockstep that clock would not wait for them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -49,6 +50,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -56,20 +58,23 @@ from typing import Any, TextIO
 import numpy as np
 from scipy.optimize import linprog  # imported up front: at teardown it cost ~1.6 s under load
 
-from rdv.comms import codec, keys
+from rdv.comms import codec, keys, pki
 from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics
+from rdv.comms.pki import Identity
 from rdv.comms.proc import PARENT_ENV
+from rdv.comms.security import Security, resolve_security
 from rdv.comms.session import (
     Bus,
     SessionOptions,
     add_session_arguments,
+    check_endpoints,
     check_listen_free,
     endpoints_are_loopback,
     free_tcp_port,
     loopback_endpoint,
-    options_from_args,
 )
+from rdv.deploy.local_run import LocalRun
 from rdv.deploy.scenario import Scenario, load_scenario
 
 __all__ = ["UpConfig", "add_arguments", "config_from_args", "in_convex_hull", "main", "run"]
@@ -92,7 +97,12 @@ class UpConfig:
     json_path: Path | None = None
     local_ids: tuple[int, ...] = ()
     per_process: int = 1
-    session: SessionOptions = field(default_factory=SessionOptions)
+    mode: str = "peer"            # the launcher's Zenoh mode: peer (it starts the hub) or
+    connect: tuple[str, ...] = () # client (of a router elsewhere); the endpoints given
+    listen: tuple[str, ...] = ()
+    multicast: bool = True
+    insecure: bool = False        # no TLS, no access control (say so first)
+    pki_dir: Path | None = None   # every process's credentials (None: a fresh CA per run)
     log_level: str = "INFO"
     progress_every_wall_s: float = 2.0
     monitor: bool = True          # start `rdv monitor` (viewer with a display, else a file)
@@ -117,9 +127,16 @@ class UpConfig:
             raise ConfigError("--speed", "fixed_wing agents need a paced run (K > 0): their "
                               "bridges follow the world's clock, which lockstep would not "
                               "hold for them")
-        if self.session.mode == "router":
+        if self.mode not in ("peer", "client"):
             raise ConfigError("--mode", "rdv up runs peers or clients; start a router with "
                               "`rdv router` and --connect to it")
+        check_endpoints("--connect", self.connect, secure=not self.insecure)
+        check_endpoints("--listen", self.listen, secure=not self.insecure)
+        if self.insecure and self.pki_dir is not None:
+            raise ConfigError("--insecure", "cannot be combined with --pki")
+        if not self.insecure and self.topology == "mesh":
+            raise ConfigError("--topology", "a mesh of peers bypasses the router's access "
+                              "control; it runs only with --insecure (the star is secure)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -157,13 +174,36 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
     scn = load_scenario(args.scenario)
     local = parse_ids(args.agents) if args.agents else scn.ids
     swarm = args.swarm or f"{_chunk(scn.name)}-{secrets.token_hex(3)}"
+    if args.cert is not None or args.key is not None or args.ca is not None:
+        raise ConfigError("--cert", "rdv up starts processes of several identities: give "
+                          "--pki DIR (see rdv pki), or nothing for a fresh CA per run")
     return UpConfig(scenario=scn, swarm=swarm,
                     timeout_s=scn.convergence.timeout_s if args.timeout is None else args.timeout,
                     speed=scn.world.speed if args.speed is None else args.speed,
                     json_path=args.json,
                     local_ids=tuple(local), per_process=args.per_process,
-                    session=options_from_args(args), log_level=args.log_level,
+                    mode=args.mode or "peer", connect=tuple(args.connect),
+                    listen=tuple(args.listen), multicast=not args.no_multicast,
+                    insecure=args.insecure, pki_dir=args.pki,
+                    log_level=args.log_level,
                     monitor=not args.no_monitor, rrd=args.rrd, topology=args.topology)
+
+
+def agent_process_groups(scn: Scenario, local_ids: tuple[int, ...], per_process: int
+                         ) -> list[tuple[float, tuple[int, ...]]]:
+    """(join time, agent ids) of each agent process rdv up starts: the ground agents that
+    join at one time, ``per_process`` to a process in id order; each aircraft alone."""
+    agents = sorted((a for a in scn.agents if a.agent_id in local_ids),
+                    key=lambda a: (a.join_at_s, a.agent_id))
+    out: list[tuple[float, tuple[int, ...]]] = []
+    for a in agents:
+        if a.agent_id in scn.vehicle_ids:
+            out.append((a.join_at_s, (a.agent_id,)))
+    ground = [a for a in agents if a.agent_id not in scn.vehicle_ids]
+    for t in sorted({a.join_at_s for a in ground}):
+        batch = [a.agent_id for a in ground if a.join_at_s == t]
+        out += [(t, tuple(batch[k:k + per_process])) for k in range(0, len(batch), per_process)]
+    return out
 
 
 def _chunk(name: str) -> str:
@@ -306,27 +346,61 @@ class _State:
     orbit_radii_range: tuple[float, float] | None = None   # over the current hold
 
 
+@dataclass(frozen=True)
+class _Credentials:
+    """The run's security: the launcher's own (None: --insecure), the directory the
+    children take theirs from, and the local run that owns it (None with --pki)."""
+
+    security: Security | None
+    pki_dir: Path | None
+    local: LocalRun | None
+
+
+@contextlib.contextmanager
+def _credentials(config: UpConfig, groups: list[tuple[int, ...]]) -> Iterator[_Credentials]:
+    if config.insecure:
+        yield _Credentials(None, None, None)
+    elif config.pki_dir is not None:
+        sec = resolve_security(swarm=config.swarm, identity=Identity(config.swarm, "monitor"),
+                               insecure=False, pki_dir=config.pki_dir, cert=None, key=None,
+                               ca=None, reader=True)
+        for ident in (Identity(config.swarm, "world"),
+                      *(Identity.agent(config.swarm, *g) for g in groups)):
+            pki.load_credentials(config.pki_dir, ident)     # a missing one: say so now
+        yield _Credentials(sec, config.pki_dir, None)
+    else:
+        with LocalRun(config.swarm, groups) as local:
+            yield _Credentials(local.security(), local.dir, local)
+
+
 def run(config: UpConfig) -> int:
     log_q: queue.SimpleQueue = queue.SimpleQueue()
     monitor = _Children(log_q)       # the monitor: stopped after the others, so it records
     hub_router = _Children(log_q)    # the star's router: stopped last, it carries the others
-    try:
-        return _run(config, log_q, monitor, hub_router)
-    finally:                         # whatever escaped _run: nothing outlives the launcher
-        monitor.teardown()
-        hub_router.teardown()
+    plan = agent_process_groups(config.scenario, config.local_ids, config.per_process)
+    with _credentials(config, [ids for _, ids in plan]) as creds:
+        try:
+            return _run(config, log_q, monitor, hub_router, plan, creds)
+        finally:                     # whatever escaped _run: nothing outlives the launcher
+            monitor.teardown()
+            hub_router.teardown()
 
 
 def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
-         hub_router: _Children) -> int:
+         hub_router: _Children, plan: list[tuple[float, tuple[int, ...]]],
+         creds: _Credentials) -> int:
     scn = config.scenario
     out = sys.stdout
     tty = out.isatty()
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     children = _Children(log_q)
     st = _State()
-    user = config.session
     stop_requested = threading.Event()
+    security = creds.security
+    proto = "tcp" if security is None else "tls"
+    if security is None:
+        _say(out, tty, "rdv up: INSECURE (--insecure): no TLS, no authentication, no access "
+             "control; anyone who reaches the network can join or steer this swarm")
 
     def on_signal(signum: int, frame: object) -> None:
         stop_requested.set()
@@ -335,36 +409,47 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = None
     hub_eps: tuple[str, ...] = ()
-    if user.mode == "peer":
-        hub_eps = user.listen or (loopback_endpoint(free_tcp_port()),)
+    if config.mode == "peer":
+        hub_eps = config.listen or (loopback_endpoint(free_tcp_port(), proto),)
         hub = hub_eps[0]
         if config.topology == "star":
-            own = SessionOptions(mode="client", connect=hub_eps, multicast=False)
+            own = SessionOptions(mode="client", connect=hub_eps, multicast=False,
+                                 security=security)
             child_opts = own
         else:
-            own = SessionOptions(mode="peer", connect=user.connect, listen=hub_eps,
-                                 multicast=user.multicast)
-            local_only = endpoints_are_loopback([*hub_eps, *user.connect])
-            child_opts = SessionOptions(mode="peer", connect=(*hub_eps, *user.connect),
-                                        listen=("tcp/127.0.0.1:0",) if local_only else
-                                        ("tcp/0.0.0.0:0",), multicast=user.multicast)
+            own = SessionOptions(mode="peer", connect=config.connect, listen=hub_eps,
+                                 multicast=config.multicast, security=security)
+            local_only = endpoints_are_loopback([*hub_eps, *config.connect])
+            child_opts = SessionOptions(mode="peer", connect=(*hub_eps, *config.connect),
+                                        listen=(f"{proto}/127.0.0.1:0",) if local_only else
+                                        (f"{proto}/0.0.0.0:0",), multicast=config.multicast,
+                                        security=security)
     else:
-        own = SessionOptions(mode="client", connect=user.connect, multicast=user.multicast)
+        own = SessionOptions(mode="client", connect=config.connect, multicast=config.multicast,
+                             security=security)
         child_opts = own
     t_wall0 = time.monotonic()
     reason = "interrupted"
     bus = None
     rrd = None
     base = [sys.executable, "-m", "rdv.deploy.cli"]
+    scenario_path = str(Path(scn.source).resolve())
     try:
-        if user.mode == "peer":
+        if config.mode == "peer":
             check_listen_free(hub_eps)
-        if user.mode == "peer" and config.topology == "star":
+        if config.mode == "peer" and config.topology == "star":
             router_args = [*base, "router", "--listen", *hub_eps]
-            if user.connect:
-                router_args += ["--connect", *user.connect]
-            if not user.multicast:
+            if config.connect:
+                router_args += ["--connect", *config.connect]
+            if not config.multicast:
                 router_args.append("--no-multicast")
+            if security is None:
+                router_args.append("--insecure")
+            else:
+                router_args += ["--swarm", config.swarm, "--scenario", scenario_path,
+                                "--pki", str(creds.pki_dir), "--log-level", config.log_level]
+                router_args += [a for _, ids in plan if len(ids) > 1
+                                for a in ("--agent-group", keys.format_ids(ids))]
             bus = _open_via_router(own, hub_router.spawn("router", router_args), stop_requested)
         else:
             try:
@@ -382,12 +467,14 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
         vehicle_ids = scn.vehicle_ids
         if vehicle_ids:
             bus.subscribe(keys.beacons_all(sw), lambda k, p: put((_BEACON, k, p)))
+        if creds.local is not None and hub is not None:
+            creds.local.record_hub(hub_eps)       # local tools find the run by its name
         _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
              f"{len(config.local_ids)} here), swarm {sw!r}, speed "
              f"{'lockstep' if config.speed == 0 else f'{config.speed:g}x'}, timeout "
-             f"{config.timeout_s:g} s" + (f", hub {hub} ({config.topology})" if hub else ""))
-        scenario_path = str(Path(scn.source).resolve())
-        zargs = child_opts.to_args()
+             f"{config.timeout_s:g} s" + (f", hub {hub} ({config.topology})" if hub else "")
+             + (", mutual TLS and access control" if security is not None else ""))
+        zargs = child_opts.to_args(creds.pki_dir)
         rrd = _start_monitor(config, monitor, log_q, out, tty, base, scenario_path, zargs)
         world = children.spawn("world", [*base, "world", "--swarm", sw, "--scenario",
                                          scenario_path, "--speed", repr(config.speed),
@@ -402,27 +489,24 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
                 raise RuntimeError(gone)
             if time.monotonic() > deadline:
                 raise RuntimeError("the world did not come up within 60 s")
-        pending = sorted((a for a in scn.agents if a.agent_id in config.local_ids),
-                         key=lambda a: (a.join_at_s, a.agent_id))
-
-        def spawn_agents(batch: list) -> None:
-            for a in [a for a in batch if a.agent_id in vehicle_ids]:
-                url = _spawn_vehicle(children, base, sw, scn, a, config.log_level, zargs)
-                children.spawn(f"agent {a.agent_id}",
-                               [*base, "agent", "--swarm", sw, "--scenario", scenario_path,
-                                "--id", str(a.agent_id), "--mavlink", url,
-                                "--log-level", config.log_level, *zargs], (a.agent_id,))
-            batch = [a for a in batch if a.agent_id not in vehicle_ids]
-            for k in range(0, len(batch), config.per_process):
-                ids = tuple(a.agent_id for a in batch[k:k + config.per_process])
-                idtext = ",".join(map(str, ids))
+        def spawn_agents(groups: list[tuple[int, ...]]) -> None:
+            for ids in groups:
+                if ids[0] in vehicle_ids:
+                    a = scn.agent(ids[0])
+                    url = _spawn_vehicle(children, base, sw, scn, a, config.log_level, zargs)
+                    children.spawn(f"agent {a.agent_id}",
+                                   [*base, "agent", "--swarm", sw, "--scenario", scenario_path,
+                                    "--id", str(a.agent_id), "--mavlink", url,
+                                    "--log-level", config.log_level, *zargs], ids)
+                    continue
+                idtext = keys.format_ids(ids)
                 name = f"agent {idtext}" if len(ids) <= 3 else f"agents {ids[0]}..{ids[-1]}"
                 children.spawn(name, [*base, "agent", "--swarm", sw, "--scenario", scenario_path,
                                       "--ids", idtext, "--log-level", config.log_level, *zargs],
                                ids)
 
-        spawn_agents([a for a in pending if a.join_at_s <= 0.0])
-        pending = [a for a in pending if a.join_at_s > 0.0]
+        spawn_agents([ids for t0, ids in plan if t0 <= 0.0])
+        pending = [(t0, ids) for t0, ids in plan if t0 > 0.0]
         remote = set(scn.ids) - set(config.local_ids)
         last_progress = 0.0
         last_t, last_t_wall = -1.0, time.monotonic()
@@ -437,10 +521,10 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
             elif now - last_t_wall > _CLOCK_STALL_WALL_S:
                 reason = f"the sim clock stalled for {_CLOCK_STALL_WALL_S:g} s (wall)"
                 break
-            due = [a for a in pending if a.join_at_s <= t + 1e-9]
+            due = [ids for t0, ids in pending if t0 <= t + 1e-9]
             if due:
                 spawn_agents(due)
-                pending = [a for a in pending if a not in due]
+                pending = [(t0, ids) for t0, ids in pending if ids not in due]
             if world.proc.poll() is not None:
                 reason = f"the world exited (status {world.proc.returncode})"
                 break

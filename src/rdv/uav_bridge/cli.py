@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 from rdv.comms.config import ConfigError, field_float, field_int
-from rdv.comms.session import add_session_arguments, options_from_args
+from rdv.comms.session import add_session_arguments, identity_of, options_from_args
 from rdv.uav_bridge.bridge import BACKENDS, BridgeConfig, run
 from rdv.uav_bridge.geodesy import GeodeticPoint
 from rdv.uav_bridge.inner_loops import Envelope, speed_limits_mps, wrap_pi
@@ -123,7 +123,8 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
                              min_exclusive=True)
     link_timeout = field_float(args.link_timeout, "--link-timeout", min_value=0.0,
                                min_exclusive=True)
-    session = options_from_args(args) if args.clock == "world" else None
+    session = (options_from_args(args, identity_of("monitor", args.swarm), reader=True)
+               if args.clock == "world" else None)
     initial = InitialCondition(lat_rad=math.radians(lat), lon_rad=math.radians(lon),
                                alt_m=alt, heading_rad=wrap_pi(math.radians(heading)),
                                airspeed_mps=airspeed)

@@ -9,7 +9,7 @@ import argparse
 
 from rdv.comms.config import ConfigError
 from rdv.comms.proc import parent_pid_from_env
-from rdv.comms.session import add_session_arguments, options_from_args
+from rdv.comms.session import add_session_arguments, identity_of, options_from_args
 
 __all__ = ["add_arguments", "config_from_args", "main"]
 
@@ -44,7 +44,8 @@ def config_from_args(args: argparse.Namespace):
         if args.quorum < 0:
             raise ConfigError("--quorum", f"must be ≥ 0, got {args.quorum}")
         params = replace(params, start_quorum=args.quorum)
-    return WorldConfig(swarm=args.swarm, params=params, session=options_from_args(args),
+    session = options_from_args(args, identity_of("world", args.swarm))
+    return WorldConfig(swarm=args.swarm, params=params, session=session,
                        parent_pid=parent_pid_from_env())
 
 
