@@ -45,9 +45,8 @@ from rdv.comms.security import (
 
 __all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions", "Traffic",
            "add_security_arguments", "add_session_arguments", "build_config", "check_endpoints",
-           "check_listen_free",
-           "endpoints_are_loopback", "free_tcp_port", "identity_of", "loopback_endpoint",
-           "options_from_args", "split_endpoint"]
+           "check_listen_free", "enable_zenoh_log", "endpoints_are_loopback", "free_tcp_port",
+           "identity_of", "loopback_endpoint", "options_from_args", "split_endpoint"]
 
 MODES = ("peer", "client", "router")
 
@@ -214,6 +213,16 @@ def options_from_args(args: argparse.Namespace, identity: Identity | None = None
         mode = "peer" if security is None else "client"
     return SessionOptions(mode=mode, connect=connect, listen=tuple(args.listen),
                           multicast=multicast, security=security)
+
+
+def enable_zenoh_log(fallback: str = "warn") -> None:
+    """Zenoh's own log (Rust, on stderr): ``RUST_LOG`` when set, else ``fallback`` (an
+    EnvFilter, e.g. ``"zenoh_link_tls::unicast=debug,warn"``). A router logs refused TLS
+    handshakes at WARN and, at DEBUG for zenoh_link_tls, the common name of every
+    certificate it admits."""
+    import zenoh
+
+    zenoh.init_log_from_env_or(fallback)
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

@@ -9,6 +9,11 @@ the swarm's access control (:mod:`rdv.comms.acl`): each agent of the scenario wr
 only its own keys (``--agent-group 5-9`` for a process that carries agents 5-9 on one
 certificate), the world its own, the operator only netem, and the rest only read. It
 refuses to listen on a non-loopback address without TLS unless ``--insecure`` is given.
+Zenoh's own warnings go to stderr (a refused TLS handshake is one); ``--log-level DEBUG``
+adds the common name of every certificate admitted. Messages the access control denies
+are dropped before any process sees them; Zenoh reports them only at TRACE
+(``RUST_LOG=zenoh::net::routing::interceptor::access_control=trace``, one line per
+message).
 It runs until Ctrl-C / SIGTERM (or the death of the ``rdv up`` that started it).
 """
 
@@ -32,6 +37,7 @@ from rdv.comms.session import (
     Bus,
     SessionOptions,
     add_security_arguments,
+    enable_zenoh_log,
     endpoints_are_loopback,
     identity_of,
 )
@@ -114,6 +120,10 @@ def main(args: argparse.Namespace) -> int:
                           "TLS: give credentials (--pki DIR), a loopback address, or "
                           "--insecure to accept anyone on the network")
     configure_logging(args.log_level)
+    # Zenoh's warnings (a refused TLS handshake: no certificate, another CA's, plain tcp);
+    # at DEBUG also the common name of every certificate admitted (an audit trail).
+    enable_zenoh_log("zenoh_link_tls::unicast=debug,warn" if args.log_level == "DEBUG"
+                     else "warn")
     if opts.security is None:
         log.warning("INSECURE: no TLS, no authentication, no access control")
     inbox: queue.SimpleQueue = queue.SimpleQueue()
