@@ -4,6 +4,7 @@
     .venv/bin/python bench/bench_runtime.py --quick      # 10 and 30 agents, 100 per process
     .venv/bin/python bench/bench_runtime.py --json out.json
     .venv/bin/python bench/bench_runtime.py --ladder 10,30,50 --skip-big --topology star,mesh
+    .venv/bin/python bench/bench_runtime.py --ladder 10,30,50 --skip-big --security secure,insecure
 
 Each run is one ``rdv up`` of a generated scenario (single integrators, ε = 1 m, L = 1,
 gains 1, 10 Hz beacons, uniform in a 40 m square as in ``thirty.toml``). Every agent
@@ -25,6 +26,10 @@ agents' status messages, and it samples the ``rdv up`` process tree with psutil.
    the CPU of the world and of the star's router.
    With ``--topology star,mesh`` every ladder size runs in both of ``rdv up``'s hub
    layouts, one after the other, and the report adds their ratios (mesh / star) per N.
+   With ``--security secure,insecure`` every size runs secure (the default: mutual TLS,
+   the router's access control, rdv up's fresh CA) and with ``--insecure``, one after
+   the other, and the report adds secure / insecure ratios per N (the cost of security).
+   A mesh runs insecure only (rdv up refuses a secure mesh).
 2. **Several agents per process** (``rdv up --per-process P``): N = 100, 200, 500, ...
    in real time while it holds, then in lockstep (``--speed 0``, as fast as the agents
    allow), to find the largest swarm that converges here.
@@ -63,8 +68,10 @@ from pathlib import Path
 import numpy as np
 import psutil
 
-from rdv.comms import codec, keys
+from rdv.comms import codec, keys, pki
+from rdv.comms.identity import Identity
 from rdv.comms.messages import AgentStatus, Clock
+from rdv.comms.security import Security
 from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
 
 REPO = Path(__file__).resolve().parents[1]
@@ -79,6 +86,7 @@ TARGET_RT_N = 50
 TARGET_RSS_MB = 60.0
 TARGET_P99_MS = 20.0
 TARGET_P99_N = 30
+TARGET_SECURITY_CPU = 1.15      # secure / insecure CPU per agent process, at most
 
 
 def log(text: str) -> None:
@@ -120,14 +128,19 @@ def scenario_toml(n: int, *, hold_s: float, timeout_s: float, seed: int) -> str:
 class Recorder:
     """The bench's Zenoh peer: the world's clock and every agent's status."""
 
-    def __init__(self, swarm: str, endpoint: str) -> None:
+    def __init__(self, swarm: str, endpoint: str, run_dir: Path | None) -> None:
         self.lock = threading.Lock()
         self.clock: Clock | None = None
         self.clocks: list[tuple[float, float, float]] = []   # (wall, t, rate)
         self.statuses: list[tuple[float, AgentStatus, float]] = []  # (wall, s, world t)
         self.final_wall: float | None = None
         self.bad = 0
-        self.bus = Bus(SessionOptions(connect=(endpoint,), multicast=False))
+        security = None
+        if run_dir is not None:      # a secure run: the run's own monitor certificate
+            ident = Identity(swarm, "monitor")
+            security = Security(pki.load_credentials(run_dir, ident), ident)
+        self.bus = Bus(SessionOptions(mode="client" if security else "peer",
+                                      connect=(endpoint,), multicast=False, security=security))
         self.bus.subscribe(keys.clock(swarm), self._on_clock)
         self.bus.subscribe(keys.statuses_all(swarm), self._on_status)
 
@@ -248,6 +261,7 @@ class RunResult:
     per_process: int
     speed: float
     topology: str = "star"
+    security: str = "secure"
     processes: int = 0
     converged: bool = False
     reason: str = ""
@@ -305,29 +319,35 @@ def _grep_slips(text: str) -> int | None:
 
 def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s: float,
             warmup_s: float, wall_budget_s: float, seed: int, workdir: Path,
-            topology: str = "star") -> RunResult:
+            topology: str = "star", security: str = "secure") -> RunResult:
     """One ``rdv up`` run, observed; everything it started is gone when this returns."""
     res = RunResult(n=n, per_process=per_process, speed=speed, topology=topology,
+                    security=security,
                     processes=-(-n // per_process), load_start=os.getloadavg()[0])
     tag = (f"n{n}-p{per_process}-{'lock' if speed == 0 else f's{speed:g}'}-{topology}-"
-           f"{int(time.time())}")
+           f"{security}-{int(time.time())}")
     scen = workdir / f"{tag}.toml"
     scen.write_text(scenario_toml(n, hold_s=hold_s, timeout_s=timeout_s, seed=seed))
     summary_path = workdir / f"{tag}.json"
     log_path = workdir / f"{tag}.log"
     port = free_tcp_port()
-    endpoint = loopback_endpoint(port)
+    secure = security == "secure"
+    endpoint = loopback_endpoint(port, "tls" if secure else "tcp")
     swarm = f"bench-{tag}"
+    runtime = workdir / "runtime"           # rdv up's private run directory lives here
+    runtime.mkdir(mode=0o700, exist_ok=True)
     argv = [*RDV, "up", str(scen), "--swarm", swarm, "--speed", repr(speed), "--timeout",
             repr(timeout_s), "--json", str(summary_path), "--per-process", str(per_process),
-            "--listen", endpoint, "--no-multicast", "--no-monitor", "--topology", topology]
+            "--listen", endpoint, "--no-multicast", "--no-monitor", "--topology", topology,
+            *([] if secure else ["--insecure"])]
     log(f"N = {n} ({res.processes} agent process{'es' if res.processes > 1 else ''}, "
-        f"{per_process}/process), {res.mode}, {topology}: starting (load {res.load_start:.2f}; log "
-        f"{log_path})")
+        f"{per_process}/process), {res.mode}, {topology}, {security}: starting (load "
+        f"{res.load_start:.2f}; log {log_path})")
     t0 = time.monotonic()
     logf = log_path.open("w")
     proc = subprocess.Popen(argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=logf,
-                            stderr=subprocess.STDOUT, start_new_session=True)
+                            stderr=subprocess.STDOUT, start_new_session=True,
+                            env=dict(os.environ, XDG_RUNTIME_DIR=str(runtime)))
     logf.close()
     up = psutil.Process(proc.pid)
     roles: dict[int, str] = {}
@@ -342,7 +362,7 @@ def run_one(n: int, per_process: int, speed: float, *, timeout_s: float, hold_s:
                 res.errors.append(f"rdv up exited early ({proc.returncode})")
                 break
             if "rdv up: scenario" in log_path.read_text(errors="replace"):
-                rec = Recorder(swarm, endpoint)
+                rec = Recorder(swarm, endpoint, runtime / "rdv" / swarm if secure else None)
                 break
             if time.monotonic() - t0 > 60.0:
                 res.errors.append("rdv up did not start its session within 60 s")
@@ -551,7 +571,8 @@ def _f(x: float | None, fmt: str, none: str = "-") -> str:
     return none if x is None else format(x, fmt)
 
 
-HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'topo':>4} {'mode':>8} {'conv':>4} {'Tc s':>6} "
+HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'topo':>4} {'sec':>3} {'mode':>8} {'conv':>4} "
+          f"{'Tc s':>6} "
           f"{'sim/wall':>8} {'rate med/min':>12} {'lag95 s':>7} {'bcn/s':>5} {'lost%':>5} "
           f"{'miss/s':>6} "
           f"{'CPU% med/max':>13} {'RSS MB med/max':>14} {'USS/PSS':>9} {'world%':>6} "
@@ -561,7 +582,8 @@ HEADER = (f"{'N':>5} {'/proc':>5} {'procs':>5} {'topo':>4} {'mode':>8} {'conv':>
 
 def row(r: RunResult) -> str:
     rt = "-" if r.speed != 1.0 else ("yes" if r.realtime else "NO")
-    return (f"{r.n:>5} {r.per_process:>5} {r.processes:>5} {r.topology:>4} {r.mode:>8} "
+    return (f"{r.n:>5} {r.per_process:>5} {r.processes:>5} {r.topology:>4} "
+            f"{'tls' if r.security == 'secure' else 'tcp':>3} {r.mode:>8} "
             f"{'yes' if r.converged else 'NO':>4} {_f(r.tc_s, '6.1f'):>6} "
             f"{_f(r.sim_per_wall, '8.3f'):>8} "
             f"{_f(r.rate_median, '.2f') + '/' + _f(r.rate_min, '.2f'):>12} "
@@ -632,7 +654,8 @@ columns: /proc agents per process; procs agent processes; mode 1x real time or l
   agent, % of those sent to it); miss/s odometry messages an agent missed per sim s (lost
   on the way or replaced before use; median agent); CPU% of one core per agent process
   over the steady state; RSS MB peak per agent process; USS/PSS MB median per agent
-  process (one sample); world% the world's CPU; router% the star hub's CPU (rdv
+  process (one sample); sec tls (secure: mutual TLS and access control) or tcp
+  (--insecure); world% the world's CPU; router% the star hub's CPU (rdv
   router; "-" in a mesh);
   p50/p99 ms median over agents of their median reported latency percentiles (publish ->
   neighbour table, wall clock); p99 max the worst agent; load1 s→e 1-min load average at
@@ -659,28 +682,47 @@ def print_report(ladder: list[RunResult], big: list[RunResult]) -> None:
         print(line)
 
 
+def _ratios(a: RunResult, b: RunResult) -> list[str]:
+    figs = []
+    for what, attr in (("CPU per agent", "cpu_med"), ("RSS", "rss_med_mb"),
+                       ("router CPU", "router_cpu"), ("p50", "p50_ms"), ("p99", "p99_ms"),
+                       ("sim/wall", "sim_per_wall")):
+        x, y = getattr(a, attr), getattr(b, attr)
+        if x and y is not None:
+            figs.append(f"{what} {y / x:.2f}")
+    return figs
+
+
 def all_verdicts(ladder: list[RunResult], big: list[RunResult]) -> list[str]:
-    """The targets per topology, then mesh / star ratios where both ran at one N."""
-    topos = list(dict.fromkeys(r.topology for r in [*ladder, *big]))
+    """The targets per layout (topology, security), then mesh / star and secure /
+    insecure ratios where both ran at one N."""
+    layouts = list(dict.fromkeys((r.topology, r.security) for r in [*ladder, *big]))
     out = []
-    for topo in topos:
-        lines = verdicts([r for r in ladder if r.topology == topo],
-                         [r for r in big if r.topology == topo])
-        out += [f"[{topo}] {line}" for line in lines] if len(topos) > 1 else lines
-    if "star" in topos and "mesh" in topos:
-        for n in sorted({r.n for r in ladder}):
-            star = [r for r in ladder if r.n == n and r.topology == "star"]
-            mesh = [r for r in ladder if r.n == n and r.topology == "mesh"]
-            if not star or not mesh:
-                continue
-            figs = []
-            for what, attr in (("CPU per agent", "cpu_med"), ("RSS", "rss_med_mb"),
-                               ("p50", "p50_ms"), ("p99", "p99_ms"),
-                               ("sim/wall", "sim_per_wall")):
-                a, b = getattr(star[-1], attr), getattr(mesh[-1], attr)
-                if a and b is not None:
-                    figs.append(f"{what} {b / a:.2f}")
-            out.append(f"N = {n}, mesh / star (same run of the bench): " + ", ".join(figs))
+    for lay in layouts:
+        lines = verdicts([r for r in ladder if (r.topology, r.security) == lay],
+                         [r for r in big if (r.topology, r.security) == lay])
+        out += [f"[{lay[0]}, {lay[1]}] {line}" for line in lines] if len(layouts) > 1 \
+            else lines
+    for n in sorted({r.n for r in ladder}):
+        at = [r for r in ladder if r.n == n]
+        star = [r for r in at if r.topology == "star" and r.security == "insecure"]
+        mesh = [r for r in at if r.topology == "mesh"]
+        if star and mesh:
+            out.append(f"N = {n}, mesh / star, both insecure (same run of the bench): "
+                       + ", ".join(_ratios(star[-1], mesh[-1])))
+        sec = [r for r in at if r.topology == "star" and r.security == "secure"]
+        if sec and star:
+            cpu = (sec[-1].cpu_med / star[-1].cpu_med if sec[-1].cpu_med and star[-1].cpu_med
+                   else None)
+            met = cpu is not None and cpu <= TARGET_SECURITY_CPU
+            verdict = ("" if cpu is None else
+                       f"; target 4, security costs ≤ {100 * (TARGET_SECURITY_CPU - 1):.0f} "
+                       f"% CPU per agent process: {'MET' if met else 'NOT MET'}"
+                       f" ({100 * (cpu - 1):+.0f} %)")
+            out.append(f"N = {n}, secure / insecure, star (same run of the bench): "
+                       + ", ".join(_ratios(star[-1], sec[-1])) + f"; real time held: secure "
+                       f"{'yes' if sec[-1].realtime else 'NO'}, insecure "
+                       f"{'yes' if star[-1].realtime else 'NO'}" + verdict)
     return out
 
 
@@ -715,6 +757,9 @@ def main() -> int:
     ap.add_argument("--topology", default="star",
                     help="rdv up hub layouts to run each ladder size in, e.g. star,mesh "
                          "(default star; the several-per-process runs use the first)")
+    ap.add_argument("--security", default="secure",
+                    help="run each ladder size secure (mutual TLS and access control, the "
+                         "default), insecure (--insecure), or both: secure,insecure")
     ap.add_argument("--skip-ladder", action="store_true")
     ap.add_argument("--skip-big", action="store_true")
     ap.add_argument("--json", type=Path, default=None, metavar="PATH")
@@ -736,6 +781,13 @@ def main() -> int:
     bad = [t for t in topologies if t not in ("star", "mesh")]
     if not topologies or bad:
         ap.error(f"--topology: each must be star or mesh, got {args.topology!r}")
+    securities = [s.strip() for s in args.security.split(",") if s.strip()]
+    if not securities or any(s not in ("secure", "insecure") for s in securities):
+        ap.error(f"--security: each must be secure or insecure, got {args.security!r}")
+    layouts = [(topo, sec) for topo in topologies for sec in securities
+               if not (topo == "mesh" and sec == "secure")]
+    if not layouts:
+        ap.error("a mesh runs insecure only: add --security insecure")
     print(f"machine: {platform.platform()}, {os.cpu_count()} logical CPUs, "
           f"{psutil.virtual_memory().total / 2**30:.0f} GB, Python {platform.python_version()}; "
           f"load average at start {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
@@ -746,15 +798,15 @@ def main() -> int:
     ladder: list[RunResult] = []
     big: list[RunResult] = []
     common = dict(warmup_s=args.warmup, seed=args.seed, workdir=workdir)
-    big_common = dict(common, topology=topologies[0])
+    big_common = dict(common, topology=layouts[0][0], security=layouts[0][1])
     try:
         if not args.skip_ladder:
             for n in ladder_ns:
                 for _ in range(2 if n in again else 1):
-                    for topo in topologies:
+                    for topo, sec in layouts:
                         r = run_one(n, 1, 1.0, timeout_s=args.timeout, hold_s=args.hold,
                                     wall_budget_s=120.0 + 1.5 * n + 3.0 * args.timeout,
-                                    topology=topo, **common)
+                                    topology=topo, security=sec, **common)
                         ladder.append(r)
                 if not any(r.realtime for r in ladder if r.n == n):
                     log(f"N = {n} did not keep real time: the ladder stops here")

@@ -1,9 +1,18 @@
 """nn-rendezvous: nearest-neighbour priority rendezvous for sparsely connected mobile
 agents, as networked software."""
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-try:
-    __version__ = version("nn-rendezvous")
-except PackageNotFoundError:  # pragma: no cover
-    __version__ = "0+unknown"
+__all__ = ["__version__"]
+
+
+def __getattr__(name: str) -> str:
+    # Looked up on first use only: importlib.metadata costs every process ~2 MB and a few ms.
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("nn-rendezvous")
+        except PackageNotFoundError:  # pragma: no cover - running from a bare source tree
+            return "0+unknown"
+    raise AttributeError(f"module 'rdv' has no attribute {name!r}")

@@ -26,9 +26,9 @@ import time
 from pathlib import Path
 
 from rdv.comms import codec, keys, pki
+from rdv.comms.identity import Identity
 from rdv.comms.impairment import ImpairmentUpdate
 from rdv.comms.messages import TOOL_ID, WORLD_ID, Beacon, Clock, Command, Metrics, Netem
-from rdv.comms.pki import Identity
 from rdv.comms.security import Security
 from rdv.comms.session import CONTROL, Bus, SessionOptions
 

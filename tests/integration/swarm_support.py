@@ -27,8 +27,8 @@ import psutil
 
 from rdv.comms import codec, keys, pki
 from rdv.comms.acl import access_control
+from rdv.comms.identity import Identity
 from rdv.comms.messages import AgentStatus, Clock, Links, Metrics
-from rdv.comms.pki import Identity
 from rdv.comms.security import Security
 from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
 

@@ -20,8 +20,8 @@ from scipy.spatial import Delaunay
 from swarm_support import RDV, REPO, TEN, scenario_text
 
 from rdv.comms import codec, keys, pki
+from rdv.comms.identity import Identity
 from rdv.comms.messages import AgentStatus
-from rdv.comms.pki import Identity
 from rdv.comms.security import Security, read_hub
 from rdv.comms.session import Bus, SessionOptions
 

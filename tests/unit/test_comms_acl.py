@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from rdv.comms import acl, keys
-from rdv.comms.pki import Identity
+from rdv.comms.identity import Identity
 
 pytestmark = pytest.mark.unit
 

@@ -60,7 +60,7 @@ def test_a_ca_and_a_leaf_check_out_with_private_modes(ca_dir):
     assert (ca_dir / pki.CA_KEY).stat().st_mode & 0o777 == 0o600
     creds = pki.issue(ca_dir, Identity.agent("s1", 3), hosts=["10.0.0.7", "field.local"])
     assert creds.key.stat().st_mode & 0o777 == 0o600
-    assert creds.check() == Identity.agent("s1", 3)
+    assert pki.verify(creds) == Identity.agent("s1", 3)
     cert = x509.load_pem_x509_certificate(creds.cert.read_bytes())
     eku = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
     assert {ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH} <= set(eku)
@@ -85,21 +85,21 @@ def test_another_cas_certificate_is_refused_naming_the_file(ca_dir, tmp_path):
     pki.init_ca(other, "s1")
     creds = pki.issue(other, Identity("s1", "world"))
     with pytest.raises(PkiError, match=r"world\.crt: not signed by the CA"):
-        Credentials(ca=ca_dir / pki.CA_CERT, cert=creds.cert, key=creds.key).check()
+        pki.verify(Credentials(ca=ca_dir / pki.CA_CERT, cert=creds.cert, key=creds.key))
 
 
 def test_a_key_that_others_can_read_is_refused(ca_dir):
     creds = pki.issue(ca_dir, Identity("s1", "monitor"))
     os.chmod(creds.key, 0o644)
     with pytest.raises(PkiError, match="readable by others"):
-        creds.check()
+        pki.verify(creds)
 
 
 def test_a_key_of_another_certificate_is_refused(ca_dir):
     a = pki.issue(ca_dir, Identity.agent("s1", 1))
     b = pki.issue(ca_dir, Identity.agent("s1", 2))
     with pytest.raises(PkiError, match="is not the key of"):
-        Credentials(ca=a.ca, cert=a.cert, key=b.key).check()
+        pki.verify(Credentials(ca=a.ca, cert=a.cert, key=b.key))
 
 
 def test_missing_and_garbage_files_are_one_line_errors(ca_dir):
@@ -107,8 +107,8 @@ def test_missing_and_garbage_files_are_one_line_errors(ca_dir):
         pki.load_credentials(ca_dir, Identity.agent("s1", 9))
     (ca_dir / "junk.crt").write_text("not a certificate")
     with pytest.raises(PkiError, match=r"junk\.crt: is not a PEM certificate"):
-        Credentials(ca=ca_dir / pki.CA_CERT, cert=ca_dir / "junk.crt",
-                    key=ca_dir / pki.CA_KEY).check()
+        pki.verify(Credentials(ca=ca_dir / pki.CA_CERT, cert=ca_dir / "junk.crt",
+                    key=ca_dir / pki.CA_KEY))
 
 
 def test_nothing_is_overwritten(ca_dir):
@@ -137,3 +137,25 @@ def test_private_dir_tightens_a_loose_own_directory(tmp_path):
     os.chmod(d, 0o755)
     pki.private_dir(d)
     assert d.stat().st_mode & 0o777 == 0o700
+
+
+def test_a_process_checks_its_files_without_cryptography(ca_dir):
+    """credentials_in (what every process runs) finds the files by the identity's name and
+    checks them lightly; the cryptographic checks are the tools' (pki.verify)."""
+    import subprocess
+    import sys
+
+    from rdv.comms.identity import credentials_in
+
+    creds = pki.issue(ca_dir, Identity("s1", "world"))
+    assert credentials_in(ca_dir, Identity("s1", "world")) == creds
+    os.chmod(creds.key, 0o640)
+    with pytest.raises(PkiError, match="readable by others"):
+        credentials_in(ca_dir, Identity("s1", "world"))
+    os.chmod(creds.key, 0o600)
+    creds.cert.write_text("garbage")
+    with pytest.raises(PkiError, match=r"world\.crt: is not a PEM certificate"):
+        credentials_in(ca_dir, Identity("s1", "world"))
+    code = ("import sys, rdv.comms.session, rdv.agent.node, rdv.world.node; "
+            "sys.exit('cryptography' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0

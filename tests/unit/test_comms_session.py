@@ -14,7 +14,7 @@ import pytest
 
 from rdv.comms import pki
 from rdv.comms.config import ConfigError
-from rdv.comms.pki import Identity
+from rdv.comms.identity import Identity
 from rdv.comms.session import (
     CONTROL,
     DATA,

@@ -27,7 +27,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from rdv.comms import keys
-from rdv.comms.pki import Identity
+from rdv.comms.identity import Identity
 
 __all__ = ["READ_MESSAGES", "WRITE_MESSAGES", "access_control"]
 
@@ -50,7 +50,7 @@ def _rule(rule_id: str, messages: Iterable[str], flows: Iterable[str],
 def access_control(swarm: str, agent_groups: Iterable[Iterable[int]]) -> dict[str, Any]:
     """The router's ``access_control`` section for ``swarm``, whose agents run in
     processes carrying these groups of ids (one id per process: ``[[0], [1], ...]``);
-    each group is one certificate (:class:`rdv.comms.pki.Identity`)."""
+    each group is one certificate (:class:`rdv.comms.identity.Identity`)."""
     root = f"{keys.root(swarm)}/**"
     writers: list[tuple[str, Identity, list[str]]] = []
     for group in agent_groups:

@@ -1,41 +1,19 @@
-"""The swarm's PKI: one certificate authority per swarm, one certificate per process.
+"""The swarm's certificate authority, with the ``cryptography`` package: make a CA, issue
+one certificate per identity, verify credentials. Used by the tools (``rdv pki``, ``rdv
+up``); the processes only read their files (:mod:`rdv.comms.identity`).
 
-Every Zenoh link of a secure swarm is TLS with mutual authentication
-(:mod:`rdv.comms.security`): a process proves who it is with a certificate that the
-swarm's CA signed, and the router's access control grants rights by the certificate's
-common name (CN), which names a role:
-
-===========  ==============================  =========================================
-role         common name                     may write (see :mod:`rdv.comms.acl`)
-===========  ==============================  =========================================
-agent        ``rdv/<swarm>/agent/<ids>``     ``rdv/<swarm>/agent/<id>/**`` for each id
-                                             (one id, or a process's several: "5-9")
-world        ``rdv/<swarm>/world``           ``rdv/<swarm>/world/**``
-operator     ``rdv/<swarm>/operator``        ``rdv/<swarm>/ctl/**`` (``rdv netem``)
-monitor      ``rdv/<swarm>/monitor``         nothing: it only reads (monitor, status,
-                                             the launcher, a vehicle on the swarm clock)
-router       ``rdv/<swarm>/router``          nothing of its own; it carries the others
-===========  ==============================  =========================================
-
-A PKI directory holds ``ca.crt`` (and, where certificates are issued, ``ca.key``) and one
-``<name>.crt``/``<name>.key`` pair per issued identity, ``<name>`` being
-:meth:`Identity.file_stem`. Keys are ECDSA P-256, PKCS#8 PEM, created mode 0600 (never
-world-readable); directories are 0700. Certificates carry both TLS usages (server and
-client: a peer both listens and connects) and the subject alternative names 127.0.0.1,
-::1 and localhost, plus any hosts given.
-
-Uses the ``cryptography`` package; nothing here talks to the network.
+Keys are ECDSA P-256, PKCS#8 PEM, created mode 0600 (never world-readable, never
+overwritten). Certificates carry both TLS usages (server and client: a router accepts,
+a client connects) and the subject alternative names 127.0.0.1, ::1 and localhost, plus
+any hosts given.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import ipaddress
-import os
 import re
-import stat
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 
 from cryptography import x509
@@ -46,147 +24,57 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from rdv.comms import keys
 from rdv.comms.config import ConfigError
+from rdv.comms.identity import (
+    CA_CERT,
+    CA_KEY,
+    ROLES,
+    Credentials,
+    Identity,
+    PkiError,
+    check_key_mode,
+    private_dir,
+    read_file,
+    write_new,
+)
 
-__all__ = ["CA_CERT", "CA_KEY", "ROLES", "Credentials", "Identity", "PkiError", "ca_swarm",
-           "init_ca", "issue", "load_credentials", "not_valid_after", "private_dir"]
+__all__ = ["CA_CERT", "CA_DAYS", "CA_KEY", "LEAF_DAYS", "ROLES", "Credentials", "Identity",
+           "PkiError", "ca_swarm", "init_ca", "issue", "load_credentials", "not_valid_after",
+           "private_dir", "verify"]
 
-ROLES = ("agent", "world", "operator", "monitor", "router")
-CA_CERT = "ca.crt"
-CA_KEY = "ca.key"
 CA_DAYS = 3650
 LEAF_DAYS = 825
 _ORG = "nn-rendezvous"
 _LOCAL_SANS = ("127.0.0.1", "::1", "localhost")
-_CN_RE = re.compile(r"^rdv/(?P<swarm>[^/]+)/(?P<role>agent|world|operator|monitor|router)"
-                    r"(?:/(?P<ids>[0-9,-]+))?$")
 
 
-class PkiError(ConfigError):
-    """A PKI file that is missing, unreadable, unsafe or does not fit; names the file."""
-
-    def __init__(self, path: Path | str, message: str) -> None:
-        super().__init__(str(path), message)
-        self.path = Path(path)
-
-
-@dataclass(frozen=True)
-class Identity:
-    """Who a certificate says its holder is: a role of one swarm; an agent identity names
-    the agent ids its process carries (one, or several sharing one session)."""
-
-    swarm: str
-    role: str
-    agent_ids: tuple[int, ...] = ()
-
-    def __post_init__(self) -> None:
-        keys.check_swarm(self.swarm)
-        if self.role not in ROLES:
-            raise ValueError(f"role must be one of {', '.join(ROLES)}; got {self.role!r}")
-        if (self.role == "agent") != bool(self.agent_ids):
-            raise ValueError("an agent identity needs its ids, and only an agent has any")
-        for i in self.agent_ids:
-            keys.check_agent_id(i)
-        if tuple(sorted(set(self.agent_ids))) != self.agent_ids:
-            raise ValueError(f"agent ids must be ascending and distinct: {self.agent_ids}")
-
-    @classmethod
-    def agent(cls, swarm: str, *agent_ids: int) -> Identity:
-        return cls(swarm, "agent", tuple(sorted(agent_ids)))
-
-    @property
-    def common_name(self) -> str:
-        tail = f"/{keys.format_ids(self.agent_ids)}" if self.agent_ids else ""
-        return f"rdv/{self.swarm}/{self.role}{tail}"
-
-    @property
-    def file_stem(self) -> str:
-        return f"agent-{keys.format_ids(self.agent_ids)}" if self.agent_ids else self.role
-
-    @classmethod
-    def from_common_name(cls, cn: str) -> Identity:
-        m = _CN_RE.match(cn)
-        if m is None or (m["role"] == "agent") != (m["ids"] is not None):
-            raise ValueError(f"not an nn-rendezvous common name: {cn!r}")
-        ids = keys.parse_ids(m["ids"]) if m["ids"] is not None else ()
-        ident = cls(m["swarm"], m["role"], tuple(sorted(ids)))
-        if ident.common_name != cn:
-            raise ValueError(f"not a canonical nn-rendezvous common name: {cn!r}")
-        return ident
-
-
-@dataclass(frozen=True)
-class Credentials:
-    """What one process needs for mutual TLS: the CA's certificate, its own certificate
-    and its private key (three PEM files)."""
-
-    ca: Path
-    cert: Path
-    key: Path
-
-    def check(self) -> Identity:
-        """The identity of ``cert``, after checking the three files fit together: readable,
-        the key not readable by others, the certificate signed by the CA, in date, and the
-        key its own. PkiError naming the file otherwise."""
-        ca = _read_cert(self.ca)
-        cert = _read_cert(self.cert)
-        key = _read_key(self.key)
-        try:
-            cert.verify_directly_issued_by(ca)
-        except (InvalidSignature, ValueError, TypeError):
-            raise PkiError(self.cert, f"not signed by the CA in {self.ca}") from None
-        now = _dt.datetime.now(_dt.UTC)
-        if not cert.not_valid_before_utc <= now <= cert.not_valid_after_utc:
-            raise PkiError(self.cert, f"not valid now (valid {cert.not_valid_before_utc:%Y-%m-%d}"
-                           f" to {cert.not_valid_after_utc:%Y-%m-%d})")
-        pub = key.public_key().public_bytes(serialization.Encoding.DER,
-                                            serialization.PublicFormat.SubjectPublicKeyInfo)
-        if pub != cert.public_key().public_bytes(serialization.Encoding.DER,
-                                                 serialization.PublicFormat.SubjectPublicKeyInfo):
-            raise PkiError(self.key, f"is not the key of {self.cert}")
-        try:
-            return Identity.from_common_name(_cn(cert))
-        except ValueError as err:
-            raise PkiError(self.cert, str(err)) from None
-
-
-# --------------------------------------------------------------------------- files
-
-
-def private_dir(path: Path) -> Path:
-    """Create ``path`` (and parents) if needed, mode 0700; refuse a directory that another
-    user owns or that others can read or write (someone could have planted it)."""
-    path.mkdir(parents=True, exist_ok=True, mode=0o700)
-    st = path.lstat()
-    if not stat.S_ISDIR(st.st_mode):
-        raise PkiError(path, "is not a directory")
-    if st.st_uid != os.getuid():
-        raise PkiError(path, f"is owned by uid {st.st_uid}, not by this user")
-    if st.st_mode & 0o077:
-        os.chmod(path, 0o700)
-    return path
-
-
-def _write_new(path: Path, data: bytes, mode: int) -> None:
-    """Write ``data`` to a new file created with ``mode`` (never an existing one: keys are
-    not overwritten by accident, and no other process sees a half-written file)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), mode)
+def verify(creds: Credentials) -> Identity:
+    """The identity of ``cert``, after checking the three files fit together: readable,
+    the key not readable by others, the certificate signed by the CA, in date, and the
+    key its own. PkiError naming the file otherwise."""
+    ca = _read_cert(creds.ca)
+    cert = _read_cert(creds.cert)
+    key = _read_key(creds.key)
     try:
-        os.write(fd, data)
-    finally:
-        os.close(fd)
-
-
-def _read(path: Path) -> bytes:
+        cert.verify_directly_issued_by(ca)
+    except (InvalidSignature, ValueError, TypeError):
+        raise PkiError(creds.cert, f"not signed by the CA in {creds.ca}") from None
+    now = _dt.datetime.now(_dt.UTC)
+    if not cert.not_valid_before_utc <= now <= cert.not_valid_after_utc:
+        raise PkiError(creds.cert, f"not valid now (valid {cert.not_valid_before_utc:%Y-%m-%d}"
+                       f" to {cert.not_valid_after_utc:%Y-%m-%d})")
+    pub = key.public_key().public_bytes(serialization.Encoding.DER,
+                                        serialization.PublicFormat.SubjectPublicKeyInfo)
+    if pub != cert.public_key().public_bytes(serialization.Encoding.DER,
+                                             serialization.PublicFormat.SubjectPublicKeyInfo):
+        raise PkiError(creds.key, f"is not the key of {creds.cert}")
     try:
-        return Path(path).read_bytes()
-    except FileNotFoundError:
-        raise PkiError(path, "no such file") from None
-    except OSError as err:
-        raise PkiError(path, f"cannot read it ({err.strerror})") from None
+        return Identity.from_common_name(_cn(cert))
+    except ValueError as err:
+        raise PkiError(creds.cert, str(err)) from None
 
 
 def _read_cert(path: Path) -> x509.Certificate:
-    data = _read(path)
+    data = read_file(path)
     try:
         return x509.load_pem_x509_certificate(data)
     except ValueError:
@@ -194,11 +82,8 @@ def _read_cert(path: Path) -> x509.Certificate:
 
 
 def _read_key(path: Path) -> ec.EllipticCurvePrivateKey:
-    data = _read(path)
-    mode = Path(path).stat().st_mode
-    if mode & 0o077:
-        raise PkiError(path, f"private key readable by others (mode {mode & 0o777:o}); "
-                       f"chmod 600 it")
+    data = read_file(path)
+    check_key_mode(path)
     try:
         key = serialization.load_pem_private_key(data, password=None)
     except (ValueError, TypeError):
@@ -254,8 +139,8 @@ def init_ca(directory: Path, swarm: str, days: int = CA_DAYS) -> Path:
                                          decipher_only=False), critical=True)
             .add_extension(ski, critical=False)
             .sign(key, hashes.SHA256()))
-    _write_new(directory / CA_KEY, _key_pem(key), 0o600)
-    _write_new(directory / CA_CERT, _cert_pem(cert), 0o644)
+    write_new(directory / CA_KEY, _key_pem(key), 0o600)
+    write_new(directory / CA_CERT, _cert_pem(cert), 0o644)
     return directory / CA_CERT
 
 
@@ -322,8 +207,8 @@ def issue(directory: Path, identity: Identity, hosts: Iterable[str] = (),
             .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
                 ca_key.public_key()), critical=False)
             .sign(ca_key, hashes.SHA256()))
-    _write_new(key_path, _key_pem(key), 0o600)
-    _write_new(cert_path, _cert_pem(cert), 0o644)
+    write_new(key_path, _key_pem(key), 0o600)
+    write_new(cert_path, _cert_pem(cert), 0o644)
     return Credentials(ca=directory / CA_CERT, cert=cert_path, key=key_path)
 
 
@@ -337,7 +222,7 @@ def load_credentials(directory: Path, identity: Identity) -> Credentials:
     directory = Path(directory)
     creds = Credentials(ca=directory / CA_CERT, cert=directory / f"{identity.file_stem}.crt",
                         key=directory / f"{identity.file_stem}.key")
-    found = creds.check()
+    found = verify(creds)
     if found != identity:
         raise PkiError(creds.cert, f"is {found.common_name}, not {identity.common_name}")
     return creds

@@ -25,7 +25,7 @@ from typing import Any
 
 from rdv.comms import keys
 from rdv.comms.config import ConfigError
-from rdv.comms.pki import Credentials, Identity, PkiError, load_credentials, private_dir
+from rdv.comms.identity import Credentials, Identity, PkiError, credentials_in, private_dir
 
 __all__ = ["HUB_FILE", "Security", "local_run_dir", "read_hub", "resolve_security",
            "tls_config", "write_hub"]
@@ -102,8 +102,10 @@ def resolve_security(*, swarm: str | None, identity: Identity | None, insecure: 
             missing = sorted({"--cert", "--key", "--ca"} - set(explicit))
             raise ConfigError(missing[0], "--cert, --key and --ca go together")
         assert cert is not None and key is not None and ca is not None
+        from rdv.comms.pki import verify  # cryptography: only for files given by hand
+
         creds = Credentials(ca=ca, cert=cert, key=key)
-        found = creds.check()
+        found = verify(creds)
     else:
         if pki_dir is None:
             if swarm is None:
@@ -133,7 +135,7 @@ def _from_dir(directory: Path, swarm: str | None, identity: Identity | None, rea
     errors = []
     for ident in wanted:
         try:
-            creds = load_credentials(directory, ident)
+            creds = credentials_in(directory, ident)
             return creds, ident
         except PkiError as err:
             errors.append(err)

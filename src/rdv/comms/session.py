@@ -34,7 +34,7 @@ from typing import Any, Literal
 
 from rdv.comms import keys
 from rdv.comms.config import ConfigError
-from rdv.comms.pki import Identity
+from rdv.comms.identity import Identity
 from rdv.comms.security import (
     Security,
     local_run_dir,

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from rdv.comms import pki
 from rdv.comms.config import ConfigError
-from rdv.comms.pki import Identity
+from rdv.comms.identity import Identity, credentials_in
 from rdv.comms.security import (
     HUB_FILE,
     Security,
@@ -66,7 +66,7 @@ class LocalRun:
 
     def security(self, role: str = "monitor") -> Security:
         ident = Identity(self.swarm, role)
-        return Security(credentials=pki.load_credentials(self.dir, ident), identity=ident)
+        return Security(credentials=credentials_in(self.dir, ident), identity=ident)
 
     def record_hub(self, endpoints: Sequence[str]) -> None:
         write_hub(self.dir, endpoints, os.getpid())

@@ -99,7 +99,7 @@ def _show(directory: Path) -> int:
             continue
         creds = pki.Credentials(directory / pki.CA_CERT, cert, cert.with_suffix(".key"))
         try:
-            ident = creds.check()
+            ident = pki.verify(creds)
         except pki.PkiError as err:
             print(f"  {cert.name}: unusable: {str(err).split(': ', 1)[-1]}")
             continue

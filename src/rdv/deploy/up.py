@@ -60,8 +60,8 @@ from scipy.optimize import linprog  # imported up front: at teardown it cost ~1.
 
 from rdv.comms import codec, keys, pki
 from rdv.comms.config import ConfigError, field_float, field_int
+from rdv.comms.identity import Identity
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics
-from rdv.comms.pki import Identity
 from rdv.comms.proc import PARENT_ENV
 from rdv.comms.security import Security, resolve_security
 from rdv.comms.session import (
