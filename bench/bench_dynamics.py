@@ -15,7 +15,7 @@ import statistics
 import sys
 import time
 
-from rdv.world.sim import SimConfig, initial_positions, run
+from rdv.sim.core import SimConfig, initial_positions, run
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,7 +8,7 @@ guidance step of :func:`rdv.math.guidance.swarm_guidance`, side by side in the s
 a dense O(N²) NumPy version of the same step (full distance matrix, one vectorised
 selection per row), and prints the median of several repeats and the ratio. The dense
 version is skipped where its N × N matrices would not fit in memory. It then times full
-runs to convergence (``rdv.world.sim.run``), including the fig11 setting (N = 2400, L = 1,
+runs to convergence (``rdv.sim.core.run``), including the fig11 setting (N = 2400, L = 1,
 ε = 1 in the 30 m box) against its 60 s target.
 
 Start positions are uniform at the density of the paper's table 1 (200 agents in
@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from rdv.math.guidance import swarm_guidance
-from rdv.world.sim import SimConfig, run
+from rdv.sim.core import SimConfig, run
 
 
 def dense_step(X: np.ndarray, eps: float, L: int) -> np.ndarray:

@@ -137,7 +137,7 @@ def main() -> int:
         rrd = Path(tmp) / "bench.rrd"
         log = (Path(tmp) / "monitor.log").open("w+")
         mon = subprocess.Popen(
-            [sys.executable, "-m", "rdv.deploy.cli", "monitor", "--swarm", swarm, "--rrd", str(rrd),
+            [sys.executable, "-m", "rdv", "monitor", "--swarm", swarm, "--rrd", str(rrd),
              "--listen", loopback_endpoint(port), "--no-multicast", "--stats-json",
              str(stats_path)],
             cwd=REPO, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)

@@ -76,7 +76,7 @@ from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpo
 
 REPO = Path(__file__).resolve().parents[1]
 
-RDV = [sys.executable, "-m", "rdv.deploy.cli"]
+RDV = [sys.executable, "-m", "rdv"]
 BOX_M = 40.0
 RT_RATE_MIN = 0.95
 RT_LAG_MAX_S = 0.3
@@ -207,8 +207,8 @@ def _role(p: psutil.Process, up_pid: int) -> str | None:
         cmd = p.cmdline()
     except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
         return None
-    if "rdv.deploy.cli" in cmd:
-        k = cmd.index("rdv.deploy.cli")
+    if "rdv" in cmd:
+        k = cmd.index("rdv")
         if k + 1 < len(cmd) and cmd[k + 1] in _ROLES:
             return cmd[k + 1]
     return "other"

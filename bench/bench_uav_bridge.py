@@ -76,7 +76,7 @@ def run_batch(n: int, duration_s: float, backend: str, tmp: Path) -> list[dict]:
     t0 = time.perf_counter()
     for i, port in enumerate(sink.ports):
         stats = tmp / f"b{i}-{time.monotonic_ns()}.json"
-        cmd = [sys.executable, "-m", "rdv.deploy.cli", "uav-bridge", "--swarm", "bench", "--id",
+        cmd = [sys.executable, "-m", "rdv", "uav-bridge", "--swarm", "bench", "--id",
                str(i + 1), "--mavlink", f"udpout:127.0.0.1:{port}", "--speed", "0",
                "--duration", str(duration_s), "--backend", backend,
                "--heading-deg", str(90 * i), "--stats-json", str(stats)]

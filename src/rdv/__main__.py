@@ -2,6 +2,6 @@
 
 import sys
 
-from rdv.deploy.cli import main
+from rdv.cli import main
 
 sys.exit(main())

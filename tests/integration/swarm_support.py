@@ -33,7 +33,7 @@ from rdv.comms.security import Security
 from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
 
 REPO = Path(__file__).resolve().parents[2]
-RDV = [sys.executable, "-m", "rdv.deploy.cli"]
+RDV = [sys.executable, "-m", "rdv"]
 
 
 DEFAULT_GROUPS: tuple[tuple[int, ...], ...] = (*((i,) for i in range(16)), tuple(range(10)))

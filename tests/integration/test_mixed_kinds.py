@@ -1,4 +1,4 @@
-"""A mixed-kind swarm as real processes (issue 4): deploy/scenarios/mixed.toml (four NADF
+"""A mixed-kind swarm as real processes : rdv/scenario/scenarios/mixed.toml (four NADF
 double integrators, three cars, three single integrators) over Zenoh on loopback in
 lockstep, once through `rdv up` (one process per agent), once as a world process and one
 process holding all ten agents with the world's metrics read from the bus, where the
@@ -22,7 +22,7 @@ import pytest
 pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = ROOT / "src" / "rdv" / "deploy" / "scenarios" / "mixed.toml"
+SCENARIO = ROOT / "src" / "rdv" / "scenario" / "scenarios" / "mixed.toml"
 KINDS = ("double_integrator", "car")
 
 
@@ -34,7 +34,7 @@ def _registered() -> bool:
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "rdv.deploy.cli", *args], cwd=ROOT,
+    return subprocess.Popen([sys.executable, "-m", "rdv", *args], cwd=ROOT,
                             stdout=log.open("w"), stderr=subprocess.STDOUT,
                             start_new_session=True)
 
@@ -115,7 +115,7 @@ def test_mixed_kinds_converge_as_processes(tmp_path):
     import numpy as np
     from scipy.spatial.distance import pdist
 
-    from rdv.deploy.scenario import load_scenario
+    from rdv.scenario import load_scenario
 
     start = np.array([a.pose.position for a in load_scenario(SCENARIO).agents])
     assert pdist(start).max() > 30.0

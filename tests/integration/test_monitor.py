@@ -80,7 +80,7 @@ def recorded_run(tmp_path):
 
 @pytest.mark.timeout(200)
 def test_monitor_recording_of_a_multi_process_run(recorded_run):
-    from rdv.deploy.rerun_log import read_recording
+    from rdv.monitor.rerun_log import read_recording
 
     rrd, summary, stats = recorded_run
     assert summary["converged"]
@@ -136,7 +136,7 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
 def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path):
     """No display: `rdv up` records to rdv-<swarm>.rrd and prints the command that opens
     it (--no-monitor is checked in tests/unit/test_monitor_config.py)."""
-    from rdv.deploy.rerun_log import read_recording
+    from rdv.monitor.rerun_log import read_recording
 
     scn = tmp_path / "four.toml"
     scn.write_text(scenario_text(TEN[:4]))
@@ -218,7 +218,7 @@ def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_pat
         assert log.count(f"bad message from {key}:") == 1, log
     assert "does not match the key" in log
     verify(tmp_path / "b.rrd")
-    from rdv.deploy.rerun_log import read_recording
+    from rdv.monitor.rerun_log import read_recording
 
     texts = [t[0] for t in read_recording(tmp_path / "b.rrd")["/monitor/log"]["TextLog:text"]]
     assert sum(t.startswith("bad message from") for t in texts) == 3, texts

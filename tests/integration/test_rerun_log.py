@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from rdv.comms.messages import Beacon, Command, Links
-from rdv.deploy import rerun_log as rl
-from rdv.deploy.swarm_view import SwarmState, Trails
+from rdv.monitor import rerun_log as rl
+from rdv.monitor.swarm_view import SwarmState, Trails
 
 pytestmark = pytest.mark.integration
 

@@ -13,7 +13,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
 
 
 def rdv(*args: str, timeout: float = 90) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "rdv.deploy.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "rdv", *args], capture_output=True,
                           text=True, timeout=timeout)
 
 

@@ -31,7 +31,7 @@ def verify(path: Path) -> None:
 
 @pytest.mark.timeout(120)
 def test_sim_rrd_contents(tmp_path):
-    from rdv.deploy.rerun_log import read_recording
+    from rdv.monitor.rerun_log import read_recording
 
     rrd = tmp_path / "sim.rrd"
     r = rdv("sim", "--agents", "20", "--max-steps", "200", "--seed", "3", "--rrd", str(rrd),

@@ -16,7 +16,7 @@ pytestmark = [pytest.mark.integration, pytest.mark.timeout(30)]
 
 def rdv(*args: str, timeout_s: float = 20.0, cwd: Path | None = None
         ) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "rdv.deploy.cli", "uav-bridge", *args],
+    return subprocess.run([sys.executable, "-m", "rdv", "uav-bridge", *args],
                           capture_output=True, text=True, timeout=timeout_s, cwd=cwd,
                           env={**os.environ, "PYTHONPATH": str(REPO)},
                           start_new_session=True)

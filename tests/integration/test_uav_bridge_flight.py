@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from uav_support import bridge, free_udp_port
 
-from rdv.uav_bridge.geodesy import GeodeticPoint
-from rdv.uav_bridge.link import VehicleLink
-from rdv.uav_bridge.mavlink_io import mavlink as mv
+from rdv.math.geodesy import GeodeticPoint
+from rdv.mavlink.io import mavlink as mv
+from rdv.mavlink.link import VehicleLink
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from uav_support import bridge, free_udp_port
 
-from rdv.uav_bridge.link import CommandTimeout, VehicleLink
-from rdv.uav_bridge.mavlink_io import MavEndpoint
-from rdv.uav_bridge.mavlink_io import mavlink as mv
+from rdv.mavlink.io import MavEndpoint
+from rdv.mavlink.io import mavlink as mv
+from rdv.mavlink.link import CommandTimeout, VehicleLink
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

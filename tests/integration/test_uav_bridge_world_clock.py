@@ -16,8 +16,8 @@ from uav_support import bridge
 from rdv.comms import codec, keys
 from rdv.comms.messages import WORLD_ID, Clock
 from rdv.comms.session import CONTROL, Bus, SessionOptions, free_tcp_port, loopback_endpoint
-from rdv.uav_bridge.link import VehicleLink
-from rdv.uav_bridge.mavlink_io import mavlink as mv
+from rdv.mavlink.io import mavlink as mv
+from rdv.mavlink.link import VehicleLink
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned
 from rdv.uav_bridge.inner_loops import altitude_hold_gamma
 from rdv.uav_bridge.jsbsim_backend import JSBSimBackend, available_aircraft
 from rdv.uav_bridge.state import BackendError, FlightTarget, InitialCondition

@@ -51,7 +51,7 @@ def bridge(tmp_path: Path, *args: str, sysid: int = 42, swarm: str = "test"
            ) -> Iterator[BridgeProcess]:
     """Start ``rdv uav-bridge --swarm SWARM --id SYSID ARGS...``; always stopped after."""
     stats = tmp_path / f"bridge-{sysid}-{time.monotonic_ns()}.json"
-    cmd = [sys.executable, "-m", "rdv.deploy.cli", "uav-bridge", "--swarm", swarm, "--id",
+    cmd = [sys.executable, "-m", "rdv", "uav-bridge", "--swarm", swarm, "--id",
            str(sysid), "--stats-json", str(stats), *args]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,

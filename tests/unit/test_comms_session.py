@@ -184,7 +184,7 @@ def test_pure_and_config_modules_do_not_load_zenoh():
     code = ("import sys; import rdv.math.guidance, rdv.agent.core, rdv.agent.neighbours, "
             "rdv.agent.controllers, rdv.world.core, rdv.world.bodies, rdv.math.metrics, "
             "rdv.comms.codec, rdv.comms.impairment, rdv.comms.keys, rdv.comms.session, "
-            "rdv.deploy.scenario, rdv.agent.cli, rdv.world.cli; "
+            "rdv.scenario, rdv.agent.cli, rdv.world.cli; "
             "assert 'zenoh' not in sys.modules, 'zenoh loaded'")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=60)
 

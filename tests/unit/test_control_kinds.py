@@ -14,9 +14,9 @@ from rdv.agent.control_kinds import controller_specs, lambda_from_odometry
 from rdv.agent.controllers import CONTROLLERS, OdomView
 from rdv.comms.config import ConfigError
 from rdv.math.guidance import guidance_and_neighbours
+from rdv.sim.core import SimConfig, run
 from rdv.world.bodies import BODIES, InitialPose
 from rdv.world.body_kinds import body_specs
-from rdv.world.sim import SimConfig, run
 
 pytestmark = pytest.mark.unit
 
@@ -151,8 +151,8 @@ def test_mixed_scenario_loads_with_the_kinds_registered():
         "from rdv.world.body_kinds import body_specs\n"
         "BODIES.update(body_specs())\n"
         "from pathlib import Path\n"
-        "from rdv.deploy.scenario import load_scenario\n"
-        "s = load_scenario(Path('src/rdv/deploy/scenarios/mixed.toml'))\n"
+        "from rdv.scenario import load_scenario\n"
+        "s = load_scenario(Path('src/rdv/scenario/scenarios/mixed.toml'))\n"
         "kinds = sorted(a.params.kind for a in s.agents)\n"
         "assert kinds.count('double_integrator') == 4, kinds\n"
         "assert kinds.count('car') == 3 and kinds.count('single_integrator') == 3, kinds\n")

@@ -16,7 +16,6 @@ from rdv.agent.control_kinds import _fw_params, fixed_wing_command
 from rdv.agent.controllers import CONTROLLERS, OdomView
 from rdv.agent.fixed_wing import odometry_from_telemetry
 from rdv.comms.config import ConfigError
-from rdv.deploy.scenario import load_scenario
 from rdv.math.control import (
     aircraft_aim_velocity,
     aircraft_setpoints,
@@ -32,6 +31,7 @@ from rdv.math.control import (
 from rdv.math.dynamics import flight_velocity
 from rdv.math.guidance import guidance_and_neighbours
 from rdv.math.metrics import enclosing_circle, orbit_convergence
+from rdv.scenario import load_scenario
 
 pytestmark = pytest.mark.unit
 
@@ -200,8 +200,8 @@ def test_odometry_from_telemetry_rejects_what_is_unusable():
 def test_geodetic_fix_to_the_swarm_enu_frame():
     """The link's local frame: one geodetic origin; 1 km east and 2 km north of it,
     300 m above, is ENU (1000, 2000, 300) to a few cm."""
-    from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned, ned_to_geodetic
-    from rdv.uav_bridge.link import Telemetry
+    from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned, ned_to_geodetic
+    from rdv.mavlink.link import Telemetry
 
     origin = GeodeticPoint.from_degrees(47.4, 8.5, 400.0)
     lat, lon, alt = ned_to_geodetic(2000.0, 1000.0, -300.0, origin)
@@ -396,7 +396,7 @@ def test_agent_cli_rejects_bad_fixed_wing_flags(kw, field):
 
 def test_rdv_up_starts_each_bridge_at_the_scenario_pose():
     from rdv.deploy.up import vehicle_bridge_args
-    from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_enu
+    from rdv.math.geodesy import GeodeticPoint, geodetic_to_enu
 
     s = load_scenario("aircraft")
     a = s.agent(2)                                  # [5000, 500, 700], heading π (west)

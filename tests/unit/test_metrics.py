@@ -94,7 +94,7 @@ def test_path_lengths_and_travel_stats():
 
 
 PURE = ["src/rdv/math/guidance.py", "src/rdv/math/kernels.py", "src/rdv/math/control.py",
-        "src/rdv/math/dynamics.py", "src/rdv/math/metrics.py"]
+        "src/rdv/math/dynamics.py", "src/rdv/math/metrics.py", "src/rdv/math/geodesy.py"]
 FORBIDDEN = {"zenoh", "pymavlink", "jsbsim", "rerun", "socket", "msgpack"}
 
 

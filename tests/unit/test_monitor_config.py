@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from rdv.cli import build_parser
 from rdv.comms.config import ConfigError
-from rdv.deploy.cli import build_parser
-from rdv.deploy.monitor import config_from_args
+from rdv.monitor.node import config_from_args
 
 pytestmark = pytest.mark.unit
 

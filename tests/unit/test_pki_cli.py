@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from rdv.cli import main as rdv
 from rdv.comms import pki
-from rdv.deploy.cli import main as rdv
 
 pytestmark = pytest.mark.unit
 

@@ -8,9 +8,9 @@ import textwrap
 
 import pytest
 
+from rdv.cli import main as rdv
 from rdv.comms.config import ConfigError
-from rdv.deploy.cli import main as rdv
-from rdv.deploy.scenario import find_scenario, load_scenario, shipped_scenarios
+from rdv.scenario import find_scenario, load_scenario, shipped_scenarios
 
 pytestmark = pytest.mark.unit
 

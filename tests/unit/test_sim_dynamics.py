@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
+from rdv.cli import main as rdv
 from rdv.comms.config import ConfigError
-from rdv.deploy.cli import main as rdv
 from rdv.math import metrics
 from rdv.math.control import nadf_damping
 from rdv.math.dynamics import CarParams
 from rdv.math.guidance import guidance_and_neighbours, swarm_guidance
-from rdv.world.sim import (
+from rdv.sim.core import (
     SimConfig,
     _diameter,
     _heard_guidance,

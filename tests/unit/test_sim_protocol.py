@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial import Delaunay
 
 from rdv.comms.config import ConfigError
-from rdv.world.sim import SimConfig, initial_positions, load_positions, run
+from rdv.sim.core import SimConfig, initial_positions, load_positions, run
 
 pytestmark = pytest.mark.unit
 

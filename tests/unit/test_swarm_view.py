@@ -1,4 +1,4 @@
-"""rdv/deploy/swarm_view.py: the monitor's pure part (frames, attitude, edges, events)."""
+"""rdv/monitor/swarm_view.py: the monitor's pure part (frames, attitude, edges, events)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from rdv.comms.impairment import ImpairmentConfig
 from rdv.comms.messages import AgentStatus, Beacon, Command, Links
-from rdv.deploy import swarm_view as sv
+from rdv.monitor import swarm_view as sv
 
 pytestmark = pytest.mark.unit
 

@@ -6,8 +6,8 @@ import math
 
 import pytest
 
+from rdv.cli import COMMANDS, build_parser
 from rdv.comms.config import ConfigError
-from rdv.deploy.cli import COMMANDS, build_parser
 from rdv.uav_bridge.cli import config_from_args
 
 pytestmark = pytest.mark.unit

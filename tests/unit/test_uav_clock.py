@@ -81,7 +81,7 @@ def test_world_clock_subscriber() -> None:
 
     from rdv.comms import codec, keys
     from rdv.comms.messages import WORLD_ID, Clock
-    from rdv.uav_bridge.world_clock import WorldClockSubscriber
+    from rdv.uav_bridge.clock import WorldClockSubscriber
 
     wall = FakeWall()
     bus = FakeBus()

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rdv.uav_bridge.geodesy import (
+from rdv.math.geodesy import (
     WGS84_A_M,
     WGS84_E2,
     WGS84_F,

@@ -9,7 +9,8 @@ import pytest
 
 pytestmark = pytest.mark.unit
 
-PKG = Path(__file__).resolve().parents[2] / "src" / "rdv" / "uav_bridge"
+SRC = Path(__file__).resolve().parents[2] / "src" / "rdv"
+PKGS = (SRC / "uav_bridge", SRC / "mavlink")
 
 
 def imported_roots(path: Path) -> set[str]:
@@ -24,12 +25,12 @@ def imported_roots(path: Path) -> set[str]:
 
 
 def modules() -> dict[str, set[str]]:
-    return {p.stem: imported_roots(p) for p in PKG.glob("*.py")}
+    return {p.stem: imported_roots(p) for pkg in PKGS for p in pkg.glob("*.py")}
 
 
 def test_only_the_adapter_imports_pymavlink() -> None:
     users = {name for name, roots in modules().items() if "pymavlink" in roots}
-    assert users == {"mavlink_io"}
+    assert users == {"io"}
 
 
 def test_only_the_jsbsim_backend_imports_jsbsim() -> None:
@@ -37,7 +38,7 @@ def test_only_the_jsbsim_backend_imports_jsbsim() -> None:
     assert users == {"jsbsim_backend"}
 
 
-@pytest.mark.parametrize("name", ["geodesy", "wire", "inner_loops", "state", "clock",
+@pytest.mark.parametrize("name", ["wire", "inner_loops", "state", "clock",
                                   "pointmass_backend"])
 def test_pure_modules_have_no_middleware(name: str) -> None:
     roots = modules()[name]

@@ -12,11 +12,11 @@ from typing import Any
 
 import pytest
 
-from rdv.uav_bridge import wire
-from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
-from rdv.uav_bridge.link import VehicleLink
-from rdv.uav_bridge.mavlink_io import MavEndpoint
-from rdv.uav_bridge.mavlink_io import mavlink as mv
+from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.mavlink import wire
+from rdv.mavlink.io import MavEndpoint
+from rdv.mavlink.io import mavlink as mv
+from rdv.mavlink.link import VehicleLink
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(20)]
 

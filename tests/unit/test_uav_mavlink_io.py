@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from rdv.uav_bridge.mavlink_io import MavEndpoint, mavlink, parse_signing_key, parse_url
+from rdv.mavlink.io import MavEndpoint, mavlink, parse_signing_key, parse_url
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(20)]
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from rdv.uav_bridge.geodesy import geodetic_to_ned
+from rdv.math.geodesy import geodetic_to_ned
 from rdv.uav_bridge.inner_loops import G_MPS2, altitude_hold_gamma
 from rdv.uav_bridge.pointmass_backend import PointMassAero, PointMassBackend, isa_density_kgpm3
 from rdv.uav_bridge.state import FlightTarget, InitialCondition

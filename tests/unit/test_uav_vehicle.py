@@ -11,10 +11,10 @@ from typing import Any
 
 import pytest
 
-from rdv.uav_bridge import wire
-from rdv.uav_bridge.geodesy import GeodeticPoint
+from rdv.math.geodesy import GeodeticPoint
+from rdv.mavlink import wire
+from rdv.mavlink.io import mavlink as mv
 from rdv.uav_bridge.inner_loops import Envelope
-from rdv.uav_bridge.mavlink_io import mavlink as mv
 from rdv.uav_bridge.state import AircraftState
 from rdv.uav_bridge.vehicle import (
     FAILSAFE_HEALTH_BIT,

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from rdv.uav_bridge import wire
+from rdv.mavlink import wire
 
 pytestmark = pytest.mark.unit
 

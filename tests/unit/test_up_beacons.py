@@ -11,8 +11,8 @@ import pytest
 
 from rdv.comms import codec, keys
 from rdv.comms.messages import Beacon, Clock
-from rdv.deploy.scenario import load_scenario
 from rdv.deploy.up import _BEACON, _STATUS, _pump, _State
+from rdv.scenario import load_scenario
 
 pytestmark = pytest.mark.unit
 

@@ -12,23 +12,18 @@ scenario; flags given explicitly override them for every agent of the process.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from typing import Any
 
 from rdv.agent.core import AgentParams
 from rdv.agent.node import RX_PERIOD_S
 from rdv.comms import keys
-from rdv.comms.config import ConfigError
+from rdv.comms.config import ConfigError, parse_origin
 from rdv.comms.proc import parent_pid_from_env
 from rdv.comms.session import add_session_arguments, identity_of, options_from_args
+from rdv.scenario import load_scenario
 
-__all__ = ["add_arguments", "config_from_args", "main", "parse_ids"]
-
-
-def parse_ids(text: str) -> tuple[int, ...]:
-    """``"0-3,7,10-11"`` → (0, 1, 2, 3, 7, 10, 11); ConfigError(--ids) on bad syntax."""
-    try:
-        return keys.parse_ids(text)
-    except ValueError as err:
-        raise ConfigError("--ids", str(err)) from None
+__all__ = ["add_arguments", "config_from_args", "main"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -69,7 +64,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace):
     from rdv.agent.node import AgentProcessConfig
 
-    ids = (args.id,) if args.id is not None else parse_ids(args.ids)
+    try:
+        ids = (args.id,) if args.id is not None else keys.parse_ids(args.ids)
+    except ValueError as err:
+        raise ConfigError("--ids", str(err)) from None
     overrides = {k: v for k, v in {
         "kind": args.kind, "eps_m": args.eps, "L": args.L,
         "gains": tuple(args.gains) if args.gains else None, "rate_hz": args.rate,
@@ -80,8 +78,6 @@ def config_from_args(args: argparse.Namespace):
             "id": "--id"}
     agents = []
     if args.scenario:
-        from rdv.deploy.scenario import load_scenario
-
         scn = load_scenario(args.scenario)
         for i in ids:
             try:
@@ -106,8 +102,7 @@ def config_from_args(args: argparse.Namespace):
 def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn):
     """One fixed-wing agent: its vehicle's URL and the swarm's geodetic origin."""
     from rdv.agent.fixed_wing import FixedWingConfig
-    from rdv.uav_bridge.cli import _origin
-    from rdv.uav_bridge.mavlink_io import parse_url, signing_key_option
+    from rdv.mavlink.io import parse_url, signing_key_option
 
     if len(agents) != 1:
         raise ConfigError("--ids", "a fixed_wing agent flies one vehicle: give one --id")
@@ -118,7 +113,7 @@ def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn)
     except ValueError as err:
         raise ConfigError("--mavlink", str(err)) from None
     if args.origin is not None:
-        origin = _origin(args.origin, 0.0, 0.0)
+        origin = parse_origin(args.origin)
     elif scn is not None and scn.geodetic_origin is not None:
         origin = scn.geodetic_origin
     else:
@@ -145,16 +140,27 @@ def _params(fields: dict, flag: dict) -> AgentParams:
         raise ConfigError(flag.get(err.field, err.field), str(err).split(": ", 1)[-1]) from None
 
 
+def _process(config: Any) -> Callable[[Any], int]:
+    """The run function of the process ``config`` describes: the ground agents' loop, or
+    one fixed-wing agent flying its vehicle (imported only then: it loads pymavlink)."""
+    from rdv.agent.node import AgentProcessConfig, run
+
+    if isinstance(config, AgentProcessConfig):
+        return run
+    from rdv.agent.fixed_wing import FixedWingConfig
+    from rdv.agent.fixed_wing import run as fly
+
+    if isinstance(config, FixedWingConfig):
+        return fly
+    raise TypeError(f"no agent process runs a {type(config).__name__}")
+
+
 def main(args: argparse.Namespace) -> int:
-    from rdv.agent.node import run
     from rdv.comms.proc import configure_logging
 
     config = config_from_args(args)
     configure_logging(args.log_level)
-    if type(config).__name__ == "FixedWingConfig":
-        from rdv.agent.fixed_wing import run as run_fixed_wing
-
-        run = run_fixed_wing
+    run = _process(config)
     try:
         return run(config)
     except ConnectionError as err:

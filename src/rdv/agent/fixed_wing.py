@@ -3,7 +3,7 @@
 ``run(config)`` is an ordinary agent (:class:`rdv.agent.core.AgentCore`: beacons, neighbour
 table, guidance, links and status over Zenoh, one liveliness token) whose body is a
 MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached through
-:class:`rdv.uav_bridge.link.VehicleLink`, the companion-computer client:
+:class:`rdv.mavlink.link.VehicleLink`, the companion-computer client:
 
 1. connect, wait for the autopilot's HEARTBEAT, ask for GLOBAL_POSITION_INT at the
    control rate, SYS_STATUS/ATTITUDE/VFR_HUD at 2 Hz and nothing else (arm if needed);
@@ -39,7 +39,7 @@ from rdv.comms.messages import MAX_ABS_POSITION_M, Netem, Odometry
 from rdv.comms.proc import SourceLog, install_stop_signals, parent_alive
 from rdv.comms.session import Bus, SessionOptions
 from rdv.math.control import ned_velocity_setpoint
-from rdv.uav_bridge.geodesy import GeodeticPoint
+from rdv.math.geodesy import GeodeticPoint
 
 __all__ = ["FixedWingConfig", "odometry_from_telemetry", "run"]
 
@@ -104,7 +104,8 @@ def odometry_from_telemetry(agent_id: int, seq: int, t_s: float,
 
 def run(config: FixedWingConfig) -> int:
     """Fly until stopped. Returns the exit status (0; 1 if the vehicle never answered)."""
-    from rdv.uav_bridge.link import MODES, CommandTimeout, VehicleLink
+    from rdv.mavlink.link import CommandTimeout, VehicleLink
+    from rdv.mavlink.protocol import MODES
 
     swarm, i = config.swarm, config.params.agent_id
     inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -265,7 +266,7 @@ def run(config: FixedWingConfig) -> int:
 
 def _enter_guided(link, agent_id: int) -> bool:
     """Ask the vehicle for GUIDED; True once it has accepted."""
-    from rdv.uav_bridge.link import CommandTimeout
+    from rdv.mavlink.link import CommandTimeout
 
     try:
         result = link.set_mode("GUIDED")

@@ -1,12 +1,15 @@
-"""Typed-config helpers shared by every process: one error type, and field checks whose
-messages name the file (when there is one) and the field."""
+"""Typed-config helpers shared by every process: one error type, field checks whose
+messages name the file (when there is one) and the field, and the swarm's geodetic
+origin as a scenario or the command line gives it."""
 
 from __future__ import annotations
 
 import math
 from typing import Any
 
-__all__ = ["ConfigError", "field_float", "field_int"]
+from rdv.math.geodesy import GeodeticPoint
+
+__all__ = ["ConfigError", "field_float", "field_int", "geodetic_origin", "parse_origin"]
 
 
 class ConfigError(ValueError):
@@ -46,3 +49,24 @@ def field_int(value: Any, field: str, *, source: str | None = None, min_value: i
     if max_value is not None and value > max_value:
         raise ConfigError(field, f"must be ≤ {max_value}, got {value!r}", source)
     return int(value)
+
+
+def geodetic_origin(value: Any, field: str, *, source: str | None = None) -> GeodeticPoint:
+    """The swarm's geodetic origin from [lat_deg, lon_deg(, alt_m)] (alt 0 when absent)."""
+    if not isinstance(value, list | tuple) or len(value) not in (2, 3):
+        raise ConfigError(field, "must be [lat_deg, lon_deg] or [lat_deg, lon_deg, alt_m], "
+                          f"got {value!r}", source)
+    lat = field_float(value[0], field, source=source, min_value=-89.0, max_value=89.0)
+    lon = field_float(value[1], field, source=source, min_value=-180.0, max_value=180.0)
+    alt = (field_float(value[2], field, source=source, min_value=-500.0, max_value=9000.0)
+           if len(value) == 3 else 0.0)
+    return GeodeticPoint.from_degrees(lat, lon, alt)
+
+
+def parse_origin(text: str, flag: str = "--origin") -> GeodeticPoint:
+    """:func:`geodetic_origin` from the command-line form ``LAT,LON[,ALT_M]``."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise ConfigError(flag, f"expected LAT,LON[,ALT_M] in degrees, got {text!r}") from None
+    return geodetic_origin(values, flag)

@@ -97,7 +97,7 @@ def options_from_args(args: argparse.Namespace) -> SessionOptions:
     identity = identity_of("router", args.swarm)
     scenario_ids: tuple[int, ...] = ()
     if args.scenario is not None:
-        from rdv.deploy.scenario import load_scenario
+        from rdv.scenario import load_scenario
 
         scenario_ids = load_scenario(args.scenario).ids
     elif not args.agent_group:

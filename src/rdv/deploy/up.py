@@ -75,7 +75,7 @@ from rdv.comms.session import (
     loopback_endpoint,
 )
 from rdv.deploy.local_run import LocalRun
-from rdv.deploy.scenario import Scenario, load_scenario
+from rdv.scenario import Scenario, load_scenario
 
 __all__ = ["UpConfig", "add_arguments", "config_from_args", "in_convex_hull", "main", "run"]
 
@@ -169,10 +169,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> UpConfig:
-    from rdv.agent.cli import parse_ids
-
     scn = load_scenario(args.scenario)
-    local = parse_ids(args.agents) if args.agents else scn.ids
+    try:
+        local = keys.parse_ids(args.agents) if args.agents else scn.ids
+    except ValueError as err:
+        raise ConfigError("--agents", str(err)) from None
     swarm = args.swarm or f"{_chunk(scn.name)}-{secrets.token_hex(3)}"
     if args.cert is not None or args.key is not None or args.ca is not None:
         raise ConfigError("--cert", "rdv up starts processes of several identities: give "
@@ -432,7 +433,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
     reason = "interrupted"
     bus = None
     rrd = None
-    base = [sys.executable, "-m", "rdv.deploy.cli"]
+    base = [sys.executable, "-m", "rdv"]
     scenario_path = str(Path(scn.source).resolve())
     try:
         if config.mode == "peer":
@@ -741,7 +742,7 @@ def vehicle_bridge_args(swarm: str, scn: Scenario, a: Any, port: int) -> list[st
     """``rdv uav-bridge`` arguments for fixed-wing agent ``a``: its scenario pose (ENU at
     the geodetic origin; heading ENU, counter-clockwise from east) as the bridge's
     geodetic start (lat/lon in degrees, altitude MSL, heading clockwise from north)."""
-    from rdv.uav_bridge.geodesy import ned_to_geodetic
+    from rdv.math.geodesy import ned_to_geodetic
 
     origin = scn.geodetic_origin
     x, y, z = a.pose.position

@@ -1,7 +1,7 @@
 """Body dynamics, as pure step functions over explicit numpy state (no I/O).
 
 Every step function maps (state, input, dt) to the next state and never mutates its
-arguments. The whole-swarm simulator (``rdv.world.sim``) and the world process integrate
+arguments. The whole-swarm simulator (``rdv.sim.core``) and the world process integrate
 bodies with these same functions, and the controllers in ``rdv.math.control`` use the same
 model functions (:func:`car_rates`, :func:`flight_velocity`, :func:`flight_rates`) as
 their model of the body, so there is one copy of each equation.

@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rdv.math.geodesy import GeodeticPoint
+from rdv.mavlink.io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.clock import PacedClock, SimClock
-from rdv.uav_bridge.geodesy import GeodeticPoint
-from rdv.uav_bridge.mavlink_io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.state import InitialCondition
 from rdv.uav_bridge.vehicle import Vehicle, VehicleConfig
 
@@ -88,7 +88,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
 
     ``clock`` defaults to the bridge's own :class:`PacedClock` at ``cfg.speed``, or, with
     ``cfg.clock == "world"``, to the world's clock over Zenoh
-    (:class:`rdv.uav_bridge.world_clock.WorldClockSubscriber`); any
+    (:class:`rdv.uav_bridge.clock.WorldClockSubscriber`); any
     :class:`rdv.uav_bridge.clock.SimClock` may be passed instead.
     """
     backend = make_backend(cfg)
@@ -111,7 +111,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
     follower = None
     if clock is None and cfg.clock == "world":
-        from rdv.uav_bridge.world_clock import WorldClockSubscriber
+        from rdv.uav_bridge.clock import WorldClockSubscriber
 
         follower = clock = WorldClockSubscriber(cfg.swarm, cfg.session)
     clock = clock or PacedClock(cfg.speed)

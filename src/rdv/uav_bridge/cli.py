@@ -10,12 +10,12 @@ import argparse
 import math
 from pathlib import Path
 
-from rdv.comms.config import ConfigError, field_float, field_int
+from rdv.comms.config import ConfigError, field_float, field_int, parse_origin
 from rdv.comms.session import add_session_arguments, identity_of, options_from_args
+from rdv.math.geodesy import GeodeticPoint
+from rdv.mavlink.io import parse_url, signing_key_option
 from rdv.uav_bridge.bridge import BACKENDS, BridgeConfig, run
-from rdv.uav_bridge.geodesy import GeodeticPoint
 from rdv.uav_bridge.inner_loops import Envelope, speed_limits_mps, wrap_pi
-from rdv.uav_bridge.mavlink_io import parse_url, signing_key_option
 from rdv.uav_bridge.pointmass_backend import RHO0_KGPM3, isa_density_kgpm3
 from rdv.uav_bridge.state import BackendError, InitialCondition
 
@@ -65,19 +65,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _origin(text: str | None, lat_deg: float, lon_deg: float) -> GeodeticPoint:
+    """--origin, or the start point at 0 m."""
     if text is None:
         return GeodeticPoint.from_degrees(lat_deg, lon_deg, 0.0)
-    parts = text.split(",")
-    try:
-        vals = [float(x) for x in parts]
-    except ValueError:
-        raise ConfigError("--origin", f"expected LAT,LON[,ALT_M] in degrees, got {text!r}"
-                          ) from None
-    if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
-        raise ConfigError("--origin", f"expected LAT,LON[,ALT_M] in degrees, got {text!r}")
-    if abs(vals[0]) > 90.0 or abs(vals[1]) > 180.0:
-        raise ConfigError("--origin", f"latitude/longitude out of range in {text!r}")
-    return GeodeticPoint.from_degrees(vals[0], vals[1], vals[2] if len(vals) == 3 else 0.0)
+    return parse_origin(text)
 
 
 def config_from_args(args: argparse.Namespace) -> BridgeConfig:

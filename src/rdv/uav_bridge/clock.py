@@ -1,4 +1,4 @@
-"""Sim clocks for the bridge: who decides how far the flight model may run.
+"""The vehicle's step clocks: who decides how far the bridge's flight model may run.
 
 The bridge steps its flight model in fixed sim-time steps; a :class:`SimClock` says up to
 which sim time it may step *now* (:meth:`SimClock.horizon_s`) and how long the loop may
@@ -11,19 +11,33 @@ measured in this sim time.
 * :class:`FollowedClock` follows an external sim clock given as any zero-argument callable
   returning the latest time (or None before the first tick): the bridge never steps past
   it. It has no transport dependency.
-* :class:`rdv.uav_bridge.world_clock.WorldClockSubscriber` (``--clock world``) is the same
-  idea for the world process's clock over Zenoh, with a bounded extrapolation between
-  clock messages when the world runs paced.
+* :class:`WorldClockSubscriber` (``--clock world``) is the same idea for the world
+  process's clock over Zenoh (``rdv/<swarm>/clock``, :class:`rdv.comms.messages.Clock`:
+  t = tick · dt, the requested speed and the measured rate), so the aircraft's sim time
+  is the swarm's. Between two clock messages (the world publishes them every few ticks)
+  the horizon is extrapolated at the measured rate, by at most one clock period, when
+  the world runs paced (speed > 0); in lockstep (speed 0) never: the bridge never steps
+  past a time the world has published. The horizon never goes backwards. Zenoh is
+  reached only through :mod:`rdv.comms.session`, which imports it only when a session
+  opens.
+
+(The swarm's own sim-time conventions, the world's tick grid and its pacer, are
+:mod:`rdv.comms.clock`.)
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
 from typing import Protocol
 
-__all__ = ["FollowedClock", "PacedClock", "SimClock"]
+from rdv.comms import codec, keys
+from rdv.comms.messages import Clock
+from rdv.comms.session import Bus, SessionOptions
+
+__all__ = ["FollowedClock", "PacedClock", "SimClock", "WorldClockSubscriber"]
 
 
 class SimClock(Protocol):
@@ -102,3 +116,62 @@ class FollowedClock:
 
     def wait_hint_s(self, next_step_s: float) -> float:
         return 0.0 if self.horizon_s() >= next_step_s else self.poll_s
+
+
+class WorldClockSubscriber:
+    """The latest world clock of one swarm, with a bounded extrapolation."""
+
+    def __init__(self, swarm: str, options: SessionOptions, *, bus: Bus | None = None,
+                 wall: Callable[[], float] = time.monotonic) -> None:
+        self._wall = wall
+        self._lock = threading.Lock()
+        self._t: float | None = None       # latest published sim time
+        self._t_wall = 0.0                  # wall time it arrived
+        self._period_s = 0.0                # sim time between the last two messages
+        self._rate = 0.0
+        self._speed = 0.0
+        self._horizon = -float("inf")
+        self.received = 0
+        self.rejected = 0
+        self.poll_s = 0.002
+        self._own_bus = bus is None
+        self.bus = bus or Bus(options)
+        self.bus.subscribe(keys.clock(swarm), self._on_clock)
+
+    def _on_clock(self, key: str, payload: bytes) -> None:
+        try:
+            c = codec.decode(payload, Clock)
+        except codec.DecodeError:
+            self.rejected += 1
+            return
+        now = self._wall()
+        with self._lock:
+            self.received += 1
+            if self._t is not None and c.t <= self._t:
+                return                      # old or repeated (a paused world)
+            if self._t is not None:
+                self._period_s = c.t - self._t
+            self._t, self._t_wall = c.t, now
+            self._rate, self._speed = c.rate, c.speed
+
+    def start_s(self) -> float | None:
+        with self._lock:
+            return self._t
+
+    def horizon_s(self) -> float:
+        with self._lock:
+            if self._t is None:
+                return -float("inf")
+            h = self._t
+            if self._speed > 0.0 and self._rate > 0.0:
+                lead = self._rate * (self._wall() - self._t_wall)
+                h += min(lead, self._period_s)
+            self._horizon = max(self._horizon, h)
+            return self._horizon
+
+    def wait_hint_s(self, next_step_s: float) -> float:
+        return 0.0 if self.horizon_s() >= next_step_s else self.poll_s
+
+    def close(self) -> None:
+        if self._own_bus:
+            self.bus.close()

@@ -43,7 +43,7 @@ from rdv.math.dynamics import (
     PointMassAircraftParams,
     pointmass_aircraft_step,
 )
-from rdv.uav_bridge.geodesy import GeodeticPoint, ned_to_geodetic
+from rdv.math.geodesy import GeodeticPoint, ned_to_geodetic
 from rdv.uav_bridge.inner_loops import G_MPS2, Envelope, apply_envelope, clamp, wrap_pi
 from rdv.uav_bridge.state import AircraftState, FlightTarget, InitialCondition
 

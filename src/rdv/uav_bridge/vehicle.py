@@ -2,7 +2,7 @@
 
 :class:`Vehicle` turns received MAVLink messages into replies and flight targets, and the
 aircraft state into telemetry. The bridge loop (:mod:`rdv.uav_bridge.bridge`) feeds it
-messages from a :class:`rdv.uav_bridge.mavlink_io.MavEndpoint` and sends what it returns.
+messages from a :class:`rdv.mavlink.io.MavEndpoint` and sends what it returns.
 Times are the bridge's sim time in seconds.
 
 Identity: HEARTBEAT from system id = agent id, component 1 (MAV_COMP_ID_AUTOPILOT1), as
@@ -66,8 +66,23 @@ import struct
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from rdv.uav_bridge import wire
-from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.mavlink import wire
+from rdv.mavlink.io import mavlink as mv
+from rdv.mavlink.protocol import (
+    ACCELERATION_IGNORE,
+    ATTITUDE_IGNORE,
+    FAILSAFE_HEALTH_BIT,
+    FORCE_DISARM_MAGIC,
+    MODE_FBWB,
+    MODE_GUIDED,
+    MODE_NAMES,
+    POSITION_IGNORE,
+    PX4_OFFBOARD_PACKED,
+    THROTTLE_IGNORE,
+    VELOCITY_IGNORE,
+    YAW_RATE_IGNORE,
+)
 from rdv.uav_bridge.inner_loops import (
     Envelope,
     altitude_hold_gamma,
@@ -75,27 +90,13 @@ from rdv.uav_bridge.inner_loops import (
     course_hold_bank,
     speed_limits_mps,
 )
-from rdv.uav_bridge.mavlink_io import mavlink as mv
 from rdv.uav_bridge.state import AircraftState, FlightTarget
 
-__all__ = ["MODE_FBWB", "MODE_GUIDED", "MODE_NAMES", "Vehicle", "VehicleConfig",
-           "VehicleCounters"]
+__all__ = ["Vehicle", "VehicleConfig", "VehicleCounters"]
 
-MODE_FBWB = 6
-MODE_GUIDED = 15
-MODE_NAMES = {MODE_FBWB: "FBWB", MODE_GUIDED: "GUIDED"}
-PX4_OFFBOARD_PACKED = 6 << 16          # PX4 custom_mode: main mode OFFBOARD, sub mode 0
-FORCE_DISARM_MAGIC = 21196
 FIRMWARE_VERSION = (0, 1, 0)
 FTP_OP_ACK, FTP_OP_NAK, FTP_ERR_FILE_NOT_FOUND = 128, 129, 10
 
-# SET_POSITION_TARGET_* type_mask bits
-_POS_IGNORE = 1 | 2 | 4
-_VEL_IGNORE = 8 | 16 | 32
-_ACC_IGNORE = 64 | 128 | 256
-_YAW_RATE_IGNORE = 2048
-_ATT_THROTTLE_IGNORE = 64
-_ATT_ATTITUDE_IGNORE = 128
 _LOCAL_FRAMES = (mv.MAV_FRAME_LOCAL_NED, mv.MAV_FRAME_LOCAL_OFFSET_NED)
 _BODY_FRAMES = (mv.MAV_FRAME_BODY_NED, mv.MAV_FRAME_BODY_OFFSET_NED, mv.MAV_FRAME_BODY_FRD)
 
@@ -109,7 +110,6 @@ _CONTROLS = (mv.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
              | mv.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
              | mv.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
              | mv.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
-FAILSAFE_HEALTH_BIT = mv.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
 
 
 @dataclass(frozen=True, slots=True)
@@ -449,7 +449,7 @@ class Vehicle:
             return
         if not self._setpoint_gate(m):
             return
-        if m.type_mask & _ATT_ATTITUDE_IGNORE:
+        if m.type_mask & ATTITUDE_IGNORE:
             self._reject_setpoint("body rates unsupported")
             return
         try:
@@ -458,7 +458,7 @@ class Vehicle:
             self._reject_setpoint("bad quaternion")
             return
         throttle = None
-        if not m.type_mask & _ATT_THROTTLE_IGNORE:
+        if not m.type_mask & THROTTLE_IGNORE:
             if not math.isfinite(m.thrust):
                 self._reject_setpoint("bad thrust")
                 return
@@ -473,20 +473,20 @@ class Vehicle:
         if not self._setpoint_gate(m):
             return
         mask = m.type_mask
-        if mask & _VEL_IGNORE:
+        if mask & VELOCITY_IGNORE:
             self._reject_setpoint("velocity required")
             return
-        if (mask & _POS_IGNORE) != _POS_IGNORE:
+        if (mask & POSITION_IGNORE) != POSITION_IGNORE:
             self._reject_setpoint("position unsupported")
             return
-        if (mask & _ACC_IGNORE) != _ACC_IGNORE:
+        if (mask & ACCELERATION_IGNORE) != ACCELERATION_IGNORE:
             self._reject_setpoint("acceleration unsupported")
             return
         if not all(math.isfinite(x) for x in (m.vx, m.vy, m.vz)):
             self._reject_setpoint("bad velocity")
             return
         rate = 0.0
-        if not mask & _YAW_RATE_IGNORE:
+        if not mask & YAW_RATE_IGNORE:
             if not math.isfinite(m.yaw_rate):
                 self._reject_setpoint("bad yaw rate")
                 return

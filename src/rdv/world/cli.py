@@ -33,7 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace):
     from dataclasses import replace
 
-    from rdv.deploy.scenario import load_scenario
+    from rdv.scenario import load_scenario
     from rdv.world.node import WorldConfig
 
     scn = load_scenario(args.scenario)

@@ -37,7 +37,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rdv.deploy.swarm_view import Frame, Trails, kind_color
+from rdv.monitor.swarm_view import Frame, Trails, kind_color
 
 __all__ = ["APP_ID", "TIMELINE", "MonitorLog", "SinkSpec", "blueprint", "close_recording",
            "log_sim_run", "open_recording", "read_recording", "save_sim_rrd"]
@@ -363,7 +363,7 @@ _SIM_KINDS = {"single": "single_integrator", "double": "double_integrator", "car
 
 
 def save_sim_rrd(result, path: Path, name: str | None = None) -> Path:
-    """Write a whole-swarm run (:class:`rdv.world.sim.SimResult` with a recorded trajectory) to
+    """Write a whole-swarm run (:class:`rdv.sim.core.SimResult` with a recorded trajectory) to
     ``path`` in column batches; returns the path."""
     cfg = result.config
     P = np.asarray(result.trajectory_m, dtype=np.float64)

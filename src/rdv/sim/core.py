@@ -13,7 +13,7 @@ instead of the nearest-neighbour choice (``graph``; ``"cycle"`` is Fig. 19), a d
 what agents hear of each other, per-component actuator saturation, external drift
 forces, and a leader driven along a path (cooperative tracking, Fig. 30).
 
-``run(config)`` is the entry point; ``rdv.world.sim_cli`` is its command-line shell.
+``run(config)`` is the entry point; ``rdv.cli.sim`` is its command-line shell.
 """
 
 from __future__ import annotations

@@ -20,8 +20,8 @@ Time base: by default the setpoint stream runs on the *vehicle's* clock (the
 speed-up; an agent on the swarm clock passes ``now_s`` to :meth:`~VehicleLink.tick`.
 Command round trips (waiting for COMMAND_ACK) use wall time, and keep streaming meanwhile.
 
-Everything MAVLink-specific goes through :mod:`rdv.uav_bridge.mavlink_io` (the pymavlink
-adapter) and :mod:`rdv.uav_bridge.wire` (unit scalings).
+Everything MAVLink-specific goes through :mod:`rdv.mavlink.io` (the pymavlink
+adapter) and :mod:`rdv.mavlink.wire` (unit scalings).
 """
 
 from __future__ import annotations
@@ -33,20 +33,26 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from rdv.uav_bridge import wire
-from rdv.uav_bridge.geodesy import GeodeticPoint, geodetic_to_ned
-from rdv.uav_bridge.mavlink_io import MavEndpoint
-from rdv.uav_bridge.mavlink_io import mavlink as mv
-from rdv.uav_bridge.vehicle import FAILSAFE_HEALTH_BIT, FORCE_DISARM_MAGIC, MODE_FBWB, MODE_GUIDED
+from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.mavlink import wire
+from rdv.mavlink.io import MavEndpoint
+from rdv.mavlink.io import mavlink as mv
+from rdv.mavlink.protocol import (
+    ACCELERATION_IGNORE,
+    BODY_RATES_IGNORE,
+    FAILSAFE_HEALTH_BIT,
+    FORCE_DISARM_MAGIC,
+    MODE_NAMES,
+    MODES,
+    POSITION_IGNORE,
+    THROTTLE_IGNORE,
+    YAW_IGNORE,
+    YAW_RATE_IGNORE,
+)
 
-__all__ = ["MODES", "CommandTimeout", "Telemetry", "VehicleLink"]
+__all__ = ["CommandTimeout", "Telemetry", "VehicleLink"]
 
-MODES = {"FBWB": MODE_FBWB, "GUIDED": MODE_GUIDED}
-
-_VEL_ONLY_MASK = (1 | 2 | 4) | (64 | 128 | 256) | 1024          # ignore pos, acc, yaw
-_YAW_RATE_IGNORE = 2048
-_ATT_RATES_IGNORE = 1 | 2 | 4
-_ATT_THROTTLE_IGNORE = 64
+_VELOCITY_ONLY = POSITION_IGNORE | ACCELERATION_IGNORE | YAW_IGNORE
 
 
 class CommandTimeout(TimeoutError):
@@ -100,7 +106,7 @@ class Telemetry:
     def mode_name(self) -> str | None:
         if self.mode is None:
             return None
-        return {v: k for k, v in MODES.items()}.get(self.mode, f"MODE({self.mode})")
+        return MODE_NAMES.get(self.mode, f"MODE({self.mode})")
 
 
 class VehicleLink:
@@ -306,7 +312,7 @@ class VehicleLink:
         """Stream SET_ATTITUDE_TARGET: bank and pitch; throttle 0..1, or None to let the
         vehicle's autothrottle hold its target airspeed. Sent now and then on every tick."""
         q = wire.quaternion_from_euler(roll_rad, pitch_rad, 0.0)
-        mask = _ATT_RATES_IGNORE | (_ATT_THROTTLE_IGNORE if throttle is None else 0)
+        mask = BODY_RATES_IGNORE | (THROTTLE_IGNORE if throttle is None else 0)
         thrust = 0.0 if throttle is None else float(throttle)
 
         def make(sysid: int) -> Any:
@@ -320,7 +326,7 @@ class VehicleLink:
         """Stream SET_POSITION_TARGET_LOCAL_NED (velocity only): the vehicle flies the
         course, flight-path angle and true airspeed of this vector; ``turn_rate_rps`` (the
         yaw_rate field) is a turn-rate feed-forward."""
-        mask = _VEL_ONLY_MASK | (_YAW_RATE_IGNORE if turn_rate_rps is None else 0)
+        mask = _VELOCITY_ONLY | (YAW_RATE_IGNORE if turn_rate_rps is None else 0)
         rate = 0.0 if turn_rate_rps is None else float(turn_rate_rps)
 
         def make(sysid: int) -> Any:

@@ -1,7 +1,7 @@
 """Section V of the paper, dynamical agents: Figs. 20-43, re-run and measured.
 
 Each experiment is ``run(out_dir, quick, progress) -> Section``: it runs the whole-swarm
-simulator (:func:`rdv.world.sim.run`, i.e. the same guidance, control and body functions as
+simulator (:func:`rdv.sim.core.run`, i.e. the same guidance, control and body functions as
 the agent and world processes), draws its figures into ``out_dir`` (matplotlib, Agg) and
 returns a markdown section with a table of measured outcomes next to what the paper
 says. Nothing here is tuned toward the paper's pictures: the parameters the paper gives
@@ -20,9 +20,9 @@ Choices the paper leaves open (stated in every section's text):
   has not converged by then says so);
 * for the car, r = 5 cm, Ln = 25 cm; for the aircraft, m = 10 kg, 15-35 m/s, bank ±45°.
 
-``EXPERIMENTS`` maps a key to an :class:`Experiment`. Until ``rdv/deploy/paper.py`` (the report
+``EXPERIMENTS`` maps a key to an :class:`Experiment`. Until ``rdv/paper/report.py`` (the report
 driver) defines the shared Section type, :class:`Section` here carries the markdown and
-the PNG paths; ``python -m deploy.paper_sec5 --out DIR [--quick]`` writes a stand-alone
+the PNG paths; ``python -m rdv.paper.sec5 --out DIR [--quick]`` writes a stand-alone
 report of this section.
 """
 
@@ -43,8 +43,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rdv.math.dynamics import CarParams
-from rdv.world.sim import SimConfig, SimResult
-from rdv.world.sim import run as _sim_run
+from rdv.sim.core import SimConfig, SimResult
+from rdv.sim.core import run as _sim_run
 
 __all__ = ["EXPERIMENTS", "Experiment", "Section", "main"]
 
@@ -83,10 +83,10 @@ _CACHE: dict[tuple, SimResult] = {}
 
 
 def run(config: SimConfig, start: np.ndarray, **kw) -> SimResult:
-    """world.sim.run, memoised within the process: several figures share Fig. 22's run."""
+    """rdv.sim.core.run, memoised within the process: several figures share Fig. 22's run."""
     key = (config, np.asarray(start).tobytes(), repr(sorted(kw.items())))
     if key not in _CACHE:
-        from rdv.deploy.paper import record_run
+        from rdv.paper.report import record_run
 
         _CACHE[key] = _sim_run(config, start, **kw)
         record_run(_CACHE[key], f"sec5-{config.dynamics}")
@@ -679,7 +679,7 @@ EXPERIMENTS: dict[str, Experiment] = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Stand-alone report of section V: ``python -m deploy.paper_sec5 --out DIR``."""
+    """Stand-alone report of section V: ``python -m rdv.paper.sec5 --out DIR``."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/paper-sec5"))
     ap.add_argument("--quick", action="store_true")

@@ -1,13 +1,13 @@
 """``rdv paper``: reproduce the paper's results with the software itself.
 
 Writes ``DIR/report.md`` and PNG figures. Each experiment re-runs the whole-swarm
-simulator (:func:`rdv.world.sim.run`: the same guidance functions as the agent processes)
+simulator (:func:`rdv.sim.core.run`: the same guidance functions as the agent processes)
 and puts every measured value beside the paper's. Where they disagree the report says
 so; nothing here is tuned toward the paper's numbers.
 
 Sections II-III (single integrators) live here: fig1, table1 (with figs. 13-15), table2,
 fig12 and fig11. Section V (dynamical agents, figs. 20-43) lives in
-:mod:`rdv.deploy.paper_sec5`.
+:mod:`rdv.paper.sec5`.
 
 Choices the paper leaves open, the same for every single-integrator experiment:
 
@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from rdv.comms.config import ConfigError
-from rdv.world.sim import SimConfig, SimResult
-from rdv.world.sim import run as sim_run
+from rdv.sim.core import SimConfig, SimResult
+from rdv.sim.core import run as sim_run
 
 __all__ = ["EXPERIMENTS", "add_arguments", "main", "write_report"]
 
@@ -58,9 +58,9 @@ def _lazy_plt():
 
 
 def _sec5():
-    from rdv.deploy import paper_sec5
+    from rdv.paper import sec5
 
-    return paper_sec5
+    return sec5
 
 
 @dataclass
@@ -103,7 +103,7 @@ def record_run(result: SimResult, what: str) -> Path | None:
     target = _RRD.get()
     if target is None or result.config.record_every <= 0 or result.trajectory_m.size == 0:
         return None
-    from rdv.deploy.rerun_log import save_sim_rrd
+    from rdv.monitor.rerun_log import save_sim_rrd
 
     k = target.counts.get(what, 0)
     target.counts[what] = k + 1

@@ -1,8 +1,8 @@
 """What the monitor draws, with no I/O: the swarm as an observer sees it, and frames of it.
 
-Pure (numpy only: no Zenoh, no Rerun). :mod:`rdv.deploy.monitor` feeds a :class:`SwarmState`
+Pure (numpy only: no Zenoh, no Rerun). :mod:`rdv.monitor.node` feeds a :class:`SwarmState`
 the validated messages it hears on the bus; every frame period it takes a :class:`Frame`
-(arrays, one row per agent) that :mod:`rdv.deploy.rerun_log` turns into Rerun entities.
+(arrays, one row per agent) that :mod:`rdv.monitor.rerun_log` turns into Rerun entities.
 The same :class:`Frame` shape is built from a whole-swarm simulation for ``--rrd``.
 
 Frames: x east, y north, z up (metres). Agents whose position has M ≤ 2 components are

@@ -6,8 +6,8 @@ other access to the processes. Once per frame period (wall clock, ``--hz``, defa
 10) it pulls the high-rate samples (beacons, links, commands, statuses, clock) that
 Zenoh buffered meanwhile (no Python runs on Zenoh's threads for them, and there is no
 backlog to fall behind on), keeps the newest per key, decodes only those into a
-:class:`rdv.deploy.swarm_view.SwarmState` and logs one frame on the ``sim_time`` timeline
-through :mod:`rdv.deploy.rerun_log` (batches: one call per entity per frame, whatever the
+:class:`rdv.monitor.swarm_view.SwarmState` and logs one frame on the ``sim_time`` timeline
+through :mod:`rdv.monitor.rerun_log` (batches: one call per entity per frame, whatever the
 number of messages). Metrics (every row is plotted) and liveliness come by callbacks,
 which only enqueue. Per-agent beacon counters are logged at most once per
 ``--counters-every`` wall seconds per agent; warnings (stale neighbours, rejected
@@ -60,7 +60,7 @@ from rdv.comms.session import (
     identity_of,
     options_from_args,
 )
-from rdv.deploy.swarm_view import SwarmState, Trails, impairment_ranges
+from rdv.monitor.swarm_view import SwarmState, Trails, impairment_ranges
 
 __all__ = ["MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
 
@@ -143,7 +143,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def config_from_args(args: argparse.Namespace) -> MonitorConfig:
     eps, by_id, timeout, air = 1.0, (), 0.5, True
     if args.scenario:
-        from rdv.deploy.scenario import load_scenario
+        from rdv.scenario import load_scenario
 
         scn = load_scenario(args.scenario)
         eps = scn.metrics_eps_m
@@ -186,7 +186,7 @@ def _cpu_s() -> float:
 
 def run(config: MonitorConfig) -> int:
     """Watch the swarm until stopped; returns 0."""
-    from rdv.deploy import rerun_log
+    from rdv.monitor import rerun_log
 
     sw = config.swarm
     spec = rerun_log.SinkSpec(rrd=config.rrd, spawn=config.spawn, connect=config.connect_url,

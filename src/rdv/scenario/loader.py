@@ -3,7 +3,7 @@
 ``load_scenario(path)`` returns a validated, frozen :class:`Scenario`, or raises
 ConfigError naming the file and the field (``ten.toml: agents[3].eps: must be ≥ 0``).
 Unknown keys are errors too, so a typo never passes silently. Shipped scenarios live in
-``deploy/scenarios/`` and can be named without the path: ``rdv up ten``.
+``rdv/scenario/scenarios/`` and can be named without the path: ``rdv up ten``.
 
 Format (every key optional except the agents; units: m, s, Hz)::
 
@@ -91,15 +91,16 @@ import numpy as np
 
 from rdv.agent.controllers import CONTROLLERS
 from rdv.agent.core import AgentParams
-from rdv.comms.config import ConfigError, field_float, field_int
+from rdv.comms.config import ConfigError, field_float, field_int, geodetic_origin
 from rdv.comms.impairment import GilbertElliott, ImpairmentConfig
 from rdv.comms.messages import MAX_ABS_POSITION_M
-from rdv.uav_bridge.geodesy import GeodeticPoint
+from rdv.math.geodesy import GeodeticPoint
 from rdv.world.bodies import BODIES, InitialPose
 from rdv.world.core import BodyInit, WorldParams
 
-__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "WorldSettings",
-           "find_scenario", "load_scenario", "parse_scenario", "shipped_scenarios"]
+__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "VehicleSpec",
+           "WorldSettings", "find_scenario", "load_scenario", "parse_scenario",
+           "shipped_scenarios"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 VEHICLE_KINDS = ("fixed_wing",)       # agents whose body is a MAVLink vehicle, not the world's
@@ -340,15 +341,6 @@ def _loiter_radius(params: AgentParams) -> float:
     return float(CONTROLLERS[params.kind].make_params(dict(params.control)).loiter_radius_m)
 
 
-def _geodetic_origin(v: Any, f: str) -> GeodeticPoint:
-    if not isinstance(v, list) or len(v) not in (2, 3):
-        raise ConfigError(f, f"must be [lat_deg, lon_deg] or [lat_deg, lon_deg, alt_m], got {v!r}")
-    lat = field_float(v[0], f, min_value=-89.0, max_value=89.0)
-    lon = field_float(v[1], f, min_value=-180.0, max_value=180.0)
-    alt = field_float(v[2], f, min_value=-500.0, max_value=9000.0) if len(v) == 3 else 0.0
-    return GeodeticPoint.from_degrees(lat, lon, alt)
-
-
 def _agent_fields(ctx: _Ctx) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if ctx.has("kind"):
@@ -402,7 +394,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     top = _Ctx(dict(data), "", source)
     top.only(("name", "description", "dim", "world", "convergence", "agent_defaults",
               "impairment", "agents", "random_agents", "geodetic_origin"))
-    origin = top.get("geodetic_origin", _geodetic_origin, None)
+    origin = top.get("geodetic_origin", geodetic_origin, None)
     name = top.get("name", _string, default_name)
     dim = top.get("dim", _integer(1, 3), 2)
 

@@ -21,15 +21,15 @@ from rdv.comms.config import ConfigError
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "sim": ("rdv.world.sim_cli", "whole-swarm simulator (one process, all agents)"),
-    "paper": ("rdv.deploy.paper", "reproduce the paper's figures and tables into a report"),
+    "sim": ("rdv.cli.sim", "whole-swarm simulator (one process, all agents)"),
+    "paper": ("rdv.paper.report", "reproduce the paper's figures and tables into a report"),
     "uav-bridge": ("rdv.uav_bridge.cli", "fixed-wing vehicle (JSBSim or point mass) on MAVLink 2"),
     "agent": ("rdv.agent.cli", "agent process(es): beacons, neighbour table, guidance, command"),
     "world": ("rdv.world.cli", "world process: bodies, sim clock, odometry, metrics"),
     "up": ("rdv.deploy.up", "launch a scenario: world + one process per agent, until convergence"),
     "netem": ("rdv.deploy.netem", "change the swarm's network impairment at run time"),
     "status": ("rdv.deploy.status", "list a running swarm's alive agents and their tables"),
-    "monitor": ("rdv.deploy.monitor", "watch a swarm in Rerun (live viewer, or a .rrd recording)"),
+    "monitor": ("rdv.monitor.node", "watch a swarm in Rerun (live viewer, or a .rrd recording)"),
     "router": ("rdv.deploy.router", "run a Zenoh router (for agents on several hosts)"),
     "pki": ("rdv.deploy.pki", "certificates for a swarm on several hosts (CA, one per process)"),
 }

@@ -1,4 +1,4 @@
-"""``rdv sim``: the shell around :func:`rdv.world.sim.run` (parse, build config, run, report)."""
+"""``rdv sim``: the shell around :func:`rdv.sim.core.run` (parse, build config, run, report)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from rdv.comms.config import ConfigError
-from rdv.world.sim import (
+from rdv.sim.core import (
     DYNAMICS,
     LEADER_PATHS,
     SimConfig,
@@ -154,7 +154,7 @@ def main(args: argparse.Namespace) -> int:
     if args.save_trajectory:
         save_trajectory(result, args.save_trajectory)
     if args.rrd is not None:
-        from rdv.deploy.rerun_log import save_sim_rrd  # the one module that imports rerun
+        from rdv.monitor.rerun_log import save_sim_rrd  # the one module that imports rerun
 
         t0 = time.perf_counter()
         save_sim_rrd(result, args.rrd)

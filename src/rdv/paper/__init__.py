@@ -1,0 +1,1 @@
+"""``rdv paper``: the paper's figures and tables, re-run with the whole-swarm simulator."""
