@@ -2,11 +2,7 @@
 double integrators, three cars, three single integrators) over Zenoh on loopback in
 lockstep, once through `rdv up` (one process per agent), once as a world process and one
 process holding all ten agents with the world's metrics read from the bus, where the
-swarm must converge and stay converged.
-
-Skipped until the dynamical kinds are registered in the agent and world registries
-(rdv/agent/controllers.py and rdv/world/bodies.py each merge the entries of
-rdv/agent/control_kinds.py and rdv/world/body_kinds.py)."""
+swarm must converge and stay converged."""
 
 from __future__ import annotations
 
@@ -23,16 +19,6 @@ pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "src" / "rdv" / "scenario" / "scenarios" / "mixed.toml"
-KINDS = ("double_integrator", "car")
-
-
-def _registered() -> bool:
-    from rdv.agent.controllers import CONTROLLERS
-    from rdv.world.bodies import BODIES
-
-    return all(k in CONTROLLERS and k in BODIES for k in KINDS)
-
-
 def _start(args: list[str], log: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "rdv", *args], cwd=ROOT,
                             stdout=log.open("w"), stderr=subprocess.STDOUT,
@@ -52,8 +38,6 @@ def _stop(proc: subprocess.Popen, deadline_s: float = 10.0) -> None:
 @pytest.mark.timeout(240)
 def test_mixed_kinds_converge_with_rdv_up(tmp_path):
     """The issue's check: `rdv up mixed` (10 processes plus the world) converges."""
-    if not _registered():
-        pytest.skip("double_integrator/car not registered in agent.controllers / world.bodies")
     import json
 
     out = tmp_path / "up.json"
@@ -72,8 +56,6 @@ def test_mixed_kinds_converge_with_rdv_up(tmp_path):
 
 @pytest.mark.timeout(240)
 def test_mixed_kinds_converge_as_processes(tmp_path):
-    if not _registered():
-        pytest.skip("double_integrator/car not registered in agent.controllers / world.bodies")
     from rdv.comms import codec, keys
     from rdv.comms.messages import Metrics
     from rdv.comms.session import Bus, SessionOptions, free_tcp_port

@@ -182,7 +182,7 @@ def test_only_comms_session_imports_zenoh():
 
 def test_pure_and_config_modules_do_not_load_zenoh():
     code = ("import sys; import rdv.math.guidance, rdv.agent.core, rdv.agent.neighbours, "
-            "rdv.agent.controllers, rdv.world.core, rdv.world.bodies, rdv.math.metrics, "
+            "rdv.kinds, rdv.world.core, rdv.math.metrics, "
             "rdv.comms.codec, rdv.comms.impairment, rdv.comms.keys, rdv.comms.session, "
             "rdv.scenario, rdv.agent.cli, rdv.world.cli; "
             "assert 'zenoh' not in sys.modules, 'zenoh loaded'")

@@ -1,7 +1,7 @@
-"""Registry entries for the dynamical kinds (rdv/agent/control_kinds.py, rdv/world/body_kinds.py),
-driven in-process as the agent and world processes drive them: each agent builds an
-OdomView from its body's odometry, computes its guidance from the positions it hears and
-its command with its ControllerSpec; the world steps each kind with its BodySpec."""
+"""The kinds registry (rdv/kinds/), driven in-process as the agent and world processes
+drive it: each agent builds an OdomView from its body's odometry, computes its guidance
+from the positions it hears and its command with its kind's controller; the world steps
+each kind with its kind's body."""
 
 from __future__ import annotations
 
@@ -10,27 +10,23 @@ import math
 import numpy as np
 import pytest
 
-from rdv.agent.control_kinds import controller_specs, lambda_from_odometry
-from rdv.agent.controllers import CONTROLLERS, OdomView
 from rdv.comms.config import ConfigError
+from rdv.kinds import KINDS, InitialPose, OdomRows, OdomView
+from rdv.kinds.pointmass_aircraft import aircraft_lambda
 from rdv.math.guidance import guidance_and_neighbours
+from rdv.scenario import load_scenario
 from rdv.sim.core import SimConfig, run
-from rdv.world.bodies import BODIES, InitialPose
-from rdv.world.body_kinds import body_specs
 
 pytestmark = pytest.mark.unit
 
-CONTROLLER_SPECS = controller_specs()
-BODY_SPECS = body_specs()
-ALL_CONTROLLERS = {**CONTROLLERS, **CONTROLLER_SPECS}
-ALL_BODIES = {**BODIES, **BODY_SPECS}
+ALL_BODIES = {name: kind.body for name, kind in KINDS.items() if kind.body is not None}
 
 
 class _Agent:
     def __init__(self, kind: str, control: dict | None = None) -> None:
         self.kind = kind
-        self.spec = ALL_CONTROLLERS[kind]
-        self.params = self.spec.make_params(control or {})
+        self.spec = KINDS[kind]
+        self.params = self.spec.control_params(control or {})
         self.state = None
 
 
@@ -38,7 +34,7 @@ def _lockstep(kinds, starts, control, body_params, *, dim, dt_s, control_every, 
               eps=0.5, L=1, headings=None):
     """A world with bodies of mixed kinds and one agent per body, in lockstep."""
     agents = [_Agent(k, control.get(k)) for k in kinds]
-    params = {k: ALL_BODIES[k].make_params(body_params.get(k, {})) for k in set(kinds)}
+    params = {k: ALL_BODIES[k].params(body_params.get(k, {})) for k in set(kinds)}
     states = [ALL_BODIES[k].init(InitialPose(tuple(p), None if headings is None
                                              else headings[i]), dim, params[k])
               for i, (k, p) in enumerate(zip(kinds, starts, strict=True))]
@@ -98,8 +94,8 @@ def test_cars_in_a_3d_world_stay_on_their_plane():
 
 
 def test_aircraft_entry_integrates_its_own_state():
-    spec = CONTROLLER_SPECS["pointmass_aircraft"]
-    params = spec.make_params({})
+    spec = KINDS["pointmass_aircraft"]
+    params = spec.control_params({})
     view = OdomView(t=0.0, position=np.zeros(3), velocity=np.array([20.0, 0.0, 0.0]),
                     heading=0.0, aux=np.array([20.0, 0.0, 0.0]))
     u0, st = spec.command(np.array([0.0, 30.0, 0.0]), view, params, None)
@@ -115,47 +111,45 @@ def test_lambda_from_velocity_when_no_aux():
     vel = np.array([25 * math.cos(0.1) * math.cos(-2.0), 25 * math.cos(0.1) * math.sin(-2.0),
                     25 * math.sin(0.1)])
     view = OdomView(t=0.0, position=np.zeros(3), velocity=vel, heading=None, aux=np.zeros(0))
-    np.testing.assert_allclose(lambda_from_odometry(view), lam, atol=1e-12)
+    np.testing.assert_allclose(aircraft_lambda(OdomRows.of(view))[0], lam, atol=1e-12)
 
 
 def test_entry_params_validate():
     with pytest.raises(ConfigError, match=r"control\.Kd"):
-        CONTROLLER_SPECS["double_integrator"].make_params({"Kd": -1.0})
+        KINDS["double_integrator"].control_params({"Kd": -1.0})
     with pytest.raises(ConfigError, match=r"control\.bogus"):
-        CONTROLLER_SPECS["car"].make_params({"bogus": 1})
+        KINDS["car"].control_params({"bogus": 1})
     with pytest.raises(ConfigError, match="K_u"):
-        CONTROLLER_SPECS["pointmass_aircraft"].make_params({"K_u": [1.0, 2.0]})
+        KINDS["pointmass_aircraft"].control_params({"K_u": [1.0, 2.0]})
     with pytest.raises(ConfigError):
-        BODY_SPECS["car"].make_params({"max_steer_rad": 2.0})
+        ALL_BODIES["car"].params({"max_steer_rad": 2.0})
     with pytest.raises(ConfigError, match="dim"):
-        BODY_SPECS["pointmass_aircraft"].init(InitialPose((0.0, 0.0)), 2, BODY_SPECS[
-            "pointmass_aircraft"].make_params({}))
-    body = BODY_SPECS["double_integrator"].make_params({"saturation_mps2": 1.0,
-                                                        "drift_mps2": [0.0, 1.0]})
+        ALL_BODIES["pointmass_aircraft"].init(InitialPose((0.0, 0.0)), 2, ALL_BODIES[
+            "pointmass_aircraft"].params({}))
+    body = ALL_BODIES["double_integrator"].params({"saturation_mps2": 1.0,
+                                                   "drift_mps2": [0.0, 1.0]})
     s = np.array([[0.0, 0.0, 1.0, 0.0]])
-    out = BODY_SPECS["double_integrator"].step(s, np.array([[5.0, 0.0]]), 1.0, body)
+    out = ALL_BODIES["double_integrator"].step(s, np.array([[5.0, 0.0]]), 1.0, body)
     np.testing.assert_allclose(out, [[1.5, 0.5, 2.0, 1.0]])
-    np.testing.assert_allclose(BODY_SPECS["double_integrator"].failsafe(s, body), [[-1.0, 0.0]])
+    np.testing.assert_allclose(ALL_BODIES["double_integrator"].failsafe(s, body), [[-1.0, 0.0]])
 
 
-def test_mixed_scenario_loads_with_the_kinds_registered():
-    """deploy/scenarios/mixed.toml, with the registries merged (in a child process, so
-    this test does not change the registries other tests see)."""
-    import subprocess
-    import sys
-    code = (
-        "from rdv.agent.controllers import CONTROLLERS\n"
-        "from rdv.agent.control_kinds import controller_specs\n"
-        "CONTROLLERS.update(controller_specs())\n"
-        "from rdv.world.bodies import BODIES\n"
-        "from rdv.world.body_kinds import body_specs\n"
-        "BODIES.update(body_specs())\n"
-        "from pathlib import Path\n"
-        "from rdv.scenario import load_scenario\n"
-        "s = load_scenario(Path('src/rdv/scenario/scenarios/mixed.toml'))\n"
-        "kinds = sorted(a.params.kind for a in s.agents)\n"
-        "assert kinds.count('double_integrator') == 4, kinds\n"
-        "assert kinds.count('car') == 3 and kinds.count('single_integrator') == 3, kinds\n")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=60)
-    assert res.returncode == 0, res.stderr[-2000:]
+def test_mixed_scenario_loads_every_kind_from_the_one_registry():
+    """rdv/scenario/scenarios/mixed.toml: its kinds are the registry's, nothing to merge."""
+    s = load_scenario("mixed")
+    kinds = sorted(a.params.kind for a in s.agents)
+    assert kinds.count("double_integrator") == 4, kinds
+    assert kinds.count("car") == 3 and kinds.count("single_integrator") == 3, kinds
+    assert all(k in KINDS for k in kinds)
+
+
+def test_the_fixed_wing_kind_offers_what_the_bridge_flies():
+    """The scenario checks a fixed-wing agent's vehicle against rdv.kinds.fixed_wing
+    (without importing the bridge, or JSBSim); the bridge's own tables must agree."""
+    from rdv.kinds.fixed_wing import SIMULATED_AIRCRAFT, VEHICLE_BACKENDS
+    from rdv.uav_bridge.bridge import BACKENDS
+    from rdv.uav_bridge.cli import POINTMASS_AIRCRAFT
+    from rdv.uav_bridge.jsbsim_backend import AIRFRAMES
+
+    assert set(VEHICLE_BACKENDS) == set(BACKENDS)
+    assert set(SIMULATED_AIRCRAFT) == set(AIRFRAMES) == set(POINTMASS_AIRCRAFT)

@@ -12,10 +12,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from rdv.agent.control_kinds import _fw_params, fixed_wing_command
-from rdv.agent.controllers import CONTROLLERS, OdomView
 from rdv.agent.fixed_wing import odometry_from_telemetry
 from rdv.comms.config import ConfigError
+from rdv.kinds import KINDS, OdomView
 from rdv.math.control import (
     aircraft_aim_velocity,
     aircraft_setpoints,
@@ -32,6 +31,10 @@ from rdv.math.dynamics import flight_velocity
 from rdv.math.guidance import guidance_and_neighbours
 from rdv.math.metrics import enclosing_circle, orbit_convergence
 from rdv.scenario import load_scenario
+
+FIXED_WING = KINDS["fixed_wing"]
+_fw_params = FIXED_WING.control_params
+fixed_wing_command = FIXED_WING.command
 
 pytestmark = pytest.mark.unit
 
@@ -259,7 +262,7 @@ def test_three_point_mass_aircraft_rendezvous_and_orbit():
     """The whole agent-side chain (orbit centres → eq. 4 → turn law → eqs. 61-64 →
     setpoints) on three eq. 58 aircraft whose inner loops follow the setpoints."""
     p = _fw_params({})
-    spec = CONTROLLERS["fixed_wing"]
+    spec = FIXED_WING
     pos = np.array([[0.0, 0.0, 600.0], [1500.0, 300.0, 700.0], [600.0, 1400.0, 800.0]])
     L = np.array([[50.0, 0.0, 0.0], [50.0, 0.0, 1.6], [50.0, 0.0, 3.1]])
     states: list = [None] * 3
@@ -434,4 +437,5 @@ def test_a_nan_guidance_raises_and_leaves_the_integrator_alone():
                    aux=np.zeros(0))
     with pytest.raises(ValueError):
         fixed_wing_command(np.array([math.nan, 0.0, 0.0]), bad, p, state)
-    assert np.isfinite(state[1]).all()
+    _t, (U, _alt) = state
+    assert np.isfinite(U).all()

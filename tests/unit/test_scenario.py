@@ -130,3 +130,16 @@ def test_cli_prints_one_line_and_exits_2(tmp_path, capsys):
     assert rdv(["agent", "--swarm", "bad/name", "--id", "0"]) == 2
     assert rdv(["agent", "--swarm", "x", "--ids", "5-1"]) == 2
     assert rdv(["netem", "--swarm", "x", "--loss", "2"]) == 2
+
+
+def test_loading_an_aircraft_scenario_does_not_import_jsbsim():
+    """Every process loads the scenario; only the bridge flies JSBSim."""
+    import subprocess
+    import sys
+
+    code = ("import sys, rdv.scenario as s; sc = s.load_scenario('aircraft'); "
+            "assert sc.vehicle_agents and sc.vehicle_agents[0].vehicle.backend == 'jsbsim'; "
+            "sys.exit(3 if 'jsbsim' in sys.modules else 0)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 0, res.stderr[-2000:] or "jsbsim was imported"

@@ -8,7 +8,7 @@ import pytest
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentUpdate
 from rdv.comms.messages import TOOL_ID, Command, Netem
-from rdv.world.bodies import InitialPose
+from rdv.kinds import InitialPose
 from rdv.world.core import BodyInit, WorldCore, WorldParams
 from rdv.world.node import NetemMemory
 

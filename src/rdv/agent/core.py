@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from rdv.agent.controllers import CONTROLLERS, OdomView
 from rdv.agent.neighbours import NeighbourTable
 from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.impairment import DelayLine, ImpairmentConfig, LinkImpairment
 from rdv.comms.messages import AgentStatus, Beacon, Command, Links, Netem, Odometry
+from rdv.kinds import KINDS, OdomView
 from rdv.math.guidance import guidance_and_neighbours
 
 __all__ = ["Actions", "AgentCore", "AgentParams"]
@@ -91,7 +91,7 @@ class AgentParams:
     status_rate_hz    status messages per sim second.
     max_future_s      beacons stamped further than this ahead of the agent's clock are
                       absurd and rejected.
-    control           the kind's control parameters (see agent.controllers).
+    control           the kind's control table (see rdv.kinds).
     impairment        the receive-path impairment at start (the scenario's).
     phase_s           the agent acts (guidance, command, beacon) at t = phase_s + k·T,
                       T the control period; None spreads the agents over the period by
@@ -116,9 +116,9 @@ class AgentParams:
 
     def __post_init__(self) -> None:
         field_int(self.agent_id, "id", min_value=0, max_value=2**31 - 1)
-        if self.kind not in CONTROLLERS:
+        if self.kind not in KINDS:
             raise ConfigError("kind", f"unknown kind {self.kind!r}; this build has "
-                              f"{', '.join(sorted(CONTROLLERS))}")
+                              f"{', '.join(sorted(KINDS))}")
         field_float(self.eps_m, "eps", min_value=0.0)
         field_int(self.L, "L", min_value=1)
         if not isinstance(self.gains, tuple) or len(self.gains) not in (1, self.L):
@@ -135,7 +135,7 @@ class AgentParams:
         field_float(self.max_future_s, "max_future", min_value=0.0)
         if not isinstance(self.impairment, ImpairmentConfig):
             raise ConfigError("impairment", "must be an ImpairmentConfig")
-        CONTROLLERS[self.kind].make_params(dict(self.control))
+        KINDS[self.kind].control_params(dict(self.control))
         if self.phase_s is not None:
             field_float(self.phase_s, "phase", min_value=0.0)
 
@@ -172,8 +172,8 @@ class AgentCore:
     def __init__(self, params: AgentParams) -> None:
         self.p = params
         self.id = params.agent_id
-        self.spec = CONTROLLERS[params.kind]
-        self.control_params = self.spec.make_params(dict(params.control))
+        self.spec = KINDS[params.kind]
+        self.control_params = self.spec.control_params(dict(params.control))
         self.control_state: Any = None
         self.gains = np.asarray(params.gains, dtype=np.float64)
         self.table = NeighbourTable(self.id, params.stale_s)
@@ -318,7 +318,7 @@ class AgentCore:
         point = self.spec.guidance_point
         if point is None:
             uc, chosen = guidance_and_neighbours(own, positions, self.p.eps_m, self.p.L, gains)
-        else:   # e.g. fixed wing: the guidance runs on orbit centres (agent.controllers)
+        else:   # e.g. fixed wing: the guidance runs on orbit centres (rdv.kinds)
             vel = np.array([self.table.get(int(i)).velocity for i in ids],
                            dtype=np.float64).reshape(len(ids), dim)
             own_v = np.asarray(odom.velocity, dtype=np.float64)

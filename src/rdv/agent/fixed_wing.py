@@ -13,7 +13,7 @@ MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached th
    ENU, stamped with the vehicle's time (with ``--clock world`` on the bridge that is
    the swarm's sim time, the world's ``rdv/<swarm>/clock``);
 3. when the core acts, its command u = (v_cmd, γ_cmd, ψ̇_cmd, η, ψ) (the eq. 61-64
-   setpoints of :func:`rdv.agent.control_kinds.fixed_wing_command`) is streamed as
+   setpoints of :mod:`rdv.kinds.fixed_wing`) is streamed as
    SET_POSITION_TARGET_LOCAL_NED, velocity + yaw_rate: the velocity vector carries
    the course, flight-path angle and airspeed, and yaw_rate = −ψ̇_cmd (NED) the turn,
    which the vehicle flies as the coordinated bank atan(v·ψ̇/g) = η; the link re-sends

@@ -89,13 +89,13 @@ from typing import Any
 
 import numpy as np
 
-from rdv.agent.controllers import CONTROLLERS
 from rdv.agent.core import AgentParams
 from rdv.comms.config import ConfigError, field_float, field_int, geodetic_origin
 from rdv.comms.impairment import GilbertElliott, ImpairmentConfig
 from rdv.comms.messages import MAX_ABS_POSITION_M
+from rdv.kinds import KINDS, InitialPose
+from rdv.kinds.fixed_wing import VEHICLE_BACKENDS, VehicleSpec
 from rdv.math.geodesy import GeodeticPoint
-from rdv.world.bodies import BODIES, InitialPose
 from rdv.world.core import BodyInit, WorldParams
 
 __all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "VehicleSpec",
@@ -103,9 +103,8 @@ __all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "VehicleSpec"
            "shipped_scenarios"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
-VEHICLE_KINDS = ("fixed_wing",)       # agents whose body is a MAVLink vehicle, not the world's
-KINDS = tuple(sorted((set(BODIES) & set(CONTROLLERS)) | set(VEHICLE_KINDS)))
-BACKENDS = ("jsbsim", "pointmass")
+# Kinds whose body is a MAVLink vehicle (rdv up starts a bridge for each), not the world's.
+VEHICLE_KINDS = tuple(name for name, kind in KINDS.items() if kind.flies_a_vehicle)
 
 
 @dataclass(frozen=True)
@@ -127,15 +126,6 @@ class Convergence:
     hold_s: float = 1.0
     timeout_s: float = 300.0
     eps_m: float | None = None
-
-
-@dataclass(frozen=True)
-class VehicleSpec:
-    """The simulated vehicle of a fixed-wing agent (what `rdv up` starts a bridge with)."""
-
-    aircraft: str = "c172x"
-    airspeed_mps: float = 50.0
-    backend: str = "jsbsim"
 
 
 @dataclass(frozen=True)
@@ -298,7 +288,7 @@ def _string(v: Any, f: str) -> str:
 
 def _kind(v: Any, f: str) -> str:
     if v not in KINDS:
-        raise ConfigError(f, f"unknown kind {v!r}; known: {', '.join(KINDS)}")
+        raise ConfigError(f, f"unknown kind {v!r}; known: {', '.join(sorted(KINDS))}")
     return v
 
 
@@ -330,15 +320,16 @@ def _vehicle_fields(ctx: _Ctx) -> dict[str, Any]:
         out["airspeed_mps"] = ctx.get("airspeed", _num(10.0, 150.0))
     if ctx.has("backend"):
         def backend(v: Any, f: str) -> str:
-            if v not in BACKENDS:
-                raise ConfigError(f, f"must be one of {', '.join(BACKENDS)}, got {v!r}")
+            if v not in VEHICLE_BACKENDS:
+                raise ConfigError(f, f"must be one of {', '.join(VEHICLE_BACKENDS)}, "
+                                  f"got {v!r}")
             return v
         out["backend"] = ctx.get("backend", backend)
     return out
 
 
 def _loiter_radius(params: AgentParams) -> float:
-    return float(CONTROLLERS[params.kind].make_params(dict(params.control)).loiter_radius_m)
+    return float(KINDS[params.kind].control_params(dict(params.control)).loiter_radius_m)
 
 
 def _agent_fields(ctx: _Ctx) -> dict[str, Any]:
@@ -411,7 +402,10 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
                 _kind(kind, bctx.path(kind))
                 kctx = _Ctx(table, bctx.path(kind), source)
                 try:
-                    BODIES[kind].make_params(dict(kctx.data))
+                    if KINDS[kind].body is None:
+                        raise ConfigError(kind, "flies a MAVLink vehicle: the world has no "
+                                          "body of this kind")
+                    KINDS[kind].body.params(dict(kctx.data))
                 except ConfigError as err:
                     raise kctx.error(err.field, str(err).split(": ", 1)[-1]) from None
                 body_params.append((kind, tuple(sorted(kctx.data.items()))))
@@ -533,18 +527,11 @@ def _vehicle_spec(where: str, params: AgentParams, pose: InitialPose, dim: int,
     if not 30.0 <= alt <= 4000.0:
         raise ConfigError(f"{where}.position", f"altitude {alt:g} m MSL (origin + z) must be "
                           "in [30, 4000] m", source)
-    cruise = CONTROLLERS[params.kind].make_params(dict(params.control)).cruise_mps
-    spec = VehicleSpec(**{"airspeed_mps": cruise, **fields_})
-    if spec.backend == "jsbsim":
-        from rdv.uav_bridge.jsbsim_backend import AIRFRAMES
-
-        if spec.aircraft not in AIRFRAMES:
-            raise ConfigError(f"{where}.aircraft", f"no tuned bridge for {spec.aircraft!r}; "
-                              f"supported: {', '.join(sorted(AIRFRAMES))}", source)
-    elif spec.aircraft not in ("c172x", "c172p"):
-        raise ConfigError(f"{where}.aircraft", "the point-mass backend models c172x or "
-                          f"c172p, got {spec.aircraft!r}", source)
-    return spec
+    cruise = KINDS[params.kind].control_params(dict(params.control)).cruise_mps
+    try:
+        return VehicleSpec(**{"airspeed_mps": cruise, **fields_})
+    except ConfigError as err:
+        raise ConfigError(f"{where}.{err.field}", str(err).split(": ", 1)[-1], source) from None
 
 
 def _box(v: Any, f: str) -> tuple[float, float]:

@@ -27,10 +27,13 @@ import numpy as np
 from rdv.comms.clock import due_tick
 from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.messages import Command
+from rdv.kinds import KINDS, Body, InitialPose, Kind, OdomRows
 from rdv.math import metrics
-from rdv.world.bodies import BODIES, BodySpec, InitialPose, OdomRows
 
-__all__ = ["BodyInit", "WorldCore", "WorldParams"]
+__all__ = ["BODIES", "BodyInit", "WorldCore", "WorldParams"]
+
+# The kinds whose bodies the world integrates (the others fly MAVLink vehicles).
+BODIES: dict[str, Kind] = {name: kind for name, kind in KINDS.items() if kind.body is not None}
 
 
 @dataclass(frozen=True)
@@ -100,7 +103,7 @@ class WorldParams:
             if kind not in BODIES:
                 raise ConfigError(f"world.bodies.{kind}", "no such body kind")
             try:
-                BODIES[kind].make_params(dict(mapping))
+                BODIES[kind].body.params(dict(mapping))
             except ConfigError as err:
                 raise ConfigError(f"world.bodies.{kind}.{err.field}",
                                   str(err).split(": ", 1)[-1]) from None
@@ -114,7 +117,7 @@ class WorldParams:
 class _Group:
     """All present bodies of one kind, as rows."""
 
-    spec: BodySpec
+    kind: Kind
     params: Any
     ids: list[int] = field(default_factory=list)
     states: np.ndarray | None = None
@@ -124,6 +127,11 @@ class _Group:
     last_odom: np.ndarray | None = None    # tick of the latest odometry sent
     late: np.ndarray | None = None
     travelled: np.ndarray | None = None
+
+    @property
+    def body(self) -> Body:
+        assert self.kind.body is not None
+        return self.kind.body
 
     def row(self, agent_id: int) -> int:
         return self.ids.index(agent_id)
@@ -138,8 +146,8 @@ class WorldCore:
         self.by_id = {b.agent_id: b for b in p.bodies}
         params = {k: dict(v) for k, v in p.body_params}
         self.groups: dict[str, _Group] = {
-            kind: _Group(spec, spec.make_params(params.get(kind, {})))
-            for kind, spec in BODIES.items()}
+            name: _Group(kind, kind.body.params(params.get(name, {})))
+            for name, kind in BODIES.items()}
         self.kind_of: dict[int, str] = {}
         self.ever_present: set[int] = set()
         self.given_up: set[int] = set()      # scheduled joins we stopped waiting for
@@ -169,8 +177,8 @@ class WorldCore:
             return None
         g = self.groups[init.kind]
         m = self.p.dim
-        state = g.spec.init(init.pose, m, g.params)[None, :]
-        cmd = g.spec.failsafe(state, g.params)
+        state = g.body.init(init.pose, m, g.params)[None, :]
+        cmd = g.body.failsafe(state, g.params)
         row = dict(states=state, commands=cmd, cmd_t=np.array([-math.inf]),
                    next_due=np.array([self.tick]), last_odom=np.array([-1]),
                    late=np.array([False]), travelled=np.zeros(1))
@@ -211,7 +219,7 @@ class WorldCore:
         if cmd.kind != kind:
             return f"command of kind {cmd.kind!r} for a {kind} body"
         g = self.groups[kind]
-        width = g.spec.command_size(self.p.dim)
+        width = g.kind.command_size(self.p.dim)
         if len(cmd.u) != width:
             return f"command has {len(cmd.u)} values, a {kind} takes {width}"
         r = g.row(cmd.src)
@@ -287,17 +295,17 @@ class WorldCore:
             fresh = (t - g.cmd_t) <= self.p.command_timeout_s + 1e-9
             u = g.commands
             if not fresh.all():
-                u = np.where(fresh[:, None], u, g.spec.failsafe(g.states, g.params))
-            before = g.spec.odometry(g.states, g.params).positions
-            g.states = g.spec.step(g.states, u, dt, g.params)
-            after = g.spec.odometry(g.states, g.params).positions
+                u = np.where(fresh[:, None], u, g.body.failsafe(g.states, g.params))
+            before = g.body.odometry(g.states, g.params).positions
+            g.states = g.body.step(g.states, u, dt, g.params)
+            after = g.body.odometry(g.states, g.params).positions
             g.travelled = g.travelled + np.sqrt(((after - before) ** 2).sum(axis=1))
         self.tick += 1
 
     # ------------------------------------------------------------------ observation
     def odometry(self, kind: str) -> OdomRows:
         g = self.groups[kind]
-        return g.spec.odometry(g.states, g.params)
+        return g.body.odometry(g.states, g.params)
 
     def ids(self, kind: str) -> list[int]:
         return self.groups[kind].ids
@@ -309,7 +317,7 @@ class WorldCore:
         for g in self.groups.values():
             if g.ids:
                 ids.extend(g.ids)
-                pos.append(g.spec.odometry(g.states, g.params).positions)
+                pos.append(g.body.odometry(g.states, g.params).positions)
                 trav.append(g.travelled)
         if not ids:
             return [], np.zeros((0, self.p.dim)), np.zeros(0)

@@ -1,0 +1,158 @@
+"""The car-like UGV: a kinematic bicycle (eqs. 47-48, erratum 3) and its controller
+(eqs. 49-50).
+
+* State row [x, y, θ, v] (m, m, rad, m/s), and [z] after them when M = 3: a car on the
+  plane z = const, so cars can share a 3-D world with aircraft.
+* Command (ω_h rad/s, φ rad): rear-wheel speed and steering, Q⁻¹(K1·|Uc|,
+  K2·wrap(arg Uc − θ)) from the agent's own pose. Control table ``K1``, ``K2`` and the
+  agent's model of its car: ``wheel_radius_m``, ``wheelbase_m``, ``max_steer_rad``.
+* Body parameters (``[world.bodies.car]``): ``wheel_radius_m``, ``wheelbase_m``,
+  ``max_steer_rad``, ``max_wheel_speed_radps``. Odometry: position, velocity
+  v·(cos θ, sin θ[, 0]), heading θ. Failsafe: stop (ω_h = 0, φ = 0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rdv.comms.config import ConfigError
+from rdv.kinds.base import Body, InitialPose, Kind, Layout, OdomRows, checked, number, table
+from rdv.math.control import CarGains, car_control
+from rdv.math.dynamics import POSE_THETA, POSE_X, POSE_Y, CarParams, car_rates, car_step
+
+__all__ = ["KIND", "CarControl"]
+
+_PLANE = Layout.of(("xy", ("x_m", "y_m")), ("theta", ("theta_rad",)), ("v", ("v_mps",)),
+                   pose=("xy", "theta"))
+_SPACE = Layout.of(("xy", ("x_m", "y_m")), ("theta", ("theta_rad",)), ("v", ("v_mps",)),
+                   ("z", ("z_m",)), pose=("xy", "theta"))
+_POSE, _V, _Z = _PLANE["pose"], _PLANE["v"].start, _SPACE["z"].start
+_COMMAND = Layout.of(("wheel_speed", ("wheel_speed_radps",)), ("steer", ("steer_rad",)))
+
+
+@dataclass(frozen=True)
+class CarControl:
+    gains: CarGains
+    model: CarParams
+
+
+def state_layout(m: int) -> Layout:
+    _check_dim(m)
+    return _PLANE if m == 2 else _SPACE
+
+
+def command_layout(m: int) -> Layout:
+    return _COMMAND
+
+
+def _check_dim(m: int) -> None:
+    if m not in (2, 3):
+        raise ConfigError("dim", f"cars drive in the plane: the world needs M = 2 or 3, "
+                          f"got {m}")
+
+
+def _model_table(mapping: Mapping[str, Any], extra: Mapping[str, Any], where: str
+                 ) -> dict[str, Any]:
+    d = CarParams()
+    return table(mapping, {**extra, "wheel_radius_m": d.wheel_radius_m,
+                           "wheelbase_m": d.wheelbase_m, "max_steer_rad": d.max_steer_rad},
+                 where)
+
+
+def body_params(mapping: Mapping[str, Any]) -> CarParams:
+    p = _model_table(mapping, {"max_wheel_speed_radps": None}, "")
+    vals = {k: (None if v is None else number(v, k)) for k, v in p.items()}
+    return checked(lambda: CarParams(**vals), "params")
+
+
+def init(pose: InitialPose, m: int, params: CarParams) -> np.ndarray:
+    _check_dim(m)
+    p = np.asarray(pose.position, dtype=np.float64)
+    row = [p[0], p[1], 0.0 if pose.heading is None else float(pose.heading), 0.0]
+    if m == 3:
+        row.append(p[2])
+    return np.asarray(row)
+
+
+def step(states: np.ndarray, commands: np.ndarray, dt_s: float, params: CarParams
+         ) -> np.ndarray:
+    out = states.copy()
+    out[:, _POSE] = car_step(states[:, _POSE], commands[:, 0], commands[:, 1], dt_s, params)
+    out[:, _V] = car_rates(commands[:, 0], commands[:, 1], params)[0]
+    return out
+
+
+def odometry(states: np.ndarray, params: CarParams) -> OdomRows:
+    three = states.shape[1] > _Z
+    theta, v = states[:, POSE_THETA], states[:, _V]
+    cols = [states[:, POSE_X], states[:, POSE_Y]] + ([states[:, _Z]] if three else [])
+    vel = [v * np.cos(theta), v * np.sin(theta)] + ([np.zeros_like(v)] if three else [])
+    return OdomRows(positions=np.stack(cols, axis=1), velocities=np.stack(vel, axis=1),
+                    headings=theta.copy(), aux=np.zeros((states.shape[0], 0)))
+
+
+def failsafe(states: np.ndarray, params: CarParams) -> np.ndarray:
+    return np.zeros((states.shape[0], 2))
+
+
+def start(positions: np.ndarray, rest: np.ndarray | None, heading_rad: float,
+          params: CarParams) -> np.ndarray:
+    """[x, y, θ, v = 0(, z)]: ``rest`` is the start headings θ (N,) (None: heading_rad)."""
+    n, m = positions.shape
+    _check_dim(m)
+    out = np.zeros((n, 4 if m == 2 else 5))
+    out[:, _PLANE["xy"]] = positions[:, :2]
+    out[:, POSE_THETA] = heading_rad if rest is None else rest
+    if m == 3:
+        out[:, _Z] = positions[:, 2]
+    return out
+
+
+def lead(row: np.ndarray, position: np.ndarray, velocity: np.ndarray, params: CarParams
+         ) -> np.ndarray:
+    """On the path at ``position``, heading along ``velocity`` (kept while it is 0)."""
+    out = row.copy()
+    out[_PLANE["xy"]] = position[:2]
+    speed = math.hypot(velocity[0], velocity[1])
+    if speed > 0.0:
+        out[POSE_THETA] = math.atan2(velocity[1], velocity[0])
+    out[_V] = speed
+    return out
+
+
+def control_params(mapping: Mapping[str, Any]) -> CarControl:
+    p = _model_table(mapping, {"K1": 0.5, "K2": 4.0}, "control.")
+    vals = {k: number(v, k, "control.") for k, v in p.items()}
+    return checked(lambda: CarControl(
+        CarGains(K1=vals["K1"], K2=vals["K2"]),
+        CarParams(wheel_radius_m=vals["wheel_radius_m"], wheelbase_m=vals["wheelbase_m"],
+                  max_steer_rad=vals["max_steer_rad"])), "control")
+
+
+def control(uc: np.ndarray, odom: OdomRows, params: CarControl, state: None, dt_s: float
+            ) -> tuple[np.ndarray, None]:
+    if odom.headings is None:
+        raise ValueError("car odometry carries no heading")
+    pose = np.column_stack([odom.positions[:, 0], odom.positions[:, 1], odom.headings])
+    wheel, steer = car_control(pose, uc[:, :2], params.gains, params.model)
+    return np.stack([wheel, steer], axis=1), None
+
+
+def sim_params(config: Any) -> tuple[CarParams, CarControl]:
+    return config.car, CarControl(CarGains(K1=config.K1, K2=config.K2), config.car)
+
+
+KIND = Kind(
+    name="car",
+    doc="kinematic bicycle; command (ω_h rad/s, φ rad) = Q⁻¹(K1|Uc|, K2·wrap(arg Uc − θ)) "
+        "(eqs. 49-50); state [x, y, θ, v(, z)]; failsafe stop",
+    control_params=control_params, control=control, command_layout=command_layout,
+    body=Body(params=body_params, state_layout=state_layout, init=init, step=step,
+              odometry=odometry, failsafe=failsafe, start=start, lead=lead),
+    dims=(2, 3), sim_params=sim_params, sim_knobs=("K1", "K2", "car"),
+    describe=lambda p: {"K1": p.gains.K1, "K2": p.gains.K2})
