@@ -28,8 +28,8 @@ def main(argv: list[str] | None = None) -> int:
 
     common = dict(n_agents=args.agents, box_m=args.box, eps_m=1.0, L=1, dt_s=0.005,
                   delta_m=1e-9, max_steps=args.steps, stall_window_s=0.0, seed=7)
-    configs = {"single": SimConfig(dynamics="single", **common),
-               "double": SimConfig(dynamics="double", b=2.0, Kd=150.0, **common)}
+    configs = {"single": SimConfig(dynamics="single_integrator", **common),
+               "double": SimConfig(dynamics="double_integrator", b=2.0, Kd=150.0, **common)}
     X0 = initial_positions(configs["single"])
     run(configs["single"], X0)                       # warm-up (imports, compiled kernels)
     per_step: dict[str, list[float]] = {k: [] for k in configs}

@@ -63,7 +63,7 @@ def test_double_integrator_entries_equal_the_simulator_bit_for_bit():
     hist, _ = _lockstep(["double_integrator"] * 4, X0,
                         {"double_integrator": {"b": 2.0, "Kd": 20.0}}, {}, dim=2, dt_s=0.01,
                         control_every=1, steps=300)
-    r = run(SimConfig(dynamics="double", b=2.0, Kd=20.0, eps_m=0.5, L=1, dt_s=0.01,
+    r = run(SimConfig(dynamics="double_integrator", b=2.0, Kd=20.0, eps_m=0.5, L=1, dt_s=0.01,
                       max_steps=299, record_every=1, delta_m=1e-12, stall_window_s=0.0), X0)
     assert np.array_equal(hist, r.trajectory_m)
 

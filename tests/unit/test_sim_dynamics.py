@@ -1,4 +1,4 @@
-"""The whole-swarm simulator with dynamical agents (rdv/world/sim.py, rdv/world/sim_cli.py)."""
+"""The whole-swarm simulator with dynamical agents (rdv/sim/core.py, rdv/cli/sim.py)."""
 
 from __future__ import annotations
 
@@ -31,8 +31,8 @@ X0 = np.array([[2.0, 1.0], [14.0, 3.0], [18.0, 12.0], [9.0, 17.0], [1.0, 10.0]])
 
 
 def _cycle(**kw) -> SimConfig:
-    base = dict(graph="cycle", dynamics="double", dt_s=0.005, delta_m=0.1, max_steps=12000,
-                stall_window_s=10.0)
+    base = dict(graph="cycle", dynamics="double_integrator", dt_s=0.005, delta_m=0.1,
+                max_steps=12000, stall_window_s=10.0)
     base.update(kw)
     return SimConfig(**base)
 
@@ -138,7 +138,7 @@ def test_saturation_bounds_applied_control():
 
 
 def test_delay_agents_hear_start_positions_first():
-    r = run(_cycle(dynamics="single", delay_s=0.05, dt_s=0.01, max_steps=20,
+    r = run(_cycle(dynamics="single_integrator", delay_s=0.05, dt_s=0.01, max_steps=20,
                    record_every=1), X0)
     D = 5
     j = (np.arange(5) + 1) % 5
@@ -152,8 +152,8 @@ def test_delay_agents_hear_start_positions_first():
 
 def test_common_drift_gives_terminal_velocity_f_over_b():
     X = np.array([[0.0, 0.0], [1.0, 0.0]])
-    r = run(SimConfig(dynamics="double", b=2.0, dt_s=0.01, max_steps=1500, record_every=50,
-                      graph=((1,), (0,)), drift=((0.5, -1.0),), delta_m=1e-9,
+    r = run(SimConfig(dynamics="double_integrator", b=2.0, dt_s=0.01, max_steps=1500,
+                      record_every=50, graph=((1,), (0,)), drift=((0.5, -1.0),), delta_m=1e-9,
                       stall_window_s=0.0), X)
     vel = r.state_trajectory[-1, :, 2:]
     np.testing.assert_allclose(vel, [[0.25, -0.5]] * 2, atol=1e-4)
@@ -163,7 +163,7 @@ def test_common_drift_gives_terminal_velocity_f_over_b():
 def test_linear_leader_steady_lag():
     """Single integrators on the cycle with agent 4 driven at v: each link lags v/a, so
     agent 0 (four links from the leader) ends 4v behind."""
-    r = run(_cycle(dynamics="single", dt_s=0.01, max_steps=4000, leader_path="linear",
+    r = run(_cycle(dynamics="single_integrator", dt_s=0.01, max_steps=4000, leader_path="linear",
                    leader_speed_mps=0.2, gain=1.0, dxm_every_s=10.0), X0)
     s = r.summary()
     assert not r.stalled and r.steps == 4000                      # runs the full horizon
@@ -197,9 +197,9 @@ def test_config_rejects_bad_combinations(tmp_path):
     with pytest.raises(ConfigError, match="saturation"):
         SimConfig(dynamics="car", saturation=1.0)
     with pytest.raises(ConfigError, match="dt"):
-        SimConfig(dynamics="double", Kd=150.0, dt_s=0.02)
+        SimConfig(dynamics="double_integrator", Kd=150.0, dt_s=0.02)
     with pytest.raises(ConfigError, match="integrator"):
-        SimConfig(dynamics="double", integrator="rk4")
+        SimConfig(dynamics="double_integrator", integrator="rk4")
     with pytest.raises(ConfigError, match="graph"):
         SimConfig(graph=str(tmp_path / "nope.txt"))
     with pytest.raises(ConfigError, match="graph"):
@@ -215,13 +215,13 @@ def test_cli_double_cycle_json(tmp_path, capsys):
     init = tmp_path / "init.csv"
     np.savetxt(init, X0, delimiter=",")
     out = tmp_path / "s.json"
-    rc = rdv(["sim", "--init", str(init), "--graph", "cycle", "--dynamics", "double",
+    rc = rdv(["sim", "--init", str(init), "--graph", "cycle", "--dynamics", "double_integrator",
               "--b", "2", "--Kd", "150", "--dt", "0.005", "--max-steps", "300",
               "--saturation", "1", "--drift", str(drift), "--delay", "0.5",
               "--no-progress", "--json", str(out)])
     assert rc == 0
     s = json.loads(out.read_text())
-    assert s["dynamics"] == "double" and s["Kd"] == 150.0 and s["graph"] == "cycle"
+    assert s["dynamics"] == "double_integrator" and s["Kd"] == 150.0 and s["graph"] == "cycle"
     assert s["delay_s"] == pytest.approx(0.5) and s["drift"] is True
     assert s["max_control_effort"] <= 1.0 + 1e-12
     assert s["diameter_max"] >= s["diameter_initial"]
@@ -238,4 +238,4 @@ def test_cli_default_single_keeps_old_keys(capsys):
     for key in ("converged", "stalled", "Tc_steps", "dxm_max", "diameter_final", "dL",
                 "Delta", "meeting_point", "integrator"):
         assert key in s
-    assert s["dynamics"] == "single" and "max_control_effort" in s
+    assert s["dynamics"] == "single_integrator" and "max_control_effort" in s

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from rdv.comms.config import ConfigError
+from rdv.scenario import load_scenario
 from rdv.sim.core import (
     DYNAMICS,
     LEADER_PATHS,
@@ -23,24 +24,42 @@ from rdv.sim.core import (
     resolve_graph,
     run,
 )
+from rdv.sim.scenario import config_from_scenario
+
+# Flags a scenario decides (rdv sim --scenario): given with one, they are an error.
+_SCENARIO_FLAGS = ("agents", "dim", "box", "eps", "L", "gain", "dt", "delta", "seed", "init",
+                   "dynamics", "b", "Kd", "K1", "K2", "saturation", "drift", "heading",
+                   "airspeed", "hold")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     d = SimConfig()
-    p.add_argument("--agents", type=int, default=d.n_agents, metavar="N", help="number of agents")
+    p.add_argument("--scenario", default=None, metavar="FILE|NAME",
+                   help="take the agents, their kind, ε, L, gain, control and body "
+                        "parameters, start poses, dt and convergence from a scenario (as "
+                        "rdv up does); says what of it the simulator leaves out")
+    p.add_argument("--agents", type=int, default=None, metavar="N",
+                   help=f"number of agents (default {d.n_agents})")
     p.add_argument("--dim", type=int, default=None, metavar="M",
                    help="dimension of the space (default 2, or the --init file's M)")
-    p.add_argument("--box", type=float, default=d.box_m, metavar="SIZE",
-                   help="side of the start box [0, SIZE]^M, metres")
-    p.add_argument("--eps", type=float, default=d.eps_m, metavar="E",
-                   help="ε, radius of the priority zone, metres (0: conventional protocol)")
-    p.add_argument("--L", type=int, default=d.L, help="number of priority neighbours")
-    p.add_argument("--gain", type=float, default=d.gain, metavar="A", help="gain a_ij, 1/s")
-    p.add_argument("--dt", type=float, default=d.dt_s, metavar="DT", help="time step, s")
-    p.add_argument("--delta", type=float, default=d.delta_m, metavar="D",
-                   help="δ: converged when the swarm diameter is ≤ D metres")
-    p.add_argument("--max-steps", type=int, default=d.max_steps, metavar="K")
-    p.add_argument("--seed", type=int, default=d.seed, metavar="S")
+    p.add_argument("--box", type=float, default=None, metavar="SIZE",
+                   help=f"side of the start box [0, SIZE]^M, metres (default {d.box_m:g})")
+    p.add_argument("--eps", type=float, default=None, metavar="E",
+                   help=f"ε, radius of the priority zone, metres (0: conventional protocol; "
+                        f"default {d.eps_m:g})")
+    p.add_argument("--L", type=int, default=None,
+                   help=f"number of priority neighbours (default {d.L})")
+    p.add_argument("--gain", type=float, default=None, metavar="A",
+                   help=f"gain a_ij, 1/s (default {d.gain:g})")
+    p.add_argument("--dt", type=float, default=None, metavar="DT",
+                   help=f"time step, s (default {d.dt_s:g})")
+    p.add_argument("--delta", type=float, default=None, metavar="D",
+                   help=f"δ: converged when the swarm diameter is ≤ D metres "
+                        f"(default {d.delta_m:g})")
+    p.add_argument("--max-steps", type=int, default=None, metavar="K",
+                   help=f"give up after K steps (default {d.max_steps}, or the scenario's "
+                        "timeout)")
+    p.add_argument("--seed", type=int, default=None, metavar="S")
     p.add_argument("--init", type=Path, default=None, metavar="FILE",
                    help="start positions, .npy or .csv of shape N×M (overrides --agents)")
     p.add_argument("--integrator", choices=["euler", "rk4"], default=d.integrator)
@@ -57,20 +76,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "~500 frames for --save-trajectory, every step for --rrd)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     g = p.add_argument_group("dynamical agents (paper sections IV-V)")
-    g.add_argument("--dynamics", choices=list(DYNAMICS), default=d.dynamics,
-                   help="body: single (Ẋ = Uc), double (Ẍ = U, eqs. 34-36), car (eqs. 47-50) "
-                        "or pointmass_aircraft (eqs. 57-64)")
-    g.add_argument("--b", type=float, default=d.b, help="double: damping b, 1/s")
-    g.add_argument("--Kd", type=float, default=d.Kd,
-                   help="double: NADF coefficient K_d, 1/s (0: plain damping, eq. 34)")
-    g.add_argument("--K1", type=float, default=d.K1, help="car: speed gain, vc = K1·|Uc|")
-    g.add_argument("--K2", type=float, default=d.K2,
-                   help="car: heading gain, turn rate K2·wrap(arg Uc − θ), 1/s")
+    g.add_argument("--dynamics", default=None, metavar="KIND",
+                   help=f"the agents' kind: {', '.join(DYNAMICS)} (default {d.dynamics}; "
+                        "Ẋ = Uc, Ẍ = U with eqs. 34-36, eqs. 47-50, eqs. 57-64)")
+    g.add_argument("--b", type=float, default=None,
+                   help=f"double_integrator: damping b, 1/s (default {d.b:g})")
+    g.add_argument("--Kd", type=float, default=None,
+                   help="double_integrator: NADF coefficient K_d, 1/s (0: plain damping, "
+                        "eq. 34; the default)")
+    g.add_argument("--K1", type=float, default=None,
+                   help=f"car: speed gain, vc = K1·|Uc| (default {d.K1:g})")
+    g.add_argument("--K2", type=float, default=None,
+                   help=f"car: heading gain, turn rate K2·wrap(arg Uc − θ), 1/s "
+                        f"(default {d.K2:g})")
     g.add_argument("--saturation", type=float, default=None, metavar="U_MAX",
-                   help="single/double: clip every control component to ±U_MAX")
+                   help="single/double_integrator: clip every control component to ±U_MAX")
     g.add_argument("--drift", type=Path, default=None, metavar="FILE",
-                   help="single/double: external drift, .npy/.csv rows (N×M, or one row for "
-                        "all): a velocity (single) or a force per unit mass (double)")
+                   help="single/double_integrator: external drift, .npy/.csv rows (N×M, or "
+                        "one row for all): a velocity (single) or a force per unit mass "
+                        "(double)")
     g.add_argument("--delay", type=float, default=d.delay_s, metavar="S",
                    help="agents hear the others' positions S seconds old")
     g.add_argument("--graph", default=None, metavar="cycle|FILE",
@@ -87,33 +111,56 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--hold", type=float, default=None, metavar="S",
                    help="converged once the diameter has stayed ≤ δ for S seconds "
                         "(default 0 for single integrators, 2 otherwise)")
-    g.add_argument("--heading", type=float, default=d.heading_rad, metavar="RAD",
-                   help="car/aircraft: initial heading, rad")
-    g.add_argument("--airspeed", type=float, default=d.airspeed_mps, metavar="V",
-                   help="aircraft: initial airspeed, m/s")
+    g.add_argument("--heading", type=float, default=None, metavar="RAD",
+                   help="car/pointmass_aircraft: initial heading, rad (default 0)")
+    g.add_argument("--airspeed", type=float, default=None, metavar="V",
+                   help=f"pointmass_aircraft: initial airspeed, m/s (default "
+                        f"{d.airspeed_mps:g})")
 
 
 def config_from_args(args: argparse.Namespace) -> SimConfig:
+    return _config_and_left_out(args)[0]
+
+
+def _config_and_left_out(args: argparse.Namespace) -> tuple[SimConfig, list[str]]:
+    """The run's config, and what of the scenario (if any) the simulator leaves out."""
+    max_steps = args.max_steps
     record = args.record_every
     if record is None:
-        record = (1 if args.rrd else max(1, args.max_steps // 500) if args.save_trajectory
-                  else 0)
+        steps = SimConfig().max_steps if max_steps is None else max_steps
+        record = 1 if args.rrd else max(1, steps // 500) if args.save_trajectory else 0
+    common = dict(integrator=args.integrator, stall_window_s=args.stall_window,
+                  record_every=record, delay_s=args.delay, graph=args.graph,
+                  leader_path=args.leader_path, leader_speed_mps=args.leader_speed,
+                  leader_amplitude_m=args.leader_amplitude, leader_period_s=args.leader_period)
+    if max_steps is not None:
+        common["max_steps"] = max_steps
+    if args.scenario is not None:
+        given = [f for f in _SCENARIO_FLAGS if getattr(args, f) is not None]
+        if given:
+            raise ConfigError(f"--{given[0]}", "the scenario sets it (--scenario): leave the "
+                              "flag out, or change the scenario")
+        return config_from_scenario(load_scenario(args.scenario), **common)
+    d = SimConfig()
     with _flag_errors():
         drift = None
         if args.drift is not None:
             drift = tuple(tuple(float(x) for x in row)
                           for row in load_array(args.drift, "drift"))
-        return SimConfig(n_agents=args.agents, dim=args.dim, box_m=args.box, eps_m=args.eps,
-                         L=args.L, gain=args.gain, dt_s=args.dt, delta_m=args.delta,
-                         max_steps=args.max_steps, seed=args.seed, init_path=args.init,
-                         integrator=args.integrator, stall_window_s=args.stall_window,
-                         record_every=record, dynamics=args.dynamics, b=args.b, Kd=args.Kd,
-                         K1=args.K1, K2=args.K2, saturation=args.saturation, drift=drift,
-                         delay_s=args.delay, graph=args.graph, leader_path=args.leader_path,
-                         leader_speed_mps=args.leader_speed,
-                         leader_amplitude_m=args.leader_amplitude,
-                         leader_period_s=args.leader_period, hold_s=args.hold,
-                         heading_rad=args.heading, airspeed_mps=args.airspeed)
+        return SimConfig(
+            n_agents=_or(args.agents, d.n_agents), dim=args.dim,
+            box_m=_or(args.box, d.box_m), eps_m=_or(args.eps, d.eps_m), L=_or(args.L, d.L),
+            gain=_or(args.gain, d.gain), dt_s=_or(args.dt, d.dt_s),
+            delta_m=_or(args.delta, d.delta_m), seed=_or(args.seed, d.seed),
+            init_path=args.init, dynamics=_or(args.dynamics, d.dynamics),
+            b=_or(args.b, d.b), Kd=_or(args.Kd, d.Kd), K1=_or(args.K1, d.K1),
+            K2=_or(args.K2, d.K2), saturation=args.saturation, drift=drift,
+            hold_s=args.hold, heading_rad=_or(args.heading, d.heading_rad),
+            airspeed_mps=_or(args.airspeed, d.airspeed_mps), **common), []
+
+
+def _or(value, default):
+    return default if value is None else value
 
 
 @contextlib.contextmanager
@@ -128,7 +175,10 @@ def _flag_errors() -> Iterator[None]:
 def main(args: argparse.Namespace) -> int:
     if args.rrd is not None and args.rrd.suffix != ".rrd":
         raise ConfigError("--rrd", f"the recording file must end in .rrd, got {args.rrd}")
-    config = config_from_args(args)
+    config, left_out = _config_and_left_out(args)
+    for what in left_out:
+        print(f"rdv sim: warning: {args.scenario} is not simulated in full: {what}",
+              file=sys.stderr)
     with _flag_errors():
         initial = initial_positions(config)  # validates --init before anything runs
         resolve_graph(config.graph, initial.shape[0])  # and --graph
@@ -185,10 +235,9 @@ def human_summary(s: dict) -> str:
         f"{np.round(s['meeting_point'], 3).tolist()}, {s['meeting_offset']:.3g} m from "
         f"the initial centroid",
     ]
-    dyn = s.get("dynamics", "single")
-    if dyn != "single" or s.get("graph") or s.get("delay_s") or s.get("leader_path"):
-        extra = {"double": f"b = {s.get('b')}, Kd = {s.get('Kd')}",
-                 "car": f"K1 = {s.get('K1')}, K2 = {s.get('K2')}"}.get(dyn, "")
+    dyn = s.get("dynamics", "single_integrator")
+    if dyn != "single_integrator" or s.get("graph") or s.get("delay_s") or s.get("leader_path"):
+        extra = ", ".join(f"{k} = {s[k]}" for k in ("b", "Kd", "K1", "K2") if k in s)
         extra = f" {extra}" if extra else ""
         lines.append(f"  dynamics {dyn}{extra}; graph {s.get('graph') or 'nearest-neighbour'}"
                      f"; delay {s.get('delay_s', 0):g} s; saturation {s.get('saturation')}; "

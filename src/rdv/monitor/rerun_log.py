@@ -358,10 +358,6 @@ def read_recording(path: Path | str) -> dict[str, dict[str, list]]:
     return out
 
 
-_SIM_KINDS = {"single": "single_integrator", "double": "double_integrator", "car": "car",
-              "pointmass_aircraft": "pointmass_aircraft"}
-
-
 def save_sim_rrd(result, path: Path, name: str | None = None) -> Path:
     """Write a whole-swarm run (:class:`rdv.sim.core.SimResult` with a recorded trajectory) to
     ``path`` in column batches; returns the path."""
@@ -372,7 +368,7 @@ def save_sim_rrd(result, path: Path, name: str | None = None) -> Path:
     _, N, M = P.shape
     rec, _ = open_recording(SinkSpec(rrd=Path(path)), air=M == 3,
                             name=name or f"rdv sim: {N} agents, ε = {cfg.eps_m:g}, L = {cfg.L}")
-    kind = _SIM_KINDS.get(cfg.dynamics, cfg.dynamics)
+    kind = cfg.dynamics
     dt = float(cfg.dt_s)
     steps = np.arange(np.asarray(result.diameter_m).size)
     log_sim_run(rec, np.asarray(result.trajectory_steps, dtype=np.float64) * dt, P,

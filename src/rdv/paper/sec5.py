@@ -106,7 +106,7 @@ def _dt(quick: bool) -> float:
 def _base(quick: bool, **kw) -> SimConfig:
     dt = _dt(quick)
     t_max = kw.pop("t_max_s", 150.0 if quick else 300.0)
-    cfg = dict(dynamics="double", graph="cycle", b=2.0, Kd=150.0, gain=1.0, eps_m=1.0,
+    cfg = dict(dynamics="double_integrator", graph="cycle", b=2.0, Kd=150.0, gain=1.0, eps_m=1.0,
                L=1, dt_s=dt, delta_m=0.1, hold_s=2.0, max_steps=round(t_max / dt),
                stall_window_s=30.0, record_every=max(1, round(0.05 / dt)), dxm_every_s=0.5)
     cfg.update(kw)
@@ -228,7 +228,7 @@ def _setup_text(cfg: SimConfig) -> str:
 def fig20_24(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
     base = _base(quick)
     _say(progress, "figs 20-24: single, plain damping, NADF, Kd = 0")
-    si = run(replace(base, dynamics="single", hold_s=0.0), START_5)
+    si = run(replace(base, dynamics="single_integrator", hold_s=0.0), START_5)
     small_b = run(replace(base, b=0.5, Kd=0.0, stall_window_s=0.0), START_5)
     nadf = run(replace(base, b=2.0, Kd=150.0), START_5)
     kd0 = run(replace(base, b=2.0, Kd=0.0), START_5)
@@ -461,7 +461,7 @@ is twice the single-integrator lag.
 def fig31_35(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
     base = _base(quick, graph=None, eps_m=1.0, L=1)
     _say(progress, "figs 31-35: nearest-neighbour protocol")
-    si = run(replace(base, dynamics="single", hold_s=0.0), START_5)
+    si = run(replace(base, dynamics="single_integrator", hold_s=0.0), START_5)
     di = run(base, START_5)
     sat = run(replace(base, saturation=1.0), START_5)
     fig, axes = plt.subplots(2, 3, figsize=(13, 8))

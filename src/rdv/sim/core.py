@@ -23,38 +23,15 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from rdv.comms.config import ConfigError, field_float, field_int
+from rdv.kinds import KINDS, InitialPose, Kind, OdomRows
 from rdv.math import metrics
-from rdv.math.control import (
-    AircraftGains,
-    CarGains,
-    DoubleIntegratorGains,
-    aircraft_control_step,
-    aircraft_trim,
-    car_control,
-    double_integrator_control,
-)
-from rdv.math.dynamics import (
-    AC_GAMMA,
-    AC_LAMBDA,
-    AC_POS,
-    AC_PSI,
-    AC_V,
-    INTEGRATORS,
-    POSE_THETA,
-    POSE_XY,
-    CarParams,
-    PointMassAircraftParams,
-    car_step,
-    double_integrator_step,
-    pointmass_aircraft_step,
-    rk4_step,
-    saturate,
-    single_integrator_step,
-)
+from rdv.math.control import AircraftGains
+from rdv.math.dynamics import INTEGRATORS, CarParams, PointMassAircraftParams, rk4_step
 from rdv.math.guidance import check_positions, guidance_and_neighbours, swarm_guidance
 
 __all__ = [
@@ -72,16 +49,11 @@ __all__ = [
     "run",
 ]
 
-DYNAMICS = ("single", "double", "car", "pointmass_aircraft")
+# The kinds the simulator runs: those with a body it can integrate (rdv.kinds).
+DYNAMICS = tuple(name for name, kind in KINDS.items()
+                 if kind.body is not None and kind.sim_params is not None)
 LEADER_PATHS = ("linear", "sine")
-
-# Names of the control components each body records, and of its state columns.
-CONTROL_NAMES = {
-    "single": None,               # U = Uc, a velocity per axis: ("u_x", "u_y", ...)
-    "double": None,               # U, a force per unit mass per axis
-    "car": ("wheel_speed_radps", "steer_rad"),
-    "pointmass_aircraft": ("F_T_N", "F_N_N", "bank_rad"),
-}
+_OLD_NAMES = {"single": "single_integrator", "double": "double_integrator"}
 
 Graph = tuple[tuple[int, ...], ...]
 
@@ -110,8 +82,10 @@ class SimConfig:
                      leader, whose swarm is meant to keep moving).
     record_every     keep every k-th state for the trajectory (0: only first and last).
 
-    dynamics         "single" (Ẋ = Uc), "double" (Ẍ = U, eqs. 34-36), "car" (eqs. 47-50)
-                     or "pointmass_aircraft" (eqs. 57-64).
+    dynamics         the kind of every agent (rdv.kinds): "single_integrator" (Ẋ = Uc),
+                     "double_integrator" (Ẍ = U, eqs. 34-36), "car" (eqs. 47-50) or
+                     "pointmass_aircraft" (eqs. 57-64). Its body and controller are the
+                     ones the world and the agent processes use, with their state layout.
     b, Kd            double integrator: damping b (1/s) and NADF K_d (1/s; 0 = eq. 34).
     K1, K2           car: vc = K1·|Uc|, turn rate K2·wrap(arg Uc − θ) (eq. 50).
     saturation       single/double: per-component actuator limit |U_k| ≤ this (None: off).
@@ -135,6 +109,13 @@ class SimConfig:
     dxm_every_s      with a fixed graph or a delay the guidance does not yield d_xm for
                      free, so d_xm is evaluated every this many seconds of sim time and
                      held in between (0: every step).
+    control, body    the kind's own control and body parameters, as rdv.kinds parses a
+                     scenario's ``control`` and ``[world.bodies.<kind>]`` tables (None:
+                     made from b, Kd, K1, K2, saturation, drift, car, aircraft,
+                     aircraft_gains and airspeed_mps, which are then not used).
+    start            start poses, one per agent (a scenario's): they set N, M and each
+                     body's start state (kind.body.init), in place of n_agents, box_m,
+                     seed, init_path, heading_rad and run()'s initial state.
     """
 
     n_agents: int = 200
@@ -151,7 +132,7 @@ class SimConfig:
     integrator: str = "euler"
     stall_window_s: float = 20.0
     record_every: int = 0
-    dynamics: str = "single"
+    dynamics: str = "single_integrator"
     b: float = 2.0
     Kd: float = 0.0
     K1: float = 0.5
@@ -172,6 +153,9 @@ class SimConfig:
     aircraft_gains: AircraftGains = field(default_factory=AircraftGains)
     diverge_factor: float = 1e3
     dxm_every_s: float = 0.1
+    control: Any = None
+    body: Any = None
+    start: tuple[InitialPose, ...] | None = None
 
     def __post_init__(self) -> None:
         field_int(self.n_agents, "agents", min_value=1)
@@ -190,6 +174,9 @@ class SimConfig:
         if self.integrator not in INTEGRATORS:
             raise ConfigError("integrator", f"must be one of {sorted(INTEGRATORS)}, "
                               f"got {self.integrator!r}")
+        if self.dynamics in _OLD_NAMES:
+            raise ConfigError("dynamics", f"{self.dynamics!r} is now called "
+                              f"{_OLD_NAMES[self.dynamics]!r} (one name per kind everywhere)")
         if self.dynamics not in DYNAMICS:
             raise ConfigError("dynamics", f"must be one of {list(DYNAMICS)}, "
                               f"got {self.dynamics!r}")
@@ -215,27 +202,28 @@ class SimConfig:
         self._check_combinations()
 
     def _check_combinations(self) -> None:
-        dyn = self.dynamics
-        if self.integrator != "euler" and (dyn != "single" or self.delay_s > 0.0
+        dyn, kind = self.dynamics, self.kind
+        control = self.kind_params()[1]
+        if self.integrator != "euler" and (dyn != "single_integrator" or self.delay_s > 0.0
+                                           or self.body is not None
                                            or self.saturation is not None
                                            or self.drift is not None or self.leader_path):
             raise ConfigError("integrator", "rk4 is only for single integrators without "
                               "delay, saturation, drift or leader (the other runs are "
                               "sampled-data loops: the control is held over each step)")
-        if dyn in ("car", "pointmass_aircraft"):
-            for name, value in (("saturation", self.saturation), ("drift", self.drift)):
-                if value is not None:
-                    raise ConfigError(name, f"applies to single and double integrators, "
-                                      f"not to --dynamics {dyn}")
-        need = {"car": 2, "pointmass_aircraft": 3}.get(dyn)
-        if need is not None and self.dim is not None and self.dim != need:
-            raise ConfigError("dim", f"--dynamics {dyn} needs M = {need}, got {self.dim}")
-        if dyn == "pointmass_aircraft" and self.leader_path is not None:
-            raise ConfigError("leader-path", "is not supported for aircraft")
-        if dyn == "double" and self.dt_s * (self.b + self.Kd) >= 2.0:
-            raise ConfigError("dt", f"dt·(b + Kd) = {self.dt_s * (self.b + self.Kd):.3g} ≥ 2: "
-                              "the sampled damping would diverge; use dt < "
-                              f"{2.0 / (self.b + self.Kd):.3g} s")
+        for name, value in (("saturation", self.saturation), ("drift", self.drift)):
+            if value is not None and name not in kind.sim_knobs:
+                raise ConfigError(name, f"applies to single and double integrators, "
+                                  f"not to --dynamics {dyn}")
+        if self.dim is not None and self.dim not in kind.dims:
+            raise ConfigError("dim", f"--dynamics {dyn} needs M in {list(kind.dims)}, "
+                              f"got {self.dim}")
+        if kind.body.lead is None and self.leader_path is not None:
+            raise ConfigError("leader-path", f"is not supported for {dyn}")
+        if kind.check_period is not None:
+            kind.check_period(control, self.dt_s)
+        if self.start is not None and not self.start:
+            raise ConfigError("start", "needs at least one pose")
         if self.drift is not None:
             arr = np.asarray(self.drift, dtype=np.float64)
             if arr.ndim != 2 or not np.isfinite(arr).all():
@@ -247,14 +235,25 @@ class SimConfig:
                               f"{self.graph}")
 
     @property
+    def kind(self) -> Kind:
+        return KINDS[self.dynamics]
+
+    def kind_params(self) -> tuple[Any, Any]:
+        """(body, control) parameters of the kind: ``body`` and ``control`` when given,
+        else made from the flat parameters."""
+        body, control = self.kind.sim_params(self)
+        return (body if self.body is None else self.body,
+                control if self.control is None else self.control)
+
+    @property
     def default_dim(self) -> int:
-        return 3 if self.dynamics == "pointmass_aircraft" else 2
+        return 2 if 2 in self.kind.dims else self.kind.dims[0]
 
     @property
     def hold_time_s(self) -> float:
         if self.hold_s is not None:
             return self.hold_s
-        return 0.0 if self.dynamics == "single" else 2.0
+        return 0.0 if self.dynamics == "single_integrator" else 2.0
 
     @property
     def delay_steps(self) -> int:
@@ -358,10 +357,7 @@ class SimResult:
             "drift": c.drift is not None,
             "leader_path": c.leader_path,
         }
-        if c.dynamics == "double":
-            out.update(b=c.b, Kd=c.Kd)
-        if c.dynamics == "car":
-            out.update(K1=c.K1, K2=c.K2)
+        out.update(c.kind.describe(c.kind_params()[1]))
         if self.effort_m is not None and self.effort_m.size:
             out["max_control_effort"] = float(self.effort_m.max())
             out["max_control_command"] = float(self.command_max.max())
@@ -471,10 +467,19 @@ def resolve_graph(graph: str | Path | Graph | None, n: int) -> list[np.ndarray] 
 
 
 def initial_positions(config: SimConfig) -> np.ndarray:
-    """Uniform random positions in [0, box]^M from default_rng(seed), or the init file."""
-    need = {"car": 2, "pointmass_aircraft": 3}.get(config.dynamics)
+    """The start poses' positions, or the init file's, or uniform random positions in
+    [0, box]^M from default_rng(seed)."""
+    dims = config.kind.dims
+    if config.start is not None:
+        return check_positions(np.array([p.position for p in config.start], dtype=np.float64),
+                               "start")
     if config.init_path is not None:
-        return load_positions(Path(config.init_path), config.dim or need)
+        X = load_positions(Path(config.init_path), config.dim or
+                           (dims[0] if len(dims) == 1 else None))
+        if X.shape[1] not in dims:
+            raise ConfigError("init", f"{config.init_path}: has M = {X.shape[1]} columns; "
+                              f"{config.dynamics} needs M in {list(dims)}")
+        return X
     rng = np.random.default_rng(config.seed)
     return rng.uniform(0.0, config.box_m, size=(config.n_agents,
                                                 config.dim or config.default_dim))
@@ -499,173 +504,84 @@ def leader_state(config: SimConfig, start_m: np.ndarray, t_s: float
 
 
 # --------------------------------------------------------------------------- bodies
-# Each body holds its explicit state and wires one controller of agent.control to one
-# step function of world.dynamics. ``control(uc)`` returns (command, applied) (N, C).
 
 
-class _Body:
-    state_names: tuple[str, ...]
-    control_names: tuple[str, ...]
+class _Swarm:
+    """Every agent's body, as rows of its kind's state (rdv.kinds), commanded by the
+    kind's controller from each agent's own odometry and stepped by the kind's body: the
+    functions, and the state layout, of the world and the agent processes.
+    ``control(uc)`` returns (command, applied) (N, C)."""
 
-    def positions(self) -> np.ndarray: ...
-    def state(self) -> np.ndarray: ...
-    def control(self, uc: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-    def advance(self, command: np.ndarray, dt_s: float) -> None: ...
-    def drive(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None: ...
-
-
-def _axis_names(prefix: str, m: int) -> tuple[str, ...]:
-    axes = "xyz" if m <= 3 else [str(k) for k in range(m)]
-    return tuple(f"{prefix}_{a}" for a in axes[:m])
-
-
-class _Single(_Body):
-    def __init__(self, X: np.ndarray, config: SimConfig, drift: np.ndarray | None,
+    def __init__(self, config: SimConfig, states: np.ndarray,
                  field_uc: Callable[[np.ndarray], np.ndarray] | None) -> None:
-        self.X, self.sat, self.drift, self.field_uc = X, config.saturation, drift, field_uc
-        m = X.shape[1]
-        self.state_names = _axis_names("pos_m", m)
-        self.control_names = _axis_names("u_mps", m)
+        self.kind = config.kind
+        assert self.kind.body is not None
+        self.body = self.kind.body
+        self.body_params, self.control_params = config.kind_params()
+        self.states = states
+        self.control_state: Any = None
+        self.dt_s = config.dt_s
+        self.field_uc = field_uc          # rk4 (single integrators): Uc re-evaluated inside
+        m = self.positions().shape[1]
+        self.state_names = self.body.state_layout(m).columns
+        self.control_names = self.kind.command_layout(m).columns
+
+    def odometry(self) -> OdomRows:
+        if self._odometry_of is not self.states:
+            self._odometry = self.body.odometry(self.states, self.body_params)
+            self._odometry_of = self.states
+        return self._odometry
+
+    _odometry_of: np.ndarray | None = None
 
     def positions(self) -> np.ndarray:
-        return self.X
+        return self.odometry().positions
 
     def state(self) -> np.ndarray:
-        return self.X.copy()
+        return self.states.copy()
 
-    def control(self, uc):
-        return uc, saturate(uc, self.sat)
+    def control(self, uc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cmd, self.control_state = self.kind.control(uc, self.odometry(), self.control_params,
+                                                    self.control_state, self.dt_s)
+        return cmd, self.body.actuated(cmd, self.body_params)
 
-    def advance(self, command, dt_s):
-        if self.field_uc is not None:        # rk4: the guidance is re-evaluated inside
-            self.X = rk4_step(self.field_uc, self.X, dt_s, command)
+    def advance(self, command: np.ndarray, dt_s: float) -> None:
+        if self.field_uc is not None:
+            X = rk4_step(self.field_uc, self.positions(), dt_s, command)
+            self.states = np.concatenate([X, command], axis=1)
         else:
-            self.X = single_integrator_step(self.X, command, dt_s, saturation=self.sat,
-                                            drift=self.drift)
+            self.states = self.body.step(self.states, command, dt_s, self.body_params)
 
-    def drive(self, i, pos, vel):
-        self.X[i] = pos
-
-
-class _Double(_Body):
-    def __init__(self, X: np.ndarray, V: np.ndarray, config: SimConfig,
-                 drift: np.ndarray | None) -> None:
-        self.X, self.V, self.sat, self.drift = X, V, config.saturation, drift
-        self.gains = DoubleIntegratorGains(b=config.b, Kd=config.Kd)
-        m = X.shape[1]
-        self.state_names = _axis_names("pos_m", m) + _axis_names("vel_mps", m)
-        self.control_names = _axis_names("u_mps2", m)
-
-    def positions(self):
-        return self.X
-
-    def state(self):
-        return np.concatenate([self.X, self.V], axis=1)
-
-    def control(self, uc):
-        cmd = double_integrator_control(self.V, uc, self.gains)
-        return cmd, saturate(cmd, self.sat)
-
-    def advance(self, command, dt_s):
-        self.X, self.V = double_integrator_step(self.X, self.V, command, dt_s,
-                                                saturation=self.sat, drift=self.drift)
-
-    def drive(self, i, pos, vel):
-        self.X[i], self.V[i] = pos, vel
+    def drive(self, i: int, pos: np.ndarray, vel: np.ndarray) -> None:
+        assert self.body.lead is not None          # SimConfig rejects a leader otherwise
+        row = self.body.lead(self.states[i], pos, vel, self.body_params)
+        self.states = self.states.copy()
+        self.states[i] = row
 
 
-class _Car(_Body):
-    state_names = ("x_m", "y_m", "theta_rad")
-    control_names = CONTROL_NAMES["car"]
-
-    def __init__(self, pose: np.ndarray, config: SimConfig) -> None:
-        self.pose, self.params = pose, config.car
-        self.gains = CarGains(K1=config.K1, K2=config.K2)
-
-    def positions(self):
-        return self.pose[:, POSE_XY]
-
-    def state(self):
-        return self.pose.copy()
-
-    def control(self, uc):
-        wheel, steer = car_control(self.pose, uc, self.gains, self.params)
-        cmd = np.stack([wheel, steer], axis=1)
-        return cmd, cmd
-
-    def advance(self, command, dt_s):
-        self.pose = car_step(self.pose, command[:, 0], command[:, 1], dt_s, self.params)
-
-    def drive(self, i, pos, vel):
-        self.pose[i, POSE_XY] = pos
-        if np.hypot(vel[0], vel[1]) > 0.0:
-            self.pose[i, POSE_THETA] = math.atan2(vel[1], vel[0])
-
-
-class _Aircraft(_Body):
-    state_names = ("x_m", "y_m", "z_m", "v_mps", "gamma_rad", "psi_rad")
-    control_names = CONTROL_NAMES["pointmass_aircraft"]
-
-    def __init__(self, state: np.ndarray, U: np.ndarray, config: SimConfig) -> None:
-        self.s, self.U = state, U
-        self.params, self.gains = config.aircraft, config.aircraft_gains
-        self.dt_s = config.dt_s
-
-    def positions(self):
-        return self.s[:, AC_POS]
-
-    def state(self):
-        return self.s.copy()
-
-    def control(self, uc):
-        # The controller's state is U itself (eq. 62): integrate it over one period.
-        cmd = aircraft_control_step(self.s[:, AC_LAMBDA], self.U, uc, self.dt_s,
-                                    self.gains, self.params)
-        return cmd, cmd
-
-    def advance(self, command, dt_s):
-        self.U = command
-        self.s = pointmass_aircraft_step(self.s, command, dt_s, self.params)
-
-    def drive(self, i, pos, vel):  # pragma: no cover - rejected by SimConfig
-        raise NotImplementedError
-
-
-def _make_body(config: SimConfig, X: np.ndarray, initial_state: np.ndarray | None,
-               drift: np.ndarray | None, field_uc) -> _Body:
+def _start_states(config: SimConfig, X: np.ndarray, initial_state: np.ndarray | None
+                  ) -> np.ndarray:
+    """The bodies' start rows: from the start poses, or from positions X (N, M) and the
+    rest of the state (see :func:`run`)."""
     n, m = X.shape
-    dyn = config.dynamics
-    if dyn == "single":
-        return _Single(X, config, drift, field_uc if config.integrator == "rk4" else None)
-    if dyn == "double":
-        V = np.zeros((n, m)) if initial_state is None else _state_part(initial_state, (n, m))
-        return _Double(X, V.copy(), config, drift)
-    if dyn == "car":
-        if m != 2:
-            raise ConfigError("dim", f"cars move in the plane (M = 2); got M = {m}")
-        if initial_state is not None:
-            theta = _state_part(initial_state, (n,))
-        else:
-            theta = np.full(n, config.heading_rad)
-        return _Car(np.column_stack([X, theta]), config)
-    if m != 3:
-        raise ConfigError("dim", f"aircraft fly in 3-D (M = 3); got M = {m}")
-    if initial_state is not None:
-        lam = _state_part(initial_state, (n, 3))
-    else:
-        lam = np.column_stack([np.full(n, config.airspeed_mps), np.zeros(n),
-                               np.full(n, config.heading_rad)])
-    s = np.empty((n, 6))
-    s[:, AC_POS] = X
-    s[:, AC_V], s[:, AC_GAMMA], s[:, AC_PSI] = lam[:, 0], lam[:, 1], lam[:, 2]
-    return _Aircraft(s, aircraft_trim(lam, config.aircraft), config)
-
-
-def _state_part(arr: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    a = np.asarray(arr, dtype=np.float64)
-    if a.shape != shape or not np.isfinite(a).all():
-        raise ConfigError("initial-state", f"must be finite with shape {shape}; got {a.shape}")
-    return a.copy()
+    kind = config.kind
+    if m not in kind.dims:
+        raise ConfigError("dim", f"{config.dynamics} lives in M = {list(kind.dims)}; got "
+                          f"M = {m}")
+    body_params = config.kind_params()[0]
+    if config.start is not None:
+        return np.stack([kind.body.init(p, m, body_params) for p in config.start])
+    rest = None
+    if initial_state is not None and config.dynamics != "single_integrator":
+        rest = np.asarray(initial_state, dtype=np.float64)
+        if rest.shape[0] != n or not np.isfinite(rest).all():
+            raise ConfigError("initial-state", f"must be finite with one row per agent "
+                              f"({n}); got shape {rest.shape}")
+        rest = rest.copy()
+    try:
+        return kind.body.start(X, rest, config.heading_rad, body_params)
+    except (ValueError, IndexError) as err:
+        raise ConfigError("initial-state", f"does not fit {config.dynamics}: {err}") from None
 
 
 # --------------------------------------------------------------------------- guidance
@@ -740,7 +656,6 @@ def _diameter(pos: np.ndarray) -> float:
     return float(np.sqrt((diff * diff).sum(axis=-1)).max())
 
 
-
 def run(config: SimConfig, initial_m: np.ndarray | None = None,
         on_step: Callable[[StepInfo], None] | None = None, *,
         initial_state: np.ndarray | None = None) -> SimResult:
@@ -750,14 +665,14 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
     initial_m (N, M) start positions (default: :func:`initial_positions`).
     initial_state: the rest of each body's start state — velocities (N, M) for double
     integrators, headings θ (N,) for cars, λ = (v, γ, ψ) (N, 3) for aircraft — default
-    at rest / ``heading_rad`` / trimmed level flight at ``airspeed_mps``.
+    at rest / ``heading_rad`` / trimmed level flight at ``airspeed_mps`` (the kind's
+    ``body.start``). With ``config.start`` the poses give the whole start state instead.
     """
     X = initial_positions(config) if initial_m is None else check_positions(initial_m)
     X = X.copy()
     n, m = X.shape
     dt, eps, L, gain = config.dt_s, config.eps_m, config.L, config.gain
     nbrs = resolve_graph(config.graph, n)
-    drift = None
     if config.drift is not None:
         drift = np.asarray(config.drift, dtype=np.float64)
         if drift.shape[1] != m or drift.shape[0] not in (1, n):
@@ -771,7 +686,8 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
             return swarm_guidance(pos, eps, L, gain).uc
         return _heard_guidance(pos, pos, nbrs, eps, L, gain)
 
-    body = _make_body(config, X, initial_state, drift, field_uc)
+    body = _Swarm(config, _start_states(config, X, initial_state),
+                  field_uc if config.integrator == "rk4" else None)
     initial = body.positions().copy()
     history: deque[np.ndarray] = deque(maxlen=delay + 1)
 
