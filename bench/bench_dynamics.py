@@ -3,7 +3,7 @@
 Both run the same priority protocol (eq. 4, ε = 1 m, L = 1) on the same N uniform random
 starts for the same number of steps; runs alternate (single, double, single, ...) so both
 see the same machine state, and the medians of the per-step wall time are compared.
-Target (issue 4): double ≤ 2 × single at N = 2400.
+Target: double ≤ 2 × single at N = 2400.
 
     .venv/bin/python bench/bench_dynamics.py [--agents 2400] [--steps 100] [--repeats 5]
 """

@@ -5,7 +5,7 @@ with the inner loops and the full MAVLink output (HEARTBEAT, SYS_STATUS,
 GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ATTITUDE, VFR_HUD at 10 Hz of sim time, GPS and
 EXTENDED_SYS_STATE) sent over UDP to a sink that this script drains. The real-time factor
 is the bridge's own sim time / wall time of its stepping loop (from ``--stats-json``;
-start-up excluded, reported separately). Target (issue 5): ≥ 50× for one bridge.
+start-up excluded, reported separately). Target: ≥ 50× for one bridge.
 
     .venv/bin/python bench/bench_uav_bridge.py [--duration 300] [--repeats 3]
         [--backend jsbsim|pointmass] [--bridges 1 4]

@@ -37,7 +37,7 @@ def _stop(proc: subprocess.Popen, deadline_s: float = 10.0) -> None:
 
 @pytest.mark.timeout(240)
 def test_mixed_kinds_converge_with_rdv_up(tmp_path):
-    """The issue's check: `rdv up mixed` (10 processes plus the world) converges."""
+    """`rdv up mixed` (10 processes plus the world) converges."""
     import json
 
     out = tmp_path / "up.json"

@@ -9,12 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from rdv.agent.core import AgentCore, AgentParams, sequence_gap
+from rdv.agent.core import AgentCore, sequence_gap
 from rdv.agent.node import put_message
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentConfig, ImpairmentUpdate
 from rdv.comms.messages import TOOL_ID, WORLD_ID, Beacon, Netem, Odometry
 from rdv.math.guidance import guidance_and_neighbours
+from rdv.scenario import AgentParams
 
 pytestmark = pytest.mark.unit
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -168,16 +167,6 @@ def test_bad_options(kwargs):
 def test_loopback_detection():
     assert endpoints_are_loopback(["tcp/127.0.0.1:1", "tcp/[::1]:2", "tcp/localhost:3"])
     assert not endpoints_are_loopback(["tcp/10.0.0.1:7447"])
-
-
-def test_only_comms_session_imports_zenoh():
-    pattern = re.compile(r"^\s*(import zenoh|from zenoh)", re.M)
-    offenders = []
-    src = ROOT / "src" / "rdv"
-    for path in src.rglob("*.py"):
-        if pattern.search(path.read_text()) and path != src / "comms" / "session.py":
-            offenders.append(str(path.relative_to(ROOT)))
-    assert offenders == []
 
 
 def test_pure_and_config_modules_do_not_load_zenoh():

@@ -70,7 +70,7 @@ def test_double_integrator_entries_equal_the_simulator_bit_for_bit():
 
 def test_mixed_kinds_converge_in_lockstep():
     """Four double integrators, three cars and three single integrators, agents at
-    20 Hz, world at 100 Hz: the issue's mixed run, without processes."""
+    20 Hz, world at 100 Hz: the mixed run of rdv up mixed, without processes."""
     rng = np.random.default_rng(8)
     kinds = ["double_integrator"] * 4 + ["car"] * 3 + ["single_integrator"] * 3
     starts = rng.uniform(0.0, 6.0, size=(10, 2))

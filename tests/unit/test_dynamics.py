@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -166,15 +164,6 @@ def test_aircraft_thrust_accelerates_and_guards_hold():
     U[0, U_FN] = 1e6                                             # huge lift: γ clamped
     s3 = pointmass_aircraft_step(s, U, 1.0, p)
     assert abs(s3[0, AC_GAMMA]) <= p.gamma_limit_rad + 1e-12
-
-
-def test_pure_modules_import_no_middleware():
-    code = ("import sys, rdv.math.dynamics, rdv.math.control; "
-            "bad = [m for m in ('zenoh', 'pymavlink', 'jsbsim', 'rerun') if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=60)
-    assert res.returncode == 0, res.stdout + res.stderr
 
 
 def test_params_validate():

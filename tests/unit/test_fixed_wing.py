@@ -31,6 +31,7 @@ from rdv.math.dynamics import flight_velocity
 from rdv.math.guidance import guidance_and_neighbours
 from rdv.math.metrics import enclosing_circle, orbit_convergence
 from rdv.scenario import load_scenario
+from rdv.world.core import world_params
 
 FIXED_WING = KINDS["fixed_wing"]
 _fw_params = FIXED_WING.control_params
@@ -320,7 +321,7 @@ def test_shipped_aircraft_scenario():
     s = load_scenario("aircraft")
     assert len(s.vehicle_agents) == 4 and s.geodetic_origin is not None
     assert s.loiter_radius_m == pytest.approx(441.4, abs=0.1)
-    assert s.world_params().bodies == ()                   # the world keeps only the clock
+    assert world_params(s).bodies == ()                   # the world keeps only the clock
     assert all(a.vehicle.aircraft == "c172x" and a.vehicle.backend == "jsbsim"
                for a in s.agents)
     P = np.array([a.pose.position for a in s.agents])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import numpy as np
@@ -91,21 +90,3 @@ def test_path_lengths_and_travel_stats():
     np.testing.assert_allclose(stats.meeting_point_m, [2.0, 1.0])
     np.testing.assert_allclose(stats.centroid_initial_m, [0.5, 0.5])
     assert stats.offset_m == pytest.approx(np.hypot(1.5, 0.5))
-
-
-PURE = ["src/rdv/math/guidance.py", "src/rdv/math/kernels.py", "src/rdv/math/control.py",
-        "src/rdv/math/dynamics.py", "src/rdv/math/metrics.py", "src/rdv/math/geodesy.py"]
-FORBIDDEN = {"zenoh", "pymavlink", "jsbsim", "rerun", "socket", "msgpack"}
-
-
-@pytest.mark.parametrize("rel", PURE)
-def test_pure_modules_import_no_middleware(rel):
-    path = ROOT / rel
-    tree = ast.parse(path.read_text())
-    imported = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            imported |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            imported.add(node.module.split(".")[0])
-    assert not imported & FORBIDDEN, f"{rel} imports {imported & FORBIDDEN}"

@@ -11,6 +11,7 @@ import pytest
 from rdv.cli import main as rdv
 from rdv.comms.config import ConfigError
 from rdv.scenario import find_scenario, load_scenario, shipped_scenarios
+from rdv.world.core import world_params
 
 pytestmark = pytest.mark.unit
 
@@ -58,7 +59,7 @@ def test_fields_defaults_and_overrides(tmp_path):
     assert (a1.params.eps_m, a1.params.L, a1.params.gains) == (2.0, 2, (1.0, 0.5))
     assert a1.join_at_s == 2.5 and a1.pose.position == (3.0, 4.0)
     assert s.metrics_eps_m == 0.5 and math.isinf(s.impairment.range_m)
-    wp = s.world_params()
+    wp = world_params(s)
     assert wp.bodies[1].join_at_s == 2.5 and wp.dim == 2
 
 

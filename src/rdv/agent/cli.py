@@ -15,13 +15,12 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from rdv.agent.core import AgentParams
 from rdv.agent.node import RX_PERIOD_S
 from rdv.comms import keys
 from rdv.comms.config import ConfigError, parse_origin
 from rdv.comms.proc import parent_pid_from_env
 from rdv.comms.session import add_session_arguments, identity_of, options_from_args
-from rdv.scenario import load_scenario
+from rdv.scenario import AgentParams, load_scenario
 
 __all__ = ["add_arguments", "config_from_args", "main"]
 

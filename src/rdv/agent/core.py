@@ -19,27 +19,24 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from rdv.agent.neighbours import NeighbourTable
-from rdv.comms.config import ConfigError, field_float, field_int
-from rdv.comms.impairment import DelayLine, ImpairmentConfig, LinkImpairment
+from rdv.comms.impairment import DelayLine, LinkImpairment
 from rdv.comms.messages import AgentStatus, Beacon, Command, Links, Netem, Odometry
 from rdv.kinds import KINDS, OdomView
 from rdv.math.guidance import guidance_and_neighbours
+from rdv.scenario.agent import AgentParams
 
-__all__ = ["Actions", "AgentCore", "AgentParams"]
+__all__ = ["Actions", "AgentCore"]
 
 _T_TOL = 1e-6          # sim-time tolerance when comparing stamps on the world's tick grid
 _LATENCY_CAP = 20_000  # latency samples kept per status period
 _REORDER_WINDOW = 64   # a message more than this many seq numbers back is not just late
 _MAX_GAP = 1 << 16     # a longer jump forward is a resync (a sender's bug), not loss
-
-
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0     # id · 0.618… mod 1 spreads ids over [0, 1)
 
 
 SeqState = tuple[int, int | None]   # (newest sequence number, restart candidate)
@@ -78,82 +75,6 @@ def next_instant(now: float, phase: float, period: float, tol_s: float = _T_TOL)
     one is a whole period on."""
     k = math.floor((now + tol_s - phase) / period)
     return phase + (k + 1) * period
-
-
-@dataclass(frozen=True)
-class AgentParams:
-    """Everything one agent needs. Lengths in metres, times in sim seconds, rates in Hz.
-
-    eps_m, L, gains   ε, L and a_ij of eq. 4 (gains: one value, or one per rank 1..L).
-    rate_hz           beacon rate (the issue's --rate).
-    control_rate_hz   guidance + command rate; None means the beacon rate. Must be ≥ it.
-    stale_s           a table entry older than this (sim time) is dropped.
-    status_rate_hz    status messages per sim second.
-    max_future_s      beacons stamped further than this ahead of the agent's clock are
-                      absurd and rejected.
-    control           the kind's control table (see rdv.kinds).
-    impairment        the receive-path impairment at start (the scenario's).
-    phase_s           the agent acts (guidance, command, beacon) at t = phase_s + k·T,
-                      T the control period; None spreads the agents over the period by
-                      id (golden-ratio sequence), so a swarm's beacons do not all leave
-                      in one instant and every receiver drains them as they come rather
-                      than in one burst of N − 1.
-    """
-
-    agent_id: int
-    kind: str = "single_integrator"
-    eps_m: float = 1.0
-    L: int = 1
-    gains: tuple[float, ...] = (1.0,)
-    rate_hz: float = 10.0
-    control_rate_hz: float | None = None
-    stale_s: float = 2.0
-    status_rate_hz: float = 2.0
-    max_future_s: float = 5.0
-    control: tuple[tuple[str, Any], ...] = ()
-    impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
-    phase_s: float | None = None
-
-    def __post_init__(self) -> None:
-        field_int(self.agent_id, "id", min_value=0, max_value=2**31 - 1)
-        if self.kind not in KINDS:
-            raise ConfigError("kind", f"unknown kind {self.kind!r}; this build has "
-                              f"{', '.join(sorted(KINDS))}")
-        field_float(self.eps_m, "eps", min_value=0.0)
-        field_int(self.L, "L", min_value=1)
-        if not isinstance(self.gains, tuple) or len(self.gains) not in (1, self.L):
-            raise ConfigError("gains", f"must be one value or L = {self.L} values, "
-                              f"got {self.gains!r}")
-        for g in self.gains:
-            field_float(g, "gains", min_value=0.0, min_exclusive=True)
-        field_float(self.rate_hz, "rate", min_value=0.0, min_exclusive=True, max_value=1000.0)
-        if self.control_rate_hz is not None:
-            field_float(self.control_rate_hz, "control_rate", min_value=self.rate_hz,
-                        max_value=1000.0)
-        field_float(self.stale_s, "stale", min_value=0.0, min_exclusive=True)
-        field_float(self.status_rate_hz, "status_rate", min_value=0.0, min_exclusive=True)
-        field_float(self.max_future_s, "max_future", min_value=0.0)
-        if not isinstance(self.impairment, ImpairmentConfig):
-            raise ConfigError("impairment", "must be an ImpairmentConfig")
-        KINDS[self.kind].control_params(dict(self.control))
-        if self.phase_s is not None:
-            field_float(self.phase_s, "phase", min_value=0.0)
-
-    @property
-    def control_period_s(self) -> float:
-        return 1.0 / (self.control_rate_hz or self.rate_hz)
-
-    @property
-    def control_phase_s(self) -> float:
-        """φ in [0, T): the offset of this agent's control instants φ + k·T."""
-        T = self.control_period_s
-        if self.phase_s is not None:
-            return math.fmod(self.phase_s, T)
-        return math.fmod(self.agent_id * _GOLDEN, 1.0) * T
-
-    @property
-    def beacon_period_s(self) -> float:
-        return 1.0 / self.rate_hz
 
 
 @dataclass

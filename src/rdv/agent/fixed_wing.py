@@ -31,15 +31,16 @@ import queue
 import time
 from dataclasses import dataclass, field, replace
 
-from rdv.agent.core import AgentCore, AgentParams
+from rdv.agent.core import AgentCore
 from rdv.agent.node import FINAL_LINGER_S, on_beacon, put_message
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.messages import MAX_ABS_POSITION_M, Netem, Odometry
-from rdv.comms.proc import SourceLog, install_stop_signals, parent_alive
+from rdv.comms.proc import CountLog, SourceLog, install_stop_signals, parent_alive
 from rdv.comms.session import Bus, SessionOptions
 from rdv.math.control import ned_velocity_setpoint
 from rdv.math.geodesy import GeodeticPoint
+from rdv.scenario import AgentParams
 
 __all__ = ["FixedWingConfig", "odometry_from_telemetry", "run"]
 
@@ -48,7 +49,6 @@ log = logging.getLogger("rdv.agent.fixed_wing")
 _BEACON, _ALIVE, _NETEM, _STOP = range(4)
 _SILENT_WALL_S = 3.0
 _GUIDED_RETRY_S = 2.0   # vehicle seconds between requests for GUIDED after a refusal
-_FAILED_STEPS = [0]     # control steps that raised (logged at 1, 10, 100, ...)
 
 
 @dataclass(frozen=True)
@@ -127,6 +127,7 @@ def run(config: FixedWingConfig) -> int:
     bad_beacon = SourceLog(log, "bad beacon")
     bad_netem = SourceLog(log, "bad netem")
     bad_telemetry = 0
+    failed_steps = CountLog(log, "agent %d: control step failed (%d so far): %s", i)
     link = VehicleLink(config.mavlink, origin=config.origin,
                        setpoint_rate_hz=config.setpoint_rate_hz,
                        signing_key=config.signing_key)
@@ -231,7 +232,8 @@ def run(config: FixedWingConfig) -> int:
                     # One number per usable fix: unusable ones are counted apart, and
                     # fixes the link replaced between polls are not odometry missed.
                     odom_seq += 1
-                    sent = _act(core, odom, link, pub_beacon, pub_links, pub_status)
+                    sent = _act(core, odom, link, pub_beacon, pub_links, pub_status,
+                                failed_steps)
                     if sent and not guided and t_fix >= next_guided_try_t:
                         guided = _enter_guided(link, i)
                         if not guided:      # not ready yet, or no answer: ask again later
@@ -282,15 +284,13 @@ def _enter_guided(link, agent_id: int) -> bool:
     return True
 
 
-def _act(core: AgentCore, odom: Odometry, link, pub_beacon, pub_links, pub_status) -> bool:
+def _act(core: AgentCore, odom: Odometry, link, pub_beacon, pub_links, pub_status,
+         failed_steps: CountLog) -> bool:
     """One odometry through the core; publish; stream the setpoint. True if one was set."""
     try:
         out = core.on_odometry(odom)
     except (ValueError, FloatingPointError) as err:     # never fatal: skip this sample
-        _FAILED_STEPS[0] += 1
-        if _FAILED_STEPS[0] in (1, 10, 100, 1000, 10000):
-            log.warning("agent %d: control step failed (%d so far): %s", core.id,
-                        _FAILED_STEPS[0], err)
+        failed_steps(err)
         return False
     for pub, msg in ((pub_beacon, out.beacon), (pub_links, out.links),
                      (pub_status, out.status)):

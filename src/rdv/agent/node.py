@@ -38,12 +38,13 @@ import queue
 import time
 from dataclasses import dataclass, field
 
-from rdv.agent.core import Actions, AgentCore, AgentParams
+from rdv.agent.core import Actions, AgentCore
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.messages import Beacon, Message, Netem, Odometry
 from rdv.comms.proc import SourceLog, install_stop_signals, parent_alive
 from rdv.comms.session import CONTROL, Bus, Publisher, SessionOptions
+from rdv.scenario import AgentParams
 
 __all__ = ["AgentProcessConfig", "run"]
 

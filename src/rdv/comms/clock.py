@@ -6,6 +6,9 @@ world sends (odometry, clock); every delay, timeout and staleness is in sim seco
 
 ``Pacer`` maps ticks to wall-clock deadlines for ``--speed K`` (K sim seconds per wall
 second). It is pure arithmetic over a wall time the caller passes in.
+
+(How far a vehicle's flight model may run, on its own pace or following this clock over
+Zenoh, is the bridge's business: :mod:`rdv.uav_bridge.clock`.)
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """Process plumbing shared by every ``rdv`` process (no Zenoh, no numpy).
 
 * :class:`SourceLog`: log a problem once per source, count every occurrence;
+* :class:`CountLog`: count a recurring problem, log it at the 1st, 10th, 100th, ...;
 * :func:`install_stop_signals`: SIGINT/SIGTERM become a stop item on the inbox;
 * :func:`parent_alive` / :func:`parent_pid_from_env`: children of ``rdv up`` exit when
   their launcher is gone (``RDV_PARENT_PID``), so a killed launcher leaves no orphans;
@@ -15,8 +16,8 @@ import queue
 import signal
 import sys
 
-__all__ = ["PARENT_ENV", "SourceLog", "configure_logging", "install_stop_signals",
-           "parent_alive", "parent_pid_from_env"]
+__all__ = ["PARENT_ENV", "CountLog", "SourceLog", "configure_logging",
+           "install_stop_signals", "parent_alive", "parent_pid_from_env"]
 
 PARENT_ENV = "RDV_PARENT_PID"
 
@@ -39,6 +40,26 @@ class SourceLog:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+class CountLog:
+    """Count a recurring problem; log it at the 1st, 10th, 100th, ... occurrence.
+
+    ``message`` is a logging format whose last two arguments are the count so far and
+    the detail given to the call."""
+
+    def __init__(self, logger: logging.Logger, message: str, *args: object) -> None:
+        self.logger = logger
+        self.message = message
+        self.args = args
+        self.count = 0
+        self._next_logged = 1
+
+    def __call__(self, detail: object) -> None:
+        self.count += 1
+        if self.count == self._next_logged:
+            self._next_logged *= 10
+            self.logger.warning(self.message, *self.args, self.count, detail)
 
 
 def install_stop_signals(inbox: queue.SimpleQueue, tag: int) -> None:

@@ -5,6 +5,7 @@ world's rules, the impairment and when it has converged, loaded from TOML.
 the shipped ones are in ``rdv/scenario/scenarios/``.
 """
 
+from rdv.scenario.agent import AgentParams
 from rdv.scenario.loader import (
     SCENARIO_DIR,
     AgentSpec,
@@ -18,6 +19,6 @@ from rdv.scenario.loader import (
     shipped_scenarios,
 )
 
-__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "VehicleSpec",
+__all__ = ["SCENARIO_DIR", "AgentParams", "AgentSpec", "Convergence", "Scenario", "VehicleSpec",
            "WorldSettings", "find_scenario", "load_scenario", "parse_scenario",
            "shipped_scenarios"]

@@ -89,14 +89,13 @@ from typing import Any
 
 import numpy as np
 
-from rdv.agent.core import AgentParams
 from rdv.comms.config import ConfigError, field_float, field_int, geodetic_origin
 from rdv.comms.impairment import GilbertElliott, ImpairmentConfig
 from rdv.comms.messages import MAX_ABS_POSITION_M
 from rdv.kinds import KINDS, InitialPose
 from rdv.kinds.fixed_wing import VEHICLE_BACKENDS, VehicleSpec
 from rdv.math.geodesy import GeodeticPoint
-from rdv.world.core import BodyInit, WorldParams
+from rdv.scenario.agent import AgentParams
 
 __all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "VehicleSpec",
            "WorldSettings", "find_scenario", "load_scenario", "parse_scenario",
@@ -185,20 +184,6 @@ class Scenario:
         if self.convergence.eps_m is not None:
             return self.convergence.eps_m
         return min((a.params.eps_m for a in self.agents), default=0.0)
-
-    def world_params(self, speed: float | None = None, max_time_s: float | None = None
-                     ) -> WorldParams:
-        w = self.world
-        return WorldParams(
-            dim=self.dim,
-            bodies=tuple(BodyInit(a.agent_id, a.params.kind, a.pose, a.join_at_s)
-                         for a in self.agents if a.params.kind not in VEHICLE_KINDS),
-            dt_s=w.dt_s, speed=w.speed if speed is None else speed,
-            odom_rate_hz=w.odom_rate_hz, clock_rate_hz=w.clock_rate_hz,
-            metrics_rate_hz=w.metrics_rate_hz, command_timeout_s=w.command_timeout_s,
-            lockstep_deadline_wall_s=w.lockstep_deadline_wall_s,
-            start_timeout_wall_s=w.start_timeout_wall_s, metrics_eps_m=self.metrics_eps_m,
-            body_params=w.body_params, max_time_s=max_time_s)
 
 
 # --------------------------------------------------------------------------- loading

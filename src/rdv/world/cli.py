@@ -34,12 +34,13 @@ def config_from_args(args: argparse.Namespace):
     from dataclasses import replace
 
     from rdv.scenario import load_scenario
+    from rdv.world.core import world_params
     from rdv.world.node import WorldConfig
 
     scn = load_scenario(args.scenario)
     if args.speed is not None and not (args.speed >= 0.0):
         raise ConfigError("--speed", f"must be ≥ 0, got {args.speed}")
-    params = scn.world_params(speed=args.speed, max_time_s=args.max_time)
+    params = world_params(scn, speed=args.speed, max_time_s=args.max_time)
     if args.quorum is not None:
         if args.quorum < 0:
             raise ConfigError("--quorum", f"must be ≥ 0, got {args.quorum}")

@@ -29,8 +29,9 @@ from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.messages import Command
 from rdv.kinds import KINDS, Body, InitialPose, Kind, OdomRows
 from rdv.math import metrics
+from rdv.scenario import Scenario
 
-__all__ = ["BODIES", "BodyInit", "WorldCore", "WorldParams"]
+__all__ = ["BODIES", "BodyInit", "WorldCore", "WorldParams", "world_params"]
 
 # The kinds whose bodies the world integrates (the others fly MAVLink vehicles).
 BODIES: dict[str, Kind] = {name: kind for name, kind in KINDS.items() if kind.body is not None}
@@ -111,6 +112,23 @@ class WorldParams:
     def every(self, rate_hz: float) -> int:
         """Ticks between two events at ``rate_hz`` (at least 1)."""
         return max(1, round(1.0 / (rate_hz * self.dt_s)))
+
+
+def world_params(scn: Scenario, *, speed: float | None = None,
+                 max_time_s: float | None = None) -> WorldParams:
+    """The world's rules for a scenario: its bodies (not the agents that fly MAVLink
+    vehicles) and its [world] settings; ``speed`` overrides the scenario's."""
+    w = scn.world
+    return WorldParams(
+        dim=scn.dim,
+        bodies=tuple(BodyInit(a.agent_id, a.params.kind, a.pose, a.join_at_s)
+                     for a in scn.agents if a.params.kind in BODIES),
+        dt_s=w.dt_s, speed=w.speed if speed is None else speed,
+        odom_rate_hz=w.odom_rate_hz, clock_rate_hz=w.clock_rate_hz,
+        metrics_rate_hz=w.metrics_rate_hz, command_timeout_s=w.command_timeout_s,
+        lockstep_deadline_wall_s=w.lockstep_deadline_wall_s,
+        start_timeout_wall_s=w.start_timeout_wall_s, metrics_eps_m=scn.metrics_eps_m,
+        body_params=w.body_params, max_time_s=max_time_s)
 
 
 @dataclass
