@@ -341,7 +341,7 @@ class _State:
     clock_started_wall: float | None = None    # when the sim clock first moved
     stopped_wall: float | None = None
     beacons: dict[int, Beacon] = field(default_factory=dict)   # fixed-wing agents' latest
-    orbit: Any = None                          # world.metrics.OrbitCheck, latest
+    orbit: Any = None                          # rdv.math.metrics.OrbitCheck, latest
     orbit_below_since: float | None = None
     orbit_t: float = 0.0                       # the oldest of the aircraft's latest beacons
     orbit_radii_range: tuple[float, float] | None = None   # over the current hold
@@ -807,7 +807,7 @@ def _check_orbits(st: _State, scn: Scenario, expected: set[int]) -> None:
 
 def _orbit_radii(st: _State, scn: Scenario) -> dict[str, Any]:
     """How the aircraft orbit, from their last beacons: each one's orbit centre
-    (agent.control.orbit_centres), their spread, and each aircraft's distance from the
+    (rdv.math.control.orbit_centres), their spread, and each aircraft's distance from the
     mean orbit centre (≈ R when they orbit one point)."""
     from rdv.math.control import orbit_centres
 

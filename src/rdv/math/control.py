@@ -155,7 +155,7 @@ def double_integrator_control(vel_mps: np.ndarray, uc: np.ndarray,
 
     vel_mps Ẋ_i (N, M) m/s (the agent's own velocity), uc Uc_i (N, M) m/s (its guidance;
     Uc is a velocity but enters as a force per unit mass with unit gain, as in eq. 34).
-    Saturation and drift belong to the body (world.dynamics.double_integrator_step).
+    Saturation and drift belong to the body (rdv.math.dynamics.double_integrator_step).
     """
     v, single = _rows(vel_mps, "vel_mps")
     u, _ = _rows(uc, "uc", v.shape[1])
@@ -207,7 +207,7 @@ def car_inverse(v_mps: np.ndarray, omega_radps: np.ndarray, model: CarParams
     """U = Q⁻¹(λ) (eq. 49): rear-wheel speed ω_h (N,) rad/s and steering φ (N,) rad.
 
     **Erratum (eq. 48).** The printed ω = r·Ln·ω_h·tan φ is not dimensionally consistent
-    (m·rad/s); the kinematic bicycle gives ω = v·tan φ / Ln (world.dynamics.car_rates).
+    (m·rad/s); the kinematic bicycle gives ω = v·tan φ / Ln (rdv.math.dynamics.car_rates).
     Its inverse is ω_h = v/r and tan φ = Ln·ω / v, i.e. φ = atan2(Ln·ω, v). (The printed
     φ = atan(Δθ / (Ln·vc/r)) inherits the same slip.) atan2 with v ≥ 0 gives
     φ ∈ [−π/2, π/2] and no division by v: at v = 0 a turn demand saturates the steering.

@@ -68,7 +68,7 @@ is ENU (counter-clockwise from east). Extra keys, also in [agent_defaults]:
 ``aircraft`` (JSBSim model, default "c172x"), ``airspeed`` (start TAS m/s, default the
 control's cruise_mps), ``backend`` ("jsbsim" or "pointmass"). Every fixed-wing agent
 must share one loiter radius. Convergence for them: every aircraft within R + δ of one
-common centre (world.metrics.orbit_convergence), held for ``hold``.
+common centre (rdv.math.metrics.orbit_convergence), held for ``hold``.
 
     [random_agents]               # ... and/or generated ones (after the explicit ones)
     count = 30

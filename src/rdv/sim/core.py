@@ -592,7 +592,7 @@ def _heard_guidance(X: np.ndarray, heard: np.ndarray, nbrs: list[np.ndarray] | N
     """Uc_i for every agent from what it hears: own position X[i], the others' positions
     as heard (``heard``, possibly delayed), restricted to the graph neighbours if any.
 
-    Exactly the agent process's computation (agent.guidance.guidance_and_neighbours on
+    Exactly the agent process's computation (rdv.math.guidance.guidance_and_neighbours on
     its neighbour table), one agent at a time. The fast path for a graph in which each
     agent follows exactly one other (the Fig. 19 cycle) evaluates the same expression,
     a·(X_j − X_i), for all rows at once; a unit test checks it is bit-identical.
@@ -623,7 +623,7 @@ _SMALL_N = 16
 def _small_swarm_guidance(X: np.ndarray, eps: float, L: int, gain: float
                           ) -> tuple[np.ndarray, np.ndarray]:
     """swarm_guidance(X).uc and .distances[:, 0] for a handful of agents, by the one-agent
-    form (agent.guidance.guidance_and_neighbours on each agent's table of all others),
+    form (rdv.math.guidance.guidance_and_neighbours on each agent's table of all others),
     which the guidance module guarantees equal bit for bit, and which is much cheaper
     than the whole-swarm form's set-up at this size. The first neighbour's distance is
     computed as the guidance module does (squares summed in dimension order, then sqrt).

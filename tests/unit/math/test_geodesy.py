@@ -1,4 +1,4 @@
-"""WGS-84 geodetic ↔ ECEF ↔ local NED/ENU (uav_bridge.geodesy)."""
+"""WGS-84 geodetic ↔ ECEF ↔ local NED/ENU (rdv.math.geodesy)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The companion link (uav_bridge.link): telemetry → SI, and the setpoint stream schedule.
+"""The companion link (rdv.mavlink.link): telemetry → SI, and the setpoint stream schedule.
 
 A stand-in vehicle endpoint on loopback feeds the link real MAVLink packets.
 """

@@ -1,4 +1,4 @@
-"""The pymavlink adapter (uav_bridge.mavlink_io): URLs, keys, robust decoding, signing.
+"""The pymavlink adapter (rdv.mavlink.io): URLs, keys, robust decoding, signing.
 
 Two endpoints talk over loopback UDP inside the test process.
 """

@@ -1,4 +1,4 @@
-"""SI ↔ MAVLink scalings and attitude conversions (uav_bridge.wire)."""
+"""SI ↔ MAVLink scalings and attitude conversions (rdv.mavlink.wire)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""rdv/deploy/rerun_log.py against the real Rerun SDK: frames of a mixed ground/air swarm go
+"""rdv/monitor/rerun_log.py against the real Rerun SDK: frames of a mixed ground/air swarm go
 to the right entities (map for the ground, 3-D with attitude for the aircraft), and the
 file reads back with Rerun's own reader."""
 

@@ -28,7 +28,7 @@ from rdv.comms.session import (
 )
 
 pytestmark = pytest.mark.unit
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def parse(argv):
