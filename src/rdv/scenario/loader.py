@@ -20,7 +20,7 @@ Format (every key optional except the agents; units: m, s, Hz)::
     command_timeout = 0.5         # failsafe: zero command when the latest is older
     lockstep_deadline = 2.0       # wall s to wait for one agent's command in lockstep
     start_timeout = 60.0          # wall s to wait for the agents to join
-    [world.bodies.double_integrator]   # per-kind body parameters (when the kind has any)
+    [world.bodies.double_integrator]   # per-kind body parameters (the kinds: rdv/kinds/)
 
     [convergence]
     delta = 0.1                   # δ: converged when the diameter ≤ δ ...
