@@ -8,6 +8,7 @@ import json
 import sys
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,46 +27,54 @@ from rdv.sim.core import (
 )
 from rdv.sim.scenario import config_from_scenario
 
-# Flags a scenario decides (rdv sim --scenario): given with one, they are an error.
-_SCENARIO_FLAGS = ("agents", "dim", "box", "eps", "L", "gain", "dt", "delta", "seed", "init",
-                   "dynamics", "b", "Kd", "K1", "K2", "saturation", "drift", "heading",
-                   "airspeed", "hold")
+# Each flag sets the SimConfig field it names; only the flags given reach the config (their
+# defaults are SimConfig's). The first ones are what a scenario decides (rdv sim --scenario).
+_FIELDS = {"agents": "n_agents", "dim": "dim", "box": "box_m", "eps": "eps_m", "L": "L",
+           "gain": "gain", "dt": "dt_s", "delta": "delta_m", "seed": "seed", "init": "init_path",
+           "dynamics": "dynamics", "b": "b", "Kd": "Kd", "K1": "K1", "K2": "K2",
+           "saturation": "saturation", "drift": "drift", "hold": "hold_s",
+           "heading": "heading_rad", "airspeed": "airspeed_mps",
+           "max_steps": "max_steps", "integrator": "integrator", "stall_window": "stall_window_s",
+           "delay": "delay_s", "graph": "graph", "leader_path": "leader_path",
+           "leader_speed": "leader_speed_mps", "leader_amplitude": "leader_amplitude_m",
+           "leader_period": "leader_period_s"}
+_SCENARIO_FLAGS = tuple(_FIELDS)[:list(_FIELDS).index("max_steps")]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     d = SimConfig()
+    p.argument_default = argparse.SUPPRESS           # a flag not given sets nothing
     p.add_argument("--scenario", default=None, metavar="FILE|NAME",
                    help="take the agents, their kind, ε, L, gain, control and body "
                         "parameters, start poses, dt and convergence from a scenario (as "
                         "rdv up does); says what of it the simulator leaves out")
-    p.add_argument("--agents", type=int, default=None, metavar="N",
+    p.add_argument("--agents", type=int, metavar="N",
                    help=f"number of agents (default {d.n_agents})")
-    p.add_argument("--dim", type=int, default=None, metavar="M",
+    p.add_argument("--dim", type=int, metavar="M",
                    help="dimension of the space (default 2, or the --init file's M)")
-    p.add_argument("--box", type=float, default=None, metavar="SIZE",
+    p.add_argument("--box", type=float, metavar="SIZE",
                    help=f"side of the start box [0, SIZE]^M, metres (default {d.box_m:g})")
-    p.add_argument("--eps", type=float, default=None, metavar="E",
+    p.add_argument("--eps", type=float, metavar="E",
                    help=f"ε, radius of the priority zone, metres (0: conventional protocol; "
                         f"default {d.eps_m:g})")
-    p.add_argument("--L", type=int, default=None,
-                   help=f"number of priority neighbours (default {d.L})")
-    p.add_argument("--gain", type=float, default=None, metavar="A",
+    p.add_argument("--L", type=int, help=f"number of priority neighbours (default {d.L})")
+    p.add_argument("--gain", type=float, metavar="A",
                    help=f"gain a_ij, 1/s (default {d.gain:g})")
-    p.add_argument("--dt", type=float, default=None, metavar="DT",
-                   help=f"time step, s (default {d.dt_s:g})")
-    p.add_argument("--delta", type=float, default=None, metavar="D",
+    p.add_argument("--dt", type=float, metavar="DT", help=f"time step, s (default {d.dt_s:g})")
+    p.add_argument("--delta", type=float, metavar="D",
                    help=f"δ: converged when the swarm diameter is ≤ D metres "
                         f"(default {d.delta_m:g})")
-    p.add_argument("--max-steps", type=int, default=None, metavar="K",
+    p.add_argument("--max-steps", type=int, metavar="K",
                    help=f"give up after K steps (default {d.max_steps}, or the scenario's "
                         "timeout)")
-    p.add_argument("--seed", type=int, default=None, metavar="S")
-    p.add_argument("--init", type=Path, default=None, metavar="FILE",
+    p.add_argument("--seed", type=int, metavar="S", help=f"default {d.seed}")
+    p.add_argument("--init", type=Path, metavar="FILE",
                    help="start positions, .npy or .csv of shape N×M (overrides --agents)")
-    p.add_argument("--integrator", choices=["euler", "rk4"], default=d.integrator)
-    p.add_argument("--stall-window", type=float, default=d.stall_window_s, metavar="S",
+    p.add_argument("--integrator", choices=["euler", "rk4"],
+                   help=f"default {d.integrator}")
+    p.add_argument("--stall-window", type=float, metavar="S",
                    help="stop, not converged, when the diameter stops shrinking for S seconds "
-                        "of sim time (0: never)")
+                        f"of sim time (0: never; default {d.stall_window_s:g})")
     p.add_argument("--json", default=None, metavar="PATH|-",
                    help="write the summary as JSON to PATH, or to stdout with '-'")
     p.add_argument("--save-trajectory", type=Path, default=None, metavar="FILE.npz")
@@ -74,46 +83,46 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record-every", type=int, default=None, metavar="K",
                    help="keep every K-th step in the saved trajectory or recording (default: "
                         "~500 frames for --save-trajectory, every step for --rrd)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true", default=False,
+                   help="no progress bar on stderr")
     g = p.add_argument_group("dynamical agents (paper sections IV-V)")
-    g.add_argument("--dynamics", default=None, metavar="KIND",
+    g.add_argument("--dynamics", metavar="KIND",
                    help=f"the agents' kind: {', '.join(DYNAMICS)} (default {d.dynamics}; "
                         "Ẋ = Uc, Ẍ = U with eqs. 34-36, eqs. 47-50, eqs. 57-64)")
-    g.add_argument("--b", type=float, default=None,
+    g.add_argument("--b", type=float,
                    help=f"double_integrator: damping b, 1/s (default {d.b:g})")
-    g.add_argument("--Kd", type=float, default=None,
+    g.add_argument("--Kd", type=float,
                    help="double_integrator: NADF coefficient K_d, 1/s (0: plain damping, "
                         "eq. 34; the default)")
-    g.add_argument("--K1", type=float, default=None,
-                   help=f"car: speed gain, vc = K1·|Uc| (default {d.K1:g})")
-    g.add_argument("--K2", type=float, default=None,
+    g.add_argument("--K1", type=float, help=f"car: speed gain, vc = K1·|Uc| (default {d.K1:g})")
+    g.add_argument("--K2", type=float,
                    help=f"car: heading gain, turn rate K2·wrap(arg Uc − θ), 1/s "
                         f"(default {d.K2:g})")
-    g.add_argument("--saturation", type=float, default=None, metavar="U_MAX",
+    g.add_argument("--saturation", type=float, metavar="U_MAX",
                    help="single/double_integrator: clip every control component to ±U_MAX")
-    g.add_argument("--drift", type=Path, default=None, metavar="FILE",
+    g.add_argument("--drift", type=Path, metavar="FILE",
                    help="single/double_integrator: external drift, .npy/.csv rows (N×M, or "
                         "one row for all): a velocity (single) or a force per unit mass "
                         "(double)")
-    g.add_argument("--delay", type=float, default=d.delay_s, metavar="S",
+    g.add_argument("--delay", type=float, metavar="S",
                    help="agents hear the others' positions S seconds old")
-    g.add_argument("--graph", default=None, metavar="cycle|FILE",
+    g.add_argument("--graph", metavar="cycle|FILE",
                    help="fixed directed graph instead of the nearest-neighbour protocol: "
                         "'cycle' (i follows i+1 mod N, Fig. 19) or a file of lines 'i j ...'")
-    g.add_argument("--leader-path", choices=list(LEADER_PATHS), default=None,
+    g.add_argument("--leader-path", choices=list(LEADER_PATHS),
                    help="drive the last agent along a line or a sine; the others track it")
-    g.add_argument("--leader-speed", type=float, default=d.leader_speed_mps, metavar="V",
-                   help="leader speed along x, m/s")
-    g.add_argument("--leader-amplitude", type=float, default=d.leader_amplitude_m,
-                   metavar="A", help="sine leader: amplitude along y, m")
-    g.add_argument("--leader-period", type=float, default=d.leader_period_s, metavar="T",
-                   help="sine leader: period, s")
-    g.add_argument("--hold", type=float, default=None, metavar="S",
+    g.add_argument("--leader-speed", type=float, metavar="V",
+                   help=f"leader speed along x, m/s (default {d.leader_speed_mps:g})")
+    g.add_argument("--leader-amplitude", type=float, metavar="A",
+                   help=f"sine leader: amplitude along y, m (default {d.leader_amplitude_m:g})")
+    g.add_argument("--leader-period", type=float, metavar="T",
+                   help=f"sine leader: period, s (default {d.leader_period_s:g})")
+    g.add_argument("--hold", type=float, metavar="S",
                    help="converged once the diameter has stayed ≤ δ for S seconds "
                         "(default 0 for single integrators, 2 otherwise)")
-    g.add_argument("--heading", type=float, default=None, metavar="RAD",
+    g.add_argument("--heading", type=float, metavar="RAD",
                    help="car/pointmass_aircraft: initial heading, rad (default 0)")
-    g.add_argument("--airspeed", type=float, default=None, metavar="V",
+    g.add_argument("--airspeed", type=float, metavar="V",
                    help=f"pointmass_aircraft: initial airspeed, m/s (default "
                         f"{d.airspeed_mps:g})")
 
@@ -124,43 +133,27 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
 
 def _config_and_left_out(args: argparse.Namespace) -> tuple[SimConfig, list[str]]:
     """The run's config, and what of the scenario (if any) the simulator leaves out."""
-    max_steps = args.max_steps
+    given = {flag: value for flag, value in vars(args).items() if flag in _FIELDS}
+    left_out: list[str] = []
+    if args.scenario is not None:
+        clash = [flag for flag in _SCENARIO_FLAGS if flag in given]
+        if clash:
+            raise ConfigError(f"--{clash[0]}".replace("_", "-"), "the scenario sets it "
+                              "(--scenario): leave the flag out, or change the scenario")
+        config, left_out = config_from_scenario(
+            load_scenario(args.scenario), **{_FIELDS[f]: v for f, v in given.items()})
+    else:
+        with _flag_errors():
+            if "drift" in given:
+                given["drift"] = tuple(tuple(float(x) for x in row)
+                                       for row in load_array(given["drift"], "drift"))
+            config = SimConfig(**{_FIELDS[f]: v for f, v in given.items()})
     record = args.record_every
     if record is None:
-        steps = SimConfig().max_steps if max_steps is None else max_steps
-        record = 1 if args.rrd else max(1, steps // 500) if args.save_trajectory else 0
-    common = dict(integrator=args.integrator, stall_window_s=args.stall_window,
-                  record_every=record, delay_s=args.delay, graph=args.graph,
-                  leader_path=args.leader_path, leader_speed_mps=args.leader_speed,
-                  leader_amplitude_m=args.leader_amplitude, leader_period_s=args.leader_period)
-    if max_steps is not None:
-        common["max_steps"] = max_steps
-    if args.scenario is not None:
-        given = [f for f in _SCENARIO_FLAGS if getattr(args, f) is not None]
-        if given:
-            raise ConfigError(f"--{given[0]}", "the scenario sets it (--scenario): leave the "
-                              "flag out, or change the scenario")
-        return config_from_scenario(load_scenario(args.scenario), **common)
-    d = SimConfig()
+        record = (1 if args.rrd else max(1, config.max_steps // 500) if args.save_trajectory
+                  else 0)
     with _flag_errors():
-        drift = None
-        if args.drift is not None:
-            drift = tuple(tuple(float(x) for x in row)
-                          for row in load_array(args.drift, "drift"))
-        return SimConfig(
-            n_agents=_or(args.agents, d.n_agents), dim=args.dim,
-            box_m=_or(args.box, d.box_m), eps_m=_or(args.eps, d.eps_m), L=_or(args.L, d.L),
-            gain=_or(args.gain, d.gain), dt_s=_or(args.dt, d.dt_s),
-            delta_m=_or(args.delta, d.delta_m), seed=_or(args.seed, d.seed),
-            init_path=args.init, dynamics=_or(args.dynamics, d.dynamics),
-            b=_or(args.b, d.b), Kd=_or(args.Kd, d.Kd), K1=_or(args.K1, d.K1),
-            K2=_or(args.K2, d.K2), saturation=args.saturation, drift=drift,
-            hold_s=args.hold, heading_rad=_or(args.heading, d.heading_rad),
-            airspeed_mps=_or(args.airspeed, d.airspeed_mps), **common), []
-
-
-def _or(value, default):
-    return default if value is None else value
+        return replace(config, record_every=record), left_out
 
 
 @contextlib.contextmanager

@@ -98,6 +98,31 @@ def _alive_agents(bus: Bus, swarm: str, deadline: float, wanted: int | None) -> 
         time.sleep(0.2)   # between queries: a poll of the swarm's presence, not a sync
 
 
+def _newest_clock(inbox: queue.SimpleQueue, clock: Clock | None, until_wall_s: float
+                  ) -> Clock | None:
+    """The newest world clock in the inbox (its other items are dropped): with no clock
+    yet, wait for one until ``until_wall_s``; then take only what is queued."""
+    while True:
+        try:
+            if clock is None:
+                left = until_wall_s - time.monotonic()
+                if left <= 0.0:
+                    return None
+                kind, payload = inbox.get(timeout=min(0.2, left))
+            else:
+                kind, payload = inbox.get_nowait()
+        except queue.Empty:
+            if clock is not None:
+                return clock
+            continue
+        if kind == "clock":
+            try:
+                c = codec.decode(payload, Clock)
+            except codec.DecodeError:
+                continue
+            clock = c if clock is None or c.t > clock.t else clock
+
+
 def main(args: argparse.Namespace) -> int:
     update = update_from_args(args)
     if update.empty and not args.reset:
@@ -114,17 +139,7 @@ def main(args: argparse.Namespace) -> int:
         bus.subscribe(keys.clock(args.swarm), lambda k, p: inbox.put(("clock", p)))
         bus.subscribe(keys.statuses_all(args.swarm), lambda k, p: inbox.put(("status", p)))
         deadline = time.monotonic() + args.wait
-        clock = None
-        while clock is None and time.monotonic() < deadline:
-            try:
-                kind, payload = inbox.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            if kind == "clock":
-                try:
-                    clock = codec.decode(payload, Clock)
-                except codec.DecodeError:
-                    pass
+        clock = _newest_clock(inbox, None, deadline)
         if clock is None:
             print(f"rdv netem: no world clock from swarm {args.swarm!r} within {args.wait:g} s")
             return 1
@@ -133,17 +148,7 @@ def main(args: argparse.Namespace) -> int:
         if not targets:
             print(f"rdv netem: no alive agent to change (alive: {sorted(alive)})")
             return 1
-        while True:   # the freshest clock before sending (sent_t ≤ the true send time)
-            try:
-                kind, payload = inbox.get_nowait()
-            except queue.Empty:
-                break
-            if kind == "clock":
-                try:
-                    c = codec.decode(payload, Clock)
-                except codec.DecodeError:
-                    continue
-                clock = c if c.t > clock.t else clock
+        clock = _newest_clock(inbox, clock, deadline)   # sent_t ≤ the true send time
         nonce = int.from_bytes(os.urandom(7), "big") or 1
         msg = Netem(src=TOOL_ID, seq=0, t=clock.t, nonce=nonce, target=args.agent,
                     reset=args.reset, update=update)

@@ -23,14 +23,9 @@ kind                     body                                           controll
 from rdv.kinds import car, double_integrator, fixed_wing, pointmass_aircraft, single_integrator
 from rdv.kinds.base import Body, InitialPose, Kind, Layout, OdomRows, OdomView
 
-__all__ = ["KINDS", "Body", "InitialPose", "Kind", "Layout", "OdomRows", "OdomView",
-           "kind_names"]
+__all__ = ["KINDS", "Body", "InitialPose", "Kind", "Layout", "OdomRows", "OdomView"]
 
 KINDS: dict[str, Kind] = {k.name: k for k in (single_integrator.KIND, double_integrator.KIND,
                                               car.KIND, pointmass_aircraft.KIND,
                                               fixed_wing.KIND)}
 
-
-def kind_names() -> str:
-    """The kinds, for error messages."""
-    return ", ".join(KINDS)

@@ -37,23 +37,16 @@ class Layout:
     columns: tuple[str, ...]
 
     @classmethod
-    def of(cls, *parts: tuple[str, tuple[str, ...]], **aliases: tuple[str, str]) -> Layout:
-        """Consecutive parts (name, column labels); ``aliases`` name a span from the
-        first column of one part to the last of another (``pose=("xy", "theta")``)."""
-        fields: dict[str, slice] = {}
-        columns: list[str] = []
+    def of(cls, *parts: tuple[str, tuple[str, ...]]) -> Layout:
+        """Consecutive parts, each (name, its column labels)."""
+        fields, columns = [], []
         for name, labels in parts:
-            fields[name] = slice(len(columns), len(columns) + len(labels))
+            fields.append((name, slice(len(columns), len(columns) + len(labels))))
             columns.extend(labels)
-        for name, (first, last) in aliases.items():
-            fields[name] = slice(fields[first].start, fields[last].stop)
-        return cls(tuple(fields.items()), tuple(columns))
+        return cls(tuple(fields), tuple(columns))
 
     def __getitem__(self, name: str) -> slice:
-        for key, span in self.fields:
-            if key == name:
-                return span
-        raise KeyError(name)
+        return dict(self.fields)[name]
 
     @property
     def size(self) -> int:

@@ -27,11 +27,10 @@ from rdv.math.dynamics import POSE_THETA, POSE_X, POSE_Y, CarParams, car_rates, 
 
 __all__ = ["KIND", "CarControl"]
 
-_PLANE = Layout.of(("xy", ("x_m", "y_m")), ("theta", ("theta_rad",)), ("v", ("v_mps",)),
-                   pose=("xy", "theta"))
-_SPACE = Layout.of(("xy", ("x_m", "y_m")), ("theta", ("theta_rad",)), ("v", ("v_mps",)),
-                   ("z", ("z_m",)), pose=("xy", "theta"))
-_POSE, _V, _Z = _PLANE["pose"], _PLANE["v"].start, _SPACE["z"].start
+_PARTS = (("xy", ("x_m", "y_m")), ("theta", ("theta_rad",)), ("v", ("v_mps",)))
+_PLANE, _SPACE = Layout.of(*_PARTS), Layout.of(*_PARTS, ("z", ("z_m",)))
+_POSE = slice(POSE_X, POSE_THETA + 1)          # (x, y, θ), as rdv.math.dynamics.car_step
+_V, _Z = _PLANE["v"].start, _SPACE["z"].start
 _COMMAND = Layout.of(("wheel_speed", ("wheel_speed_radps",)), ("steer", ("steer_rad",)))
 
 

@@ -244,28 +244,25 @@ class VehicleLink:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         if len(p) != 7:
             raise ValueError("a COMMAND_LONG has at most 7 parameters")
-        for confirmation in range(retries):
-            self._acks.pop(command, None)
-            self.endpoint.send(self.mav.command_long_encode(
-                sysid, self.target_component, command, confirmation, *p))
-            deadline = self._wall() + timeout_s
-            while self._wall() < deadline:
-                self.poll(0.005)
-                self.tick()
-                ack = self._acks.pop(command, None)
-                if ack is not None:
-                    return int(ack.result)
-        raise CommandTimeout(f"no COMMAND_ACK for command {command}")
+        return self._until_acked(command, lambda confirmation: self.mav.command_long_encode(
+            sysid, self.target_component, command, confirmation, *p), timeout_s, retries)
 
     def command_int(self, command: int, p1: float = 0.0, p2: float = 0.0, p3: float = 0.0,
                     p4: float = 0.0, x: int = 0, y: int = 0, z: float = 0.0, *,
                     frame: int = 0, timeout_s: float = 1.0, retries: int = 3) -> int:
         """COMMAND_INT; returns the MAV_RESULT of its COMMAND_ACK."""
         sysid = self._require_target()
-        for _ in range(retries):
+        return self._until_acked(command, lambda _: self.mav.command_int_encode(
+            sysid, self.target_component, frame, command, 0, 0, p1, p2, p3, p4, x, y, z),
+            timeout_s, retries)
+
+    def _until_acked(self, command: int, make: Callable[[int], Any], timeout_s: float,
+                     retries: int) -> int:
+        """Send ``make(attempt)`` until a COMMAND_ACK for ``command`` comes (streaming on
+        meanwhile), at most ``retries`` times, ``timeout_s`` of wall time each."""
+        for attempt in range(retries):
             self._acks.pop(command, None)
-            self.endpoint.send(self.mav.command_int_encode(
-                sysid, self.target_component, frame, command, 0, 0, p1, p2, p3, p4, x, y, z))
+            self.endpoint.send(make(attempt))
             deadline = self._wall() + timeout_s
             while self._wall() < deadline:
                 self.poll(0.005)
