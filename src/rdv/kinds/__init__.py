@@ -5,9 +5,10 @@ Each module defines, once, everything the software knows about its kind (the rec
 parsing of its parameter tables (a scenario's ``control`` and ``[world.bodies.<kind>]``,
 with a ConfigError naming the key), the body's init, step, odometry and failsafe (over
 :mod:`rdv.math.dynamics`), its controller (over :mod:`rdv.math.control`), and what the
-whole-swarm simulator needs besides. The world process, the agent processes and the
-simulator all use these entries, so a body has one state layout and one name
-everywhere:
+whole-swarm simulator needs besides (:mod:`rdv.kinds.base` is the record and its
+helpers, :mod:`rdv.kinds.integrators` what the two integrators share). The world process,
+the agent processes and the simulator all use these entries, so a body has one state
+layout and one name everywhere:
 
 =======================  =============================================  ===============
 kind                     body                                           controller

@@ -19,8 +19,7 @@ import numpy as np
 from rdv.comms.config import ConfigError, field_float
 
 __all__ = ["Body", "InitialPose", "Kind", "Layout", "OdomRows", "OdomView", "axes",
-           "checked", "drift_param", "drift_rows", "gains3", "integrator_init",
-           "integrator_layout", "integrator_lead", "integrator_odometry", "number", "table"]
+           "checked", "gains3", "number", "table"]
 
 T = TypeVar("T")
 
@@ -237,52 +236,3 @@ def checked(make: Callable[[], T], field: str) -> T:
         raise ConfigError(field, str(err)) from None
 
 
-
-Drift = tuple[float, ...] | tuple[tuple[float, ...], ...]
-
-
-def drift_param(value: Any, key: str) -> Drift | None:
-    """An external drift for the integrators: one M-vector for every body of the kind
-    (a scenario's table), or one row per agent (the simulator's ``--drift``)."""
-    if value is None:
-        return None
-    if not isinstance(value, list | tuple) or not value:
-        raise ConfigError(key, f"must be a list of M numbers, got {value!r}")
-    if all(isinstance(row, list | tuple) for row in value):
-        return tuple(tuple(number(x, key) for x in row) for row in value)
-    return tuple(number(x, key) for x in value)
-
-
-def drift_rows(drift: Drift | None, n: int, m: int) -> np.ndarray | None:
-    """The drift as an array that broadcasts over n rows of M: (M,), (1, M) or (n, M)."""
-    if drift is None:
-        return None
-    arr = np.asarray(drift, dtype=np.float64)
-    if arr.shape[-1] != m or (arr.ndim == 2 and arr.shape[0] not in (1, n)):
-        raise ValueError(f"the drift has shape {arr.shape}; the rows are ({n}, {m})")
-    return arr
-
-
-# --------------------------------------------------------------------------- integrators
-# The single and the double integrator share one state row, [X (M) m, Ẋ (M) m/s].
-
-
-def integrator_layout(m: int) -> Layout:
-    return Layout.of(("position", axes("pos_m", m)), ("velocity", axes("vel_mps", m)))
-
-
-def integrator_init(pose: InitialPose, m: int, params: Any) -> np.ndarray:
-    x = np.asarray(pose.position, dtype=np.float64)
-    v = np.zeros(m) if pose.velocity is None else np.asarray(pose.velocity, dtype=np.float64)
-    return np.concatenate([x, v])
-
-
-def integrator_odometry(states: np.ndarray, params: Any) -> OdomRows:
-    m = states.shape[1] // 2
-    return OdomRows(positions=states[:, :m], velocities=states[:, m:], headings=None,
-                    aux=np.zeros((states.shape[0], 0)))
-
-
-def integrator_lead(row: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-                    params: Any) -> np.ndarray:
-    return np.concatenate([position, velocity])

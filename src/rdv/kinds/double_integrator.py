@@ -21,22 +21,9 @@ from typing import Any
 import numpy as np
 
 from rdv.comms.config import ConfigError
-from rdv.kinds.base import (
-    Body,
-    Kind,
-    Layout,
-    OdomRows,
-    axes,
-    checked,
-    drift_param,
-    drift_rows,
-    integrator_init,
-    integrator_layout,
-    integrator_lead,
-    integrator_odometry,
-    number,
-    table,
-)
+from rdv.kinds import integrators
+from rdv.kinds.base import Body, Kind, Layout, OdomRows, axes, checked, number, table
+from rdv.kinds.integrators import Drift, drift_rows
 from rdv.math.control import DoubleIntegratorGains, double_integrator_control
 from rdv.math.dynamics import double_integrator_step, saturate
 
@@ -46,7 +33,7 @@ __all__ = ["KIND", "DoubleIntegratorBody"]
 @dataclass(frozen=True)
 class DoubleIntegratorBody:
     saturation_mps2: float | None = None
-    drift_mps2: tuple[float, ...] | tuple[tuple[float, ...], ...] | None = None
+    drift_mps2: Drift | None = None
     failsafe_damping_per_s: float = 1.0
 
 
@@ -55,13 +42,9 @@ def command_layout(m: int) -> Layout:
 
 
 def body_params(mapping: Mapping[str, Any]) -> DoubleIntegratorBody:
-    p = table(mapping, {"saturation_mps2": None, "drift_mps2": None,
-                        "failsafe_damping_per_s": 1.0})
-    sat = p["saturation_mps2"]
-    if sat is not None:
-        sat = number(sat, "saturation_mps2", min_value=0.0, min_exclusive=True)
+    sat, drift, p = integrators.table_with_limits(mapping, "mps2", failsafe_damping_per_s=1.0)
     k = number(p["failsafe_damping_per_s"], "failsafe_damping_per_s", min_value=0.0)
-    return DoubleIntegratorBody(sat, drift_param(p["drift_mps2"], "drift_mps2"), k)
+    return DoubleIntegratorBody(sat, drift, k)
 
 
 def step(states: np.ndarray, commands: np.ndarray, dt_s: float,
@@ -118,8 +101,8 @@ KIND = Kind(
     doc="Ẍ = sat(U) + drift; command U = Uc − b·Ẋ − Kd·Un (eq. 36), (M,) m/s²; state "
         "[X, Ẋ]; failsafe U = −k·Ẋ",
     control_params=control_params, control=control, command_layout=command_layout,
-    body=Body(params=body_params, state_layout=integrator_layout, init=integrator_init,
-              step=step, odometry=integrator_odometry, failsafe=failsafe, start=start,
-              actuated=actuated, lead=integrator_lead),
+    body=Body(params=body_params, state_layout=integrators.layout, init=integrators.init,
+              step=step, odometry=integrators.odometry, failsafe=failsafe, start=start,
+              actuated=actuated, lead=integrators.lead),
     sim_params=sim_params, sim_knobs=("b", "Kd", "saturation", "drift"),
     describe=lambda p: {"b": p.b, "Kd": p.Kd}, check_period=check_period)

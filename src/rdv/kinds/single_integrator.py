@@ -17,21 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from rdv.kinds.base import (
-    Body,
-    Kind,
-    Layout,
-    OdomRows,
-    axes,
-    drift_param,
-    drift_rows,
-    integrator_init,
-    integrator_layout,
-    integrator_lead,
-    integrator_odometry,
-    number,
-    table,
-)
+from rdv.kinds import integrators
+from rdv.kinds.base import Body, Kind, Layout, OdomRows, axes, table
+from rdv.kinds.integrators import Drift, drift_rows
 from rdv.math.dynamics import saturate, single_integrator_step
 
 __all__ = ["KIND", "SingleIntegratorBody"]
@@ -40,7 +28,7 @@ __all__ = ["KIND", "SingleIntegratorBody"]
 @dataclass(frozen=True)
 class SingleIntegratorBody:
     saturation_mps: float | None = None
-    drift_mps: tuple[float, ...] | tuple[tuple[float, ...], ...] | None = None
+    drift_mps: Drift | None = None
 
 
 def command_layout(m: int) -> Layout:
@@ -48,11 +36,8 @@ def command_layout(m: int) -> Layout:
 
 
 def body_params(mapping: Mapping[str, Any]) -> SingleIntegratorBody:
-    p = table(mapping, {"saturation_mps": None, "drift_mps": None})
-    sat = p["saturation_mps"]
-    if sat is not None:
-        sat = number(sat, "saturation_mps", min_value=0.0, min_exclusive=True)
-    return SingleIntegratorBody(sat, drift_param(p["drift_mps"], "drift_mps"))
+    sat, drift, _ = integrators.table_with_limits(mapping, "mps")
+    return SingleIntegratorBody(sat, drift)
 
 
 def step(states: np.ndarray, commands: np.ndarray, dt_s: float,
@@ -97,7 +82,7 @@ def sim_params(config: Any) -> tuple[SingleIntegratorBody, None]:
 KIND = Kind(
     name="single_integrator", doc="Ẋ = U; command U = Uc (M,) m/s; state [X, U]; failsafe U = 0",
     control_params=control_params, control=control, command_layout=command_layout,
-    body=Body(params=body_params, state_layout=integrator_layout, init=integrator_init,
-              step=step, odometry=integrator_odometry, failsafe=failsafe, start=start,
-              actuated=actuated, lead=integrator_lead),
+    body=Body(params=body_params, state_layout=integrators.layout, init=integrators.init,
+              step=step, odometry=integrators.odometry, failsafe=failsafe, start=start,
+              actuated=actuated, lead=integrators.lead),
     sim_params=sim_params, sim_knobs=("saturation", "drift"))
