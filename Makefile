@@ -7,10 +7,16 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test lint bench clean
 
+# MAVProxy (the ground-station tests) hard-requires vtk, opencv and matplotlib on Linux,
+# about 960 MB it never uses headless: it is installed without its dependencies, plus the
+# few it imports (pymavlink, numpy and lxml come with the project).
+MAVPROXY_LEAN := MAVProxy==1.8.75 pynmeagps pyserial defusedxml
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --no-deps $(MAVPROXY_LEAN)
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -56,6 +56,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fixed_wing: the swarm's geodetic origin (default: the scenario's)")
     p.add_argument("--signing-key", default=None, metavar="HEX",
                    help="fixed_wing: MAVLink 2 signing key, 64 hex digits")
+    p.add_argument("--signing-key-file", default=None, metavar="PATH",
+                   help="MAVLink 2 signing key from a file (64 hex digits, mode 0600): "
+                        "keeps the key out of the command line")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_session_arguments(p)
 
@@ -118,7 +121,7 @@ def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn)
     else:
         raise ConfigError("--origin", "a fixed_wing agent needs the swarm's geodetic origin "
                           "(--origin, or geodetic_origin in the scenario)")
-    key = signing_key_option(args.signing_key)
+    key = signing_key_option(args.signing_key, path=args.signing_key_file)
     return FixedWingConfig(swarm=args.swarm, params=agents[0], mavlink=args.mavlink,
                            origin=origin,
                            session=options_from_args(args, identity_of("agent", args.swarm,

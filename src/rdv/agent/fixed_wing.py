@@ -5,19 +5,28 @@ table, guidance, links and status over Zenoh, one liveliness token) whose body i
 MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached through
 :class:`rdv.mavlink.link.VehicleLink`, the companion-computer client:
 
-1. connect, wait for the autopilot's HEARTBEAT, ask for GLOBAL_POSITION_INT at the
-   control rate, SYS_STATUS/ATTITUDE/VFR_HUD at 2 Hz and nothing else (arm if needed);
-   switch to GUIDED once the first setpoint streams;
+1. connect and wait for the autopilot's HEARTBEAT; refuse, with one line, a vehicle that
+   is not an ArduPilot fixed wing (its HEARTBEAT's autopilot and type); ask for
+   GLOBAL_POSITION_INT at the control rate, SYS_STATUS/ATTITUDE/VFR_HUD at 2 Hz and
+   nothing else (arm if needed);
 2. every GLOBAL_POSITION_INT becomes the core's odometry: the geodetic fix converted to
    the swarm's local ENU frame at the scenario's one geodetic origin, the velocity in
    ENU, stamped with the vehicle's time (with ``--clock world`` on the bridge that is
    the swarm's sim time, the world's ``rdv/<swarm>/clock``);
-3. when the core acts, its command u = (v_cmd, γ_cmd, ψ̇_cmd, η, ψ) (the eq. 61-64
-   setpoints of :mod:`rdv.kinds.fixed_wing`) is streamed as
-   SET_POSITION_TARGET_LOCAL_NED, velocity + yaw_rate: the velocity vector carries
-   the course, flight-path angle and airspeed, and yaw_rate = −ψ̇_cmd (NED) the turn,
-   which the vehicle flies as the coordinated bank atan(v·ψ̇/g) = η; the link re-sends
-   it at ``setpoint_rate_hz`` of vehicle time.
+3. the core's command is flown with only what ArduPlane honours in GUIDED
+   (:class:`_Pilot`), by the control key ``interface``
+   (:mod:`rdv.kinds.fixed_wing`):
+
+   - ``reposition`` (default): the orbit centre to loiter about is sent as
+     MAV_CMD_DO_REPOSITION with radius R, counter-clockwise, at ``reposition_rate_hz`` of
+     vehicle time (the first one with the change-mode flag: it is what enters GUIDED;
+     the later ones without, so that a mode a ground station chose is not overridden);
+   - ``attitude``: GUIDED by DO_SET_MODE, then the bank η of eqs. 61-64 streamed as
+     SET_ATTITUDE_TARGET (roll only) at ``setpoint_rate_hz``;
+
+   and in both, once in GUIDED, the cruise airspeed and the altitude by
+   MAV_CMD_GUIDED_CHANGE_SPEED and MAV_CMD_GUIDED_CHANGE_ALTITUDE (ArduPlane keeps them
+   until the next mode change; after one, they are sent again).
 
 Bad telemetry (NaN, out of range) and a silent vehicle are logged and counted, never
 fatal. SIGINT/SIGTERM or the death of the launcher stop it.
@@ -35,10 +44,9 @@ from rdv.agent.core import AgentCore
 from rdv.agent.node import FINAL_LINGER_S, on_beacon, put_message
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
-from rdv.comms.messages import MAX_ABS_POSITION_M, Netem, Odometry
+from rdv.comms.messages import MAX_ABS_POSITION_M, Netem, Odometry, VehicleStatus
 from rdv.comms.proc import CountLog, SourceLog, install_stop_signals, parent_alive
 from rdv.comms.session import Bus, SessionOptions
-from rdv.math.control import ned_velocity_setpoint
 from rdv.math.geodesy import GeodeticPoint
 from rdv.scenario import AgentParams
 
@@ -103,9 +111,9 @@ def odometry_from_telemetry(agent_id: int, seq: int, t_s: float,
 
 
 def run(config: FixedWingConfig) -> int:
-    """Fly until stopped. Returns the exit status (0; 1 if the vehicle never answered)."""
-    from rdv.mavlink.link import CommandTimeout, VehicleLink
-    from rdv.mavlink.protocol import MODES
+    """Fly until stopped. Returns the exit status (0; 1 if the vehicle never answered; 2 if
+    it is not a vehicle this agent can fly)."""
+    from rdv.mavlink.link import VehicleLink, describe_vehicle, flies_arduplane
 
     swarm, i = config.swarm, config.params.agent_id
     inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -124,10 +132,10 @@ def run(config: FixedWingConfig) -> int:
     core = AgentCore(replace(config.params, control_rate_hz=telemetry_hz / 0.7,
                              max_future_s=max(config.params.max_future_s, 30.0)))
     ctl = core.control_params
+    failed_steps = CountLog(log, "agent %d: control step failed (%d so far): %s", i)
     bad_beacon = SourceLog(log, "bad beacon")
     bad_netem = SourceLog(log, "bad netem")
     bad_telemetry = 0
-    failed_steps = CountLog(log, "agent %d: control step failed (%d so far): %s", i)
     link = VehicleLink(config.mavlink, origin=config.origin,
                        setpoint_rate_hz=config.setpoint_rate_hz,
                        signing_key=config.signing_key)
@@ -148,29 +156,16 @@ def run(config: FixedWingConfig) -> int:
                     return 1
         if stop_reason is not None:
             return 0
-        # Only what the agent uses: the position fix at the control rate, the state a few
-        # times a second, nothing else (every message costs decoding on a shared CPU).
-        for message, hz in (("GLOBAL_POSITION_INT", telemetry_hz), ("SYS_STATUS", 2.0),
-                            ("ATTITUDE", 2.0), ("VFR_HUD", 2.0), ("LOCAL_POSITION_NED", 0.0),
-                            ("GPS_RAW_INT", 0.0), ("EXTENDED_SYS_STATE", 0.0)):
-            try:
-                result = link.set_message_interval(message, hz)
-                if result != 0:
-                    log.info("agent %d: the vehicle refused %s at %g Hz (MAV_RESULT %d)", i,
-                             message, hz, result)
-            except CommandTimeout as err:
-                log.error("agent %d: vehicle set-up: %s", i, err)
-        try:
-            if not link.telemetry.armed:
-                link.arm()
-        except CommandTimeout as err:
-            log.error("agent %d: vehicle set-up: %s", i, err)
-        log.info("agent %d: vehicle system %s on %s, mode %s", i, link.target_system,
-                 config.mavlink, link.telemetry.mode_name)
-        guided = False          # GUIDED only once the first setpoint is streaming
-        next_guided_try_t = -math.inf
-        guided_mode = MODES["GUIDED"]
-        guided_span_s = 0.0     # vehicle time flown in GUIDED (for the setpoint rate)
+        if not flies_arduplane(link.telemetry):
+            log.error("agent %d: the vehicle on %s is %s; this agent flies ArduPlane (an "
+                      "MAV_AUTOPILOT_ARDUPILOTMEGA MAV_TYPE_FIXED_WING) only", i,
+                      config.mavlink, describe_vehicle(link.telemetry))
+            return 2
+        _set_up(link, i, telemetry_hz)
+        log.info("agent %d: vehicle system %s on %s (%s), mode %s, interface %s", i,
+                 link.target_system, config.mavlink, describe_vehicle(link.telemetry),
+                 link.telemetry.mode_name, ctl.interface)
+        pilot = _Pilot(link, ctl, config.origin, i)
 
         # ------------------------------------------------------------ the swarm
         bus = Bus(config.session)
@@ -181,6 +176,7 @@ def run(config: FixedWingConfig) -> int:
         pub_beacon = bus.publisher(keys.beacon(swarm, i))
         pub_links = bus.publisher(keys.links(swarm, i))
         pub_status = bus.publisher(keys.status(swarm, i))
+        pub_vehicle = bus.publisher(keys.vehicle(swarm, i))
         bus.declare_token(keys.alive(swarm, i))
         log.info("agent %d (fixed_wing) up in swarm %r; loiter radius %.0f m", i, swarm,
                  ctl.loiter_radius_m)
@@ -191,7 +187,7 @@ def run(config: FixedWingConfig) -> int:
         last_rx_wall = time.monotonic()
         silent = False
         silences = clock_jumps = 0
-        mode_seen = link.telemetry.mode
+        next_vehicle_status_t = -math.inf
         next_parent_check = time.monotonic() + 1.0
         while stop_reason is None:
             tel = link.telemetry
@@ -199,13 +195,12 @@ def run(config: FixedWingConfig) -> int:
                 last_rx_wall = time.monotonic()
                 if silent:
                     # A reconnect (maybe a restarted vehicle): hand-shake again, i.e. ask
-                    # for GUIDED with the next setpoint (harmless if it still is).
-                    silent, guided, mode_seen = False, False, None
+                    # for GUIDED with the next command (harmless if it still is).
+                    silent = False
                     log.info("agent %d: the vehicle is talking again", i)
-                elif guided and tel.mode != mode_seen and mode_seen == guided_mode:
-                    log.warning("agent %d: the vehicle left GUIDED for %s; not overriding",
-                                i, tel.mode_name)
-                mode_seen = tel.mode
+                    _set_up(link, i, telemetry_hz)        # a restarted one forgot it all
+                    pilot.reset()
+                pilot.watch_mode()
             elif not silent and time.monotonic() - last_rx_wall > _SILENT_WALL_S:
                 silent = True
                 silences += 1
@@ -218,8 +213,8 @@ def run(config: FixedWingConfig) -> int:
                     log.warning("agent %d: the vehicle's clock went back from %.2f to %.2f s "
                                 "(a restart?); older fixes are ignored until it catches up",
                                 i, last_fix_t, t_fix)
-                elif guided and last_fix_t is not None and t_fix - last_fix_t < 1.0:
-                    guided_span_s += t_fix - last_fix_t
+                elif last_fix_t is not None and t_fix - last_fix_t < 1.0:
+                    pilot.flown(t_fix - last_fix_t)
                 last_fix_t = t_fix
                 odom = odometry_from_telemetry(i, odom_seq, t_fix, tel.position_enu_m,
                                                tel.velocity_enu_mps)
@@ -232,12 +227,12 @@ def run(config: FixedWingConfig) -> int:
                     # One number per usable fix: unusable ones are counted apart, and
                     # fixes the link replaced between polls are not odometry missed.
                     odom_seq += 1
-                    sent = _act(core, odom, link, pub_beacon, pub_links, pub_status,
-                                failed_steps)
-                    if sent and not guided and t_fix >= next_guided_try_t:
-                        guided = _enter_guided(link, i)
-                        if not guided:      # not ready yet, or no answer: ask again later
-                            next_guided_try_t = t_fix + _GUIDED_RETRY_S
+                    u = _act(core, odom, pub_beacon, pub_links, pub_status, failed_steps)
+                    if u is not None:
+                        pilot.fly(u, t_fix)
+                if t_fix >= next_vehicle_status_t:
+                    next_vehicle_status_t = t_fix + 1.0
+                    put_message(pub_vehicle, pilot.status(t_fix, silences), core.faults)
                     if len(core.faults) > faults_logged:
                         for f in core.faults[faults_logged:]:
                             log.error("agent %d: %s", i, f)
@@ -252,13 +247,16 @@ def run(config: FixedWingConfig) -> int:
                 next_parent_check = now + 1.0
                 if not parent_alive(config.parent_pid):
                     stop_reason = "parent exited"
-        span = guided_span_s
-        log.info("agent %d stopping (%s); %d setpoints sent in %.1f s of vehicle time in "
-                 "GUIDED (%.1f Hz), %d bad telemetry, %d silences, %d clock jumps", i,
-                 stop_reason, link.setpoints_sent, span,
-                 link.setpoints_sent / span if span > 0 else 0.0, bad_telemetry, silences,
-                 clock_jumps)
+        span = pilot.guided_span_s
+        sent = pilot.commands_sent
+        log.info("agent %d stopping (%s); %d %s sent in %.1f s of vehicle time in "
+                 "GUIDED (%.1f Hz), %d refused, %d bad telemetry, %d silences, %d clock "
+                 "jumps, %d failsafe entries", i, stop_reason, sent, pilot.command_name, span,
+                 sent / span if span > 0 else 0.0, pilot.refused(), bad_telemetry, silences,
+                 clock_jumps, pilot.failsafe_entries)
         put_message(pub_status, core.status(final=True), core.faults)
+        put_message(pub_vehicle, pilot.status(last_fix_t or 0.0, silences, final=True),
+                    core.faults)
         return 0
     finally:
         link.close()
@@ -266,49 +264,180 @@ def run(config: FixedWingConfig) -> int:
             bus.close(linger_s=FINAL_LINGER_S)
 
 
-def _enter_guided(link, agent_id: int) -> bool:
-    """Ask the vehicle for GUIDED; True once it has accepted."""
+def _set_up(link, agent_id: int, telemetry_hz: float) -> None:
+    """Ask for what the agent uses (the position fix at the control rate, the state a few
+    times a second, nothing else: every message costs decoding on a shared CPU), and arm."""
     from rdv.mavlink.link import CommandTimeout
 
+    for message, hz in (("GLOBAL_POSITION_INT", telemetry_hz), ("SYS_STATUS", 2.0),
+                        ("ATTITUDE", 2.0), ("VFR_HUD", 2.0), ("LOCAL_POSITION_NED", 0.0),
+                        ("GPS_RAW_INT", 0.0)):
+        try:
+            result = link.set_message_interval(message, hz)
+            if result != 0:
+                log.info("agent %d: the vehicle refused %s at %g Hz (MAV_RESULT %d)",
+                         agent_id, message, hz, result)
+        except CommandTimeout as err:
+            log.error("agent %d: vehicle set-up: %s", agent_id, err)
     try:
-        result = link.set_mode("GUIDED")
+        if not link.telemetry.armed:
+            link.arm()
     except CommandTimeout as err:
-        log.error("agent %d: set mode GUIDED: %s (retrying in %g s)", agent_id, err,
-                  _GUIDED_RETRY_S)
-        return False
-    if result != 0:
-        log.error("agent %d: the vehicle refused GUIDED (MAV_RESULT %d; retrying in %g s)",
-                  agent_id, result, _GUIDED_RETRY_S)
-        return False
-    log.info("agent %d: GUIDED, streaming setpoints", agent_id)
-    return True
+        log.error("agent %d: vehicle set-up: %s", agent_id, err)
 
 
-def _act(core: AgentCore, odom: Odometry, link, pub_beacon, pub_links, pub_status,
-         failed_steps: CountLog) -> bool:
-    """One odometry through the core; publish; stream the setpoint. True if one was set."""
+class _Pilot:
+    """Flies the core's commands through the ArduPlane GUIDED interface of ``ctl``
+    (see the module docstring); counts what it sent and what the vehicle refused."""
+
+    def __init__(self, link, ctl, origin: GeodeticPoint, agent_id: int) -> None:
+        from rdv.mavlink.protocol import MODES
+
+        self.link, self.ctl, self.origin, self.id = link, ctl, origin, agent_id
+        self.guided_mode = MODES["GUIDED"]
+        self.reposition = ctl.interface == "reposition"
+        self.command_name = "repositions" if self.reposition else "attitude set-points"
+        self.guided = False              # ours: GUIDED entered and its targets set
+        self.let_go = False              # another party changed the mode: do not override
+        self.next_try_t = -math.inf
+        self.next_send_t = -math.inf
+        self.guided_span_s = 0.0
+        self.failsafe_entries = 0
+        self._failsafe = False
+        self._reposition_sent = 0
+        self._asked = False              # GUIDED asked for since the last (re)connect
+        self._status_seq = 0
+        self._mode_seen = link.telemetry.mode
+
+    @property
+    def commands_sent(self) -> int:
+        return self._reposition_sent if self.reposition else self.link.setpoints_sent
+
+    def refused(self) -> int:
+        """COMMAND_ACKs of the flying commands that were not ACCEPTED."""
+        return self.link.refused()
+
+    def status(self, t_s: float, silences: int, final: bool = False) -> VehicleStatus:
+        span, sent = self.guided_span_s, self.commands_sent
+        self._status_seq += 1
+        mode = self.link.telemetry.mode_name or "unknown"
+        return VehicleStatus(
+            src=self.id, seq=self._status_seq - 1, t=float(t_s), interface=self.ctl.interface,
+            mode=mode.lower() if mode.isidentifier() else "unknown", commands_sent=sent,
+            command_rate_hz=sent / span if span > 1.0 else 0.0,
+            expected_rate_hz=(self.ctl.reposition_rate_hz if self.reposition
+                              else self.link.setpoint_rate_hz),
+            refused=self.refused(), failsafe_entries=self.failsafe_entries,
+            silences=silences, final=final)
+
+    def reset(self) -> None:
+        self.guided = self.let_go = self._asked = False
+        self._mode_seen = None
+        self.next_try_t = -math.inf
+
+    def flown(self, dt_s: float) -> None:
+        if self.guided and self.link.telemetry.mode == self.guided_mode:
+            self.guided_span_s += dt_s
+
+    def watch_mode(self) -> None:
+        tel = self.link.telemetry
+        if tel.failsafe and not self._failsafe:
+            self.failsafe_entries += 1
+            log.warning("agent %d: the vehicle is in failsafe (%d so far)", self.id,
+                        self.failsafe_entries)
+        self._failsafe = bool(tel.failsafe)
+        if self.guided and tel.mode != self._mode_seen and self._mode_seen == self.guided_mode:
+            log.warning("agent %d: the vehicle left GUIDED for %s; not overriding", self.id,
+                        tel.mode_name)
+            self.link.stop_setpoints()
+            self.guided, self.let_go = False, True
+        self._mode_seen = tel.mode
+
+    def fly(self, u, t_s: float) -> None:
+        if self.let_go:
+            return
+        if self.reposition:
+            self._fly_reposition(u, t_s)
+        else:
+            self._fly_attitude(u, t_s)
+
+    def _entered(self, u, t_s: float) -> bool:
+        """Enter GUIDED without blocking the agent's loop: ask (DO_REPOSITION with the
+        change-mode flag, or DO_SET_MODE), and, once a HEARTBEAT shows GUIDED, send the
+        cruise airspeed (as EAS) and the altitude, which ArduPlane reset on entry. Their
+        COMMAND_ACKs are counted as they come (a refusal shows in :meth:`refused`).
+        True once in GUIDED with its targets sent."""
+        if self.guided:
+            return True
+        tel = self.link.telemetry
+        if tel.mode == self.guided_mode and self._asked:
+            ratio = 1.0
+            if tel.airspeed_mps and tel.groundspeed_mps and tel.groundspeed_mps > 10.0:
+                ratio = tel.airspeed_mps / tel.groundspeed_mps      # EAS/TAS in still air
+            self.link.guided_change_speed(round(self.ctl.cruise_mps * ratio, 1), wait=False)
+            self.link.guided_change_altitude(self.origin.alt_m + self._alt_up(u), wait=False)
+            self.guided = True
+            self._mode_seen = self.guided_mode
+            log.info("agent %d: GUIDED, %s", self.id,
+                     f"repositioning at {self.ctl.reposition_rate_hz:g} Hz" if self.reposition
+                     else "streaming attitude set-points")
+            return True
+        if t_s >= self.next_try_t:               # ask (again: no answer, or refused)
+            if self._asked and tel.mode != self.guided_mode:
+                log.warning("agent %d: the vehicle is not in GUIDED yet (mode %s); asking "
+                            "again", self.id, tel.mode_name)
+            self.next_try_t = t_s + _GUIDED_RETRY_S
+            self._asked = True
+            if self.reposition:
+                self._send_reposition(u, t_s, change_mode=True)
+            else:
+                self.link.set_mode("GUIDED", wait=False)
+        return False
+
+    def _alt_up(self, u) -> float:
+        if self.reposition:
+            return float(u[2])
+        if self.ctl.altitude_m is not None:
+            return self.ctl.altitude_m
+        return (self.link.telemetry.position_enu_m or (0.0, 0.0, 0.0))[2]
+
+    def _send_reposition(self, u, t_s: float, *, change_mode: bool) -> None:
+        from rdv.math.geodesy import enu_to_geodetic
+
+        c_x, c_y, alt_up, radius = (float(x) for x in u[:4])
+        lat, lon, _ = enu_to_geodetic(c_x, c_y, 0.0, self.origin)
+        self.link.reposition(lat, lon, self.origin.alt_m + alt_up, radius_m=radius, ccw=True,
+                             change_mode=change_mode)
+        self._reposition_sent += 1
+        self.next_send_t = t_s + 1.0 / self.ctl.reposition_rate_hz
+
+    def _fly_reposition(self, u, t_s: float) -> None:
+        if self._entered(u, t_s) and t_s >= self.next_send_t:
+            self._send_reposition(u, t_s, change_mode=False)
+
+    def _fly_attitude(self, u, t_s: float) -> None:
+        # GUIDED first: ArduPlane drops an attitude target in any other mode.
+        if self._entered(u, t_s):
+            eta = float(u[3])
+            self.link.set_attitude(-eta)     # ENU η > 0 banks left; ArduPlane's roll: right
+
+
+def _act(core: AgentCore, odom: Odometry, pub_beacon, pub_links, pub_status,
+         failed_steps: CountLog):
+    """One odometry through the core; publish; return the command's u (or None)."""
     try:
         out = core.on_odometry(odom)
     except (ValueError, FloatingPointError) as err:     # never fatal: skip this sample
         failed_steps(err)
-        return False
+        return None
     for pub, msg in ((pub_beacon, out.beacon), (pub_links, out.links),
                      (pub_status, out.status)):
         if msg is not None:
             put_message(pub, msg, core.faults)
     cmd = out.command
     if cmd is None or len(cmd.u) != 5 or not all(math.isfinite(x) for x in cmd.u):
-        return False
-    ctl = core.control_params
-    v_cmd, gamma_cmd, rate_cmd, _eta, psi = cmd.u
-    v_cmd = min(max(v_cmd, ctl.gains.v_min_mps), ctl.gains.v_max_mps)
-    gamma_cmd = min(max(gamma_cmd, -ctl.gains.climb_max_rad), ctl.gains.climb_max_rad)
-    # The course the setpoint names is the present one, led by the commanded turn over
-    # one setpoint period, so the vehicle's course loop adds ~nothing to the feed-forward.
-    lead_s = 1.0 / 20.0
-    vn, ve, vd = ned_velocity_setpoint(v_cmd, gamma_cmd, psi + rate_cmd * lead_s)
-    link.set_velocity_ned(vn, ve, vd, turn_rate_rps=-rate_cmd)   # ENU left = NED negative
-    return True
+        return None
+    return cmd.u
 
 
 def _drain(inbox: queue.SimpleQueue, core: AgentCore, bad_beacon: SourceLog,

@@ -269,6 +269,10 @@ _SCHEMAS: dict[type, dict[str, Validator]] = {
                 "dxm": _float(0.0, m.MAX_ABS_POSITION_M * 10), "eps": _float(0.0, 1e9)},
     m.Netem: {"nonce": _int(0, 2**63 - 1), "target": _optional(_AGENT_ID), "reset": _bool,
               "update": _update},
+    m.VehicleStatus: {"interface": _kind, "mode": _kind, "commands_sent": _COUNT,
+                      "command_rate_hz": _float(0.0, 1e6), "expected_rate_hz": _float(0.0, 1e6),
+                      "refused": _COUNT, "failsafe_entries": _COUNT, "silences": _COUNT,
+                      "final": _bool},
 }
 _ENCODERS: dict[str, Callable[[Any], Any]] = {"impairment": _impairment_out,
                                               "update": _update_out}

@@ -63,6 +63,8 @@ __all__ = [
     "sender_of",
     "status",
     "statuses_all",
+    "vehicle",
+    "vehicles_all",
     "world_alive",
 ]
 
@@ -180,6 +182,15 @@ def status(swarm: str, agent_id: int) -> str:
 
 def statuses_all(swarm: str) -> str:
     return _all(swarm, "status")
+
+
+def vehicle(swarm: str, agent_id: int) -> str:
+    """A fixed-wing agent's :class:`rdv.comms.messages.VehicleStatus`."""
+    return _agent(swarm, agent_id, "vehicle")
+
+
+def vehicles_all(swarm: str) -> str:
+    return _all(swarm, "vehicle")
 
 
 def alive(swarm: str, agent_id: int) -> str:

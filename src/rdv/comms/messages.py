@@ -37,6 +37,7 @@ __all__ = [
     "Metrics",
     "Netem",
     "Odometry",
+    "VehicleStatus",
 ]
 
 WORLD_ID = -1          # src of messages from the world process
@@ -243,6 +244,40 @@ class Netem:
     update: ImpairmentUpdate
 
 
-Message = Beacon | Command | Odometry | Links | AgentStatus | Clock | Metrics | Netem
+@dataclass(frozen=True)
+class VehicleStatus:
+    """How a fixed-wing agent flies its MAVLink vehicle (``agent/<id>/vehicle``), 1 Hz of
+    the vehicle's time; ``t`` is that time.
+
+    interface:        the autopilot interface it flies ("reposition", "attitude").
+    mode:             the vehicle's mode name, from its HEARTBEAT, lower case ("guided").
+    commands_sent:    flying commands sent (repositions, or attitude set-points).
+    command_rate_hz:  ... per second of vehicle time in GUIDED, since the start.
+    expected_rate_hz: the rate it asks of itself.
+    refused:          flying commands the vehicle answered with a result other than
+                      ACCEPTED.
+    failsafe_entries: times the vehicle's HEARTBEAT turned to MAV_STATE_CRITICAL.
+    silences:         times the vehicle fell silent for 3 s of wall time.
+    final:            True for the last one, sent on shutdown.
+    """
+
+    TYPE: ClassVar[str] = "vehicle"
+    VERSION: ClassVar[int] = 1
+    src: int
+    seq: int
+    t: float
+    interface: str
+    mode: str
+    commands_sent: int
+    command_rate_hz: float
+    expected_rate_hz: float
+    refused: int
+    failsafe_entries: int
+    silences: int
+    final: bool
+
+
+Message = (Beacon | Command | Odometry | Links | AgentStatus | Clock | Metrics | Netem
+           | VehicleStatus)
 MESSAGE_TYPES: tuple[type, ...] = (Beacon, Command, Odometry, Links, AgentStatus, Clock,
-                                   Metrics, Netem)
+                                   Metrics, Netem, VehicleStatus)

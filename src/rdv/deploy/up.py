@@ -32,7 +32,11 @@ launch) and an agent process that flies it over MAVLink on that port. The world 
 no body for them; their convergence is judged here from their beacons: every aircraft
 within R + δ of one common centre (:func:`rdv.math.metrics.orbit_convergence`), held for
 ``hold`` sim seconds. They need a paced run (speed > 0): the bridges follow the world's
-clock, and in lockstep that clock would not wait for them.
+clock, and in lockstep that clock would not wait for them. Every MAVLink link is signed
+with a fresh key per run (``--no-mavlink-signing`` turns it off), handed to the bridges
+and agents in a 0600 file of a private 0700 run directory that is removed at exit, never
+on a command line. Progress, summary and JSON show the aircraft's own measures, and a run
+whose aircraft flew degraded says so (:mod:`rdv.deploy.aircraft`).
 """
 
 from __future__ import annotations
@@ -44,10 +48,12 @@ import math
 import os
 import queue
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -61,7 +67,7 @@ from scipy.optimize import linprog  # imported up front: at teardown it cost ~1.
 from rdv.comms import codec, keys, pki
 from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.identity import Identity
-from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics
+from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics, VehicleStatus
 from rdv.comms.proc import PARENT_ENV
 from rdv.comms.security import Security, resolve_security
 from rdv.comms.session import (
@@ -74,6 +80,7 @@ from rdv.comms.session import (
     free_tcp_port,
     loopback_endpoint,
 )
+from rdv.deploy.aircraft import AircraftTracker, DegradationThresholds
 from rdv.deploy.local_run import LocalRun
 from rdv.scenario import Scenario, load_scenario
 
@@ -86,6 +93,7 @@ _CLOCK_STALL_WALL_S = 60.0
 _FINAL_STATUS_WAIT_S = 1.0      # wall s the teardown waits for stopped agents' last status
 _METRICS, _STATUS, _CLOCK, _ALIVE, _WORLD, _STOP = range(6)
 _BEACON = 6            # fixed-wing agents' beacons (their orbit criterion)
+_VEHICLE = 7           # fixed-wing agents' VehicleStatus
 
 
 @dataclass(frozen=True)
@@ -108,6 +116,8 @@ class UpConfig:
     monitor: bool = True          # start `rdv monitor` (viewer with a display, else a file)
     rrd: Path | None = None       # the monitor's recording file (default rdv-<swarm>.rrd)
     topology: str = "star"        # peer mode: a router child as hub, or a mesh of peers
+    mavlink_signing: bool = True  # sign every aircraft's MAVLink link (a fresh key per run)
+    degraded: DegradationThresholds = field(default_factory=DegradationThresholds)
 
     def __post_init__(self) -> None:
         try:
@@ -163,6 +173,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--topology", choices=TOPOLOGIES, default="star",
                    help="peer mode: star, every process a client of a router child (the "
                         "default), or mesh, every process a peer linked to every other")
+    p.add_argument("--no-mavlink-signing", action="store_true",
+                   help="aircraft: run the MAVLink links unsigned (by default each run signs "
+                        "them with a fresh key)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
                    help="log level of the children")
     add_session_arguments(p)
@@ -187,7 +200,8 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
                     listen=tuple(args.listen), multicast=not args.no_multicast,
                     insecure=args.insecure, pki_dir=args.pki,
                     log_level=args.log_level,
-                    monitor=not args.no_monitor, rrd=args.rrd, topology=args.topology)
+                    monitor=not args.no_monitor, rrd=args.rrd, topology=args.topology,
+                    mavlink_signing=not args.no_mavlink_signing)
 
 
 def agent_process_groups(scn: Scenario, local_ids: tuple[int, ...], per_process: int
@@ -345,6 +359,7 @@ class _State:
     orbit_below_since: float | None = None
     orbit_t: float = 0.0                       # the oldest of the aircraft's latest beacons
     orbit_radii_range: tuple[float, float] | None = None   # over the current hold
+    aircraft: AircraftTracker | None = None
 
 
 @dataclass(frozen=True)
@@ -435,6 +450,9 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
     rrd = None
     base = [sys.executable, "-m", "rdv"]
     scenario_path = str(Path(scn.source).resolve())
+    run_dir: Path | None = None
+    if scn.vehicle_ids:
+        st.aircraft = AircraftTracker(scn.vehicle_ids)
     try:
         if config.mode == "peer":
             check_listen_free(hub_eps)
@@ -466,8 +484,16 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
         bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
         bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
         vehicle_ids = scn.vehicle_ids
+        key_file: Path | None = None
         if vehicle_ids:
             bus.subscribe(keys.beacons_all(sw), lambda k, p: put((_BEACON, k, p)))
+            bus.subscribe(keys.vehicles_all(sw), lambda k, p: put((_VEHICLE, k, p)))
+            run_dir = Path(tempfile.mkdtemp(prefix=f"rdv-{sw}-"))    # 0700, ours
+            if config.mavlink_signing:
+                from rdv.mavlink.io import write_signing_key_file
+
+                key_file = run_dir / "mavlink.key"
+                write_signing_key_file(key_file, secrets.token_bytes(32))
         if creds.local is not None and hub is not None:
             creds.local.record_hub(hub_eps)       # local tools find the run by its name
         _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
@@ -494,10 +520,12 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
             for ids in groups:
                 if ids[0] in vehicle_ids:
                     a = scn.agent(ids[0])
-                    url = _spawn_vehicle(children, base, sw, scn, a, config.log_level, zargs)
+                    assert run_dir is not None
+                    signing = [] if key_file is None else ["--signing-key-file", str(key_file)]
+                    url = _spawn_vehicle(children, base, sw, scn, a, zargs, run_dir, signing)
                     children.spawn(f"agent {a.agent_id}",
                                    [*base, "agent", "--swarm", sw, "--scenario", scenario_path,
-                                    "--id", str(a.agent_id), "--mavlink", url,
+                                    "--id", str(a.agent_id), "--mavlink", url, *signing,
                                     "--log-level", config.log_level, *zargs], ids)
                     continue
                 idtext = keys.format_ids(ids)
@@ -562,7 +590,8 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
                 break
             if now - last_progress >= (0.25 if tty else config.progress_every_wall_s):
                 last_progress = now
-                _progress(out, tty, st, len(expected))
+                _progress(out, tty, st, len(expected), aircraft_only=not expected and
+                          bool(vehicle_ids))
         if st.stop is not None:
             reason = f"interrupted ({st.stop})"
     except RuntimeError as err:
@@ -592,6 +621,10 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: _Children,
             bus.close()
         for s, h in old.items():
             signal.signal(s, h)
+        if run_dir is not None:
+            if st.aircraft is not None:
+                st.aircraft.bridge_stats = _bridge_stats(run_dir)
+            shutil.rmtree(run_dir, ignore_errors=True)     # the key goes with it
     try:
         summary = _summary(config, st, reason, time.monotonic() - t_wall0, children)
         _say(out, tty, _human(summary))
@@ -702,6 +735,8 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float,
                     st.clock = c
                 if c.t > 0.0 and st.clock_started_wall is None:
                     st.clock_started_wall = time.monotonic()
+                if st.aircraft is not None:
+                    st.aircraft.on_clock(st.clock.t)
             elif kind == _ALIVE:
                 i = keys.agent_id_from_key(key)
                 if i is not None:
@@ -717,8 +752,15 @@ def _pump(inbox: queue.SimpleQueue, st: _State, scn: Scenario, timeout: float,
                     b = codec.decode(payload, Beacon)
                     if not _usable_aircraft_beacon(b, key, st, scn):
                         st.bad += 1
-                    elif (held := st.beacons.get(b.src)) is None or b.t >= held.t:
-                        st.beacons[b.src] = b
+                    else:
+                        if (held := st.beacons.get(b.src)) is None or b.t >= held.t:
+                            st.beacons[b.src] = b
+                        if st.aircraft is not None:
+                            st.aircraft.on_beacon(b, st.clock.t if st.clock else None)
+            elif kind == _VEHICLE:
+                v = codec.decode(payload, VehicleStatus)
+                if st.aircraft is not None and keys.agent_id_from_key(key) == v.src:
+                    st.aircraft.on_status(v)
             elif kind == _STOP:
                 st.stop = key
         except codec.DecodeError:
@@ -761,12 +803,27 @@ def vehicle_bridge_args(swarm: str, scn: Scenario, a: Any, port: int) -> list[st
 
 
 def _spawn_vehicle(children: _Children, base: list[str], swarm: str, scn: Scenario, a: Any,
-                   log_level: str, zargs: list[str]) -> str:
-    """Start the bridge of fixed-wing agent ``a``; returns the URL its agent connects to."""
+                   zargs: list[str], run_dir: Path, signing: list[str]) -> str:
+    """Start the bridge of fixed-wing agent ``a`` (its stats JSON in ``run_dir``); returns
+    the URL its agent connects to."""
     port = free_udp_port()
     children.spawn(f"bridge {a.agent_id}",
-                   [*base, *vehicle_bridge_args(swarm, scn, a, port), *zargs])
+                   [*base, *vehicle_bridge_args(swarm, scn, a, port), *signing,
+                    "--stats-json", str(run_dir / f"bridge-{a.agent_id}.json"), *zargs])
     return f"udpout:127.0.0.1:{port}"
+
+
+def _bridge_stats(run_dir: Path) -> dict[int, dict[str, Any]]:
+    """The bridges' ``--stats-json`` files, by system id (a bridge killed before it wrote
+    one has none)."""
+    out: dict[int, dict[str, Any]] = {}
+    for path in run_dir.glob("bridge-*.json"):
+        try:
+            doc = json.loads(path.read_text())
+            out[int(doc["system_id"])] = doc
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return out
 
 
 _BEACON_FUTURE_S = 30.0    # as the fixed-wing agents: vehicle clocks may run a little apart
@@ -853,12 +910,17 @@ def _totals(st: _State) -> dict[str, int]:
     return tot
 
 
-def _progress(out: TextIO, tty: bool, st: _State, expected: int) -> None:
+def _progress(out: TextIO, tty: bool, st: _State, expected: int, *,
+              aircraft_only: bool = False) -> None:
     m = st.metrics
     tot = _totals(st)
     lossp = 100.0 * tot["dropped"] / tot["received"] if tot["received"] else 0.0
     rate = f"{st.clock.rate:.1f}x" if st.clock is not None else "-"
-    if m is None:
+    if aircraft_only and st.aircraft is not None:
+        t = st.clock.t if st.clock else 0.0
+        line = (f"  t = {t:7.2f} s ({rate})  {st.aircraft.progress(st.orbit)}  beacons rx "
+                f"{tot['received']} dropped {tot['dropped']} ({lossp:.0f} %)")
+    elif m is None:
         line = f"  t = {st.clock.t if st.clock else 0.0:7.2f} s  waiting for metrics..."
     else:
         line = (f"  t = {m.t:7.2f} s ({rate})  alive {m.alive}/{expected}  diameter "
@@ -900,14 +962,19 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
         for i in c.ids:
             exit_codes[i] = c.proc.returncode
     final_ids = list(m.ids) if m is not None else []
+    air = st.aircraft.summary(config.degraded) if st.aircraft is not None else None
+    flown = air["aircraft"] if air is not None else {}
     for a in scn.agents:
         i = a.agent_id
         s = st.statuses.get(i)
+        own = flown.get(str(i))        # an aircraft: its measures are its beacons'
         agents[str(i)] = {
-            "present_at_end": i in final_ids,
-            "travelled_m": st.travelled.get(i),
+            "present_at_end": (i in final_ids if own is None
+                               else own["final_position"] is not None),
+            "travelled_m": st.travelled.get(i) if own is None else own["travelled_m"],
             "initial_position": list(a.pose.position),
-            "final_position": list(st.positions[i]) if i in st.positions else None,
+            "final_position": (list(st.positions[i]) if i in st.positions else None)
+            if own is None else own["final_position"],
             "sent": s.sent if s else 0,
             "received": s.received if s else 0,
             "dropped": s.dropped if s else 0,
@@ -943,7 +1010,7 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
         "speed": config.speed,
         "delta_m": scn.convergence.delta_m,
         "hold_s": scn.convergence.hold_s,
-        "alive": m.alive if m is not None else 0,
+        "alive": (m.alive if m is not None else 0) + (air["flying"] if air else 0),
         "diameter_m": m.diameter if m is not None else None,
         "dxm_m": m.dxm if m is not None else None,
         "meeting_point": meeting,
@@ -957,6 +1024,8 @@ def _summary(config: UpConfig, st: _State, reason: str, wall_s: float,
             "radii_range_in_hold_m": (None if st.orbit_radii_range is None
                                       else list(st.orbit_radii_range))},
         "agents": agents,
+        "aircraft": air,
+        "degraded": air["degraded"] if air is not None else [],
         "totals": {**tot, "loss_fraction": (tot["dropped"] / tot["received"]
                                             if tot["received"] else 0.0)},
         "rejected_messages": st.bad,
@@ -969,10 +1038,17 @@ def _human(s: dict[str, Any]) -> str:
     mp_text = "-" if mp is None else "[" + ", ".join(f"{x:.3f}" for x in mp) + "]"
     tot = s["totals"]
     dm = s["diameter_m"]
+    degraded = s.get("degraded") or []
+    verdict = "CONVERGED" if s["converged"] else "NOT CONVERGED"
+    if degraded:
+        verdict += " but DEGRADED"
+    air = s.get("aircraft")
+    aircraft_only = air is not None and air["flying"] == s["alive"]
     lines = [
-        f"rdv up: {'CONVERGED' if s['converged'] else 'NOT CONVERGED'} ({s['reason']}) at "
+        f"rdv up: {verdict} ({s['reason']}) at "
         f"t = {s['time_s']:.2f} s sim{tc}, {s['wall_s']:.1f} s wall",
-        *([] if s["alive"] == 0 and s.get("orbit") is not None else [   # aircraft only
+        *[f"  degraded: {why}" for why in degraded],
+        *([] if aircraft_only else [
             f"  {s['alive']} agents, diameter {'-' if dm is None else f'{dm:.4f}'} m "
             f"(δ = {s['delta_m']:g}), meeting point {mp_text}"
             + ("" if s["meeting_point_in_initial_hull"] is None else
@@ -996,7 +1072,22 @@ def _human(s: dict[str, Any]) -> str:
     if orbit is not None:
         lines.append(f"  aircraft {orbit['ids']}: all within {orbit['spread_m']:.0f} m of "
                      f"[{orbit['centre_m'][0]:.0f}, {orbit['centre_m'][1]:.0f}] (limit R + δ "
-                     f"= {orbit['limit_m']:.0f} m, R = {orbit['loiter_radius_m']:.0f} m)")
+                     f"= {orbit['limit_m']:.0f} m, R = {orbit['loiter_radius_m']:.0f} m); "
+                     "distances " + ", ".join(f"{d:.0f}" for d in orbit["distances_m"]) + " m")
+    if air is not None:
+        for i, a in sorted(air["aircraft"].items(), key=lambda kv: int(kv[0])):
+            rate = a["command_rate_hz"]
+            lag, p95 = a["max_bridge_lag_s"], a["lag_p95_s"]
+            bridge = a["bridge"] or {}
+            lines.append(
+                f"  aircraft {i}: {a['interface'] or '-'} in {a['mode'] or '-'}, "
+                f"{a['commands_sent']} commands ({'-' if rate is None else f'{rate:.2f}'} Hz of "
+                f"{a['expected_rate_hz'] or 0:g}), {a['refused']} refused, "
+                f"{a['failsafe_entries']} failsafe entries, lag p95 "
+                f"{'-' if p95 is None else f'{p95:.1f}'} s (max "
+                f"{'-' if lag is None else f'{lag:.1f}'} s), "
+                f"{bridge.get('ignored_total', '-')} ignored by the autopilot, "
+                f"{'signed' if bridge.get('signed') else 'UNSIGNED'} link")
     travelled = [a["travelled_m"] for a in s["agents"].values() if a["travelled_m"] is not None]
     if travelled:
         lines.append(f"  distance travelled: mean {np.mean(travelled):.2f} m, min "

@@ -6,13 +6,26 @@ world's: the kind has a controller and no :class:`rdv.kinds.base.Body`.
 * Guidance on orbit centres (:func:`rdv.math.control.orbit_centres`): an aircraft cannot
   stop at the rendezvous point, so eq. 4 runs on the centres of the circles of radius R
   the aircraft would fly turning left now.
-* Command u = (v_cmd m/s, γ_cmd rad, ψ̇_cmd rad/s, η rad, ψ rad), ENU: the speed,
-  flight-path and turn setpoints of the gradient law (eqs. 61-64) and the heading they
-  refer to. The controller's state is U = (F_T, F_N, η) and the altitude it holds.
-* Control table (:class:`FixedWingControl`): ``cruise_mps``, ``v_min_mps``,
-  ``v_max_mps``, ``loiter_bank_rad``, ``loiter_radius_m``, ``bank_max_rad``,
-  ``heading_gain``, ``altitude_m``, ``altitude_gain``, ``climb_max_mps``, ``mass_kg``,
-  ``gradient_time_s``, ``horizon_s``.
+* The command depends on the control key ``interface``, the autopilot interface the
+  agent flies it through (both are what ArduPlane honours in GUIDED):
+
+  - ``"reposition"`` (the default): u = (c_x m, c_y m, h m, R m, 0), ENU: the orbit centre
+    to loiter about, c = o + clip(Uc·τ, ≤ D) (:func:`reposition_centre`: o the aircraft's
+    own orbit centre, τ ``reposition_lead_s``, D ``reposition_max_lead_m``), the altitude
+    h above the swarm origin and the radius R, sent as MAV_CMD_DO_REPOSITION. State: the
+    altitude it holds.
+  - ``"attitude"``: u = (v_cmd m/s, γ_cmd rad, ψ̇_cmd rad/s, η rad, ψ rad), ENU: the
+    speed, flight-path and turn setpoints of the gradient law (eqs. 61-64) and the
+    heading they refer to; η is flown as SET_ATTITUDE_TARGET roll. State: U = (F_T, F_N,
+    η) and the altitude it holds.
+
+  The command layout names the attitude interface's columns; with ``reposition`` the
+  same five columns carry (c_x, c_y, h, R, 0).
+* Control table (:class:`FixedWingControl`): ``interface``, ``cruise_mps``,
+  ``v_min_mps``, ``v_max_mps``, ``loiter_bank_rad``, ``loiter_radius_m``,
+  ``bank_max_rad``, ``heading_gain``, ``altitude_m``, ``altitude_gain``,
+  ``climb_max_mps``, ``mass_kg``, ``gradient_time_s``, ``horizon_s``,
+  ``reposition_lead_s``, ``reposition_max_lead_m``, ``reposition_rate_hz``.
 * The simulated vehicle a scenario may ask ``rdv up`` to start for it
   (:class:`VehicleSpec`): ``backend`` (:data:`VEHICLE_BACKENDS`), ``aircraft``
   (:data:`SIMULATED_AIRCRAFT`), ``airspeed`` (start TAS).
@@ -42,8 +55,10 @@ from rdv.math.control import (
 )
 from rdv.math.dynamics import PointMassAircraftParams
 
-__all__ = ["KIND", "SIMULATED_AIRCRAFT", "VEHICLE_BACKENDS", "FixedWingControl",
-           "VehicleSpec"]
+__all__ = ["INTERFACES", "KIND", "SIMULATED_AIRCRAFT", "VEHICLE_BACKENDS", "FixedWingControl",
+           "VehicleSpec", "reposition_centre"]
+
+INTERFACES = ("reposition", "attitude")
 
 # What `rdv uav-bridge` flies (its backends, and the airframes whose inner loops were
 # tuned: the bridge's own tables, checked equal to these by a unit test).
@@ -77,6 +92,9 @@ class VehicleSpec:
 class FixedWingControl:
     """A fixed-wing agent's control parameters (defaults: a C172 at 50 m/s TAS).
 
+    interface         "reposition" (guided loiter about a moving orbit centre) or
+                      "attitude" (eqs. 61-64 flown as a bank angle); see the module
+                      docstring.
     cruise_mps        true airspeed flown throughout (transit and loiter).
     loiter_radius_m   orbit radius R: v²/(g tan loiter_bank) unless set larger; every
                       aircraft of a swarm must use the same R (its neighbours' orbit
@@ -89,6 +107,9 @@ class FixedWingControl:
     horizon_s         look-ahead T of :func:`rdv.math.control.aircraft_setpoints`.
     gains             of the gradient law: K_u = (m², (m v)², (v/g)²)/τ (τ the table's
                       ``gradient_time_s``).
+    reposition_lead_s τ: the commanded orbit centre leads the aircraft's own by Uc·τ.
+    reposition_max_lead_m  D: ... by at most this far.
+    reposition_rate_hz     how often the agent re-sends it (sim time).
     """
 
     gains: AircraftGains
@@ -101,10 +122,15 @@ class FixedWingControl:
     altitude_gain: float
     climb_max_mps: float
     horizon_s: float
+    interface: str = "reposition"
+    reposition_lead_s: float = 6.0
+    reposition_max_lead_m: float = 3000.0
+    reposition_rate_hz: float = 1.0
 
 
 _DEFAULTS: dict[str, Any] = {
-    "cruise_mps": 50.0, "v_min_mps": 38.0, "v_max_mps": 60.0,
+    "interface": "reposition", "reposition_lead_s": 6.0, "reposition_max_lead_m": 3000.0,
+    "reposition_rate_hz": 1.0, "cruise_mps": 50.0, "v_min_mps": 38.0, "v_max_mps": 60.0,
     "loiter_bank_rad": math.radians(30.0), "loiter_radius_m": 0.0,
     "bank_max_rad": math.radians(40.0), "heading_gain": 0.3, "altitude_m": None,
     "altitude_gain": 0.1, "climb_max_mps": 3.0, "mass_kg": 1100.0,
@@ -119,7 +145,10 @@ def control_params(mapping: Mapping[str, Any]) -> FixedWingControl:
     w = "control."
     p = table(mapping, _DEFAULTS, w)
     vals = {k: number(p[k], k, w, min_value=0.0, min_exclusive=True)
-            for k in _DEFAULTS if k not in ("altitude_m", "loiter_radius_m")}
+            for k in _DEFAULTS if k not in ("altitude_m", "loiter_radius_m", "interface")}
+    if p["interface"] not in INTERFACES:
+        raise ConfigError("control.interface", f"must be one of {', '.join(INTERFACES)}, "
+                          f"got {p['interface']!r}")
     r_set = number(p["loiter_radius_m"], "loiter_radius_m", w, min_value=0.0)
     alt = None if p["altitude_m"] is None else number(p["altitude_m"], "altitude_m", w)
     v, m, g = vals["cruise_mps"], vals["mass_kg"], 9.81
@@ -148,7 +177,10 @@ def control_params(mapping: Mapping[str, Any]) -> FixedWingControl:
         turn_rate_max_rps=g * math.tan(vals["bank_max_rad"]) / v,
         heading_gain=vals["heading_gain"], altitude_m=alt,
         altitude_gain=vals["altitude_gain"], climb_max_mps=vals["climb_max_mps"],
-        horizon_s=vals["horizon_s"]), "control")
+        horizon_s=vals["horizon_s"], interface=p["interface"],
+        reposition_lead_s=vals["reposition_lead_s"],
+        reposition_max_lead_m=vals["reposition_max_lead_m"],
+        reposition_rate_hz=vals["reposition_rate_hz"]), "control")
 
 
 def guidance_point(positions: np.ndarray, velocities: np.ndarray, params: FixedWingControl
@@ -156,22 +188,46 @@ def guidance_point(positions: np.ndarray, velocities: np.ndarray, params: FixedW
     return orbit_centres(positions, velocities, params.loiter_radius_m)
 
 
+def reposition_centre(uc: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                      params: FixedWingControl) -> np.ndarray:
+    """The orbit centres to loiter about, (n, 2) m ENU: c = o + clip(Uc·τ, ≤ D), with o
+    each aircraft's own orbit centre (counter-clockwise, radius R) and Uc (n, ≥ 2) its
+    guidance."""
+    o = orbit_centres(positions, velocities, params.loiter_radius_m)[:, :2]
+    lead = np.asarray(uc, dtype=np.float64)[:, :2] * params.reposition_lead_s
+    n = np.hypot(lead[:, 0], lead[:, 1])
+    scale = np.where(n > params.reposition_max_lead_m,
+                     params.reposition_max_lead_m / np.maximum(n, 1e-300), 1.0)
+    return o + lead * scale[:, None]
+
+
 def control(uc: np.ndarray, odom: OdomRows, params: FixedWingControl,
             state: tuple[np.ndarray, np.ndarray] | None, dt_s: float
             ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-    """Uc of the orbit centre → ψ̇ demand → aim velocity → U (eqs. 61-64) → setpoints.
+    """The command rows of ``params.interface`` (see the module docstring).
 
     odom: positions (n, 3) ENU m, velocities (n, 3) ENU m/s (the vehicle's telemetry).
+    reposition: (c_x, c_y, h, R, 0) rows (:func:`reposition_centre`). attitude: Uc of the
+    orbit centre → ψ̇ demand → aim velocity → U (eqs. 61-64) → setpoints.
     State: (U (n, 3), altitudes to hold (n,)). Raises ValueError rather than let a NaN
-    into the integrator.
+    into the integrator (or out as an orbit centre).
     """
-    lam = aircraft_lambda(odom)
     z = odom.positions[:, 2]
     if state is None:
         alt = np.full(z.shape, params.altitude_m) if params.altitude_m is not None else z.copy()
-        U = aircraft_trim(lam, params.model)
+        U = None
     else:
         U, alt = state
+    if params.interface == "reposition":
+        c = reposition_centre(uc, odom.positions, odom.velocities, params)
+        if not np.isfinite(c).all():
+            raise ValueError(f"non-finite orbit centre from Uc={uc.tolist()}")
+        n = c.shape[0]
+        return (np.column_stack([c, alt, np.full(n, params.loiter_radius_m), np.zeros(n)]),
+                (np.zeros((n, 3)) if U is None else U, alt))
+    lam = aircraft_lambda(odom)
+    if U is None:
+        U = aircraft_trim(lam, params.model)
     rate = orbit_turn_rate(lam, uc[:, :2], params.loiter_radius_m, params.heading_gain,
                            params.turn_rate_max_rps)
     climb = np.clip(params.altitude_gain * (alt - z), -params.climb_max_mps,
@@ -189,7 +245,7 @@ def control(uc: np.ndarray, odom: OdomRows, params: FixedWingControl,
 
 KIND = Kind(
     name="fixed_wing",
-    doc="u = (v_cmd m/s, γ_cmd rad, ψ̇_cmd rad/s, η rad, ψ rad) for a MAVLink vehicle; "
-        "guidance on orbit centres",
+    doc="u = (c_x, c_y, h, R, 0) m (interface reposition) or (v_cmd m/s, γ_cmd rad, ψ̇_cmd "
+        "rad/s, η rad, ψ rad) (attitude) for a MAVLink vehicle; guidance on orbit centres",
     control_params=control_params, control=control, command_layout=command_layout,
     guidance_point=guidance_point, dims=(3,))

@@ -15,6 +15,18 @@ imported first.
   unsigned or wrongly signed ones (MAVLink 2 signing, 32-byte key).
 * ``mavlink`` (re-exported) is the dialect module, for constants and message classes.
 
+Signed input is checked as ArduPilot checks it (``mavlink_helpers.h:
+mavlink_signature_check`` of the MAVLink C library ArduPilot builds, pymavlink 03f7c299;
+``GCS_Signing.cpp``), by :func:`check_signature`, which replaces pymavlink's own: the
+signature is verified **before** any stream state changes, so a packet with a bad
+signature (whatever its link id, ids and time stamp, e.g. 2^48 − 1 copied onto the
+genuine stream's ids) changes nothing and cannot lock the genuine sender out. Then, per
+(link id, system id, component id) stream: a known stream's time stamp must be strictly
+greater than its last one (no replay); a new stream's must not be more than 60 s behind
+the endpoint's own time stamp; at most 16 streams are kept; an accepted time stamp ahead
+of the endpoint's own moves its own forward. (pymavlink's check stores the time stamp
+first and verifies the signature after, which is the lock-out.)
+
 The peer of a ``udpin`` endpoint is learned only from packets that decode *and* pass the
 signature check, so garbage or an unsigned sender cannot redirect the telemetry. Each
 accepted message remembers the address it came from (:meth:`MavEndpoint.reply_address`),
@@ -25,6 +37,9 @@ several senders' datagrams were read in one batch.
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import hmac
+import os
 import select
 import socket
 import time
@@ -39,14 +54,53 @@ __all__ = [
     "LinkCounters",
     "MavEndpoint",
     "MavlinkUrl",
+    "check_signature",
     "mavlink",
     "parse_signing_key",
     "parse_url",
     "signing_key_option",
+    "write_signing_key_file",
 ]
 
 MAVLINK_EPOCH_UNIX_S = 1420070400      # signing timestamps count 10 µs units from 2015-01-01
 _HEADER_LEN_V1 = 6
+NEW_STREAM_WINDOW = 6_000_000          # 60 s in 10 µs units (mavlink_signature_check)
+MAX_SIGNING_STREAMS = 16               # MAVLINK_MAX_SIGNING_STREAMS
+
+
+def check_signature(signing: Any, msgbuf: bytes, src_system: int, src_component: int) -> bool:
+    """Accept a signed MAVLink 2 frame (``msgbuf``: header … CRC, link id, 48-bit time
+    stamp, 48-bit signature) as ArduPilot does (see the module docstring). ``signing`` is
+    pymavlink's ``MAVLinkSigning`` state: ``secret_key``, ``timestamp`` (the endpoint's
+    own) and ``stream_timestamps``."""
+    if len(msgbuf) < 13 or signing.secret_key is None:
+        return False
+    digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
+    if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+        return False                    # nothing has changed
+    link_id = msgbuf[-13]
+    timestamp = int.from_bytes(bytes(msgbuf[-12:-6]), "little")
+    key = (link_id, src_system, src_component)
+    streams = signing.stream_timestamps
+    last = streams.get(key)
+    if last is None:
+        if len(streams) >= MAX_SIGNING_STREAMS:
+            return False
+        if timestamp + NEW_STREAM_WINDOW < signing.timestamp:
+            return False
+    elif timestamp <= last:
+        return False                    # a replay, or out of order
+    streams[key] = timestamp
+    if timestamp > signing.timestamp:
+        signing.timestamp = timestamp
+    return True
+
+
+class _MAVLink(mavlink.MAVLink):
+    """The dialect's MAVLink with :func:`check_signature` in place of pymavlink's."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        return check_signature(self.signing, msgbuf, srcSystem, srcComponent)
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,14 +149,36 @@ def parse_signing_key(text: str) -> bytes:
         raise ValueError("must be hexadecimal") from None
 
 
-def signing_key_option(text: str | None, flag: str = "--signing-key") -> bytes | None:
-    """The ``--signing-key`` flag: None when not given, else the key (ConfigError)."""
+def signing_key_option(text: str | None, flag: str = "--signing-key",
+                       path: str | None = None) -> bytes | None:
+    """The ``--signing-key HEX`` / ``--signing-key-file PATH`` flags: None when neither is
+    given, else the key (ConfigError naming the flag). The file holds the 64 hex digits
+    and must not be readable by others (``rdv up`` writes one 0600 in a private 0700
+    directory, so the key is never in a command line)."""
+    if text is not None and path is not None:
+        raise ConfigError(flag, "give --signing-key or --signing-key-file, not both")
+    if path is not None:
+        flag = "--signing-key-file"
+        try:
+            if os.stat(path).st_mode & 0o077:
+                raise ConfigError(flag, f"{path}: readable by others (chmod 600 it)")
+            with open(path, encoding="ascii", errors="replace") as f:
+                text = f.read()
+        except OSError as err:
+            raise ConfigError(flag, f"{path}: {err.strerror or err}") from None
     if text is None:
         return None
     try:
         return parse_signing_key(text)
     except ValueError as err:
         raise ConfigError(flag, str(err)) from None
+
+
+def write_signing_key_file(path: str | os.PathLike[str], key: bytes) -> None:
+    """Write ``key`` as 64 hex digits to a new file only its owner can read (0600)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w", encoding="ascii") as f:
+        f.write(key.hex() + "\n")
 
 
 @dataclass(slots=True)
@@ -142,7 +218,7 @@ class MavEndpoint:
                  signing_key: bytes | None = None) -> None:
         self.url = parse_url(url) if isinstance(url, str) else url
         self.counters = LinkCounters()
-        self.mav = mavlink.MAVLink(_NullFile(), source_system, source_component)
+        self.mav = _MAVLink(_NullFile(), source_system, source_component)
         self.mav.robust_parsing = True
         self.signing = signing_key is not None
         if signing_key is not None:

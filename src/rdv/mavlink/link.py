@@ -6,14 +6,18 @@ same messages) the way a companion computer talks to its flight controller:
 1. connect (``udpin:`` to listen for a vehicle that sends to us, ``udpout:`` to reach one
    that listens) and :meth:`~VehicleLink.wait_heartbeat` for the autopilot (component 1);
 2. :meth:`~VehicleLink.set_message_interval` for the telemetry it needs;
-3. :meth:`~VehicleLink.arm` and :meth:`~VehicleLink.set_mode` ("GUIDED");
-4. set a setpoint (:meth:`~VehicleLink.set_attitude` or
-   :meth:`~VehicleLink.set_velocity_ned`) and call :meth:`~VehicleLink.tick` often: it
-   re-sends the latest setpoint at ``setpoint_rate_hz`` (≥ 10 Hz by default 20 Hz) and a
-   HEARTBEAT at 1 Hz, as offboard control requires;
+3. :meth:`~VehicleLink.arm` and :meth:`~VehicleLink.set_mode` (an ArduPlane mode name);
+4. fly it as ArduPlane honours in GUIDED: :meth:`~VehicleLink.reposition` (fly to a point
+   and loiter it; sent without waiting, its COMMAND_ACKs counted in
+   :attr:`~VehicleLink.ack_counts`), :meth:`~VehicleLink.guided_change_speed` and
+   :meth:`~VehicleLink.guided_change_altitude`, or a streamed
+   :meth:`~VehicleLink.set_attitude` (re-sent by :meth:`~VehicleLink.tick` at
+   ``setpoint_rate_hz``; ArduPlane drops an attitude 3 s old); call
+   :meth:`~VehicleLink.tick` often: it also sends the companion's HEARTBEAT at 1 Hz;
 5. read :attr:`~VehicleLink.telemetry`, always in SI: geodetic position, the position in
    a local NED/ENU frame at a geodetic ``origin`` (the swarm's), velocity, attitude,
-   airspeed, mode, armed and failsafe state.
+   airspeed, mode, armed and failsafe state (HEARTBEAT ``MAV_STATE_CRITICAL``), and the
+   autopilot and vehicle type its HEARTBEAT names.
 
 Time base: by default the setpoint stream runs on the *vehicle's* clock (the
 ``time_boot_ms`` of its telemetry), so its rate holds in sim time whatever the bridge's
@@ -38,21 +42,35 @@ from rdv.mavlink import wire
 from rdv.mavlink.io import MavEndpoint
 from rdv.mavlink.io import mavlink as mv
 from rdv.mavlink.protocol import (
-    ACCELERATION_IGNORE,
-    BODY_RATES_IGNORE,
-    FAILSAFE_HEALTH_BIT,
+    ATTITUDE_IGNORE,
+    FLYING_COMMANDS,
     FORCE_DISARM_MAGIC,
     MODE_NAMES,
     MODES,
-    POSITION_IGNORE,
     THROTTLE_IGNORE,
-    YAW_IGNORE,
-    YAW_RATE_IGNORE,
 )
 
-__all__ = ["CommandTimeout", "Telemetry", "VehicleLink"]
+__all__ = ["CommandTimeout", "Telemetry", "VehicleLink", "describe_vehicle", "flies_arduplane"]
 
-_VELOCITY_ONLY = POSITION_IGNORE | ACCELERATION_IGNORE | YAW_IGNORE
+# SET_ATTITUDE_TARGET type_mask as ArduPlane reads it (GCS_MAVLink_Plane.cpp:
+# handle_set_attitude_target): with ATTITUDE_IGNORE set, a clear body-rate bit selects
+# that Euler angle of q (the rate itself is never flown).
+_ATT_PITCH_RATE = mv.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+_ATT_YAW_RATE = mv.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+
+
+def flies_arduplane(t: Telemetry) -> bool:
+    """Whether the HEARTBEAT names an ArduPilot fixed wing (ArduPlane)."""
+    return (t.autopilot == mv.MAV_AUTOPILOT_ARDUPILOTMEGA
+            and t.vehicle_type == mv.MAV_TYPE_FIXED_WING)
+
+
+def describe_vehicle(t: Telemetry) -> str:
+    """"MAV_AUTOPILOT_PX4 MAV_TYPE_QUADROTOR" from the HEARTBEAT's autopilot and type."""
+    def name(enum: str, value: int | None) -> str:
+        entry = mv.enums[enum].get(value) if value is not None else None
+        return entry.name if entry is not None else f"{enum}({value})"
+    return f"{name('MAV_AUTOPILOT', t.autopilot)} {name('MAV_TYPE', t.vehicle_type)}"
 
 
 class CommandTimeout(TimeoutError):
@@ -86,7 +104,9 @@ class Telemetry:
     armed: bool | None = None
     mode: int | None = None
     system_status: int | None = None
-    failsafe: bool | None = None          # SYS_STATUS health bit / MAV_STATE_CRITICAL
+    failsafe: bool | None = None          # HEARTBEAT system_status MAV_STATE_CRITICAL
+    autopilot: int | None = None          # HEARTBEAT autopilot (MAV_AUTOPILOT_*)
+    vehicle_type: int | None = None       # HEARTBEAT type (MAV_TYPE_*)
     position_time_s: float | None = None  # vehicle time of the last GLOBAL_POSITION_INT
     attitude_time_s: float | None = None
 
@@ -132,7 +152,10 @@ class VehicleLink:
         self.last_message: dict[str, Any] = {}
         self.message_counts: collections.Counter[str] = collections.Counter()
         self._acks: dict[int, Any] = {}
+        self.ack_counts: collections.Counter[tuple[int, int]] = collections.Counter()
+        self.commands_sent: collections.Counter[int] = collections.Counter()
         self._wall = wall
+        self.setpoint_rate_hz = setpoint_rate_hz
         self._setpoint_period_s = 1.0 / setpoint_rate_hz
         self._heartbeat_period_s = 1.0 / heartbeat_rate_hz
         self._setpoint: Callable[[int], Any] | None = None
@@ -166,6 +189,8 @@ class VehicleLink:
             t.armed = bool(m.base_mode & mv.MAV_MODE_FLAG_SAFETY_ARMED)
             t.mode = int(m.custom_mode)
             t.system_status = int(m.system_status)
+            t.failsafe = t.system_status == mv.MAV_STATE_CRITICAL
+            t.autopilot, t.vehicle_type = int(m.autopilot), int(m.type)
             return
         if self.target_system is not None and src_sys != self.target_system:
             return
@@ -191,13 +216,12 @@ class VehicleLink:
             t.climb_rate_mps, t.throttle = m.climb, m.throttle / 100.0
         elif kind == "LOCAL_POSITION_NED":
             self._vehicle_time(m.time_boot_ms)
-        elif kind == "SYS_STATUS":
-            t.failsafe = not bool(m.onboard_control_sensors_health & FAILSAFE_HEALTH_BIT)
         elif kind == "STATUSTEXT":
             text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else m.text
             self.statustexts.append((int(m.severity), str(text).rstrip("\x00")))
         elif kind == "COMMAND_ACK":
             self._acks[int(m.command)] = m
+            self.ack_counts[(int(m.command), int(m.result))] += 1
         elif kind == "AUTOPILOT_VERSION":
             self.autopilot_version = m
 
@@ -262,6 +286,7 @@ class VehicleLink:
         meanwhile), at most ``retries`` times, ``timeout_s`` of wall time each."""
         for attempt in range(retries):
             self._acks.pop(command, None)
+            self.commands_sent[command] += 1
             self.endpoint.send(make(attempt))
             deadline = self._wall() + timeout_s
             while self._wall() < deadline:
@@ -271,6 +296,62 @@ class VehicleLink:
                 if ack is not None:
                     return int(ack.result)
         raise CommandTimeout(f"no COMMAND_ACK for command {command}")
+
+    def send_command(self, command: int, *params: float) -> None:
+        """COMMAND_LONG without waiting: its COMMAND_ACK is counted in :attr:`ack_counts`."""
+        sysid = self._require_target()
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        self.commands_sent[command] += 1
+        self.endpoint.send(self.mav.command_long_encode(sysid, self.target_component, command,
+                                                        0, *p))
+
+    def refused(self, commands: tuple[int, ...] = FLYING_COMMANDS) -> int:
+        """How many COMMAND_ACKs of ``commands`` said anything but ACCEPTED."""
+        return sum(n for (cmd, result), n in self.ack_counts.items()
+                   if cmd in commands and result != mv.MAV_RESULT_ACCEPTED)
+
+    def send_command_int(self, command: int, p1: float = 0.0, p2: float = 0.0, p3: float = 0.0,
+                         p4: float = 0.0, x: int = 0, y: int = 0, z: float = 0.0, *,
+                         frame: int = 0) -> None:
+        """COMMAND_INT without waiting: its COMMAND_ACK is counted in :attr:`ack_counts`."""
+        sysid = self._require_target()
+        self.commands_sent[command] += 1
+        self.endpoint.send(self.mav.command_int_encode(
+            sysid, self.target_component, frame, command, 0, 0, p1, p2, p3, p4, x, y, z))
+
+    def reposition(self, lat_rad: float, lon_rad: float, alt_m: float, *, radius_m: float,
+                   ccw: bool, change_mode: bool) -> None:
+        """MAV_CMD_DO_REPOSITION (COMMAND_INT, MAV_FRAME_GLOBAL: alt_m above MSL), sent
+        without waiting: fly to the point and loiter it at ``radius_m``; ArduPlane reads
+        the direction from param4 (≠ 0: counter-clockwise) and switches to GUIDED only
+        with ``change_mode`` (MAV_DO_REPOSITION_FLAGS_CHANGE_MODE); otherwise it answers
+        FAILED unless already in GUIDED. param1 (ground speed) is left 0: unused."""
+        flags = mv.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE if change_mode else 0
+        self.send_command_int(mv.MAV_CMD_DO_REPOSITION, 0.0, float(flags), float(radius_m),
+                              1.0 if ccw else 0.0, wire.deg_e7(lat_rad), wire.deg_e7(lon_rad),
+                              float(alt_m), frame=mv.MAV_FRAME_GLOBAL)
+
+    def guided_change_speed(self, airspeed_mps: float, accel_mps2: float = 0.0, *,
+                            wait: bool = True) -> int | None:
+        """MAV_CMD_GUIDED_CHANGE_SPEED: the airspeed (EAS, m/s) GUIDED flies until the next
+        mode change; ``accel_mps2`` 0 = at once. Its MAV_RESULT, or None with
+        ``wait=False`` (the ACK is then counted in :attr:`ack_counts`)."""
+        params = (mv.SPEED_TYPE_AIRSPEED, airspeed_mps, accel_mps2)
+        if not wait:
+            self.send_command(mv.MAV_CMD_GUIDED_CHANGE_SPEED, *params)
+            return None
+        return self.command(mv.MAV_CMD_GUIDED_CHANGE_SPEED, *params)
+
+    def guided_change_altitude(self, alt_m: float, rate_mps: float = 0.0, *,
+                               wait: bool = True) -> int | None:
+        """MAV_CMD_GUIDED_CHANGE_ALTITUDE (COMMAND_INT, MAV_FRAME_GLOBAL: above MSL) held
+        until the next mode change; ``rate_mps`` 0 = the fastest. As
+        :meth:`guided_change_speed` for ``wait``."""
+        args = (mv.MAV_CMD_GUIDED_CHANGE_ALTITUDE, 0.0, 0.0, rate_mps)
+        if not wait:
+            self.send_command_int(*args, z=float(alt_m), frame=mv.MAV_FRAME_GLOBAL)
+            return None
+        return self.command_int(*args, z=float(alt_m), frame=mv.MAV_FRAME_GLOBAL)
 
     def set_message_interval(self, message: int | str, rate_hz: float) -> int:
         """Ask for ``message`` (id or name) at ``rate_hz`` (0 → off)."""
@@ -291,9 +372,14 @@ class VehicleLink:
         return self.command(mv.MAV_CMD_COMPONENT_ARM_DISARM, 0.0,
                             float(FORCE_DISARM_MAGIC) if force else 0.0)
 
-    def set_mode(self, mode: str | int) -> int:
-        """MAV_CMD_DO_SET_MODE with an ArduPlane custom mode ("GUIDED", "FBWB" or a number)."""
+    def set_mode(self, mode: str | int, *, wait: bool = True) -> int | None:
+        """MAV_CMD_DO_SET_MODE with an ArduPlane custom mode ("GUIDED", "LOITER", ... or a
+        number); its MAV_RESULT, or None with ``wait=False`` (see :meth:`send_command`)."""
         number = MODES[mode.upper()] if isinstance(mode, str) else int(mode)
+        if not wait:
+            self.send_command(mv.MAV_CMD_DO_SET_MODE, mv.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                              number)
+            return None
         return self.command(mv.MAV_CMD_DO_SET_MODE, mv.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                             number)
 
@@ -304,12 +390,16 @@ class VehicleLink:
 
     # ------------------------------------------------------------------ setpoints
 
-    def set_attitude(self, roll_rad: float, pitch_rad: float, throttle: float | None = None
-                     ) -> None:
-        """Stream SET_ATTITUDE_TARGET: bank and pitch; throttle 0..1, or None to let the
-        vehicle's autothrottle hold its target airspeed. Sent now and then on every tick."""
-        q = wire.quaternion_from_euler(roll_rad, pitch_rad, 0.0)
-        mask = BODY_RATES_IGNORE | (THROTTLE_IGNORE if throttle is None else 0)
+    def set_attitude(self, roll_rad: float, pitch_rad: float | None = None,
+                     throttle: float | None = None) -> None:
+        """Stream SET_ATTITUDE_TARGET as ArduPlane reads it: the bank (always), the pitch
+        attitude if given (else ArduPlane's altitude hold), the throttle 0..1 if given (else
+        its autothrottle); yaw never. Sent now and then on every tick at the set-point
+        rate (ArduPlane drops each axis 3 s after its last set-point)."""
+        q = wire.quaternion_from_euler(roll_rad, 0.0 if pitch_rad is None else pitch_rad, 0.0)
+        mask = (ATTITUDE_IGNORE | _ATT_YAW_RATE
+                | (_ATT_PITCH_RATE if pitch_rad is None else 0)
+                | (THROTTLE_IGNORE if throttle is None else 0))
         thrust = 0.0 if throttle is None else float(throttle)
 
         def make(sysid: int) -> Any:
@@ -318,22 +408,8 @@ class VehicleLink:
                                                        0.0, 0.0, 0.0, thrust)
         self._set_stream(make)
 
-    def set_velocity_ned(self, v_north_mps: float, v_east_mps: float, v_down_mps: float,
-                         turn_rate_rps: float | None = None) -> None:
-        """Stream SET_POSITION_TARGET_LOCAL_NED (velocity only): the vehicle flies the
-        course, flight-path angle and true airspeed of this vector; ``turn_rate_rps`` (the
-        yaw_rate field) is a turn-rate feed-forward."""
-        mask = _VELOCITY_ONLY | (YAW_RATE_IGNORE if turn_rate_rps is None else 0)
-        rate = 0.0 if turn_rate_rps is None else float(turn_rate_rps)
-
-        def make(sysid: int) -> Any:
-            return self.mav.set_position_target_local_ned_encode(
-                self._time_ms(), sysid, self.target_component, mv.MAV_FRAME_LOCAL_NED, mask,
-                0.0, 0.0, 0.0, v_north_mps, v_east_mps, v_down_mps, 0.0, 0.0, 0.0, 0.0, rate)
-        self._set_stream(make)
-
     def stop_setpoints(self) -> None:
-        """Stop streaming (the vehicle fails safe after its setpoint timeout)."""
+        """Stop streaming (ArduPlane goes back to its guided loiter 3 s later)."""
         self._setpoint = None
 
     def _set_stream(self, make: Callable[[int], Any]) -> None:

@@ -1,12 +1,11 @@
 """What the agent's link and the vehicle agree on beyond MAVLink's common message set.
 
-* ArduPlane's custom mode numbers (HEARTBEAT.custom_mode, MAV_CMD_DO_SET_MODE param2):
-  FBWB (6) and GUIDED (15), and PX4's OFFBOARD packed as custom_mode, which the vehicle
-  takes as GUIDED;
+* ArduPlane's custom mode numbers and names (HEARTBEAT.custom_mode, MAV_CMD_DO_SET_MODE
+  param2; ``ArduPlane/mode.h: Mode::Number``);
 * the force-disarm magic of MAV_CMD_COMPONENT_ARM_DISARM param2 (ArduPilot and PX4);
-* the SYS_STATUS health bit by which the vehicle reports its guidance failsafe;
-* the type-mask groups of SET_POSITION_TARGET_LOCAL_NED and SET_ATTITUDE_TARGET, built
-  from pymavlink's enums.
+* the type-mask groups of SET_POSITION_TARGET_* and SET_ATTITUDE_TARGET, built from
+  pymavlink's enums;
+* the commands that fly a GUIDED ArduPlane.
 """
 
 from __future__ import annotations
@@ -14,31 +13,50 @@ from __future__ import annotations
 from rdv.mavlink.io import mavlink as mv
 
 __all__ = [
-           "ACCELERATION_IGNORE",
-           "ATTITUDE_IGNORE",
-           "BODY_RATES_IGNORE",
-           "FAILSAFE_HEALTH_BIT",
-           "FORCE_DISARM_MAGIC",
-           "MODES",
-           "MODE_FBWB",
-           "MODE_GUIDED",
-           "MODE_NAMES",
-           "POSITION_IGNORE",
-           "PX4_OFFBOARD_PACKED",
-           "THROTTLE_IGNORE",
-           "VELOCITY_IGNORE",
-           "YAW_IGNORE",
-           "YAW_RATE_IGNORE",
+    "ACCELERATION_IGNORE",
+    "ARDUPLANE_MODES",
+    "ATTITUDE_IGNORE",
+    "BODY_RATES_IGNORE",
+    "FLYING_COMMANDS",
+    "FORCE_DISARM_MAGIC",
+    "MODES",
+    "MODE_AUTO",
+    "MODE_CIRCLE",
+    "MODE_CRUISE",
+    "MODE_FBWB",
+    "MODE_GUIDED",
+    "MODE_LOITER",
+    "MODE_NAMES",
+    "MODE_RTL",
+    "POSITION_IGNORE",
+    "THROTTLE_IGNORE",
+    "VELOCITY_IGNORE",
+    "YAW_IGNORE",
+    "YAW_RATE_IGNORE",
 ]
 
+# ArduPlane/mode.h: Mode::Number
+ARDUPLANE_MODES: dict[int, str] = {
+    0: "MANUAL", 1: "CIRCLE", 2: "STABILIZE", 3: "TRAINING", 4: "ACRO", 5: "FBWA", 6: "FBWB",
+    7: "CRUISE", 8: "AUTOTUNE", 10: "AUTO", 11: "RTL", 12: "LOITER", 13: "TAKEOFF",
+    14: "AVOID_ADSB", 15: "GUIDED", 16: "INITIALISING", 17: "QSTABILIZE", 18: "QHOVER",
+    19: "QLOITER", 20: "QLAND", 21: "QRTL", 22: "QAUTOTUNE", 23: "QACRO", 24: "THERMAL",
+    25: "LOITER_ALT_QLAND"}
+MODE_NAMES = ARDUPLANE_MODES
+MODES = {name: number for number, name in ARDUPLANE_MODES.items()}
+MODE_CIRCLE = mv.PLANE_MODE_CIRCLE
 MODE_FBWB = mv.PLANE_MODE_FLY_BY_WIRE_B
+MODE_CRUISE = mv.PLANE_MODE_CRUISE
+MODE_AUTO = mv.PLANE_MODE_AUTO
+MODE_RTL = mv.PLANE_MODE_RTL
+MODE_LOITER = mv.PLANE_MODE_LOITER
 MODE_GUIDED = mv.PLANE_MODE_GUIDED
-MODES = {"FBWB": MODE_FBWB, "GUIDED": MODE_GUIDED}
-MODE_NAMES = {number: name for name, number in MODES.items()}
-PX4_OFFBOARD_PACKED = 6 << 16          # PX4 custom_mode: main mode OFFBOARD, sub mode 0
 
 FORCE_DISARM_MAGIC = 21196
-FAILSAFE_HEALTH_BIT = mv.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+
+# The commands that fly a GUIDED ArduPlane (the link counts their refusals).
+FLYING_COMMANDS = (mv.MAV_CMD_DO_REPOSITION, mv.MAV_CMD_GUIDED_CHANGE_SPEED,
+                   mv.MAV_CMD_GUIDED_CHANGE_ALTITUDE, mv.MAV_CMD_DO_SET_MODE)
 
 # SET_POSITION_TARGET_* type_mask groups
 POSITION_IGNORE = (mv.POSITION_TARGET_TYPEMASK_X_IGNORE | mv.POSITION_TARGET_TYPEMASK_Y_IGNORE

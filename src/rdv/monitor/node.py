@@ -45,7 +45,7 @@ import numpy as np
 
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError, field_float
-from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Metrics
+from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Metrics, VehicleStatus
 from rdv.comms.proc import (
     SourceLog,
     configure_logging,
@@ -66,10 +66,10 @@ __all__ = ["MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
 
 log = logging.getLogger("rdv.monitor")
 
-_BEACON, _LINKS, _CMD, _STATUS, _METRICS, _CLOCK, _ALIVE, _WORLD, _STOP = range(9)
+_BEACON, _LINKS, _CMD, _STATUS, _METRICS, _CLOCK, _ALIVE, _WORLD, _STOP, _VEHICLE = range(10)
 _TYPES = {_BEACON: Beacon, _LINKS: Links, _CMD: Command, _STATUS: AgentStatus,
-          _METRICS: Metrics, _CLOCK: Clock}
-_PER_AGENT = (_BEACON, _LINKS, _CMD, _STATUS)
+          _METRICS: Metrics, _CLOCK: Clock, _VEHICLE: VehicleStatus}
+_PER_AGENT = (_BEACON, _LINKS, _CMD, _STATUS, _VEHICLE)
 _SIGNAL_GRACE_S = 1.5       # after SIGINT/SIGTERM, while the world and agents stop too
 _KEEP = 100_000              # per-frame figures kept for the summary (hours at 10 Hz)
 
@@ -94,6 +94,7 @@ class MonitorConfig:
     stats_json: Path | None = None
     parent_pid: int | None = None
     air: bool = True
+    loiter_radius_m: float | None = None   # aircraft scenarios: their common orbit radius R
 
     def __post_init__(self) -> None:
         try:
@@ -141,7 +142,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> MonitorConfig:
-    eps, by_id, timeout, air = 1.0, (), 0.5, True
+    eps, by_id, timeout, air, radius = 1.0, (), 0.5, True, None
     if args.scenario:
         from rdv.scenario import load_scenario
 
@@ -150,6 +151,7 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
         by_id = tuple((a.agent_id, a.params.eps_m) for a in scn.agents)
         timeout = scn.world.command_timeout_s
         air = scn.dim == 3
+        radius = scn.loiter_radius_m
     # --connect takes both kinds of address: a viewer URL (it has "://") for Rerun, and
     # Zenoh endpoints (tcp/HOST:PORT) for the session.
     viewer = args.viewer_url
@@ -170,7 +172,7 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
                          exit_with_world=args.exit_with_world, eps_m=eps, eps_by_id=by_id,
                          command_timeout_s=timeout, counters_every_s=args.counters_every,
                          stats_json=args.stats_json, parent_pid=parent_pid_from_env(),
-                         air=air)
+                         air=air, loiter_radius_m=radius)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -232,7 +234,9 @@ def run(config: MonitorConfig) -> int:
                  (_LINKS, bus.subscribe_newest(keys.links_all(sw), cap)),
                  (_CMD, bus.subscribe_newest(keys.cmds_all(sw), cap)),
                  (_STATUS, bus.subscribe_newest(keys.statuses_all(sw), cap)),
-                 (_CLOCK, bus.subscribe_newest(keys.clock(sw), 64))]
+                 (_CLOCK, bus.subscribe_newest(keys.clock(sw), 64)),
+                 (_VEHICLE, bus.subscribe_newest(keys.vehicles_all(sw), cap))]
+        vehicles: dict[int, VehicleStatus] = {}
         bus.subscribe(keys.metrics(sw), lambda k, p: put((_METRICS, k, p)))
         bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
         bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
@@ -313,9 +317,15 @@ def run(config: MonitorConfig) -> int:
                         out.agent_text(msg.t, msg.src, level, text)
                 elif tag == _CLOCK:
                     st.on_clock(msg.t)
+                elif tag == _VEHICLE:
+                    held = vehicles.get(msg.src)
+                    if held is None or (msg.t, msg.seq) >= (held.t, held.seq) or msg.final:
+                        vehicles[msg.src] = msg
             f = st.frame()
             if len(f):
                 out.frame(f, trails)
+                if config.loiter_radius_m:
+                    out.aircraft(f, config.loiter_radius_m, vehicles, st.t)
                 frames += 1
                 w = f.beacon_wall_ns[f.fresh & (f.beacon_wall_ns > 0)]
                 if w.size:

@@ -17,6 +17,12 @@ Entity layout (timeline ``sim_time``, a duration in sim seconds):
 ``monitor/alive_tokens``        Scalars, agents whose liveliness token the monitor sees
 ``impairment/<setting>``        Scalars (min, max over agents) of loss, delay, jitter, range
 ``agents/<id>/beacons``         Scalars (received, dropped), one entity per agent
+``map/aircraft``, ``map/orbit_centres``  Points2D, aircraft scenarios: each aircraft's
+                                horizontal position and its orbit centre; ``map/orbit`` the
+                                circle of radius R about their mean centre
+``aircraft/spread_m``, ``aircraft/<id>/distance_m``  Scalars: the orbit centres' spread
+                                and each aircraft's distance to the common centre
+``aircraft/<id>/vehicle``       Scalars (command rate Hz, failsafe entries, lag s)
 ``agents/<id>/log``             TextLog, that agent's warnings (stale neighbours, failsafe...)
 ``monitor/log``                 TextLog, the monitor's own (bad messages, once per source)
 ==============================  ==========================================================
@@ -29,9 +35,10 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -141,6 +148,7 @@ class MonitorLog:
         self.radius = agent_radius_m
         self._aircraft: set[int] = set()
         self._series: set[int] = set()
+        self._vehicle_series: set[int] = set()
         self._static_done = False
 
     def _static(self) -> None:
@@ -237,6 +245,45 @@ class MonitorLog:
         for name, v in (("d_xm", dxm), ("diameter", diameter), ("alive", alive)):
             self.rec.send_columns(f"metrics/{name}", indexes=[tc], columns=rr.Scalars.columns(
                 scalars=np.asarray(v, dtype=np.float64)))
+
+    def aircraft(self, f: Frame, radius_m: float, vehicles: Mapping[int, Any], t: float
+                 ) -> None:
+        """Aircraft scenarios: on the map each aircraft's horizontal position, its orbit
+        centre (:func:`rdv.math.control.orbit_centres`) and the R circle about the common
+        centre; as plots the spread, each one's distance to that centre, and what its
+        VehicleStatus says (command rate, failsafe entries) with its lag behind ``t``."""
+        from rdv.math.control import orbit_centres
+        from rdv.math.metrics import orbit_convergence
+
+        ai = np.flatnonzero(np.array([k == "fixed_wing" for k in f.kinds], dtype=bool))
+        if not ai.size:
+            return
+        self.time(f.t)
+        r = self.rec
+        rgb = _rgb(f.kinds)
+        labels = [str(int(f.ids[k])) for k in ai]
+        pos = f.positions[ai]
+        centres = orbit_centres(pos, f.velocities[ai], radius_m)
+        check = orbit_convergence(pos, radius_m, 0.0)
+        r.log("map/aircraft", rr.Points2D(pos[:, :2], colors=rgb[ai], radii=radius_m / 40,
+                                          labels=labels, show_labels=True))
+        r.log("map/orbit_centres", rr.Points2D(centres[:, :2], colors=rgb[ai],
+                                               radii=radius_m / 80))
+        centre = np.asarray(check.centre_m, dtype=np.float64)[:2]
+        r.log("map/orbit", rr.LineStrips2D(circles(centre[None, :], np.array([radius_m]))))
+        r.log("aircraft/spread_m", rr.Scalars(float(check.spread_m)))
+        for k, d in zip(ai, check.distances_m, strict=True):
+            i = int(f.ids[k])
+            r.log(f"aircraft/{i}/distance_m", rr.Scalars(float(d)))
+            v = vehicles.get(i)
+            if v is not None:
+                if i not in self._vehicle_series:
+                    self._vehicle_series.add(i)
+                    r.log(f"aircraft/{i}/vehicle", rr.SeriesLines(names=[
+                        f"{i} command rate Hz", f"{i} failsafe entries", f"{i} lag s"]),
+                        static=True)
+                r.log(f"aircraft/{i}/vehicle", rr.Scalars([
+                    float(v.command_rate_hz), float(v.failsafe_entries), max(0.0, t - v.t)]))
 
     def alive_tokens(self, t: float, n: int) -> None:
         self._static()

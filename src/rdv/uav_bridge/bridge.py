@@ -29,6 +29,7 @@ from typing import Any
 
 from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint, MavlinkUrl
+from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
 from rdv.uav_bridge.clock import PacedClock, SimClock
 from rdv.uav_bridge.state import InitialCondition
 from rdv.uav_bridge.vehicle import Vehicle, VehicleConfig
@@ -49,11 +50,11 @@ class BridgeConfig:
     origin: GeodeticPoint               # local NED origin of LOCAL_POSITION_NED
     aircraft: str = "c172x"
     backend: str = "jsbsim"
+    autopilot: str = DEFAULT_AUTOPILOT  # the personality (rdv.uav_bridge.autopilots)
     speed: float = 1.0                  # sim seconds per wall second; 0 = unpaced
     signing_key: bytes | None = field(default=None, repr=False)
     duration_s: float | None = None     # stop after this much sim time (None: run on)
-    setpoint_timeout_s: float = 1.0
-    link_timeout_s: float = 3.0
+    params: tuple[tuple[str, float], ...] = ()     # --param NAME=VALUE, set at start
     stats_path: Path | None = None
     clock: str = "own"                  # "own": PacedClock(speed); "world": follow Zenoh
     session: Any = None                 # comms.session.SessionOptions, for clock="world"
@@ -97,10 +98,8 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     state = backend.state
     vcfg = VehicleConfig(system_id=cfg.agent_id, origin=cfg.origin,
                          cruise_airspeed_mps=cfg.initial.airspeed_mps,
-                         setpoint_timeout_s=cfg.setpoint_timeout_s,
-                         link_timeout_s=cfg.link_timeout_s,
-                         min_interval_s=backend.dt_s)
-    vehicle = Vehicle(vcfg, endpoint.mav, backend.envelope, state)
+                         min_interval_s=backend.dt_s, params=cfg.params)
+    vehicle = AUTOPILOTS[cfg.autopilot](vcfg, endpoint.mav, backend.envelope, state)
     vehicle.link_counters = endpoint.counters
 
     stop = {"flag": False}
@@ -126,7 +125,8 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     t = t0
     k = 0
     host, port = endpoint.local_address
-    print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.backend} {cfg.aircraft}) on "
+    print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
+          f"{cfg.aircraft}) on "
           f"{cfg.mavlink.mode}:{host}:{port}"
           f"{' → ' + str(endpoint.peer) if cfg.mavlink.mode == 'udpout' else ''}"
           f"{', signed' if cfg.signing_key else ''}; "
@@ -152,16 +152,24 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
             for m in vehicle.outgoing(t, state):
                 endpoint.send(m)
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        # Our handlers stay until the report is written: a launcher may signal twice (its
+        # group, then each child), and the default action would kill the write midway.
         wall = time.perf_counter() - wall0
         stats = BridgeStats(sim_time_s=t - t0, wall_time_s=wall, steps=k)
         endpoint.close()
         backend.close()
+        _report(cfg, stats, endpoint, vehicle, clock, log)
         if follower is not None:
             follower.close()
-        _report(cfg, stats, endpoint, vehicle, clock, log)
+        for s, h in old.items():
+            signal.signal(s, h)
     return 0
+
+
+def _ignored_text(vc: Any) -> str:
+    if not vc.ignored:
+        return ""
+    return " (" + ", ".join(f"{k} {n}" for k, n in sorted(vc.ignored.items())) + ")"
 
 
 def _clock_text(cfg: BridgeConfig) -> str:
@@ -189,12 +197,14 @@ def _report(cfg: BridgeConfig, stats: BridgeStats, endpoint: MavEndpoint, vehicl
           f"{stats.wall_time_s:.2f} s wall ({stats.real_time_factor:.1f}x); "
           f"{lc.messages} messages in, {lc.dropped} dropped "
           f"({lc.bad_data} garbage, {lc.truncated} truncated, {lc.unsigned_rejected} unsigned, "
-          f"{lc.bad_signature} bad signature); {vc.failsafe_entries} failsafe entries",
-          file=log, flush=True)
+          f"{lc.bad_signature} bad signature); {vc.failsafe_entries} failsafe entries; "
+          f"{vc.ignored_total} ignored{_ignored_text(vc)}", file=log, flush=True)
     if cfg.stats_path is None:
         return
     doc = {
         "system_id": cfg.agent_id,
+        "autopilot": cfg.autopilot,
+        "signed": cfg.signing_key is not None,
         "backend": cfg.backend,
         "aircraft": cfg.aircraft,
         "speed": cfg.speed,
@@ -204,7 +214,8 @@ def _report(cfg: BridgeConfig, stats: BridgeStats, endpoint: MavEndpoint, vehicl
         "real_time_factor": stats.real_time_factor,
         "clock_slips": getattr(clock, "slips", 0),
         "link": {k: getattr(lc, k) for k in lc.__dataclass_fields__},
-        "vehicle": {k: getattr(vc, k) for k in vc.__dataclass_fields__},
-        "final": {"armed": vehicle.armed, "mode": vehicle.mode, "failsafe": vehicle.failsafe},
+        "vehicle": vc.as_dict(),
+        "final": {"armed": vehicle.armed, "mode": getattr(vehicle, "mode", None),
+                  "failsafe": vehicle.failsafe},
     }
     cfg.stats_path.write_text(json.dumps(doc, indent=2) + "\n")

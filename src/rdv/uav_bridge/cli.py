@@ -14,10 +14,12 @@ from rdv.comms.config import ConfigError, field_float, field_int, parse_origin
 from rdv.comms.session import add_session_arguments, identity_of, options_from_args
 from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import parse_url, signing_key_option
+from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
 from rdv.uav_bridge.bridge import BACKENDS, BridgeConfig, run
 from rdv.uav_bridge.inner_loops import Envelope, speed_limits_mps, wrap_pi
 from rdv.uav_bridge.pointmass_backend import RHO0_KGPM3, isa_density_kgpm3
 from rdv.uav_bridge.state import BackendError, InitialCondition
+from rdv.uav_bridge.vehicle import ParamError
 
 __all__ = ["add_arguments", "config_from_args", "main"]
 
@@ -50,12 +52,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="flight model: JSBSim, or the eq. 58 point mass (fast tests)")
     p.add_argument("--signing-key", default=None, metavar="HEX",
                    help="MAVLink 2 signing key, 64 hex digits; unsigned packets are rejected")
+    p.add_argument("--signing-key-file", default=None, metavar="PATH",
+                   help="MAVLink 2 signing key from a file (64 hex digits, mode 0600): "
+                        "keeps the key out of the command line")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds of sim time (default: run until signalled)")
-    p.add_argument("--setpoint-timeout", type=float, default=1.0, metavar="S",
-                   help="failsafe after S sim seconds without setpoints in GUIDED")
-    p.add_argument("--link-timeout", type=float, default=3.0, metavar="S",
-                   help="link lost after S sim seconds without any packet")
+    p.add_argument("--autopilot", choices=sorted(AUTOPILOTS), default=DEFAULT_AUTOPILOT,
+                   help="the autopilot it behaves as toward a companion and a ground "
+                        "station (default arduplane: ArduPlane 4.6)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set an autopilot parameter at start (repeatable), e.g. "
+                        "FS_GCS_ENABL=1")
     p.add_argument("--stats-json", type=Path, default=None, metavar="PATH",
                    help="write counters and the real-time factor as JSON at exit")
     p.add_argument("--clock", choices=("own", "world"), default="own",
@@ -69,6 +76,21 @@ def _origin(text: str | None, lat_deg: float, lon_deg: float) -> GeodeticPoint:
     if text is None:
         return GeodeticPoint.from_degrees(lat_deg, lon_deg, 0.0)
     return parse_origin(text)
+
+
+def _params(items: list[str]) -> tuple[tuple[str, float], ...]:
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not math.isfinite(number):
+            raise ConfigError("--param", f"expected NAME=VALUE with a finite number, got "
+                              f"{item!r}")
+        out.append((name.strip().upper(), number))
+    return tuple(out)
 
 
 def config_from_args(args: argparse.Namespace) -> BridgeConfig:
@@ -106,14 +128,11 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
     lo, hi = speed_limits_mps(Envelope(), eas_to_tas)
     airspeed = field_float(args.airspeed_mps, "--airspeed-mps", min_value=round(lo, 1),
                            max_value=round(hi, 1))
-    key = signing_key_option(args.signing_key)
+    key = signing_key_option(args.signing_key, path=args.signing_key_file)
     duration = None
     if args.duration is not None:
         duration = field_float(args.duration, "--duration", min_value=0.0, min_exclusive=True)
-    sp_timeout = field_float(args.setpoint_timeout, "--setpoint-timeout", min_value=0.0,
-                             min_exclusive=True)
-    link_timeout = field_float(args.link_timeout, "--link-timeout", min_value=0.0,
-                               min_exclusive=True)
+    params = _params(args.param)
     session = (options_from_args(args, identity_of("monitor", args.swarm), reader=True)
                if args.clock == "world" else None)
     initial = InitialCondition(lat_rad=math.radians(lat), lon_rad=math.radians(lon),
@@ -122,8 +141,8 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
     return BridgeConfig(swarm=swarm, agent_id=agent_id, mavlink=url, initial=initial,
                         origin=_origin(args.origin, lat, lon), aircraft=aircraft,
                         backend=args.backend, speed=speed, signing_key=key,
-                        duration_s=duration, setpoint_timeout_s=sp_timeout,
-                        link_timeout_s=link_timeout, stats_path=args.stats_json,
+                        autopilot=args.autopilot, duration_s=duration, params=params,
+                        stats_path=args.stats_json,
                         clock=args.clock, session=session)
 
 
@@ -131,6 +150,8 @@ def main(args: argparse.Namespace) -> int:
     cfg = config_from_args(args)
     try:
         return run(cfg)
+    except ParamError as err:       # a --param the personality does not have or refuses
+        raise ConfigError("--param", str(err)) from None
     except BackendError as err:     # e.g. JSBSim cannot trim at this airspeed and altitude
         raise ConfigError(err.field, str(err)) from None
     except OSError as err:          # e.g. the udpin port is taken

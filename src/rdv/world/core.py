@@ -55,6 +55,8 @@ class WorldParams:
                         every body with join_at_s == 0), or start_timeout_wall_s passes.
     lockstep_deadline_wall_s  in lockstep, how long to wait for one command before
                         stepping without it.
+    bodiless_ids        scenario agents that have no body here (aircraft flown over
+                        MAVLink): their joining is expected, not an error.
     """
 
     dim: int
@@ -71,6 +73,7 @@ class WorldParams:
     metrics_eps_m: float = 1.0
     body_params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     max_time_s: float | None = None
+    bodiless_ids: frozenset[int] = frozenset()
 
     def __post_init__(self) -> None:
         field_int(self.dim, "dim", min_value=1, max_value=3)
@@ -128,7 +131,7 @@ def world_params(scn: Scenario, *, speed: float | None = None,
         metrics_rate_hz=w.metrics_rate_hz, command_timeout_s=w.command_timeout_s,
         lockstep_deadline_wall_s=w.lockstep_deadline_wall_s,
         start_timeout_wall_s=w.start_timeout_wall_s, metrics_eps_m=scn.metrics_eps_m,
-        body_params=w.body_params, max_time_s=max_time_s)
+        body_params=w.body_params, max_time_s=max_time_s, bodiless_ids=scn.vehicle_ids)
 
 
 @dataclass

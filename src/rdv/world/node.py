@@ -158,6 +158,8 @@ class _World:
             self.stop_reason = key
 
     def on_join(self, agent_id: int) -> None:
+        if agent_id in self.p.bodiless_ids:     # an aircraft: it flies its own vehicle
+            return
         err = self.core.add_body(agent_id)
         if err:
             self.log_once(f"join:{agent_id}", err)

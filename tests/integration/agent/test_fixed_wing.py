@@ -6,10 +6,14 @@ test's session is the hub: explicit tcp endpoint, multicast off). The agent's be
 carry its pose in the swarm's ENU frame at the given geodetic origin. Its vehicle is then
 killed (the agent logs and counts the silence, and keeps its liveliness), and started
 again with its clock back at 0 (the agent notices, re-enters GUIDED and flies on).
+
+The bridge is the ArduPlane personality, and the agent sends it nothing it would ignore:
+the bridge's count of ignored messages and fields stays zero.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import secrets
 import signal
@@ -27,13 +31,14 @@ pytestmark = pytest.mark.integration
 ORIGIN = "47.4,8.5,400"
 
 
-def bridge_args(swarm: str, port: int) -> list[str]:
+def bridge_args(swarm: str, port: int, stats: str | None = None) -> list[str]:
     # Start 1 km east and 2 km north of the origin, 1000 m MSL = 600 m above it.
     lat = 47.4 + 2000.0 / 111_200.0
     lon = 8.5 + 1000.0 / (111_320.0 * math.cos(math.radians(47.4)))
     return ["uav-bridge", "--swarm", swarm, "--id", "5", "--backend", "pointmass",
             "--mavlink", f"udpin:127.0.0.1:{port}", "--speed", "10", "--lat", repr(lat),
-            "--lon", repr(lon), "--alt-m", "1000", "--heading-deg", "90", "--origin", ORIGIN]
+            "--lon", repr(lon), "--alt-m", "1000", "--heading-deg", "90", "--origin", ORIGIN,
+            *(["--stats-json", stats] if stats else [])]
 
 
 @pytest.mark.timeout(120)
@@ -63,9 +68,12 @@ def test_agent_publishes_its_enu_pose_survives_a_dead_vehicle_and_resumes(tmp_pa
         assert math.hypot(x - 1000.0, y - 2000.0) < 50.0 * (b.t + 5.0)   # near its start
         assert math.hypot(*b.velocity[:2]) == pytest.approx(50.0, abs=8.0)
         assert obs.wait_for(lambda: 5 in obs.links, 10, "links", procs)
-        assert wait_until(lambda: "GUIDED, streaming setpoints" in procs.log("agent"), 20,
+        assert wait_until(lambda: "GUIDED, repositioning" in procs.log("agent"), 20,
                           lambda: obs.wait_for(lambda: False or True, 0.2, "tick"))
 
+        # Long enough on the first vehicle's clock that the second's restart at 0 is a
+        # clear step back (the agent's set-up on reconnect takes a few sim seconds at 10x).
+        obs.wait_for(lambda: beacons[-1].t > 15.0, 30, "15 s of vehicle time", procs)
         procs.kill("bridge")                                     # the vehicle is gone
         assert wait_until(lambda: "no telemetry for 3 s" in procs.log("agent"), 20,
                           lambda: obs.wait_for(lambda: True, 0.2, "tick")), procs.tail()
@@ -73,8 +81,9 @@ def test_agent_publishes_its_enu_pose_survives_a_dead_vehicle_and_resumes(tmp_pa
 
         n_before = len(beacons)
         procs.expected_dead.discard("bridge")
-        procs.start("bridge", bridge_args(swarm, port))          # back, clock at 0 again
-        assert wait_until(lambda: procs.log("agent").count("GUIDED, streaming setpoints") >= 2,
+        stats = tmp_path / "bridge2.json"
+        procs.start("bridge", bridge_args(swarm, port, str(stats)))   # back, clock at 0 again
+        assert wait_until(lambda: procs.log("agent").count("GUIDED, repositioning") >= 2,
                           40, lambda: obs.wait_for(lambda: True, 0.2, "tick")), procs.tail()
         log = procs.log("agent")
         assert "the vehicle is talking again" in log and "clock went back" in log
@@ -85,6 +94,13 @@ def test_agent_publishes_its_enu_pose_survives_a_dead_vehicle_and_resumes(tmp_pa
         agent.send_signal(signal.SIGTERM)
         assert agent.wait(timeout=15) == 0, procs.tail()
         assert "1 silences, 1 clock jumps" in procs.log("agent")
+        assert "0 refused" in procs.log("agent"), procs.tail()
+        procs.kill("bridge", signal.SIGTERM)
+        doc = json.loads(stats.read_text())
+        assert doc["autopilot"] == "arduplane"
+        assert doc["vehicle"]["commands_accepted"] >= 5, doc
+        assert doc["vehicle"]["ignored_total"] == 0, doc["vehicle"]["ignored"]
+        assert doc["final"]["mode"] == 15, doc          # GUIDED
     finally:
         procs.stop_all()
         obs.close()

@@ -111,14 +111,58 @@ def test_three_jsbsim_aircraft_rendezvous_and_orbit_faster_than_real_time(tmp_pa
         # clock, and its agent then refuses the others' beacons for a while. Bound it.
         assert a["rejected"] <= 0.25 * a["received"], (i, a)
     for i in (1, 2, 3):
-        assert f"[bridge {i}] rdv uav-bridge: system {i} (jsbsim c172x)" in text
-        assert f"agent {i}: GUIDED, streaming setpoints" in text
-        # Setpoints streamed at ≥ 10 Hz of sim time (20 Hz asked; a fix the agent reads
-        # late, in one batch with the next, costs one).
-        m = re.search(rf"agent {i} stopping \(SIGTERM\); (\d+) setpoints sent in ([\d.]+) s "
-                      r"of vehicle time in GUIDED \(([\d.]+) Hz\)", text)
-        assert m and float(m.group(2)) > 30.0 and float(m.group(3)) >= 10.0, text[-3000:]
+        assert f"[bridge {i}] rdv uav-bridge: system {i} (arduplane, jsbsim c172x)" in text
+        assert f"agent {i}: GUIDED, repositioning at 1 Hz" in text
+    # The aircraft's own measures, not the world's zeros: all three flying, the path each
+    # flew, repositions re-sent at about 1 Hz of vehicle time and none refused, the ArduPlane
+    # bridges ignored nothing the agents sent, every link signed.
+    assert s["alive"] == 3, s
+    air = s["aircraft"]
+    assert air["flying"] == 3
+    for i in ("1", "2", "3"):
+        a, agent = air["aircraft"][i], s["agents"][i]
+        assert agent["travelled_m"] > 1000.0 and agent["final_position"] is not None, a
+        assert a["interface"] == "reposition" and a["mode"] == "guided", a
+        assert 0.8 <= a["command_rate_hz"] <= 1.3 and a["refused"] == 0, a
+        assert a["bridge"]["autopilot"] == "arduplane" and a["bridge"]["signed"], a
+        assert a["bridge"]["ignored_total"] == 0, a["bridge"]["ignored"]
+        assert a["bridge"]["link"]["bad_signature"] == 0, a
+        assert a["max_bridge_lag_s"] is not None, a
+    # A degraded run says so (a loaded machine can make the bridges fall behind).
+    assert ("DEGRADED" in text) == bool(s["degraded"]), (s["degraded"], text[-2000:])
     assert "Traceback" not in text
     # Nothing outlives the launcher: world, bridges and agents are all gone.
     assert len(seen) >= 7, sorted(seen)
     assert alive_pids(list(seen)) == []
+
+
+@pytest.mark.timeout(150)
+def test_an_aircraft_run_reports_and_records_the_aircraft(tmp_path: Path):
+    """The same three aircraft on the point-mass flight model, with the monitor: progress,
+    summary and recording show the aircraft (not the world's empty map and zeros), and
+    the world does not take them for strangers."""
+    from rdv.monitor.rerun_log import read_recording
+
+    scn = tmp_path / "three.toml"
+    scn.write_text(SCENARIO.replace('aircraft = "c172x"', 'aircraft = "c172x"\n'
+                                    'backend = "pointmass"'))
+    out, rrd = tmp_path / "summary.json", tmp_path / "run.rrd"
+    swarm = f"fwr-{secrets.token_hex(4)}"
+    p = subprocess.run([*RDV, "up", str(scn), "--swarm", swarm, "--no-multicast", "--rrd",
+                        str(rrd), "--json", str(out)], cwd=REPO, capture_output=True, text=True,
+                       timeout=140, start_new_session=True)
+    text = p.stdout + p.stderr
+    assert p.returncode == 0, text[-4000:]
+    assert "not in the scenario" not in text
+    assert "aircraft 3/3" in text and "alive 0/0" not in text          # progress
+    s = json.loads(out.read_text())
+    assert s["alive"] == 3 and s["aircraft"]["flying"] == 3
+    assert all(a["travelled_m"] and a["travelled_m"] > 1000.0 for a in s["agents"].values())
+    assert re.search(r"aircraft 1: reposition in guided, \d+ commands", text), text[-3000:]
+    rec = read_recording(rrd)
+    spread = [row[0] for row in rec["/aircraft/spread_m"]["Scalars:scalars"]]
+    assert len(spread) > 20 and spread[-1] <= s["orbit"]["limit_m"]
+    assert max(spread) > spread[-1] + 100.0                         # they came together
+    aircraft = rec["/map/aircraft"]["Points2D:positions"]
+    assert len(aircraft) > 20 and all(len(rows) == 3 for rows in aircraft[-5:])
+    assert rec["/aircraft/2/vehicle"]["Scalars:scalars"][-1][0] == pytest.approx(1.0, abs=0.3)

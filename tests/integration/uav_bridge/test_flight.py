@@ -1,8 +1,10 @@
-"""Flying a real bridge through the companion link: bank on command, fail safe, resume.
+"""Flying a real bridge (ArduPlane personality) through the companion link, both flight
+models: bank on command, ArduPlane's 3 s attitude timeout, then a guided reposition flown
+to and loitered.
 
 The bridge listens (``udpin``) and the companion reaches it (``udpout``), the other way
-round from the ground-station test. JSBSim runs at 10× real time; the companion streams
-on the vehicle's clock, so its 20 Hz holds in sim time.
+round from the ground-station test. The bridge runs at 10× real time; the companion
+streams on the vehicle's clock, so its 20 Hz holds in sim time.
 """
 
 from __future__ import annotations
@@ -13,11 +15,11 @@ from pathlib import Path
 import pytest
 from uav_support import bridge, free_udp_port
 
-from rdv.math.geodesy import GeodeticPoint
+from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned
 from rdv.mavlink.io import mavlink as mv
 from rdv.mavlink.link import VehicleLink
 
-pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(120)]
 
 
 def deg(x: float | None) -> float:
@@ -76,41 +78,36 @@ def test_bank_failsafe_resume(tmp_path: Path, backend: str) -> None:
             assert max(deg(s.roll_rad) for s in held) <= 46.0
             assert deg(held[-1].roll_rad) == pytest.approx(45.0, abs=2.0)
 
-            # --- setpoints stop: > 1 s later the vehicle fails safe, wings level
+            # --- set-points stop: 3 s later ArduPlane quietly loiters the guided point
+            # again (clockwise: a right bank), no failsafe, no mode change
+            link.set_attitude(math.radians(-20))
+            assert run_until(link, lambda t: deg(t.roll_rad) < -15.0, 6.0) is not None
             link.stop_setpoints()
-            t_stop = link.telemetry.vehicle_time_s
-            took = run_until(link, lambda t: bool(t.failsafe), 5.0)
-            assert took is not None, "no failsafe reported"
-            # The last setpoint left at most one period (0.05 s) before t_stop, and
-            # SYS_STATUS comes at 10 Hz: failsafe is seen 0.95 .. 1.15 s (+ slack) later.
-            assert 0.9 <= took <= 1.6, took
-            assert link.telemetry.system_status == mv.MAV_STATE_CRITICAL or link.wait_for(
-                lambda t: t.system_status == mv.MAV_STATE_CRITICAL, 2.0)
-            assert any(text.startswith("Failsafe") for _, text in link.statustexts)
-            alt_fs = link.telemetry.alt_m
-            took = run_until(link, lambda t: abs(deg(t.roll_rad)) < 3.0, 8.0)
-            assert took is not None, "wings did not level"
-            held = hold_for(link, 8.0)
-            assert max(abs(deg(s.roll_rad)) for s in held) < 3.0
-            assert all(abs(s.alt_m - alt_fs) < 30.0 for s in held)
-            assert all(s.failsafe for s in held[5:])
-            assert link.telemetry.vehicle_time_s - t_stop > 9.0
+            took = run_until(link, lambda t: deg(t.roll_rad) > 0.0, 10.0)
+            assert took is not None and 2.8 <= took <= 5.0, took
+            assert link.telemetry.mode_name == "GUIDED" and not link.telemetry.failsafe
 
-            # --- setpoints return (velocity this time: due west, level): resume
-            link.set_velocity_ned(0.0, -48.0, 0.0)
-            took = run_until(link, lambda t: t.failsafe is False, 3.0)
-            assert took is not None, "failsafe not cleared"
-            assert any("cleared" in text for _, text in link.statustexts)
-            took = run_until(link, lambda t: abs(((deg(t.yaw_rad) + 360) % 360) - 270) < 5,
-                             30.0)
-            assert took is not None, "did not turn onto the commanded course"
-            assert link.telemetry.v_east_mps < -40.0
+            # --- a reposition 2 km west: flown to and loitered counter-clockwise at 441 m
+            lat, lon = math.radians(-35.36), math.radians(149.16 - 2000.0 / 90_800.0)
+            link.reposition(lat, lon, 1200.0, radius_m=441.0, ccw=True, change_mode=False)
+            assert link.wait_for(lambda t: link.ack_counts[(mv.MAV_CMD_DO_REPOSITION,
+                                                            mv.MAV_RESULT_ACCEPTED)] == 1, 5.0)
+
+            def distance(t) -> float:  # type: ignore[no-untyped-def]
+                return math.hypot(*geodetic_to_ned(t.lat_rad, t.lon_rad, 0.0,
+                                                   GeodeticPoint(lat, lon, 0.0))[:2])
+            assert run_until(link, lambda t: distance(t) < 500.0, 200.0) is not None
+            held = hold_for(link, 60.0)
+            assert all(380.0 < distance(x) < 500.0 for x in held[-300:]), \
+                [round(distance(x)) for x in held[-300::30]]
+            assert deg(held[-1].roll_rad) < -15.0                 # counter-clockwise
             assert b.alive()
         finally:
             link.close()
         code, err, stats = b.stop()
     assert code == 0, err
     assert stats is not None
-    assert stats["vehicle"]["failsafe_entries"] == 1
-    assert stats["vehicle"]["setpoints_rejected"] == 0
+    assert stats["autopilot"] == "arduplane"
+    assert stats["vehicle"]["failsafe_entries"] == 0
+    assert stats["vehicle"]["ignored_total"] == 0, stats["vehicle"]["ignored"]
     assert stats["vehicle"]["handler_errors"] == 0

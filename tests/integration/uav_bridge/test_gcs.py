@@ -83,9 +83,12 @@ def test_ground_station_session(tmp_path: Path) -> None:
             assert gcs.flightmode == "FBWB"          # mavutil decodes ArduPlane modes
             assert gcs.motors_armed()
 
-            # --- telemetry at ≥ 10 Hz of sim time; heartbeat at 1 Hz
+            # --- ArduPlane's default streams are 1 Hz; REQUEST_DATA_STREAM (what mavutil
+            # and MAVProxy use) sets a group's rate: all at 10 Hz of sim time
             kinds = ["SYS_STATUS", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE",
                      "VFR_HUD", "HEARTBEAT"]
+            gcs.mav.request_data_stream_send(SYSID, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
+            gcs.recv_match(type="ATTITUDE", blocking=True, timeout=5.0)
             wall0 = time.monotonic()
             rates = sim_rates(gcs, 2.0, kinds)
             wall = time.monotonic() - wall0
@@ -105,18 +108,21 @@ def test_ground_station_session(tmp_path: Path) -> None:
 
             # --- commands: accepted, and NACKed
             assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
-            assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mav.MAV_RESULT_DENIED
+            assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mav.MAV_RESULT_FAILED
             assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 100) == \
                 mav.MAV_RESULT_UNSUPPORTED
-            assert command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, 10) == mav.MAV_RESULT_DENIED
-            gcs.set_mode("GUIDED")                    # mavutil: DO_SET_MODE, ArduPlane number
-            ack = recv(gcs, "COMMAND_ACK", cond="COMMAND_ACK.command==176")
-            assert ack.result == mav.MAV_RESULT_ACCEPTED
-            recv(gcs, "HEARTBEAT", cond="HEARTBEAT.custom_mode==15")
-            assert gcs.flightmode == "GUIDED"
-            # GUIDED without setpoints: after 1 s the vehicle fails safe, and says so.
-            recv(gcs, "HEARTBEAT", cond=f"HEARTBEAT.system_status=={mav.MAV_STATE_CRITICAL}")
-            assert "Failsafe" in gcs.messages["STATUSTEXT"].text
+            assert command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, 9) == mav.MAV_RESULT_FAILED
+            for name, number in (("LOITER", 12), ("RTL", 11), ("CIRCLE", 1), ("CRUISE", 7),
+                                 ("GUIDED", 15)):
+                gcs.set_mode(name)                    # mavutil: DO_SET_MODE, ArduPlane number
+                ack = recv(gcs, "COMMAND_ACK", cond="COMMAND_ACK.command==176")
+                assert ack.result == mav.MAV_RESULT_ACCEPTED, name
+                recv(gcs, "HEARTBEAT", cond=f"HEARTBEAT.custom_mode=={number}")
+                assert gcs.flightmode == name
+            # GUIDED with nothing from a companion: it loiters where it was entered, and
+            # stays healthy (ArduPlane's guided targets never time out).
+            hb = recv(gcs, "HEARTBEAT", cond="HEARTBEAT.custom_mode==15")
+            assert hb.system_status == mav.MAV_STATE_ACTIVE
 
             # COMMAND_INT is answered too.
             gcs.mav.command_int_send(SYSID, 1, 0, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0,
@@ -155,8 +161,8 @@ def test_ground_station_session(tmp_path: Path) -> None:
         assert stats is not None
         assert stats["vehicle"]["handler_errors"] == 0
         assert stats["vehicle"]["commands_unsupported"] >= 1
-        assert stats["vehicle"]["commands_denied"] >= 3
-        assert stats["vehicle"]["failsafe_entries"] == 1
+        assert stats["vehicle"]["commands_refused"] >= 3
+        assert stats["vehicle"]["failsafe_entries"] == 0
         assert 1.5 <= stats["real_time_factor"] <= 2.1
     finally:
         gcs.close()

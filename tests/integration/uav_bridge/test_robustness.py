@@ -96,10 +96,11 @@ def test_malformed_input_crashes_nothing(tmp_path: Path) -> None:
             assert link.arm() == mv.MAV_RESULT_ACCEPTED
             assert link.command(mv.MAV_CMD_NAV_TAKEOFF) == mv.MAV_RESULT_UNSUPPORTED
             assert link.wait_for(lambda t: t.vehicle_time_s is not None, 5.0)
-            # The vehicle reports the garbage it dropped (SYS_STATUS.errors_count3).
-            assert link.wait_for(lambda t: link.last_message["SYS_STATUS"].errors_count3 > 100,
+            # The vehicle reports the garbage it dropped (SYS_STATUS.errors_comm) and what
+            # it ignored (errors_count3: the NaN set-points, among others).
+            assert link.wait_for(lambda t: link.last_message["SYS_STATUS"].errors_comm > 100,
                                  5.0)
-            assert link.last_message["SYS_STATUS"].errors_comm > 100
+            assert link.last_message["SYS_STATUS"].errors_count3 >= 6
             alt = link.telemetry.alt_m
             assert alt is not None and abs(alt - 1000.0) < 50.0
         finally:
@@ -112,7 +113,7 @@ def test_malformed_input_crashes_nothing(tmp_path: Path) -> None:
     assert lk["bad_data"] + lk["truncated"] > 3 * 150
     assert lk["unknown_messages"] >= 3
     assert vc["handler_errors"] == 0
-    assert vc["setpoints_rejected"] >= 6      # the NaN/inf setpoints, three times each
+    assert vc["ignored_total"] >= 6           # the NaN/inf set-points, three times each
 
 
 def test_signing_rejects_unsigned_and_wrong_key(tmp_path: Path) -> None:
@@ -140,10 +141,24 @@ def test_signing_rejects_unsigned_and_wrong_key(tmp_path: Path) -> None:
             assert signed.wait_for(lambda t: t.mode_name == "FBWB" and t.vehicle_time_s
                                    is not None, 5.0)
             assert signed.wait_for(
-                lambda t: signed.last_message["SYS_STATUS"].errors_count2 >= 4, 5.0)
+                lambda t: signed.last_message["SYS_STATUS"].errors_comm >= 4, 5.0)
+            # The lock-out attack: the keyed link's own ids and link id, a time stamp of
+            # 2^48 − 1 and a signature that does not verify. It changes nothing.
+            ep = signed.endpoint
+            saved = ep.mav.signing.timestamp
+            ep.mav.signing.timestamp = 2**48 - 1
+            forged = bytearray(ep.mav.heartbeat_encode(6, 8, 0, 0, 4, 3).pack(ep.mav))
+            ep.mav.signing.timestamp = saved
+            forged[-1] ^= 0xFF
+            raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                raw.sendto(bytes(forged), ("127.0.0.1", port))
+            finally:
+                raw.close()
             # The keyed link commands normally.
             assert signed.set_mode("GUIDED") == mv.MAV_RESULT_ACCEPTED
             assert signed.wait_for(lambda t: t.mode_name == "GUIDED", 5.0)
+            assert signed.set_mode("LOITER") == mv.MAV_RESULT_ACCEPTED
         finally:
             for link in (signed, unsigned, wrong):
                 link.close()
@@ -151,5 +166,6 @@ def test_signing_rejects_unsigned_and_wrong_key(tmp_path: Path) -> None:
     assert code == 0, err
     assert stats is not None
     assert stats["link"]["unsigned_rejected"] >= 3
-    assert stats["link"]["bad_signature"] >= 3
-    assert stats["vehicle"]["commands_accepted"] >= 1
+    assert stats["link"]["bad_signature"] >= 4           # the forged one too
+    assert stats["vehicle"]["commands_accepted"] >= 2
+    assert stats["final"]["mode"] == 12                   # LOITER: not locked out

@@ -150,7 +150,7 @@ def test_setpoints_of_trim_and_of_a_coordinated_turn():
 
 def test_the_law_settles_on_the_loiter_bank():
     """Zero guidance: U integrates to the bank of the R orbit, tan η = v²/(g R)."""
-    p = _fw_params({})
+    p = _fw_params({"interface": "attitude"})
     state = None
     for k in range(200):
         u, state = fixed_wing_command(np.zeros(3), OdomView(
@@ -262,7 +262,7 @@ def test_orbit_criterion_hand_checked():
 def test_three_point_mass_aircraft_rendezvous_and_orbit():
     """The whole agent-side chain (orbit centres → eq. 4 → turn law → eqs. 61-64 →
     setpoints) on three eq. 58 aircraft whose inner loops follow the setpoints."""
-    p = _fw_params({})
+    p = _fw_params({"interface": "attitude"})
     spec = FIXED_WING
     pos = np.array([[0.0, 0.0, 600.0], [1500.0, 300.0, 700.0], [600.0, 1400.0, 800.0]])
     L = np.array([[50.0, 0.0, 0.0], [50.0, 0.0, 1.6], [50.0, 0.0, 3.1]])
@@ -440,3 +440,18 @@ def test_a_nan_guidance_raises_and_leaves_the_integrator_alone():
         fixed_wing_command(np.array([math.nan, 0.0, 0.0]), bad, p, state)
     _t, (U, _alt) = state
     assert np.isfinite(U).all()
+
+
+def test_reposition_leads_the_own_orbit_centre_by_uc_tau_at_most_d():
+    """interface reposition: u = (c_x, c_y, h, R, 0) with c = o + clip(Uc·τ, ≤ D)."""
+    p = _fw_params({"reposition_lead_s": 5.0, "reposition_max_lead_m": 1000.0})
+    view = OdomView(t=0.0, position=np.array([100.0, 200.0, 600.0]),
+                    velocity=np.array([50.0, 0.0, 0.0]), heading=0.0, aux=np.zeros(0))
+    R = p.loiter_radius_m
+    u, state = fixed_wing_command(np.array([10.0, 0.0, 0.0]), view, p, None)
+    assert u == pytest.approx([100.0 + 50.0, 200.0 + R, 600.0, R, 0.0])   # o = X + R·left
+    u, _ = fixed_wing_command(np.array([0.0, 1000.0, 0.0]), view, p, state)
+    assert u[:2] == pytest.approx([100.0, 200.0 + R + 1000.0])             # capped at D
+    assert u[2] == 600.0                                                   # held altitude
+    with pytest.raises(ConfigError):
+        _fw_params({"interface": "velocity"})

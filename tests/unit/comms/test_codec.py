@@ -47,6 +47,9 @@ SAMPLES = [
             update=ImpairmentUpdate(loss=0.3, delay_s=0.5)),
     m.Netem(src=m.TOOL_ID, seq=0, t=3.0, nonce=2, target=5, reset=True,
             update=ImpairmentUpdate(ge=GilbertElliott(0.1, 0.2), range_off=True)),
+    m.VehicleStatus(src=3, seq=7, t=12.5, interface="reposition", mode="guided",
+                    commands_sent=11, command_rate_hz=1.0, expected_rate_hz=1.0, refused=0,
+                    failsafe_entries=0, silences=0, final=False),
 ]
 
 

@@ -141,3 +141,86 @@ def test_signing_rejects_unsigned_and_wrong_keys() -> None:
     finally:
         for ep in (server, signed, unsigned, wrong):
             ep.close()
+
+
+def _forged(genuine: MavEndpoint, msg_of: Any, timestamp: int, *, corrupt: bool) -> bytes:
+    """A frame with the genuine sender's ids and link id, a chosen signing time stamp and
+    (``corrupt``) a signature that does not verify: what an attacker who copied the ids
+    off the wire can send without the key."""
+    saved = genuine.mav.signing.timestamp
+    genuine.mav.signing.timestamp = timestamp
+    buf = bytearray(msg_of(genuine).pack(genuine.mav))
+    genuine.mav.signing.timestamp = saved
+    if corrupt:
+        buf[-1] ^= 0xFF
+    return bytes(buf)
+
+
+@pytest.mark.parametrize("side", ["listener", "sender"])
+def test_a_badly_signed_packet_cannot_lock_out_the_genuine_peer(side: str) -> None:
+    """Both ends of a link (the bridge listens, the agent's link sends): a packet with the
+    genuine peer's ids, a time stamp of 2^48 − 1 and a bad signature is refused and
+    changes nothing, so the genuine peer's next packets are still accepted."""
+    server = MavEndpoint("udpin:127.0.0.1:0", source_system=1, source_component=1,
+                         signing_key=KEY)
+    client = MavEndpoint(f"udpout:127.0.0.1:{server.local_address[1]}", source_system=255,
+                         source_component=190, signing_key=KEY)
+    attacker = MavEndpoint("udpin:127.0.0.1:0", source_system=99, source_component=99)
+    try:
+        client.send(heartbeat(client))
+        assert drain(server, 1)
+        server.send(heartbeat(server))
+        assert drain(client, 1)
+        victim, genuine = (server, client) if side == "listener" else (client, server)
+        victim_addr = victim.local_address
+        forged = _forged(genuine, heartbeat, 2**48 - 1, corrupt=True)
+        attacker.sock.sendto(forged, victim_addr)
+        deadline = time.monotonic() + 1.0
+        while victim.counters.bad_signature == 0 and time.monotonic() < deadline:
+            victim.recv(0.05)
+        assert victim.counters.bad_signature == 1
+        assert max(victim.mav.signing.stream_timestamps.values()) < 2**48 - 1
+        for _ in range(3):                        # the genuine peer is not locked out
+            genuine.send(heartbeat(genuine))
+            got = drain(victim, 1)
+            assert got and got[0].get_srcSystem() == genuine.mav.srcSystem
+        assert victim.counters.bad_signature == 1
+    finally:
+        for ep in (server, client, attacker):
+            ep.close()
+
+
+def test_replays_and_stale_new_streams_are_refused() -> None:
+    """A captured genuine packet sent again is a replay (its time stamp is not greater than
+    the stream's last); a new stream more than 60 s behind the receiver's time stamp is
+    refused; a new stream within the window is accepted."""
+    server = MavEndpoint("udpin:127.0.0.1:0", source_system=1, source_component=1,
+                         signing_key=KEY)
+    port = server.local_address[1]
+    client = MavEndpoint(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
+                         signing_key=KEY)
+    other = MavEndpoint(f"udpout:127.0.0.1:{port}", source_system=254, source_component=190,
+                        signing_key=KEY)
+    try:
+        frame = heartbeat(client).pack(client.mav)
+        client.send_raw(frame)
+        assert drain(server, 1)
+        client.send_raw(frame)                              # the same frame again
+        deadline = time.monotonic() + 1.0
+        while server.counters.bad_signature == 0 and time.monotonic() < deadline:
+            server.recv(0.05)
+        assert server.counters.bad_signature == 1
+        now = server.mav.signing.timestamp
+        other.mav.signing.timestamp = now - 6_000_000 - 100    # > 60 s behind
+        other.send(heartbeat(other))
+        deadline = time.monotonic() + 1.0
+        while server.counters.bad_signature == 1 and time.monotonic() < deadline:
+            server.recv(0.05)
+        assert server.counters.bad_signature == 2
+        other.mav.signing.timestamp = now - 6_000_000 + 100_000  # within the window
+        other.send(heartbeat(other))
+        got = drain(server, 1)
+        assert got and got[0].get_srcSystem() == 254
+    finally:
+        for ep in (server, client, other):
+            ep.close()

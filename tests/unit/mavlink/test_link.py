@@ -40,9 +40,9 @@ def pump(link: VehicleLink, until: Any, timeout_s: float = 2.0) -> None:
     assert until()
 
 
-def heartbeat(fake: MavEndpoint, mode: int = 15, armed: bool = True) -> Any:
+def heartbeat(fake: MavEndpoint, mode: int = 15, armed: bool = True, state: int = 4) -> Any:
     base = 1 | (128 if armed else 0)
-    return fake.mav.heartbeat_encode(1, 3, base, mode, 4, 3)
+    return fake.mav.heartbeat_encode(1, 3, base, mode, state, 3)
 
 
 def test_telemetry_is_converted_to_si(rig: tuple[VehicleLink, MavEndpoint]) -> None:
@@ -54,7 +54,7 @@ def test_telemetry_is_converted_to_si(rig: tuple[VehicleLink, MavEndpoint]) -> N
         12_340, wire.deg_e7(lat), wire.deg_e7(lon), wire.mm_int32(alt), 0, 1234, -567, 89, 9000))
     fake.send(fake.mav.attitude_encode(12_350, 0.3, -0.1, 1.5, 0.01, 0.02, 0.03))
     fake.send(fake.mav.vfr_hud_encode(47.5, 50.1, 86, 73, alt, 0.4))
-    fake.send(fake.mav.sys_status_encode(0, 0, 0, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))
+    fake.send(heartbeat(fake, state=mv.MAV_STATE_CRITICAL))
     fake.send(fake.mav.statustext_encode(2, b"Failsafe: test"))
     pump(link, lambda: link.telemetry.airspeed_mps is not None
          and link.telemetry.failsafe is not None and len(link.statustexts) == 1)
@@ -69,7 +69,9 @@ def test_telemetry_is_converted_to_si(rig: tuple[VehicleLink, MavEndpoint]) -> N
     assert (t.roll_rad, t.pitch_rad, t.yaw_rad) == pytest.approx((0.3, -0.1, 1.5))
     assert t.vehicle_time_s == pytest.approx(12.35)
     assert t.throttle == pytest.approx(0.73) and t.airspeed_mps == pytest.approx(47.5)
-    assert t.failsafe is True                      # health bit clear
+    assert t.failsafe is True                      # HEARTBEAT MAV_STATE_CRITICAL
+    assert (t.autopilot, t.vehicle_type) == (mv.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                             mv.MAV_TYPE_FIXED_WING)
     assert link.statustexts[0] == (2, "Failsafe: test")
 
 
@@ -111,20 +113,27 @@ def test_setpoints_stream_on_the_vehicle_clock(rig: tuple[VehicleLink, MavEndpoi
     assert len(sp) == 11
     roll, pitch, _ = wire.euler_from_quaternion(*sp[-1].q)
     assert (roll, pitch) == pytest.approx((0.5, 0.05))
-    assert sp[-1].type_mask & 64 and sp[-1].target_system == 9
+    # ArduPlane's reading: attitude ignored, the roll- and pitch-rate bits clear select
+    # roll and pitch, yaw not selected, throttle ignored.
+    assert sp[-1].type_mask == 0x80 | 0x04 | 0x40 and sp[-1].target_system == 9
     hbs = [m for m in got if m.get_type() == "HEARTBEAT"]
     assert 1 <= len(hbs) <= 3
     assert hbs[0].type == mv.MAV_TYPE_ONBOARD_CONTROLLER
     link.stop_setpoints()
     link.tick(5.0)
     assert link.setpoints_sent == 11
-    link.set_velocity_ned(10.0, 20.0, -1.0, turn_rate_rps=0.05)
+    link.reposition(math.radians(47.1), math.radians(8.2), 950.0, radius_m=441.0, ccw=True,
+                    change_mode=True)
     got = []
     while not got:
-        got = [m for m in fake.recv(0.05) if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
-    v = got[0]
-    assert (v.vx, v.vy, v.vz, v.yaw_rate) == pytest.approx((10.0, 20.0, -1.0, 0.05))
-    assert not v.type_mask & (8 | 16 | 32) and not v.type_mask & 2048
+        got = [m for m in fake.recv(0.05) if m.get_type() == "COMMAND_INT"]
+    c = got[0]
+    assert (c.command, c.frame, c.param2, c.param3, c.param4) == (
+        mv.MAV_CMD_DO_REPOSITION, mv.MAV_FRAME_GLOBAL, 1.0, 441.0, 1.0)
+    assert (c.x, c.y, c.z) == (471000000, 82000000, 950.0) and c.param1 == 0.0
+    fake.send(fake.mav.command_ack_encode(mv.MAV_CMD_DO_REPOSITION, 0, 0, 0, 255, 191))
+    pump(link, lambda: link.ack_counts[(mv.MAV_CMD_DO_REPOSITION, 0)] == 1)
+    assert link.commands_sent[mv.MAV_CMD_DO_REPOSITION] == 1
 
 
 def test_commands_need_a_vehicle() -> None:

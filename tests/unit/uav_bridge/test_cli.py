@@ -47,7 +47,8 @@ def test_defaults_and_si_conversion() -> None:
     (["--aircraft", "f16"], "--aircraft"), (["--aircraft", "nope"], "--aircraft"),
     (["--backend", "pointmass", "--aircraft", "J3Cub"], "--aircraft"),
     (["--origin", "1,2,3,4"], "--origin"), (["--duration", "0"], "--duration"),
-    (["--swarm", "a/b"], "--swarm"), (["--setpoint-timeout", "0"], "--setpoint-timeout"),
+    (["--swarm", "a/b"], "--swarm"), (["--param", "WP_LOITER_RAD"], "--param"),
+    (["--param", "X=nan"], "--param"),
 ])
 def test_bad_flags_name_the_flag(extra: list[str], flag: str) -> None:
     with pytest.raises(ConfigError) as err:
