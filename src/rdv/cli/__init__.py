@@ -22,7 +22,7 @@ from rdv.comms.config import ConfigError
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("rdv.cli.sim", "whole-swarm simulator (one process, all agents)"),
-    "paper": ("rdv.paper.report", "reproduce the paper's figures and tables into a report"),
+    "paper": ("rdv.paper.cli", "reproduce the paper's figures and tables into a report"),
     "uav-bridge": ("rdv.uav_bridge.cli", "fixed-wing vehicle (JSBSim or point mass) on MAVLink 2"),
     "agent": ("rdv.agent.cli", "agent process(es): beacons, neighbour table, guidance, command"),
     "world": ("rdv.world.cli", "world process: bodies, sim clock, odometry, metrics"),

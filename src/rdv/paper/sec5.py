@@ -1,11 +1,10 @@
 """Section V of the paper, dynamical agents: Figs. 20-43, re-run and measured.
 
-Each experiment is ``run(out_dir, quick, progress) -> Section``: it runs the whole-swarm
-simulator (:func:`rdv.sim.core.run`, i.e. the same guidance, control and body functions as
-the agent and world processes), draws its figures into ``out_dir`` (matplotlib, Agg) and
-returns a markdown section with a table of measured outcomes next to what the paper
-says. Nothing here is tuned toward the paper's pictures: the parameters the paper gives
-are used as given, the ones it does not give are chosen once and stated.
+Each experiment runs the whole-swarm simulator through its :class:`Context` (the same
+guidance, control and body functions as the agent and world processes), draws its
+figures and returns a markdown section with a table of measured outcomes next to what
+the paper says. Nothing here is tuned toward the paper's pictures: the parameters the
+paper gives are used as given, the ones it does not give are chosen once and stated.
 
 Choices the paper leaves open (stated in every section's text):
 
@@ -19,108 +18,47 @@ Choices the paper leaves open (stated in every section's text):
   only shortens the horizons: aircraft and tracking runs are shorter, and a run that
   has not converged by then says so);
 * for the car, r = 5 cm, Ln = 25 cm; for the aircraft, m = 10 kg, 15-35 m/s, bank ±45°.
-
-``EXPERIMENTS`` maps a key to an :class:`Experiment`. Until ``rdv/paper/report.py`` (the report
-driver) defines the shared Section type, :class:`Section` here carries the markdown and
-the PNG paths; ``python -m rdv.paper.sec5 --out DIR [--quick]`` writes a stand-alone
-report of this section.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import time
-from collections.abc import Callable
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import replace
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
-from scipy.spatial import cKDTree
 
 from rdv.math.dynamics import CarParams
+from rdv.paper.framework import (
+    Context,
+    Experiment,
+    Section,
+    Settings,
+    fmt,
+    path_deviation_m,
+    plot_controls,
+    plot_diameter,
+    plot_paths,
+    table,
+)
 from rdv.sim.core import SimConfig, SimResult
-from rdv.sim.core import run as _sim_run
 
-__all__ = ["EXPERIMENTS", "Experiment", "Section", "main"]
-
-Progress = Callable[[str], None] | None
+__all__ = ["EXPERIMENTS"]
 
 # Five agents (metres). Drawn once from default_rng(3) in [0, 20]² and written out, so the
 # experiments do not depend on the generator's stream.
 START_5 = np.array([[1.72, 4.16], [15.23, 3.32], [17.20, 13.86], [8.89, 17.74], [2.14, 9.78]])
 DRIFT = ((0.0, 1.0), (1.0, 1.0), (-1.0, 1.0), (-1.0, 0.0), (0.0, -1.0))   # paper, fd_i
+DT_S = 0.005                   # the same in both modes: see the module docstring
 
 
-@dataclass(frozen=True)
-class Section:
-    """One section of the report: a title, its markdown body and the figures it made."""
-
-    key: str
-    title: str
-    markdown: str
-    figures: list[Path] = field(default_factory=list)
-
-    def as_tuple(self) -> tuple[str, list[Path]]:
-        return self.markdown, list(self.figures)
-
-
-@dataclass(frozen=True)
-class Experiment:
-    key: str
-    title: str
-    figures: str                   # the paper's figure numbers
-    run: Callable[[Path, bool, Progress], Section]
-
-
-# --------------------------------------------------------------------------- helpers
-
-_CACHE: dict[tuple, SimResult] = {}
-
-
-def run(config: SimConfig, start: np.ndarray, **kw) -> SimResult:
-    """rdv.sim.core.run, memoised within the process: several figures share Fig. 22's run."""
-    key = (config, np.asarray(start).tobytes(), repr(sorted(kw.items())))
-    if key not in _CACHE:
-        from rdv.paper.report import record_run
-
-        _CACHE[key] = _sim_run(config, start, **kw)
-        record_run(_CACHE[key], f"sec5-{config.dynamics}")
-    return _CACHE[key]
-
-
-
-def _say(progress: Progress, msg: str) -> None:
-    if progress is not None:
-        progress(msg)
-
-
-def _dt(quick: bool) -> float:
-    return 0.005                   # the same in both modes: see the module docstring
-
-
-def _base(quick: bool, **kw) -> SimConfig:
-    dt = _dt(quick)
-    t_max = kw.pop("t_max_s", 150.0 if quick else 300.0)
-    cfg = dict(dynamics="double_integrator", graph="cycle", b=2.0, Kd=150.0, gain=1.0, eps_m=1.0,
-               L=1, dt_s=dt, delta_m=0.1, hold_s=2.0, max_steps=round(t_max / dt),
-               stall_window_s=30.0, record_every=max(1, round(0.05 / dt)), dxm_every_s=0.5)
+def _config(t_max_s: float, **kw) -> SimConfig:
+    """Five NADF double integrators (Kd = 150, b = 2) on the Fig. 19 graph, for t_max_s."""
+    cfg = dict(dynamics="double_integrator", graph="cycle", b=2.0, Kd=150.0, gain=1.0,
+               eps_m=1.0, L=1, dt_s=DT_S, delta_m=0.1, hold_s=2.0,
+               max_steps=round(t_max_s / DT_S), stall_window_s=30.0,
+               record_every=max(1, round(0.05 / DT_S)), dxm_every_s=0.5)
     cfg.update(kw)
     return SimConfig(**cfg)
-
-
-def _fmt(x: float | None, nd: int = 3) -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if not math.isfinite(x):
-        return str(x)
-    return f"{x:.{nd}g}"
 
 
 def _outcome(r: SimResult) -> str:
@@ -133,87 +71,17 @@ def _outcome(r: SimResult) -> str:
     return f"no (within {r.steps * r.config.dt_s:.0f} s)"
 
 
-def _row(label: str, r: SimResult, paper: str, extra: list[str] | None = None) -> str:
+def _row(label: str, r: SimResult, paper: str, extra: list[str] | None = None) -> list[str]:
     s = r.summary()
-    cells = [label, _outcome(r), _fmt(r.Tc_time_s), _fmt(s.get("max_control_effort")),
-             _fmt(s["diameter_max"]), _fmt(s["diameter_final"])]
-    cells += extra or []
-    cells.append(paper)
-    return "| " + " | ".join(cells) + " |"
+    return [label, _outcome(r), fmt(r.Tc_time_s), fmt(s.get("max_control_effort")),
+            fmt(s["diameter_max"]), fmt(s["diameter_final"]), *(extra or []), paper]
 
 
-def _table(rows: list[str], extra_cols: list[str] | None = None) -> str:
-    head = ["run", "converged", "Tc (s)", "largest control effort",
-            "largest inter-agent distance (m)", "final diameter (m)"]
-    head += extra_cols or []
-    head.append("paper")
-    return "\n".join(["| " + " | ".join(head) + " |", "|" + "---|" * len(head), *rows])
-
-
-def _path_deviation(r: SimResult, ref: SimResult) -> float:
-    """Largest distance of any point of r's paths from the same agent's path in ref, m."""
-    worst = 0.0
-    for i in range(r.trajectory_m.shape[1]):
-        tree = cKDTree(_densify(ref.trajectory_m[:, i]))
-        d, _ = tree.query(r.trajectory_m[:, i])
-        worst = max(worst, float(d.max()))
-    return worst
-
-
-def _densify(path: np.ndarray, step_m: float = 0.01) -> np.ndarray:
-    seg = np.diff(path, axis=0)
-    n = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / step_m).astype(int))
-    pts = [path[:1]]
-    for k in range(seg.shape[0]):
-        t = (np.arange(1, n[k] + 1) / n[k])[:, None]
-        pts.append(path[k] + t * seg[k])
-    return np.concatenate(pts)
-
-
-def _traj(ax, r: SimResult, title: str, ref: SimResult | None = None) -> None:
-    P = r.trajectory_m
-    for i in range(P.shape[1]):
-        if ref is not None:
-            ax.plot(ref.trajectory_m[:, i, 0], ref.trajectory_m[:, i, 1], color="0.75",
-                    lw=2.5, zorder=1)
-        line, = ax.plot(P[:, i, 0], P[:, i, 1], lw=1.0, zorder=2, label=f"agent {i + 1}")
-        ax.plot(P[0, i, 0], P[0, i, 1], "o", color=line.get_color(), zorder=3)
-        ax.plot(P[-1, i, 0], P[-1, i, 1], "x", color="k", zorder=3)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-
-
-def _diam(ax, runs: list[tuple[str, SimResult]], title: str) -> None:
-    for label, r in runs:
-        ax.semilogy(r.time_s, np.maximum(r.diameter_m, 1e-6), label=label)
-    ax.axhline(runs[0][1].config.delta_m, color="k", ls=":", lw=0.8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("largest inter-agent distance (m)")
-    ax.set_title(title, fontsize=9)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
-
-
-def _controls(ax, r: SimResult, agent: int, title: str) -> None:
-    t = r.trajectory_steps * r.config.dt_s
-    for c, name in enumerate(r.control_names):
-        ax.plot(t, r.control_trajectory[:, agent, c], lw=0.8, label=name)
-    ax.set_xlabel("t (s)")
-    ax.set_title(title, fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-
-
-def _save(fig, out_dir: Path, name: str) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / name
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def _outcomes(rows: list[list[str]], extra_cols: list[str] | None = None) -> str:
+    """The table of :func:`_row` rows: outcome, Tc, effort and sizes, then the paper."""
+    return table(["run", "converged", "Tc (s)", "largest control effort",
+                  "largest inter-agent distance (m)", "final diameter (m)",
+                  *(extra_cols or []), "paper"], rows)
 
 
 def _setup_text(cfg: SimConfig) -> str:
@@ -225,67 +93,67 @@ def _setup_text(cfg: SimConfig) -> str:
 # --------------------------------------------------------------------------- Figs. 20-24
 
 
-def fig20_24(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
-    base = _base(quick)
-    _say(progress, "figs 20-24: single, plain damping, NADF, Kd = 0")
-    si = run(replace(base, dynamics="single_integrator", hold_s=0.0), START_5)
-    small_b = run(replace(base, b=0.5, Kd=0.0, stall_window_s=0.0), START_5)
-    nadf = run(replace(base, b=2.0, Kd=150.0), START_5)
-    kd0 = run(replace(base, b=2.0, Kd=0.0), START_5)
-    nadf_small_b = run(replace(base, b=0.5, Kd=150.0), START_5)
+def fig20_24(ctx: Context) -> Section:
+    base, paper = _config(ctx.settings.t_max_s), ctx.paper
+    si, small_b, nadf, kd0, nadf_small_b = ctx.run_all([
+        replace(base, dynamics="single_integrator", hold_s=0.0),
+        replace(base, b=0.5, Kd=0.0, stall_window_s=0.0),
+        replace(base, b=2.0, Kd=150.0),
+        replace(base, b=2.0, Kd=0.0),
+        replace(base, b=0.5, Kd=150.0)], START_5)
 
-    fig, axes = plt.subplots(2, 2, figsize=(9, 8.5))
-    _traj(axes[0, 0], si, "Fig. 20: single integrators, Fig. 19 graph")
-    _traj(axes[0, 1], small_b, "Fig. 21: double integrators, plain damping b = 0.5")
-    _traj(axes[1, 0], nadf, "Fig. 22: NADF, Kd = 150, b = 2 (grey: single integr.)", ref=si)
-    _traj(axes[1, 1], kd0, "Fig. 24: Kd = 0, b = 2 (grey: single integrators)", ref=si)
-    f1 = _save(fig, out_dir, "fig20_24_trajectories.png")
+    fig = ctx.figure(9, 8.5)
+    axes = fig.subplots(2, 2)
+    plot_paths(axes[0, 0], si, "Fig. 20: single integrators, Fig. 19 graph")
+    plot_paths(axes[0, 1], small_b, "Fig. 21: double integrators, plain damping b = 0.5")
+    plot_paths(axes[1, 0], nadf, "Fig. 22: NADF, Kd = 150, b = 2 (grey: single integr.)",
+               ref=si)
+    plot_paths(axes[1, 1], kd0, "Fig. 24: Kd = 0, b = 2 (grey: single integrators)", ref=si)
+    f1 = ctx.save(fig, "fig20_24_trajectories.png")
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    _controls(axes[0], nadf, 0, "Fig. 23: control signal of agent 1, NADF (m/s²)")
-    _diam(axes[1], [("single", si), ("plain b = 0.5", small_b), ("NADF b = 2", nadf),
-                    ("Kd = 0, b = 2", kd0), ("NADF b = 0.5", nadf_small_b)],
-          "largest inter-agent distance")
+    fig = ctx.figure(10, 3.8)
+    axes = fig.subplots(1, 2)
+    plot_controls(axes[0], nadf, 0, "Fig. 23: control signal of agent 1, NADF (m/s²)")
+    plot_diameter(axes[1], [("single", si), ("plain b = 0.5", small_b), ("NADF b = 2", nadf),
+                            ("Kd = 0, b = 2", kd0), ("NADF b = 0.5", nadf_small_b)],
+                  "largest inter-agent distance")
     axes[1].set_ylim(1e-2, 1e3)
-    f2 = _save(fig, out_dir, "fig23_controls_and_distance.png")
+    f2 = ctx.save(fig, "fig23_controls_and_distance.png")
 
-    dev = {k: _path_deviation(r, si) for k, r in (("nadf", nadf), ("kd0", kd0),
-                                                  ("nadf_small_b", nadf_small_b))}
+    dev = {k: path_deviation_m(r, si) for k, r in (("nadf", nadf), ("kd0", kd0),
+                                                   ("nadf_small_b", nadf_small_b))}
     rows = [
-        _row("single integrators (Fig. 20)", si, "converges", ["—"]),
-        _row("double, plain damping b = 0.5 (Fig. 21)", small_b, "fails to converge",
-             ["—"]),
-        _row("double, NADF Kd = 150, b = 2 (Fig. 22-23)", nadf,
-             "converges; paths almost those of Fig. 20; convergence rate unaffected",
-             [_fmt(dev["nadf"])]),
-        _row("double, Kd = 0, b = 2 (Fig. 24)", kd0, "converges with large transients",
-             [_fmt(dev["kd0"])]),
+        _row("single integrators (Fig. 20)", si, paper["single"], ["—"]),
+        _row("double, plain damping b = 0.5 (Fig. 21)", small_b, paper["plain"], ["—"]),
+        _row("double, NADF Kd = 150, b = 2 (Fig. 22-23)", nadf, paper["nadf"],
+             [fmt(dev["nadf"])]),
+        _row("double, Kd = 0, b = 2 (Fig. 24)", kd0, paper["kd0"], [fmt(dev["kd0"])]),
         _row("double, NADF Kd = 150, b = 0.5 (not in paper)", nadf_small_b,
-             "Prop. 6: any b > 0, Kd > 0 converges", [_fmt(dev["nadf_small_b"])]),
+             paper["nadf_small_b"], [fmt(dev["nadf_small_b"])]),
     ]
     b_star = math.sqrt(1 + math.cos(2 * math.pi / 5))
     ratio = nadf.Tc_time_s / si.Tc_time_s if nadf.Tc_time_s and si.Tc_time_s else None
     md = f"""{_setup_text(base)} The Fig. 19 graph: agent i follows agent i+1 mod 5.
 
-{_table(rows, ["largest path deviation from Fig. 20 (m)"])}
+{_outcomes(rows, ["largest path deviation from Fig. 20 (m)"])}
 
 * **Plain damping.** On this directed 5-cycle the linear system Ẍ = (P − I)X − bẊ is
   stable only for b > √(1 + cos 72°) = {b_star:.3f} (the slowest cycle mode
   μ = e^(2πi/5) − 1 needs b² > (Im μ)²/(−Re μ)); b = 0.5 grows without bound
   (stopped once the diameter exceeded 1000× its start), as in Fig. 21.
 * **NADF, Kd = 150, b = 2** converges and its paths stay within
-  {_fmt(dev['nadf'])} m of the single-integrator paths (Kd = 0: {_fmt(dev['kd0'])} m), so
+  {fmt(dev['nadf'])} m of the single-integrator paths (Kd = 0: {fmt(dev['kd0'])} m), so
   Fig. 22's claim holds. The *rate* does not: along the guidance NADF leaves only b, so
   the steady speed is |Uc|/b — half the single-integrator speed at b = 2 — and Tc is
-  {_fmt(ratio)}× the single-integrator Tc. The paper's "convergence rate is also
+  {fmt(ratio)}× the single-integrator Tc. The paper's "convergence rate is also
   unaffected" holds only in the sense that Kd does not slow it further.
 * **Eq. 35 sign.** These results use Φ(−Ucᵀ Ẋ) (motion along Uc free). With the printed
   Φ(Ucᵀ Ẋ) and Kd = 150, motion along the guidance would be damped by b + Kd = 152 and
   the agents would crawl at |Uc|/152: nothing like Fig. 22.
-* Control effort of the NADF run (Fig. 23): largest {_fmt(float(nadf.effort_m.max()))}
-  at t = {_fmt(float(nadf.time_s[int(np.argmax(nadf.effort_m))]))} s (at t = 0,
+* Control effort of the NADF run (Fig. 23): largest {fmt(float(nadf.effort_m.max()))}
+  at t = {fmt(float(nadf.time_s[int(np.argmax(nadf.effort_m))]))} s (at t = 0,
   Ud = Uc while Ẋ = 0); after the first 2 s it never exceeds
-  {_fmt(float(nadf.effort_m[round(2 / base.dt_s):].max()))}.
+  {fmt(float(nadf.effort_m[round(2 / base.dt_s):].max()))}.
 * **Prop. 6's proof.** Eq. 42's first line uses V̇ = −Gᵀ Ḣ, i.e. G = −∇V. That holds
   for a symmetric graph (V = ½ Σ_edges |X_i − X_j|²; the unit tests check eq. 42 along a
   run on one), but not for the directed Fig. 19 cycle, whose converse-Lyapunov V is not
@@ -293,109 +161,107 @@ def fig20_24(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
   converge nonetheless.
 * NADF with b = 0.5 also converges (Prop. 6 says any b > 0), while plain damping with
   the same b diverges: the anisotropic term, not b, is what stabilises the group. It
-  pays in effort: {_fmt(float(nadf_small_b.effort_m.max()))} m/s² at most, because the
+  pays in effort: {fmt(float(nadf_small_b.effort_m.max()))} m/s² at most, because the
   weakly damped agents reach higher speeds and NADF brakes them with Kd·|Ẋ⊥| when their
   guidance turns.
 """
-    return Section("fig20_24", "Figs. 20-24: double integrators on the Fig. 19 graph", md,
-                   [f1, f2])
+    return Section(md, (f1, f2))
 
 
 # --------------------------------------------------------------------------- Fig. 25
 
 
-def fig25(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
-    base = _base(quick)
-    _say(progress, "fig 25: saturation |u| <= 1")
-    free = run(base, START_5)
-    sat = run(replace(base, saturation=1.0), START_5)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-    _traj(axes[0], sat, "Fig. 25: NADF with |u_k| ≤ 1 (grey: unsaturated)", ref=free)
-    _diam(axes[1], [("unsaturated", free), ("|u| ≤ 1", sat)], "largest inter-agent distance")
-    _controls(axes[2], sat, 0, "applied control of agent 1, saturated (m/s²)")
-    f1 = _save(fig, out_dir, "fig25_saturation.png")
+def fig25(ctx: Context) -> Section:
+    base, paper = _config(ctx.settings.t_max_s), ctx.paper
+    free, sat = ctx.run_all([base, replace(base, saturation=1.0)], START_5)
+    fig = ctx.figure(13, 4)
+    axes = fig.subplots(1, 3)
+    plot_paths(axes[0], sat, "Fig. 25: NADF with |u_k| ≤ 1 (grey: unsaturated)", ref=free)
+    plot_diameter(axes[1], [("unsaturated", free), ("|u| ≤ 1", sat)],
+                  "largest inter-agent distance")
+    plot_controls(axes[2], sat, 0, "applied control of agent 1, saturated (m/s²)")
+    f1 = ctx.save(fig, "fig25_saturation.png")
     fx, fy = free.control_max_abs
     T = free.trajectory_steps.size
     frac = float((np.abs(sat.control_trajectory) >= 1.0 - 1e-12).any(axis=2).mean())
-    rows = [_row("NADF, unsaturated", free, "max fx = 15.5, fy = 12.5",
+    rows = [_row("NADF, unsaturated", free, paper["unsaturated"],
                  [f"fx {fx:.3g}, fy {fy:.3g}", "—"]),
-            _row("NADF, |u_k| ≤ 1", sat, "minimal effect on reaching a meeting point",
+            _row("NADF, |u_k| ≤ 1", sat, paper["saturated"],
                  ["≤ 1", f"{100 * frac:.0f}% of agent-samples"])]
     md = f"""{_setup_text(base)} Fig. 22's run with every control component clipped to ±1.
 
-{_table(rows, ["max |u| per component", "time at the limit"])}
+{_outcomes(rows, ["max |u| per component", "time at the limit"])}
 
 The limit is {100 * (1 - 1 / max(fx, fy)):.0f}% below the largest unsaturated force
 (the paper: "more than 80% saturation"). Saturated, the group still converges; Tc grows
-from {_fmt(free.Tc_time_s)} s to {_fmt(sat.Tc_time_s)} s, and the paths stay within
-{_fmt(_path_deviation(sat, free))} m of the unsaturated ones ({T} samples compared).
+from {fmt(free.Tc_time_s)} s to {fmt(sat.Tc_time_s)} s, and the paths stay within
+{fmt(path_deviation_m(sat, free))} m of the unsaturated ones ({T} samples compared).
 """
-    return Section("fig25", "Fig. 25: actuator saturation", md, [f1])
+    return Section(md, (f1,))
 
 
 # --------------------------------------------------------------------------- Figs. 26-27
 
 
-def fig26_27(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
-    base = _base(quick, t_max_s=250.0 if quick else 400.0)
-    runs = []
-    for d in (0.0, 0.5, 1.0, 2.0):
-        _say(progress, f"figs 26-27: delay {d:g} s")
-        runs.append((d, run(replace(base, delay_s=d), START_5)))
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-    _traj(axes[0], runs[-1][1], "Fig. 26: NADF with a 2 s delay (grey: no delay)",
-          ref=runs[0][1])
-    _diam(axes[1], [(f"delay {d:g} s", r) for d, r in runs],
-          "Fig. 27: largest inter-agent distance vs delay")
-    f1 = _save(fig, out_dir, "fig26_27_delay.png")
-    rows = [_row(f"NADF, delay {d:g} s", r,
-                 "reaches a meeting point; only convergence is slower" if d else "converges")
+def fig26_27(ctx: Context) -> Section:
+    base, paper = _config(ctx.settings.t_max_s), ctx.paper
+    delays = paper["delays_s"]
+    runs = list(zip(delays, ctx.run_all([replace(base, delay_s=d) for d in delays], START_5),
+                    strict=True))
+    fig = ctx.figure(10, 4.2)
+    axes = fig.subplots(1, 2)
+    plot_paths(axes[0], runs[-1][1], "Fig. 26: NADF with a 2 s delay (grey: no delay)",
+               ref=runs[0][1])
+    plot_diameter(axes[1], [(f"delay {d:g} s", r) for d, r in runs],
+                  "Fig. 27: largest inter-agent distance vs delay")
+    f1 = ctx.save(fig, "fig26_27_delay.png")
+    rows = [_row(f"NADF, delay {d:g} s", r, paper["delayed"] if d else paper["no delay"])
             for d, r in runs]
     md = f"""{_setup_text(base)} Fig. 22's run; every agent hears its neighbour's position
 d seconds old (its own position is current). Before t = 0 agents hear the start positions.
 
-{_table(rows)}
+{_outcomes(rows)}
 
 All delays converge here, more slowly as the delay grows, as the paper reports. For the
 linear part this is expected: with b = 2, |1 − ω² + i·b·ω| ≥ 1 for every ω, so
 s² + bs + 1 = e^(−sτ)·λ_k (|λ_k| = 1) has no root on the imaginary axis for any delay τ.
 """
-    return Section("fig26_27", "Figs. 26-27: communication delay", md, [f1])
+    return Section(md, (f1,))
 
 
 # --------------------------------------------------------------------------- Figs. 28-29
 
 
-def fig28_29(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
-    base = _base(quick, t_max_s=150.0 if quick else 300.0, drift=DRIFT)
-    _say(progress, "figs 28-29: drift, drift + 2 s delay")
-    drift = run(base, START_5)
-    both = run(replace(base, delay_s=2.0), START_5)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-    _traj(axes[0], drift, "Fig. 28: NADF with drift forces")
-    _traj(axes[1], both, "Fig. 29: drift and a 2 s delay")
-    _diam(axes[2], [("drift", drift), ("drift + 2 s delay", both)],
-          "largest inter-agent distance")
-    f1 = _save(fig, out_dir, "fig28_29_drift.png")
+def fig28_29(ctx: Context) -> Section:
+    paper = ctx.paper
+    base = _config(ctx.settings.t_max_s, drift=paper["drift"])
+    drift, both = ctx.run_all([base, replace(base, delay_s=paper["delay_s"])], START_5)
+    fig = ctx.figure(13, 4)
+    axes = fig.subplots(1, 3)
+    plot_paths(axes[0], drift, "Fig. 28: NADF with drift forces")
+    plot_paths(axes[1], both, "Fig. 29: drift and a 2 s delay")
+    plot_diameter(axes[2], [("drift", drift), ("drift + 2 s delay", both)],
+                  "largest inter-agent distance")
+    f1 = ctx.save(fig, "fig28_29_drift.png")
 
     def late_velocity(r: SimResult) -> np.ndarray:
         return r.state_trajectory[-1, :, 2:].mean(axis=0)
 
-    rows = [_row("NADF + drift (Fig. 28)", drift, "reaches consensus",
+    rows = [_row("NADF + drift (Fig. 28)", drift, paper["drift only"],
                  [np.array2string(late_velocity(drift), precision=3)]),
-            _row("NADF + drift + 2 s delay (Fig. 29)", both, "reaches a rendezvous location",
+            _row("NADF + drift + 2 s delay (Fig. 29)", both, paper["drift and delay"],
                  [np.array2string(late_velocity(both), precision=3)])]
-    f = np.array(DRIFT)
+    f = np.array(paper["drift"])
     md = f"""{_setup_text(base)} Fig. 22's run with the paper's constant drift forces
-f_d = {[tuple(x) for x in DRIFT]} (per unit mass, added after the actuator).
+f_d = {[tuple(x) for x in paper["drift"]]} (per unit mass, added after the actuator).
 
-{_table(rows, ["final group velocity (m/s)"])}
+{_outcomes(rows, ["final group velocity (m/s)"])}
 
 **This disagrees with the paper.** The group does not meet at a point: it settles into a
-rigid formation, final diameter {_fmt(drift.summary()['diameter_final'])} m (without
-delay) and {_fmt(both.summary()['diameter_final'])} m (with), well below the start
-({_fmt(drift.diameter_m[0])} m) but far above δ, moving at a common velocity of only
-{_fmt(float(np.linalg.norm(late_velocity(drift))))} m/s (NADF damps with b + Kd every
+rigid formation, final diameter {fmt(drift.summary()['diameter_final'])} m (without
+delay) and {fmt(both.summary()['diameter_final'])} m (with), well below the start
+({fmt(drift.diameter_m[0])} m) but far above δ, moving at a common velocity of only
+{fmt(float(np.linalg.norm(late_velocity(drift))))} m/s (NADF damps with b + Kd every
 agent whose guidance is not along that velocity). The residual spread is forced by the
 model: in a steady formation every agent has the same velocity v and no acceleration, so
 Uc_i − b·v − Kd·Un_i + f_i = 0. If all agents met, every Uc_i = 0, hence Un_i = v and
@@ -404,114 +270,110 @@ f_i = (b + Kd)·v for every i, which needs all drift forces equal; the paper's a
 constant forces without an integral term. Whether the paper's Fig. 28 hides a residual
 spread of this size at its plotting scale cannot be told from the text.
 """
-    return Section("fig28_29", "Figs. 28-29: external drift forces", md, [f1])
+    return Section(md, (f1,))
 
 
 # --------------------------------------------------------------------------- Fig. 30
 
 
-def fig30(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
-    t_max = 60.0 if quick else 200.0
-    base = _base(quick, t_max_s=t_max, leader_speed_mps=0.2, leader_amplitude_m=2.0,
-                 leader_period_s=20.0)
-    runs = []
-    for path in ("linear", "sine"):
-        _say(progress, f"fig 30: leader {path}")
-        runs.append((path, run(replace(base, leader_path=path), START_5)))
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+def fig30(ctx: Context) -> Section:
+    base = _config(ctx.settings.t_max_s, leader_speed_mps=0.2, leader_amplitude_m=2.0,
+                   leader_period_s=20.0)
+    paths = ("linear", "sine")
+    runs = list(zip(paths, ctx.run_all([replace(base, leader_path=p) for p in paths],
+                                       START_5), strict=True))
+    fig = ctx.figure(13, 4)
+    axes = fig.subplots(1, 3)
     for ax, (path, r) in zip(axes[:2], runs, strict=True):
-        _traj(ax, r, f"Fig. 30: agent 5 driven along a {path} path")
+        plot_paths(ax, r, f"Fig. 30: agent 5 driven along a {path} path")
     for path, r in runs:
         axes[2].plot(r.time_s, r.tracking_error_m, label=path)
     axes[2].set_xlabel("t (s)")
     axes[2].set_ylabel("largest follower distance from agent 5 (m)")
     axes[2].grid(alpha=0.3)
     axes[2].legend(fontsize=7)
-    f1 = _save(fig, out_dir, "fig30_tracking.png")
+    f1 = ctx.save(fig, "fig30_tracking.png")
     lag = 4 * base.b * base.leader_speed_mps / base.gain
     rows = []
     for path, r in runs:
         s = r.summary()
-        rows.append("| " + " | ".join([
-            f"leader {path}", _fmt(s["tracking_error_max_m"]),
-            _fmt(s["tracking_error_late_max_m"]), _fmt(s["tracking_error_final_m"]),
-            _fmt(s.get("max_control_effort")), "the other four closely track it"]) + " |")
-    table = "\n".join(["| run | largest follower distance (m) | same, second half (m) | "
-                       "final (m) | largest control effort | paper |",
-                       "|---|---|---|---|---|---|", *rows])
+        rows.append([f"leader {path}", fmt(s["tracking_error_max_m"]),
+                     fmt(s["tracking_error_late_max_m"]), fmt(s["tracking_error_final_m"]),
+                     fmt(s.get("max_control_effort")), ctx.paper["tracking"]])
     md = f"""{_setup_text(base)} NADF (Kd = 150, b = 2) on the Fig. 19 graph; agent 5 is
 moved directly: x = x0 + v·t (v = {base.leader_speed_mps:g} m/s), and for the sine also
 y = y0 + A·sin(2πt/T) (A = {base.leader_amplitude_m:g} m, T = {base.leader_period_s:g} s).
 The paper gives no speeds; "converged" is not the criterion here, tracking is.
 
-{table}
+{table(["run", "largest follower distance (m)", "same, second half (m)", "final (m)",
+        "largest control effort", "paper"], rows)}
 
 The followers track with a steady lag. For the linear path it is predictable: at a common
 velocity v along the guidance NADF adds nothing, so each link carries Uc = b·v, i.e. a
 gap of b·v/a, and agent 1, four links from the leader, trails by 4·b·v/a = {lag:.3g} m
-(measured: {_fmt(runs[0][1].summary()['tracking_error_final_m'])} m). With b = 2 that
+(measured: {fmt(runs[0][1].summary()['tracking_error_final_m'])} m). With b = 2 that
 is twice the single-integrator lag.
 """
-    return Section("fig30", "Fig. 30: cooperative tracking of a driven agent", md, [f1])
+    return Section(md, (f1,))
 
 
 # --------------------------------------------------------------------------- Figs. 31-35
 
 
-def fig31_35(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
-    base = _base(quick, graph=None, eps_m=1.0, L=1)
-    _say(progress, "figs 31-35: nearest-neighbour protocol")
-    si = run(replace(base, dynamics="single_integrator", hold_s=0.0), START_5)
-    di = run(base, START_5)
-    sat = run(replace(base, saturation=1.0), START_5)
-    fig, axes = plt.subplots(2, 3, figsize=(13, 8))
-    _traj(axes[0, 0], si, "Fig. 31: single integrators, protocol (ε = 1 m, L = 1)")
-    _traj(axes[0, 1], di, "Fig. 32: NADF double integrators (grey: Fig. 31)", ref=si)
-    _traj(axes[0, 2], sat, "Fig. 34: same with |u_k| ≤ 1 (grey: Fig. 31)", ref=si)
-    _controls(axes[1, 0], di, 4, "Fig. 33: control signals of agent 5 (m/s²)")
-    _controls(axes[1, 1], sat, 4, "Fig. 35: agent 5, saturated (m/s²)")
-    _diam(axes[1, 2], [("single", si), ("NADF", di), ("NADF, |u| ≤ 1", sat)],
-          "largest inter-agent distance")
-    f1 = _save(fig, out_dir, "fig31_35_protocol.png")
-    rows = [_row("single integrators (Fig. 31)", si, "converges", ["—"]),
-            _row("NADF Kd = 150, b = 2 (Fig. 32-33)", di,
-                 "paths almost identical to Fig. 31", [_fmt(_path_deviation(di, si))]),
-            _row("NADF, |u_k| ≤ 1 (Fig. 34-35)", sat, "trajectories not significantly affected",
-                 [_fmt(_path_deviation(sat, si))])]
+def fig31_35(ctx: Context) -> Section:
+    base, paper = _config(ctx.settings.t_max_s, graph=None, eps_m=1.0, L=1), ctx.paper
+    si, di, sat = ctx.run_all([replace(base, dynamics="single_integrator", hold_s=0.0), base,
+                               replace(base, saturation=1.0)], START_5)
+    fig = ctx.figure(13, 8)
+    axes = fig.subplots(2, 3)
+    plot_paths(axes[0, 0], si, "Fig. 31: single integrators, protocol (ε = 1 m, L = 1)")
+    plot_paths(axes[0, 1], di, "Fig. 32: NADF double integrators (grey: Fig. 31)", ref=si)
+    plot_paths(axes[0, 2], sat, "Fig. 34: same with |u_k| ≤ 1 (grey: Fig. 31)", ref=si)
+    plot_controls(axes[1, 0], di, 4, "Fig. 33: control signals of agent 5 (m/s²)")
+    plot_controls(axes[1, 1], sat, 4, "Fig. 35: agent 5, saturated (m/s²)")
+    plot_diameter(axes[1, 2], [("single", si), ("NADF", di), ("NADF, |u| ≤ 1", sat)],
+                  "largest inter-agent distance")
+    f1 = ctx.save(fig, "fig31_35_protocol.png")
+    rows = [_row("single integrators (Fig. 31)", si, paper["single"], ["—"]),
+            _row("NADF Kd = 150, b = 2 (Fig. 32-33)", di, paper["nadf"],
+                 [fmt(path_deviation_m(di, si))]),
+            _row("NADF, |u_k| ≤ 1 (Fig. 34-35)", sat, paper["saturated"],
+                 [fmt(path_deviation_m(sat, si))])]
     md = f"""{_setup_text(base)} The priority nearest-neighbour protocol (eq. 4, ε = 1 m,
 L = 1) chooses each agent's neighbour afresh at every step, instead of the fixed graph.
 
-{_table(rows, ["largest path deviation from Fig. 31 (m)"])}
+{_outcomes(rows, ["largest path deviation from Fig. 31 (m)"])}
 
 With the protocol the neighbour can switch, and then Uc turns abruptly; NADF answers a
 switch with a force of about Kd·|Ẋ⊥|, which is where this run's largest effort comes
 from (see Fig. 33's spikes), far above the initial |Uc|. Saturation clips those spikes.
 """
-    return Section("fig31_35", "Figs. 31-35: the nearest-neighbour protocol", md, [f1])
+    return Section(md, (f1,))
 
 
 # --------------------------------------------------------------------------- Figs. 36-39
 
 
-def fig36_39(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
-    dt = 0.01
+def fig36_39(ctx: Context) -> Section:
+    dt, paper = 0.01, ctx.paper
     ang = 2 * np.pi * np.arange(5) / 5
     X0 = np.column_stack([np.cos(ang), np.sin(ang)])
     wide = CarParams(max_steer_rad=math.radians(85.0))
     real = CarParams(max_steer_rad=math.radians(35.0))
-    base = SimConfig(dynamics="car", graph="cycle", K1=0.5, gain=1.0, dt_s=dt, delta_m=0.05,
-                     hold_s=2.0, max_steps=round((60.0 if quick else 120.0) / dt),
+    base = SimConfig(dynamics="car", graph="cycle", K1=paper["K1"], gain=1.0, dt_s=dt,
+                     delta_m=0.05, hold_s=2.0, max_steps=round(ctx.settings.t_max_s / dt),
                      stall_window_s=20.0, record_every=5, heading_rad=0.0)
-    runs = {}
-    for K2 in (4.0, 10.0):
-        for name, car in (("85°", wide), ("35°", real)):
-            _say(progress, f"figs 36-39: cars K2 = {K2:g}, steering ±{name}")
-            runs[(K2, name)] = run(replace(base, K2=K2, car=car), X0)
+    cases = [(K2, name, car) for K2 in paper["K2"] for name, car in (("85°", wide),
+                                                                      ("35°", real))]
+    results = ctx.run_all([replace(base, K2=K2, car=car) for K2, _, car in cases], X0)
+    runs = {(K2, name): r for (K2, name, _), r in zip(cases, results, strict=True)}
     r4, r10 = runs[(4.0, "85°")], runs[(10.0, "85°")]
-    fig, axes = plt.subplots(2, 3, figsize=(13, 8))
-    _traj(axes[0, 0], r4, "Fig. 36: cars, K1 = 0.5, K2 = 4 (steering ±85°)")
-    _traj(axes[0, 1], r10, "Fig. 39: K1 = 0.5, K2 = 10 (steering ±85°)")
-    _traj(axes[0, 2], runs[(4.0, "35°")], "K2 = 4 with a ±35° steering stop (not in paper)")
+    fig = ctx.figure(13, 8)
+    axes = fig.subplots(2, 3)
+    plot_paths(axes[0, 0], r4, "Fig. 36: cars, K1 = 0.5, K2 = 4 (steering ±85°)")
+    plot_paths(axes[0, 1], r10, "Fig. 39: K1 = 0.5, K2 = 10 (steering ±85°)")
+    plot_paths(axes[0, 2], runs[(4.0, "35°")],
+               "K2 = 4 with a ±35° steering stop (not in paper)")
     t = r4.trajectory_steps * dt
     th = r4.state_trajectory[:, 4, 2]
     uc = r4.guidance_trajectory[:, 4]
@@ -521,10 +383,10 @@ def fig36_39(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
     axes[1, 0].set_xlabel("t (s)")
     axes[1, 0].legend(fontsize=7)
     axes[1, 0].grid(alpha=0.3)
-    _controls(axes[1, 1], r4, 4, "Fig. 38: control signals of agent 5 (ω_h rad/s, φ rad)")
-    _diam(axes[1, 2], [(f"K2 = {k:g}, ±{n}", r) for (k, n), r in runs.items()],
-          "largest inter-agent distance")
-    f1 = _save(fig, out_dir, "fig36_39_cars.png")
+    plot_controls(axes[1, 1], r4, 4, "Fig. 38: control signals of agent 5 (ω_h rad/s, φ rad)")
+    plot_diameter(axes[1, 2], [(f"K2 = {k:g}, ±{n}", r) for (k, n), r in runs.items()],
+                  "largest inter-agent distance")
+    f1 = ctx.save(fig, "fig36_39_cars.png")
 
     def heading_err(r: SimResult) -> float:
         u = r.guidance_trajectory[:, 4]
@@ -533,18 +395,15 @@ def fig36_39(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
         n = e.size
         return float(np.degrees(np.abs(e[n // 10: n // 2]).mean()))
 
-    rows = []
-    for (K2, name), r in runs.items():
-        paper = ("converge (Fig. 36)" if K2 == 4 else "better aligned, improved (Fig. 39)") \
-            if name == "85°" else "not in the paper"
-        rows.append(_row(f"K2 = {K2:g}, steering ±{name}", r, paper,
-                         [_fmt(heading_err(r))]))
+    rows = [_row(f"K2 = {K2:g}, steering ±{name}", r,
+                 paper[f"K2 = {K2:g}"] if name == "85°" else "not in the paper",
+                 [fmt(heading_err(r))]) for (K2, name), r in runs.items()]
     md = f"""Setup: five cars on the unit circle, all heading +x, the Fig. 19 graph, gain
-a = 1, K1 = 0.5, kinematic bicycle with r = 5 cm, Ln = 25 cm, dt = control period
+a = 1, K1 = {paper["K1"]:g}, kinematic bicycle with r = 5 cm, Ln = 25 cm, dt = control period
 = 10 ms, δ = 0.05 m held 2 s. The paper only bounds the steering by |φ| < π/2; runs
 with ±85° stand for that, runs with a ±35° stop (typical for a real car) are added.
 
-{_table(rows, ["mean |arg Uc − θ|, agent 5, early (deg)"])}
+{_outcomes(rows, ["mean |arg Uc − θ|, agent 5, early (deg)"])}
 
 * With nearly unlimited steering the cars converge, and K2 = 10 keeps the heading closer
   to arg Uc and converges sooner than K2 = 4, as the paper says.
@@ -556,24 +415,23 @@ with ±85° stand for that, runs with a ±35° stop (typical for a real car) are
   K2·Δθ is always available); a bounded steering angle breaks that at low speed.
 * Eq. 48's printed ω = r·Ln·ω_h·tan φ is not used (units m·rad/s); ω = v·tan φ / Ln.
 """
-    return Section("fig36_39", "Figs. 36-39: car-like UGVs", md, [f1])
+    return Section(md, (f1,))
 
 
 # --------------------------------------------------------------------------- Figs. 40-43
 
 
-def fig40_43(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
+def fig40_43(ctx: Context) -> Section:
     dt = 0.02
     X0 = np.array([[0.0, 0.0, 100.0], [300.0, -400.0, 100.0]])
     lam0 = np.array([[20.0, 0.0, 0.0], [20.0, 0.0, math.pi / 2]])
     base = SimConfig(dynamics="pointmass_aircraft", eps_m=0.0, L=1, gain=1.0, dt_s=dt,
-                     delta_m=1.0, max_steps=round((60.0 if quick else 300.0) / dt),
+                     delta_m=1.0, max_steps=round(ctx.settings.t_max_s / dt),
                      stall_window_s=0.0, record_every=5, dxm_every_s=1.0)
-    _say(progress, "figs 40-43: two point-mass aircraft")
     # With two agents the priority protocol (L = 1) always picks the other one, so the
     # mutual pairing is the graph ((1,), (0,)).
-    mutual = run(replace(base, graph=((1,), (0,))), X0, initial_state=lam0)
-    follow = run(replace(base, graph=((), (0,))), X0, initial_state=lam0)
+    mutual, follow = ctx.run_all([replace(base, graph=((1,), (0,))),
+                                  replace(base, graph=((), (0,)))], X0, initial_state=lam0)
 
     def headings(r: SimResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         st = r.state_trajectory
@@ -581,7 +439,7 @@ def fig40_43(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
         sep = np.linalg.norm(st[:, 1, :3] - st[:, 0, :3], axis=1)
         return r.trajectory_steps * dt, d, sep
 
-    fig = plt.figure(figsize=(13, 8))
+    fig = ctx.figure(13, 8)
     for k, (name, r) in enumerate((("both follow each other (L = 1)", mutual),
                                    ("jet 2 follows jet 1", follow))):
         ax = fig.add_subplot(2, 3, 1 + 3 * k, projection="3d")
@@ -606,7 +464,7 @@ def fig40_43(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
         ax3.set_xlabel("t (s)")
         ax3.legend(fontsize=7)
         ax3.grid(alpha=0.3)
-    f1 = _save(fig, out_dir, "fig40_43_aircraft.png")
+    f1 = ctx.save(fig, "fig40_43_aircraft.png")
 
     rows = []
     for name, r in (("mutual (each follows the other)", mutual),
@@ -615,12 +473,12 @@ def fig40_43(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
         late = slice(d.size // 2, None)
         c = r.control_trajectory[:, 1]
         z = r.trajectory_m[:, :, 2]
-        rows.append("| " + " | ".join([
+        rows.append([
             name, f"{d[late].mean():.0f}° (range {d[late].min():.0f}-{d[late].max():.0f}°)",
             f"{sep[late].min():.0f}-{sep[late].max():.0f}",
             f"{np.degrees(np.abs(c[:, 2]).max()):.0f}°",
             f"{c[:, 0].min():.0f} … {c[:, 0].max():.0f}", f"{c[:, 1].max():.0f}",
-            f"{z.min():.0f}-{z.max():.0f}"]) + " |")
+            f"{z.min():.0f}-{z.max():.0f}"])
     g = base.aircraft_gains
 
     def summary3(r: SimResult) -> tuple[float, float, float]:
@@ -628,9 +486,6 @@ def fig40_43(out_dir: Path, quick: bool, progress: Progress = None) -> Section:
         return float(d[d.size // 2:].mean()), float(d[-1]), float(sep[-1])
 
     hd_mutual, hd_follow = summary3(mutual), summary3(follow)
-    table = "\n".join(["| pairing | heading difference, second half | separation, second "
-                       "half (m) | jet 2 max bank | jet 2 F_T (N) | jet 2 max F_N (N) | "
-                       "altitude range (m) |", "|---|---|---|---|---|---|---|", *rows])
     md = f"""Setup: two point-mass aircraft (eq. 58, m = {base.aircraft.mass_kg:g} kg)
 airborne at 100 m, 20 m/s, headings 0° and 90°, 500 m apart; guidance Uc = a(X_j − X_i),
 a = 1 1/s, made feasible (speed {g.v_min_mps:g}-{g.v_max_mps:g} m/s, climb
@@ -639,7 +494,8 @@ J_u = ∂Q/∂U (erratum: the printed ∂F/∂U is identically zero), bank ±
 {math.degrees(g.bank_max_rad):.0f}°, dt = 20 ms. (No runway model: the paper's "taking
 off" is not reproduced; both start in the air.)
 
-{table}
+{table(["pairing", "heading difference, second half", "separation, second half (m)",
+        "jet 2 max bank", "jet 2 F_T (N)", "jet 2 max F_N (N)", "altitude range (m)"], rows)}
 
 What happens:
 
@@ -661,45 +517,43 @@ What happens:
 {max(r.state_trajectory[:, :, 3].max() for r in (mutual, follow)):.1f} m/s
   (envelope {g.v_min_mps:g}-{g.v_max_mps:g} m/s).
 """
-    return Section("fig40_43", "Figs. 40-43: point-mass aircraft", md, [f1])
+    return Section(md, (f1,))
 
 
-EXPERIMENTS: dict[str, Experiment] = {
-    e.key: e for e in (
-        Experiment("fig20_24", "Double integrators on the Fig. 19 graph", "20-24", fig20_24),
-        Experiment("fig25", "Actuator saturation", "25", fig25),
-        Experiment("fig26_27", "Communication delay", "26-27", fig26_27),
-        Experiment("fig28_29", "External drift forces", "28-29", fig28_29),
-        Experiment("fig30", "Cooperative tracking", "30", fig30),
-        Experiment("fig31_35", "The nearest-neighbour protocol", "31-35", fig31_35),
-        Experiment("fig36_39", "Car-like UGVs", "36-39", fig36_39),
-        Experiment("fig40_43", "Point-mass aircraft", "40-43", fig40_43),
-    )
-}
+# --------------------------------------------------------------------------- registry
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Stand-alone report of section V: ``python -m rdv.paper.sec5 --out DIR``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path("out/paper-sec5"))
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", nargs="*", choices=list(EXPERIMENTS), default=None)
-    args = ap.parse_args(argv)
-    parts = ["# Section V: dynamical agents\n"]
-    t_all = time.perf_counter()
-    for key, exp in EXPERIMENTS.items():
-        if args.only and key not in args.only:
-            continue
-        t0 = time.perf_counter()
-        sec = exp.run(args.out, args.quick, lambda m: print(f"  {m}", flush=True))
-        dt = time.perf_counter() - t0
-        print(f"{key}: {dt:.1f} s", flush=True)
-        parts.append(f"## {sec.title}\n\n{sec.markdown}\n")
-        parts += [f"![{p.stem}]({p.name})\n" for p in sec.figures]
-    (args.out / "report.md").write_text("\n".join(parts))
-    print(f"total {time.perf_counter() - t_all:.1f} s -> {args.out / 'report.md'}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+EXPERIMENTS = (
+    Experiment("fig20_24", "Figs. 20-24: double integrators on the Fig. 19 graph", fig20_24,
+               quick=Settings(t_max_s=150.0), full=Settings(t_max_s=300.0),
+               paper={"single": "converges", "plain": "fails to converge",
+                      "nadf": "converges; paths almost those of Fig. 20; convergence rate "
+                              "unaffected",
+                      "kd0": "converges with large transients",
+                      "nadf_small_b": "Prop. 6: any b > 0, Kd > 0 converges"}),
+    Experiment("fig25", "Fig. 25: actuator saturation", fig25,
+               quick=Settings(t_max_s=150.0), full=Settings(t_max_s=300.0),
+               paper={"unsaturated": "max fx = 15.5, fy = 12.5",
+                      "saturated": "minimal effect on reaching a meeting point"}),
+    Experiment("fig26_27", "Figs. 26-27: communication delay", fig26_27,
+               quick=Settings(t_max_s=250.0), full=Settings(t_max_s=400.0),
+               paper={"delays_s": (0.0, 0.5, 1.0, 2.0), "no delay": "converges",
+                      "delayed": "reaches a meeting point; only convergence is slower"}),
+    Experiment("fig28_29", "Figs. 28-29: external drift forces", fig28_29,
+               quick=Settings(t_max_s=150.0), full=Settings(t_max_s=300.0),
+               paper={"drift": DRIFT, "delay_s": 2.0, "drift only": "reaches consensus",
+                      "drift and delay": "reaches a rendezvous location"}),
+    Experiment("fig30", "Fig. 30: cooperative tracking of a driven agent", fig30,
+               quick=Settings(t_max_s=60.0), full=Settings(t_max_s=200.0),
+               paper={"tracking": "the other four closely track it"}),
+    Experiment("fig31_35", "Figs. 31-35: the nearest-neighbour protocol", fig31_35,
+               quick=Settings(t_max_s=150.0), full=Settings(t_max_s=300.0),
+               paper={"single": "converges", "nadf": "paths almost identical to Fig. 31",
+                      "saturated": "trajectories not significantly affected"}),
+    Experiment("fig36_39", "Figs. 36-39: car-like UGVs", fig36_39,
+               quick=Settings(t_max_s=60.0), full=Settings(t_max_s=120.0),
+               paper={"K1": 0.5, "K2": (4.0, 10.0), "K2 = 4": "converge (Fig. 36)",
+                      "K2 = 10": "better aligned, improved (Fig. 39)"}),
+    Experiment("fig40_43", "Figs. 40-43: point-mass aircraft", fig40_43,
+               quick=Settings(t_max_s=60.0), full=Settings(t_max_s=300.0)),
+)

@@ -1,0 +1,13 @@
+"""Every experiment of ``rdv paper``, in report order: sections II-III, then section V."""
+
+from __future__ import annotations
+
+from rdv.paper import sec2_3, sec5
+from rdv.paper.framework import registry
+
+__all__ = ["EXPERIMENTS", "PREAMBLE"]
+
+EXPERIMENTS = registry(sec2_3.EXPERIMENTS, sec5.EXPERIMENTS)
+
+# The report's header states the choices the paper leaves open.
+PREAMBLE = sec2_3.CHOICES
