@@ -1,11 +1,9 @@
 """What every experiment of ``rdv paper`` shares: the :class:`Experiment` type, the
-:class:`Context` it is given, its :class:`Section` of the report, the tables, plots and
-figure files, and the report writer :func:`write_report`.
+:class:`Context` it is given, the tables, plots and figure files, and the report writer.
 
-Nothing here is hidden state: the report writer makes one run cache (and, with
-``--rrd``, one :class:`RrdSink`) per report and hands them to each experiment inside its
-:class:`Context`; figures are made on their own Agg canvas (no pyplot, no global
-backend), so importing this module changes nothing.
+No hidden state: :func:`write_report` makes one run cache (and, with ``--rrd``, one
+:class:`RrdSink`) per report and hands them to every experiment in its
+:class:`Context`; figures get their own Agg canvas (no pyplot, no global backend).
 """
 
 from __future__ import annotations
@@ -18,7 +16,7 @@ import zlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import MappingProxyType
+from types import MappingProxyType, SimpleNamespace
 from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
@@ -32,53 +30,25 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
-    "Context", "Experiment", "RrdSink", "Section", "Settings", "fmt", "mean_sd",
+    "Context", "Experiment", "RrdSink", "Section", "Settings", "fmt", "label_axes", "mean_sd",
     "path_deviation_m", "plot_controls", "plot_diameter", "plot_paths", "registry", "table",
     "verdict", "write_report",
 ]
 
 TITLE = "Nearest Neighbor-based Rendezvous for Sparsely Connected Mobile Agents"
-DPI = 110
 
 
-# --------------------------------------------------------------------------- types
-
-
-class Settings:
-    """One mode's knobs of an experiment (its ``quick`` or its ``full`` settings).
-
-    ``seeds`` is how many seeds the experiment runs (0 … seeds−1, :attr:`Context.seeds`);
-    every other keyword is a named value read as an attribute (``ctx.settings.t_max_s``).
-    Immutable.
-    """
-
-    __slots__ = ("_values", "seeds")
+class Settings(SimpleNamespace):
+    """One mode's knobs of an experiment (its ``quick`` or its ``full`` settings), read as
+    attributes (``ctx.settings.t_max_s``); ``seeds`` is how many seeds it runs. Immutable."""
 
     def __init__(self, seeds: int = 1, **values: Any) -> None:
         if not isinstance(seeds, int) or seeds < 1:
             raise ValueError(f"seeds must be an int ≥ 1, got {seeds!r}")
-        object.__setattr__(self, "seeds", seeds)
-        object.__setattr__(self, "_values", MappingProxyType(dict(values)))
-
-    def __getattr__(self, name: str) -> Any:
-        try:
-            return self._values[name]
-        except KeyError:
-            raise AttributeError(f"no setting {name!r} (have: seeds, "
-                                 f"{', '.join(self._values) or 'nothing else'})") from None
+        super().__init__(seeds=seeds, **values)
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Settings are immutable")
-
-    def __eq__(self, other: object) -> bool:
-        return (isinstance(other, Settings) and self.seeds == other.seeds
-                and dict(self._values) == dict(other._values))
-
-    __hash__ = None  # type: ignore[assignment]  # values may be lists
-
-    def __repr__(self) -> str:
-        kw = "".join(f", {k}={v!r}" for k, v in self._values.items())
-        return f"Settings(seeds={self.seeds}{kw})"
 
 
 @dataclass(frozen=True)
@@ -91,16 +61,10 @@ class Section:
 
 @dataclass(frozen=True)
 class Experiment:
-    """One experiment of the report.
-
-    name     the key on the command line (``rdv paper NAME``) and in ``--rrd`` file names.
-    title    the heading of its section in the report.
-    run      ``run(ctx) -> Section``: runs the simulator through ``ctx``, saves its
-             figures with ``ctx.save`` and returns its markdown.
-    quick, full   the :class:`Settings` of ``--quick`` and of the full run.
-    paper    the paper's values and claims the run compares against (read-only;
-             ``ctx.paper``); empty for experiments beyond the paper.
-    """
+    """One experiment: ``name`` (``rdv paper NAME``, ``--rrd`` file names), ``title`` (its
+    heading in the report), ``run(ctx) -> Section``, the :class:`Settings` of ``--quick``
+    and of the full run, and the paper's values and claims it is compared with
+    (``ctx.paper``, read-only; empty beyond the paper)."""
 
     name: str
     title: str
@@ -123,9 +87,6 @@ def registry(*groups: Iterable[Experiment]) -> Mapping[str, Experiment]:
     return MappingProxyType(out)
 
 
-# --------------------------------------------------------------------------- context
-
-
 @dataclass
 class RrdSink:
     """Where ``--rrd`` recordings go: ``<base stem>.<experiment>-<k>.rrd`` beside ``base``."""
@@ -140,11 +101,9 @@ class RrdSink:
             return None
         from rdv.monitor.rerun_log import save_sim_rrd
 
-        k = self.counts.get(label, 0)
-        self.counts[label] = k + 1
+        k = self.counts[label] = self.counts.get(label, -1) + 1
         path = self.base.with_name(f"{self.base.stem}.{label}-{k}.rrd")
-        save_sim_rrd(result, path, name=f"rdv paper {label} #{k}")
-        self.written.append(path)
+        self.written.append(save_sim_rrd(result, path, name=f"rdv paper {label} #{k}"))
         return path
 
 
@@ -155,17 +114,15 @@ RunKey = tuple[Any, ...]
 class Context:
     """Everything an experiment may use, passed to it explicitly.
 
-    experiment   the experiment being run (its name, settings and the paper's values).
-    out_dir      where figures go (the report's directory).
-    quick        ``--quick``: the experiment's ``quick`` settings apply, else ``full``.
-    seeds        the seeds to run, 0 … settings.seeds − 1.
-    rng          numpy's default_rng seeded from the experiment's name, for anything
-                 random outside the simulator (whose starts come from each SimConfig's
-                 seed): the same stream whichever other experiments run.
-    cache        simulator runs of this report, shared by every experiment: a run
-                 several figures need (Fig. 22's) is computed once.
-    rrd          with ``--rrd``, where the runs that keep a trajectory are recorded.
-    say          progress: one short line about what is running now.
+    experiment, out_dir, quick   what runs, where its figures go, which settings apply.
+    seeds   the seeds to run, 0 … settings.seeds − 1.
+    rng     default_rng seeded from the experiment's name, for anything random outside
+            the simulator (whose starts come from each SimConfig's seed): the same stream
+            whichever other experiments run.
+    cache   the report's simulator runs, shared by every experiment: a run several
+            figures need (Fig. 22's) is computed once.
+    rrd     with ``--rrd``, where the runs that keep a trajectory are recorded.
+    say     progress: one short line about what is running now.
     """
 
     experiment: Experiment
@@ -178,13 +135,13 @@ class Context:
     say: Callable[[str], None]
 
     @classmethod
-    def make(cls, experiment: Experiment, out_dir: Path, quick: bool, *,
-             cache: dict[RunKey, SimResult] | None = None, rrd: RrdSink | None = None,
-             say: Callable[[str], None] | None = None) -> Context:
+    def make(cls, experiment: Experiment, out_dir: Path, quick: bool,
+             cache: dict[RunKey, SimResult], rrd: RrdSink | None,
+             say: Callable[[str], None]) -> Context:
         settings = experiment.quick if quick else experiment.full
         return cls(experiment, Path(out_dir), quick, tuple(range(settings.seeds)),
-                   np.random.default_rng(zlib.crc32(experiment.name.encode())),
-                   {} if cache is None else cache, rrd, say or _quiet)
+                   np.random.default_rng(zlib.crc32(experiment.name.encode())), cache, rrd,
+                   say)
 
     @property
     def settings(self) -> Settings:
@@ -207,10 +164,9 @@ class Context:
         for k, cfg in enumerate(configs):
             key = (cfg, _array_key(start), _array_key(initial_state))
             n = cfg.n_agents if start is None else len(start)
-            cached = key in self.cache
-            self.say(f"run {k + 1}/{len(configs)}{' (cached)' if cached else ''}: "
+            self.say(f"run {k + 1}/{len(configs)}{' (cached)' if key in self.cache else ''}: "
                      f"{cfg.dynamics}, N = {n}, ε = {cfg.eps_m:g}, L = {cfg.L}, seed {cfg.seed}")
-            if not cached:
+            if key not in self.cache:
                 self.cache[key] = sim_run(cfg, start, initial_state=initial_state)
                 if self.rrd is not None:
                     self.rrd.record(self.cache[key], self.experiment.name)
@@ -226,24 +182,23 @@ class Context:
         FigureCanvasAgg(fig)
         return fig
 
+    def subplots(self, rows: int, cols: int, size_in: tuple[float, float],
+                 **kw: Any) -> tuple[Figure, Any]:
+        """:meth:`figure` with a rows × cols grid of axes (one Axes for 1 × 1)."""
+        fig = self.figure(*size_in)
+        return fig, fig.subplots(rows, cols, **kw)
+
     def save(self, fig: Figure, name: str) -> Path:
         """Lay out ``fig`` and write it as ``out_dir/name`` (PNG); return the path."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        path = self.out_dir / name
         fig.tight_layout()
-        fig.savefig(path, dpi=DPI)
-        return path
-
-
-def _quiet(msg: str) -> None:
-    """Progress that goes nowhere."""
+        fig.savefig(self.out_dir / name, dpi=110)
+        return self.out_dir / name
 
 
 def _array_key(a: np.ndarray | None) -> tuple | None:
-    if a is None:
-        return None
-    a = np.asarray(a)
-    return a.shape, a.dtype.str, a.tobytes()
+    return None if a is None else (np.shape(a), np.asarray(a).dtype.str,
+                                   np.asarray(a).tobytes())
 
 
 # --------------------------------------------------------------------------- tables
@@ -255,9 +210,7 @@ def fmt(x: float | bool | None, nd: int = 3) -> str:
         return "—"
     if isinstance(x, bool):
         return "yes" if x else "no"
-    if not np.isfinite(x):
-        return str(x)
-    return f"{x:.{nd}g}"
+    return f"{x:.{nd}g}" if np.isfinite(x) else str(x)
 
 
 def mean_sd(x: Sequence[float] | np.ndarray, nd: int = 3) -> str:
@@ -274,8 +227,7 @@ def mean_sd(x: Sequence[float] | np.ndarray, nd: int = 3) -> str:
 def table(head: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
     """A markdown table."""
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
 def verdict(ok: bool) -> str:
@@ -283,6 +235,20 @@ def verdict(ok: bool) -> str:
 
 
 # --------------------------------------------------------------------------- plots
+
+
+def label_axes(ax: Axes, title: str | None = None, *, x: str | None = None,
+               y: str | None = None, legend: int | None = None, grid: bool = False,
+               **props: Any) -> None:
+    """A 9 pt title, axis labels, a legend in ``legend`` pt, a light grid, and any other
+    properties of ``ax.set`` (``yscale="log"``, ``aspect="equal"``)."""
+    if title is not None:
+        ax.set_title(title, fontsize=9)
+    ax.set(**{k: v for k, v in (("xlabel", x), ("ylabel", y)) if v is not None}, **props)
+    if grid:
+        ax.grid(alpha=0.3)
+    if legend is not None:
+        ax.legend(fontsize=legend)
 
 
 def plot_paths(ax: Axes, r: SimResult, title: str, ref: SimResult | None = None) -> None:
@@ -295,11 +261,8 @@ def plot_paths(ax: Axes, r: SimResult, title: str, ref: SimResult | None = None)
         line, = ax.plot(P[:, i, 0], P[:, i, 1], lw=1.0, zorder=2, label=f"agent {i + 1}")
         ax.plot(P[0, i, 0], P[0, i, 1], "o", color=line.get_color(), zorder=3)
         ax.plot(P[-1, i, 0], P[-1, i, 1], "x", color="k", zorder=3)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
+    label_axes(ax, title, x="x (m)", y="y (m)", grid=True, aspect="equal",
+               adjustable="datalim")
 
 
 def plot_diameter(ax: Axes, runs: list[tuple[str, SimResult]], title: str) -> None:
@@ -307,11 +270,8 @@ def plot_diameter(ax: Axes, runs: list[tuple[str, SimResult]], title: str) -> No
     for label, r in runs:
         ax.semilogy(r.time_s, np.maximum(r.diameter_m, 1e-6), label=label)
     ax.axhline(runs[0][1].config.delta_m, color="k", ls=":", lw=0.8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("largest inter-agent distance (m)")
-    ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    label_axes(ax, title, x="t (s)", y="largest inter-agent distance (m)", legend=7)
 
 
 def plot_controls(ax: Axes, r: SimResult, agent: int, title: str) -> None:
@@ -319,63 +279,26 @@ def plot_controls(ax: Axes, r: SimResult, agent: int, title: str) -> None:
     t = r.trajectory_steps * r.config.dt_s
     for c, name in enumerate(r.control_names):
         ax.plot(t, r.control_trajectory[:, agent, c], lw=0.8, label=name)
-    ax.set_xlabel("t (s)")
-    ax.set_title(title, fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    label_axes(ax, title, x="t (s)", grid=True, legend=7)
 
 
-def path_deviation_m(r: SimResult, ref: SimResult) -> float:
-    """Largest distance of any point of r's paths from the same agent's path in ref, m."""
+def path_deviation_m(r: SimResult, ref: SimResult, step_m: float = 0.01) -> float:
+    """Largest distance of any point of r's paths from the same agent's path in ref, m
+    (ref's path resampled every ``step_m``)."""
     worst = 0.0
     for i in range(r.trajectory_m.shape[1]):
-        tree = cKDTree(_densify(ref.trajectory_m[:, i]))
-        d, _ = tree.query(r.trajectory_m[:, i])
+        path = ref.trajectory_m[:, i]
+        seg = np.diff(path, axis=0)
+        n = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / step_m).astype(int))
+        dense = np.concatenate([path[:1]] + [
+            path[k] + (np.arange(1, n[k] + 1) / n[k])[:, None] * seg[k]
+            for k in range(seg.shape[0])])
+        d, _ = cKDTree(dense).query(r.trajectory_m[:, i])
         worst = max(worst, float(d.max()))
     return worst
 
 
-def _densify(path: np.ndarray, step_m: float = 0.01) -> np.ndarray:
-    seg = np.diff(path, axis=0)
-    n = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / step_m).astype(int))
-    pts = [path[:1]]
-    for k in range(seg.shape[0]):
-        t = (np.arange(1, n[k] + 1) / n[k])[:, None]
-        pts.append(path[k] + t * seg[k])
-    return np.concatenate(pts)
-
-
 # --------------------------------------------------------------------------- report
-
-
-class Status:
-    """Progress on a stream: one line rewritten in place on a terminal, else one line
-    per message."""
-
-    def __init__(self, enabled: bool, stream: TextIO = sys.stderr) -> None:
-        self.enabled, self.stream = enabled, stream
-        self.tty = enabled and stream.isatty()
-        self.t0 = time.perf_counter()
-
-    def __call__(self, msg: str) -> None:
-        if not self.enabled:
-            return
-        line = f"rdv paper {time.perf_counter() - self.t0:5.0f} s  {msg}"
-        if self.tty:
-            width = os.get_terminal_size(self.stream.fileno()).columns - 1
-            self.stream.write("\r" + line[:width] + "\x1b[K")
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
-
-    def prefixed(self, where: str) -> Callable[[str], None]:
-        """``say(msg)`` for one experiment: its messages, each after ``where``."""
-        return lambda msg: self(f"{where}: {msg}")
-
-    def close(self) -> None:
-        if self.tty:
-            self.stream.write("\r\x1b[K")
-            self.stream.flush()
 
 
 def write_report(experiments: Sequence[Experiment], out_dir: Path, quick: bool, *,
@@ -383,36 +306,39 @@ def write_report(experiments: Sequence[Experiment], out_dir: Path, quick: bool, 
                  stream: TextIO = sys.stderr) -> Path:
     """Run ``experiments`` in order and write ``out_dir/report.md``; return its path.
 
-    ``preamble`` is markdown for the header (the choices the paper leaves open). With
-    ``rrd``, every run that keeps its trajectory is also written as a Rerun recording
-    ``<rrd stem>.<experiment>-<k>.rrd`` beside ``rrd``; the paths are listed on
-    ``stream`` at the end, where the progress goes too.
+    ``preamble``: markdown for the header (the choices the paper leaves open). Progress
+    (which experiment, which run of how many) goes to ``stream``. With ``rrd``, each run
+    that keeps its trajectory is also written as ``<rrd stem>.<experiment>-<k>.rrd``
+    beside ``rrd``, and the paths are listed on ``stream`` at the end.
     """
+    from tqdm import tqdm
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cache: dict[RunKey, SimResult] = {}
     sink = RrdSink(rrd) if rrd is not None else None
-    status = Status(progress, stream)
+    bar = tqdm(total=len(experiments), desc="rdv paper", unit="exp", file=stream,
+               disable=not progress, leave=False)
     parts, timings = [], []
     t_all = time.perf_counter()
     try:
-        for k, exp in enumerate(experiments):
-            say = status.prefixed(f"[{k + 1}/{len(experiments)}] {exp.name}")
+        for exp in experiments:
+            say = _progress(bar, exp.name)
             say(exp.title)
             t0 = time.perf_counter()
-            section = exp.run(Context.make(exp, out_dir, quick, cache=cache, rrd=sink,
-                                           say=say))
+            section = exp.run(Context.make(exp, out_dir, quick, cache, sink, say))
             timings.append((exp.name, time.perf_counter() - t0))
             parts.append(f"## {exp.title}\n\n{section.markdown.strip()}\n")
             parts += [f"![{p.stem}]({_relative(p, out_dir)})\n" for p in section.figures]
+            bar.update(1)
     finally:
-        status.close()
+        bar.close()
         for p in sink.written if sink is not None else ():
             print(f"recording: {p}  (open it with: rerun {p})", file=stream)
-    names = " ".join(e.name for e in experiments)
     header = f"""# Reproducing "{TITLE}"
 
-Generated by `rdv paper {names} --out {out_dir}{" --quick" if quick else ""}`
+Generated by `rdv paper {" ".join(e.name for e in experiments)} --out {out_dir}\
+{" --quick" if quick else ""}`
 {"(**quick mode**: fewer seeds and parameter values, smaller swarms; run without --quick "
  "for the full version)" if quick else "(full run)"}.
 
@@ -427,6 +353,11 @@ beside them. Where they disagree the text says so.
     path.write_text(header + (f"\n{preamble.strip()}\n" if preamble else "")
                     + "\n" + "\n".join(parts))
     return path
+
+
+def _progress(bar: Any, name: str) -> Callable[[str], None]:
+    """``say(msg)`` for one experiment: its name and ``msg`` beside the progress bar."""
+    return lambda msg: bar.set_postfix_str(f"{name}: {msg}"[:90], refresh=True)
 
 
 def _relative(path: Path, base: Path) -> Path:

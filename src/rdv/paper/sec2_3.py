@@ -1,18 +1,11 @@
 """Sections II-III of the paper, single integrators: Fig. 1, table 1 (with figs. 13-15),
 table 2, Fig. 12 and Fig. 11, re-run and measured.
 
-Choices the paper leaves open, the same for every experiment here (:data:`CHOICES`, in
-the report's header):
-
-* time step dt = 0.02 s, explicit Euler (the paper counts "time steps" but gives no step
-  size; dt·Σa ≤ 1 keeps each Euler update a convex combination up to L = 50 with a = 1);
-* gain a_ij = 1 1/s for every rank; start positions uniform in a 30 m × 30 m box (the box
-  of table 1; the paper names no other) drawn from numpy's default_rng(seed);
-* converged when the swarm diameter is ≤ δ = 0.1 m (for single integrators under Euler
-  with dt·Σa ≤ 1 the convex hull never grows, so the first time the diameter reaches δ
-  is Tc of eq. 26);
-* a run that stops shrinking (diameter change < 1e-9 relative over 20 s of sim time)
-  is stopped and counted as not converged.
+The choices the paper leaves open are the same for every experiment here and stated in
+the report's header (:data:`CHOICES`). Why these: with dt·Σa ≤ 1 (up to L = 50 at a = 1)
+each Euler update is a convex combination, so the convex hull never grows and the first
+time the diameter reaches δ is Tc of eq. 26; the 30 m box is table 1's (the paper names
+no other).
 """
 
 from __future__ import annotations
@@ -24,14 +17,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rdv.paper.framework import Context, Experiment, Section, Settings, mean_sd, table, verdict
+from rdv.paper.framework import (
+    Context,
+    Experiment,
+    Section,
+    Settings,
+    label_axes,
+    mean_sd,
+    table,
+    verdict,
+)
 from rdv.sim.core import SimConfig, SimResult
 
 __all__ = ["CHOICES", "EXPERIMENTS"]
 
+
 DT_S = 0.02
 DELTA_M = 0.1
 BOX_M = 30.0
+
 
 CHOICES = f"""\
 **Choices the paper leaves open (sections II-III):** explicit Euler, dt = {DT_S} s (the
@@ -73,9 +77,6 @@ def _nanmean(x: np.ndarray) -> float:
     return float(np.mean(x[np.isfinite(x)])) if np.isfinite(x).any() else float("nan")
 
 
-# --------------------------------------------------------------------------- fig 1
-
-
 def fig1(ctx: Context) -> Section:
     """Conventional protocol (ε = 0), N = 50: fraction of seeds converging for each L."""
     Ls, n_seeds, L_paper = ctx.settings.Ls, len(ctx.seeds), ctx.paper["L_needed"]
@@ -90,15 +91,11 @@ def fig1(ctx: Context) -> Section:
     some_fail = [L for L in Ls if runs[L].converged_fraction < 1.0]
     L_need = min((L for L in all_conv if all(L2 not in some_fail for L2 in Ls if L2 >= L)),
                  default=None)
-    fig = ctx.figure(6, 3.4)
-    ax = fig.subplots()
+    fig, ax = ctx.subplots(1, 1, (6, 3.4))
     ax.bar(Ls, [runs[L].converged_fraction for L in Ls], color="tab:blue", label="measured")
     ax.axvline(L_paper - 0.5, color="tab:red", ls="--", label=f"paper: L ≥ {L_paper} needed")
-    ax.set_xlabel("L (neighbours)")
-    ax.set_ylabel(f"fraction of {n_seeds} seeds converged")
-    ax.set_title("Fig. 1: conventional protocol (ε = 0), N = 50", fontsize=9)
-    ax.set_xticks(Ls)
-    ax.legend(fontsize=8)
+    label_axes(ax, "Fig. 1: conventional protocol (ε = 0), N = 50", x="L (neighbours)",
+               y=f"fraction of {n_seeds} seeds converged", legend=8, xticks=Ls)
     f = ctx.save(fig, "fig1_conventional.png")
     ok = L_need == L_paper
     md = f"""N = 50, ε = 0 (eq. 2, no priority zone), {n_seeds} seeds per L, at most
@@ -117,8 +114,6 @@ groups that each converge to their own point and never meet).
 """
     return Section(md, (f,))
 
-
-# --------------------------------------------------------------------------- tables 1, 2
 
 PAPER_TABLE1 = {  # ε: (dxm initial, dxm max, dL, Δ, Tc steps)
     0.05: (4, 15.2, 26.7, 0.9, 550), 0.5: (3.9, 13.3, 26.6, 0.064, 560),
@@ -185,31 +180,24 @@ def table1(ctx: Context) -> Section:
     paper_delta = np.mean([paper[e][3] for e in eps_list])
     our_delta = np.nanmean([np.nanmean(runs[e].values("Delta")) for e in eps_list])
 
-    fig = ctx.figure(10, 3.4)
-    for ax, eps, name in zip(fig.subplots(1, 2, sharey=False), (1.0, 3.0), ("13", "14"),
-                             strict=True):
+    fig, axes = ctx.subplots(1, 2, (10, 3.4), sharey=False)
+    for ax, eps, name in zip(axes, (1.0, 3.0), ("13", "14"), strict=True):
         if eps in runs:
             r = runs[eps].results[0]
             t = np.arange(r.dxm_m.size) * r.config.dt_s
             ax.plot(t, r.dxm_m, lw=1)
             ax.axhline(2 * eps, color="tab:red", ls="--", lw=0.8, label="2ε (eq. 25)")
-            ax.set_title(f"Fig. {name}: d_xm vs time, ε = {eps:g}, N = 200, L = 1",
-                         fontsize=9)
-            ax.set_xlabel("t (s)")
-            ax.set_ylabel("d_xm (m)")
-            ax.legend(fontsize=8)
+            label_axes(ax, f"Fig. {name}: d_xm vs time, ε = {eps:g}, N = 200, L = 1",
+                       x="t (s)", y="d_xm (m)", legend=8)
     figs = [ctx.save(fig, "fig13_14_dxm.png")]
     if 1.0 in runs:
         r = runs[1.0].results[0]
         t = r.trajectory_steps * r.config.dt_s
-        fig = ctx.figure(6, 3.2)
-        ax = fig.subplots()
+        fig, ax = ctx.subplots(1, 1, (6, 3.2))
         ax.plot(t, r.trajectory_m[:, 0, 0], label="x")
         ax.plot(t, r.trajectory_m[:, 0, 1], label="y")
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("position (m)")
-        ax.set_title("Fig. 15: x and y of agent 1, N = 200, L = 1, ε = 1", fontsize=9)
-        ax.legend(fontsize=8)
+        label_axes(ax, "Fig. 15: x and y of agent 1, N = 200, L = 1, ε = 1", x="t (s)",
+                   y="position (m)", legend=8)
         figs.append(ctx.save(fig, "fig15_agent1.png"))
 
     md = f"""N = 200 uniform in a 30 m × 30 m box, L = 1, {len(ctx.seeds)} seed(s) per ε; each
@@ -251,21 +239,14 @@ def table2(ctx: Context) -> Section:
     mid = [k for k, L in enumerate(L_list) if L <= 9]
     dmax_mid_spread = (dmax[mid].max() - dmax[mid].min()) / dmax[mid].mean() if mid else np.nan
 
-    fig = ctx.figure(10, 3.4)
-    axes = fig.subplots(1, 2)
+    fig, axes = ctx.subplots(1, 2, (10, 3.4))
     axes[0].plot(L_list, tc / tc[0], "o-", label="measured")
     axes[0].plot(L_list, paper_tc / paper_tc[0], "s--", label="paper")
-    axes[0].set_xlabel("L")
-    axes[0].set_ylabel("Tc / Tc(L = 1)")
-    axes[0].set_yscale("log")
-    axes[0].legend(fontsize=8)
-    axes[0].set_title("Table 2: convergence time vs L (normalised)", fontsize=9)
+    label_axes(axes[0], "Table 2: convergence time vs L (normalised)", x="L",
+               y="Tc / Tc(L = 1)", legend=8, yscale="log")
     axes[1].plot(L_list, dmax, "o-", label="measured")
     axes[1].plot(L_list, [paper[L][1] for L in L_list], "s--", label="paper")
-    axes[1].set_xlabel("L")
-    axes[1].set_ylabel("d_xm max (m)")
-    axes[1].legend(fontsize=8)
-    axes[1].set_title("Table 2: d_xm max vs L", fontsize=9)
+    label_axes(axes[1], "Table 2: d_xm max vs L", x="L", y="d_xm max (m)", legend=8)
     f = ctx.save(fig, "table2_L.png")
     md = f"""N = 200 uniform in a 30 m × 30 m box, ε = 1 m, {len(ctx.seeds)} seed(s) per L; each
 cell is *paper / measured*. Tc in steps of dt = {DT_S} s.
@@ -284,9 +265,6 @@ cell is *paper / measured*. Tc in steps of dt = {DT_S} s.
     return Section(md, (f,))
 
 
-# --------------------------------------------------------------------------- fig 12
-
-
 def fig12(ctx: Context) -> Section:
     """Tc against log ε, N = 100, L = 5."""
     eps_list, eps_settled = ctx.settings.eps_m, ctx.paper["eps_settled_m"]
@@ -299,14 +277,11 @@ def fig12(ctx: Context) -> Section:
     flat = _tc_spread(tc_settled) if tc_settled else np.nan
     zero_fails = runs[0.0].converged_fraction < 1.0
 
-    fig = ctx.figure(6, 3.4)
-    ax = fig.subplots()
+    fig, ax = ctx.subplots(1, 1, (6, 3.4))
     ax.semilogx(pos, [tc[e] for e in pos], "o-", label="measured (mean over seeds)")
-    ax.set_xlabel("ε (m)")
-    ax.set_ylabel(f"Tc (steps of {DT_S} s)")
-    ax.set_title(f"Fig. 12: Tc vs ε, N = 100, L = 5 (ε = 0: "
-                 f"{runs[0.0].converged_fraction:.0%} converged)", fontsize=9)
-    ax.legend(fontsize=8)
+    label_axes(ax, f"Fig. 12: Tc vs ε, N = 100, L = 5 (ε = 0: "
+               f"{runs[0.0].converged_fraction:.0%} converged)", x="ε (m)",
+               y=f"Tc (steps of {DT_S} s)", legend=8)
     f = ctx.save(fig, "fig12_tc_vs_eps.png")
     md = f"""N = 100 uniform in a 30 m × 30 m box, L = 5, {len(ctx.seeds)} seed(s) per ε.
 
@@ -323,9 +298,6 @@ def fig12(ctx: Context) -> Section:
     return Section(md, (f,))
 
 
-# --------------------------------------------------------------------------- fig 11
-
-
 def fig11(ctx: Context) -> Section:
     """N = 2400 (fewer with --quick), L = 1, ε = 1 converges near the initial centroid."""
     n = ctx.settings.n_agents
@@ -334,26 +306,20 @@ def fig11(ctx: Context) -> Section:
     wall = (time.perf_counter() - t0) / len(runs.results)
     offsets = runs.values("meeting_offset")
     r = runs.results[0]
-    fig = ctx.figure(13, 4)
-    axes = fig.subplots(1, 3)
+    fig, axes = ctx.subplots(1, 3, (13, 4))
     axes[0].scatter(r.initial_m[:, 0], r.initial_m[:, 1], s=1)
-    axes[0].set_title(f"start: {n} agents", fontsize=9)
-    axes[0].set_aspect("equal")
+    label_axes(axes[0], f"start: {n} agents", aspect="equal")
     c0 = r.initial_m.mean(axis=0)
     for ax in axes[:2]:
         ax.plot(*c0, "r+", ms=12, label="initial centroid")
     axes[1].scatter(r.final_m[:, 0], r.final_m[:, 1], s=2)
-    axes[1].set_title(f"end (step {r.steps}): diameter {r.diameter_m[-1]:.3g} m", fontsize=9)
-    axes[1].set_aspect("equal")
-    axes[1].legend(fontsize=8)
+    label_axes(axes[1], f"end (step {r.steps}): diameter {r.diameter_m[-1]:.3g} m",
+               legend=8, aspect="equal")
     t = np.arange(r.dxm_m.size) * DT_S
     axes[2].plot(t, r.dxm_m, label="d_xm")
     axes[2].plot(t, r.diameter_m, label="diameter")
-    axes[2].set_yscale("log")
-    axes[2].set_xlabel("t (s)")
-    axes[2].set_ylabel("m")
-    axes[2].legend(fontsize=8)
-    axes[2].set_title("Fig. 11: d_xm and diameter vs time, L = 1, ε = 1", fontsize=9)
+    label_axes(axes[2], "Fig. 11: d_xm and diameter vs time, L = 1, ε = 1", x="t (s)",
+               y="m", legend=8, yscale="log")
     f = ctx.save(fig, "fig11_2400.png")
     conv = runs.converged_fraction
     rows = [
@@ -381,8 +347,6 @@ on this machine.
 """
     return Section(md, (f,))
 
-
-# --------------------------------------------------------------------------- registry
 
 EXPERIMENTS = (
     Experiment("fig1", "Fig. 1: the conventional protocol needs many neighbours", fig1,

@@ -34,6 +34,7 @@ from rdv.paper.framework import (
     Section,
     Settings,
     fmt,
+    label_axes,
     path_deviation_m,
     plot_controls,
     plot_diameter,
@@ -90,9 +91,6 @@ def _setup_text(cfg: SimConfig) -> str:
             f"{cfg.hold_time_s:g} s, at most {cfg.max_steps * cfg.dt_s:.0f} s.")
 
 
-# --------------------------------------------------------------------------- Figs. 20-24
-
-
 def fig20_24(ctx: Context) -> Section:
     base, paper = _config(ctx.settings.t_max_s), ctx.paper
     si, small_b, nadf, kd0, nadf_small_b = ctx.run_all([
@@ -102,8 +100,7 @@ def fig20_24(ctx: Context) -> Section:
         replace(base, b=2.0, Kd=0.0),
         replace(base, b=0.5, Kd=150.0)], START_5)
 
-    fig = ctx.figure(9, 8.5)
-    axes = fig.subplots(2, 2)
+    fig, axes = ctx.subplots(2, 2, (9, 8.5))
     plot_paths(axes[0, 0], si, "Fig. 20: single integrators, Fig. 19 graph")
     plot_paths(axes[0, 1], small_b, "Fig. 21: double integrators, plain damping b = 0.5")
     plot_paths(axes[1, 0], nadf, "Fig. 22: NADF, Kd = 150, b = 2 (grey: single integr.)",
@@ -111,8 +108,7 @@ def fig20_24(ctx: Context) -> Section:
     plot_paths(axes[1, 1], kd0, "Fig. 24: Kd = 0, b = 2 (grey: single integrators)", ref=si)
     f1 = ctx.save(fig, "fig20_24_trajectories.png")
 
-    fig = ctx.figure(10, 3.8)
-    axes = fig.subplots(1, 2)
+    fig, axes = ctx.subplots(1, 2, (10, 3.8))
     plot_controls(axes[0], nadf, 0, "Fig. 23: control signal of agent 1, NADF (m/s²)")
     plot_diameter(axes[1], [("single", si), ("plain b = 0.5", small_b), ("NADF b = 2", nadf),
                             ("Kd = 0, b = 2", kd0), ("NADF b = 0.5", nadf_small_b)],
@@ -168,14 +164,10 @@ def fig20_24(ctx: Context) -> Section:
     return Section(md, (f1, f2))
 
 
-# --------------------------------------------------------------------------- Fig. 25
-
-
 def fig25(ctx: Context) -> Section:
     base, paper = _config(ctx.settings.t_max_s), ctx.paper
     free, sat = ctx.run_all([base, replace(base, saturation=1.0)], START_5)
-    fig = ctx.figure(13, 4)
-    axes = fig.subplots(1, 3)
+    fig, axes = ctx.subplots(1, 3, (13, 4))
     plot_paths(axes[0], sat, "Fig. 25: NADF with |u_k| ≤ 1 (grey: unsaturated)", ref=free)
     plot_diameter(axes[1], [("unsaturated", free), ("|u| ≤ 1", sat)],
                   "largest inter-agent distance")
@@ -200,16 +192,12 @@ from {fmt(free.Tc_time_s)} s to {fmt(sat.Tc_time_s)} s, and the paths stay withi
     return Section(md, (f1,))
 
 
-# --------------------------------------------------------------------------- Figs. 26-27
-
-
 def fig26_27(ctx: Context) -> Section:
     base, paper = _config(ctx.settings.t_max_s), ctx.paper
     delays = paper["delays_s"]
     runs = list(zip(delays, ctx.run_all([replace(base, delay_s=d) for d in delays], START_5),
                     strict=True))
-    fig = ctx.figure(10, 4.2)
-    axes = fig.subplots(1, 2)
+    fig, axes = ctx.subplots(1, 2, (10, 4.2))
     plot_paths(axes[0], runs[-1][1], "Fig. 26: NADF with a 2 s delay (grey: no delay)",
                ref=runs[0][1])
     plot_diameter(axes[1], [(f"delay {d:g} s", r) for d, r in runs],
@@ -229,15 +217,11 @@ s² + bs + 1 = e^(−sτ)·λ_k (|λ_k| = 1) has no root on the imaginary axis f
     return Section(md, (f1,))
 
 
-# --------------------------------------------------------------------------- Figs. 28-29
-
-
 def fig28_29(ctx: Context) -> Section:
     paper = ctx.paper
     base = _config(ctx.settings.t_max_s, drift=paper["drift"])
     drift, both = ctx.run_all([base, replace(base, delay_s=paper["delay_s"])], START_5)
-    fig = ctx.figure(13, 4)
-    axes = fig.subplots(1, 3)
+    fig, axes = ctx.subplots(1, 3, (13, 4))
     plot_paths(axes[0], drift, "Fig. 28: NADF with drift forces")
     plot_paths(axes[1], both, "Fig. 29: drift and a 2 s delay")
     plot_diameter(axes[2], [("drift", drift), ("drift + 2 s delay", both)],
@@ -273,25 +257,19 @@ spread of this size at its plotting scale cannot be told from the text.
     return Section(md, (f1,))
 
 
-# --------------------------------------------------------------------------- Fig. 30
-
-
 def fig30(ctx: Context) -> Section:
     base = _config(ctx.settings.t_max_s, leader_speed_mps=0.2, leader_amplitude_m=2.0,
                    leader_period_s=20.0)
     paths = ("linear", "sine")
     runs = list(zip(paths, ctx.run_all([replace(base, leader_path=p) for p in paths],
                                        START_5), strict=True))
-    fig = ctx.figure(13, 4)
-    axes = fig.subplots(1, 3)
+    fig, axes = ctx.subplots(1, 3, (13, 4))
     for ax, (path, r) in zip(axes[:2], runs, strict=True):
         plot_paths(ax, r, f"Fig. 30: agent 5 driven along a {path} path")
     for path, r in runs:
         axes[2].plot(r.time_s, r.tracking_error_m, label=path)
-    axes[2].set_xlabel("t (s)")
-    axes[2].set_ylabel("largest follower distance from agent 5 (m)")
-    axes[2].grid(alpha=0.3)
-    axes[2].legend(fontsize=7)
+    label_axes(axes[2], x="t (s)", y="largest follower distance from agent 5 (m)", grid=True,
+               legend=7)
     f1 = ctx.save(fig, "fig30_tracking.png")
     lag = 4 * base.b * base.leader_speed_mps / base.gain
     rows = []
@@ -317,15 +295,11 @@ is twice the single-integrator lag.
     return Section(md, (f1,))
 
 
-# --------------------------------------------------------------------------- Figs. 31-35
-
-
 def fig31_35(ctx: Context) -> Section:
     base, paper = _config(ctx.settings.t_max_s, graph=None, eps_m=1.0, L=1), ctx.paper
     si, di, sat = ctx.run_all([replace(base, dynamics="single_integrator", hold_s=0.0), base,
                                replace(base, saturation=1.0)], START_5)
-    fig = ctx.figure(13, 8)
-    axes = fig.subplots(2, 3)
+    fig, axes = ctx.subplots(2, 3, (13, 8))
     plot_paths(axes[0, 0], si, "Fig. 31: single integrators, protocol (ε = 1 m, L = 1)")
     plot_paths(axes[0, 1], di, "Fig. 32: NADF double integrators (grey: Fig. 31)", ref=si)
     plot_paths(axes[0, 2], sat, "Fig. 34: same with |u_k| ≤ 1 (grey: Fig. 31)", ref=si)
@@ -351,9 +325,6 @@ from (see Fig. 33's spikes), far above the initial |Uc|. Saturation clips those 
     return Section(md, (f1,))
 
 
-# --------------------------------------------------------------------------- Figs. 36-39
-
-
 def fig36_39(ctx: Context) -> Section:
     dt, paper = 0.01, ctx.paper
     ang = 2 * np.pi * np.arange(5) / 5
@@ -368,8 +339,7 @@ def fig36_39(ctx: Context) -> Section:
     results = ctx.run_all([replace(base, K2=K2, car=car) for K2, _, car in cases], X0)
     runs = {(K2, name): r for (K2, name, _), r in zip(cases, results, strict=True)}
     r4, r10 = runs[(4.0, "85°")], runs[(10.0, "85°")]
-    fig = ctx.figure(13, 8)
-    axes = fig.subplots(2, 3)
+    fig, axes = ctx.subplots(2, 3, (13, 8))
     plot_paths(axes[0, 0], r4, "Fig. 36: cars, K1 = 0.5, K2 = 4 (steering ±85°)")
     plot_paths(axes[0, 1], r10, "Fig. 39: K1 = 0.5, K2 = 10 (steering ±85°)")
     plot_paths(axes[0, 2], runs[(4.0, "35°")],
@@ -379,10 +349,8 @@ def fig36_39(ctx: Context) -> Section:
     uc = r4.guidance_trajectory[:, 4]
     axes[1, 0].plot(t, np.degrees(th), label="θ, agent 5")
     axes[1, 0].plot(t, np.degrees(np.arctan2(uc[:, 1], uc[:, 0])), "--", label="arg Uc")
-    axes[1, 0].set_title("Fig. 37: orientation of agent 5 (deg), K2 = 4", fontsize=9)
-    axes[1, 0].set_xlabel("t (s)")
-    axes[1, 0].legend(fontsize=7)
-    axes[1, 0].grid(alpha=0.3)
+    label_axes(axes[1, 0], "Fig. 37: orientation of agent 5 (deg), K2 = 4", x="t (s)",
+               grid=True, legend=7)
     plot_controls(axes[1, 1], r4, 4, "Fig. 38: control signals of agent 5 (ω_h rad/s, φ rad)")
     plot_diameter(axes[1, 2], [(f"K2 = {k:g}, ±{n}", r) for (k, n), r in runs.items()],
                   "largest inter-agent distance")
@@ -418,9 +386,6 @@ with ±85° stand for that, runs with a ±35° stop (typical for a real car) are
     return Section(md, (f1,))
 
 
-# --------------------------------------------------------------------------- Figs. 40-43
-
-
 def fig40_43(ctx: Context) -> Section:
     dt = 0.02
     X0 = np.array([[0.0, 0.0, 100.0], [300.0, -400.0, 100.0]])
@@ -433,59 +398,37 @@ def fig40_43(ctx: Context) -> Section:
     mutual, follow = ctx.run_all([replace(base, graph=((1,), (0,))),
                                   replace(base, graph=((), (0,)))], X0, initial_state=lam0)
 
-    def headings(r: SimResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        st = r.state_trajectory
+    fig, rows, headings = ctx.figure(13, 8), [], []
+    for k, (title, name, r) in enumerate((
+            ("both follow each other (L = 1)", "mutual (each follows the other)", mutual),
+            ("jet 2 follows jet 1", "jet 2 follows jet 1", follow))):
+        st, t, c = r.state_trajectory, r.trajectory_steps * dt, r.control_trajectory[:, 1]
         d = np.degrees(np.abs(np.angle(np.exp(1j * (st[:, 1, 5] - st[:, 0, 5])))))
         sep = np.linalg.norm(st[:, 1, :3] - st[:, 0, :3], axis=1)
-        return r.trajectory_steps * dt, d, sep
-
-    fig = ctx.figure(13, 8)
-    for k, (name, r) in enumerate((("both follow each other (L = 1)", mutual),
-                                   ("jet 2 follows jet 1", follow))):
         ax = fig.add_subplot(2, 3, 1 + 3 * k, projection="3d")
         for i in range(2):
             P = r.trajectory_m[:, i]
             ax.plot(P[:, 0], P[:, 1], P[:, 2], lw=0.8, label=f"jet {i + 1}")
-        ax.set_title(f"Fig. 40: {name}", fontsize=9)
-        ax.legend(fontsize=7)
-        t, d, sep = headings(r)
+        label_axes(ax, f"Fig. 40: {title}", legend=7)
         ax2 = fig.add_subplot(2, 3, 2 + 3 * k)
         ax2.plot(t, d, label="|ψ2 − ψ1| (deg)")
         ax2.plot(t, sep / 10, label="separation / 10 (m)")
-        ax2.set_xlabel("t (s)")
-        ax2.legend(fontsize=7)
-        ax2.grid(alpha=0.3)
+        label_axes(ax2, x="t (s)", grid=True, legend=7)
         ax3 = fig.add_subplot(2, 3, 3 + 3 * k)
-        ctl = r.control_trajectory[:, 1]
-        ax3.plot(t, np.degrees(ctl[:, 2]), label="bank η (deg)")
-        ax3.plot(t, ctl[:, 0], label="F_T (N)")
-        ax3.plot(t, ctl[:, 1], label="F_N (N)")
-        ax3.set_title("Figs. 41-43: jet 2 controls", fontsize=9)
-        ax3.set_xlabel("t (s)")
-        ax3.legend(fontsize=7)
-        ax3.grid(alpha=0.3)
-    f1 = ctx.save(fig, "fig40_43_aircraft.png")
-
-    rows = []
-    for name, r in (("mutual (each follows the other)", mutual),
-                    ("jet 2 follows jet 1", follow)):
-        t, d, sep = headings(r)
-        late = slice(d.size // 2, None)
-        c = r.control_trajectory[:, 1]
+        ax3.plot(t, np.degrees(c[:, 2]), label="bank η (deg)")
+        ax3.plot(t, c[:, 0], label="F_T (N)")
+        ax3.plot(t, c[:, 1], label="F_N (N)")
+        label_axes(ax3, "Figs. 41-43: jet 2 controls", x="t (s)", grid=True, legend=7)
+        h = slice(d.size // 2, None)
         z = r.trajectory_m[:, :, 2]
         rows.append([
-            name, f"{d[late].mean():.0f}° (range {d[late].min():.0f}-{d[late].max():.0f}°)",
-            f"{sep[late].min():.0f}-{sep[late].max():.0f}",
-            f"{np.degrees(np.abs(c[:, 2]).max()):.0f}°",
+            name, f"{d[h].mean():.0f}° (range {d[h].min():.0f}-{d[h].max():.0f}°)",
+            f"{sep[h].min():.0f}-{sep[h].max():.0f}", f"{np.degrees(np.abs(c[:, 2]).max()):.0f}°",
             f"{c[:, 0].min():.0f} … {c[:, 0].max():.0f}", f"{c[:, 1].max():.0f}",
             f"{z.min():.0f}-{z.max():.0f}"])
-    g = base.aircraft_gains
-
-    def summary3(r: SimResult) -> tuple[float, float, float]:
-        _, d, sep = headings(r)
-        return float(d[d.size // 2:].mean()), float(d[-1]), float(sep[-1])
-
-    hd_mutual, hd_follow = summary3(mutual), summary3(follow)
+        headings.append((float(d[h].mean()), float(d[-1]), float(sep[-1])))
+    f1 = ctx.save(fig, "fig40_43_aircraft.png")
+    g, (hd_mutual, hd_follow) = base.aircraft_gains, headings
     md = f"""Setup: two point-mass aircraft (eq. 58, m = {base.aircraft.mass_kg:g} kg)
 airborne at 100 m, 20 m/s, headings 0° and 90°, 500 m apart; guidance Uc = a(X_j − X_i),
 a = 1 1/s, made feasible (speed {g.v_min_mps:g}-{g.v_max_mps:g} m/s, climb
@@ -518,9 +461,6 @@ What happens:
   (envelope {g.v_min_mps:g}-{g.v_max_mps:g} m/s).
 """
     return Section(md, (f1,))
-
-
-# --------------------------------------------------------------------------- registry
 
 
 EXPERIMENTS = (
