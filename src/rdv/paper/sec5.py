@@ -1,10 +1,5 @@
-"""Section V of the paper, dynamical agents: Figs. 20-43, re-run and measured.
-
-Each experiment runs the whole-swarm simulator through its :class:`Context` (the same
-guidance, control and body functions as the agent and world processes), draws its
-figures and returns a markdown section with a table of measured outcomes next to what
-the paper says. Nothing here is tuned toward the paper's pictures: the parameters the
-paper gives are used as given, the ones it does not give are chosen once and stated.
+"""Section V of the paper, dynamical agents: Figs. 20-43, re-run and measured. The
+parameters the paper gives are used as given; the ones it does not give are chosen once.
 
 Choices the paper leaves open (stated in every section's text):
 

@@ -76,7 +76,9 @@ def test_paper_rrd_writes_the_figure_runs(tmp_path):
             str(base), "--no-progress")
     assert r.returncode == 0, r.stderr
     written = sorted(tmp_path.glob("paper.*.rrd"))
-    assert written and all(str(p) in r.stderr for p in written)
+    # FILE.<experiment>-<k>.rrd: one per run of the four car runs behind the figure
+    assert [p.name for p in written] == [f"paper.fig36_39-{k}.rrd" for k in range(4)]
+    assert all(str(p) in r.stderr for p in written)
     verify(written[0])
 
 
