@@ -165,7 +165,7 @@ def table1(ctx: Context) -> Section:
                 record_every=1 if (s == 0 and eps == 1.0) else 0) for s in ctx.seeds])))
         for eps in eps_list}
 
-    # Claims of section V about table 1, checked on the measurements.
+    # Claims of section III about table 1, checked on the measurements.
     dmax = {e: np.nanmean(runs[e].values("dxm_max")) for e in eps_list}
     d0 = {e: np.nanmean(runs[e].values("dxm_initial")) for e in eps_list}
     tc = {e: _nanmean(runs[e].values("Tc_steps")) for e in eps_list}
