@@ -49,6 +49,7 @@ from rdv.comms.messages import (
     Command,
     Links,
     Metrics,
+    Rejections,
 )
 from rdv.comms.session import (
     CONTROL,
@@ -110,7 +111,8 @@ def publish(bus: Bus, swarm: str, n: int, rate: float, duration_s: float) -> dic
                     outdated=0, expired=0, missed_beacons=0, missed_odometry=0,
                     table=((i + 1) % n, (i + 2) % n),
                     neighbours=((i + 1) % n,), latency_p50_ms=1.0, latency_p99_ms=2.0,
-                    impairment=imp, netem_nonce=0, final=False)))
+                    impairment=imp, netem_nonce=0, final=False, rejections=Rejections(),
+                    stale_s=2.0, rate_hz=rate)))
                 sent += 1
         clock.put(codec.encode(Clock(src=WORLD_ID, seq=tick, t=t, tick=tick, dt=period,
                                      speed=1.0, rate=1.0, wall_ns=time.time_ns())))
@@ -118,7 +120,7 @@ def publish(bus: Bus, swarm: str, n: int, rate: float, duration_s: float) -> dic
             metrics.put(codec.encode(Metrics(
                 src=WORLD_ID, seq=tick, t=t, alive=n, ids=tuple(range(n)),
                 positions=tuple(positions), travelled=tuple(0.0 for _ in range(n)),
-                diameter=2 * r, dxm=r / 10, eps=1.0)))
+                diameter=2 * r, dxm=r / 10, eps=1.0, rejected=Rejections())))
         sent += 2
         tick += 1
     return {"messages_sent": sent, "publisher_late_ticks": late, "ticks": tick}

@@ -6,14 +6,13 @@
   with certificates from the test's own PKI (:func:`make_pki`). It records what the
   swarm publishes, and :meth:`Observer.wait_for` blocks on a condition variable (woken
   by each message) until a predicate holds or a deadline.
-* :class:`Procs` starts ``rdv`` children with ``start_new_session=True`` (each its own
-  process group), logs each to a file, and stops them by signalling the group.
+* :class:`Procs` starts ``rdv`` children under the launcher's own
+  :class:`rdv.deploy.supervisor.Supervisor` (each in a process group of its own, logged
+  to a file), and stops them by signalling the group.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
 import signal
 import subprocess
 import sys
@@ -25,12 +24,14 @@ from typing import Any
 
 import psutil
 
-from rdv.comms import codec, keys, pki
+from rdv.comms import keys, pki
 from rdv.comms.acl import access_control
 from rdv.comms.identity import Identity
 from rdv.comms.messages import AgentStatus, Clock, Links, Metrics
+from rdv.comms.receive import Rejections, receive
 from rdv.comms.security import Security
 from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
+from rdv.deploy.supervisor import Supervisor
 
 REPO = Path(__file__).resolve().parents[2]
 RDV = [sys.executable, "-m", "rdv"]
@@ -74,6 +75,7 @@ class Observer:
         self.alive: set[int] = set()
         self.ever_alive: set[int] = set()
         self.world_up = False
+        self.rejections = Rejections()     # what the observer refused (as every receiver)
         if mode == "router":
             self.port = free_tcp_port()
             self.endpoint = loopback_endpoint(self.port, "tls")
@@ -98,7 +100,9 @@ class Observer:
     # -- recording (Zenoh threads)
     def _on(self, cls: type, fn: Callable[[Any], None]) -> Callable[[str, bytes], None]:
         def cb(key: str, payload: bytes) -> None:
-            msg = codec.decode(payload, cls)
+            msg = receive(key, payload, cls, self.rejections)
+            if msg is None:
+                return
             with self.cond:
                 fn(msg)
                 self.cond.notify_all()
@@ -173,24 +177,22 @@ class Observer:
 
 
 class Procs:
-    """``rdv`` children, each in its own session/process group, logged to files."""
+    """``rdv`` children under a :class:`Supervisor` (own process groups, logs in files)."""
 
     def __init__(self, tmp: Path) -> None:
         self.tmp = tmp
-        self.procs: dict[str, subprocess.Popen] = {}
+        self.sup = Supervisor(log_dir=tmp, cwd=REPO, term_s=10.0)
         self.expected_dead: set[str] = set()
 
+    @property
+    def procs(self) -> dict[str, subprocess.Popen]:
+        return {c.name: c.proc for c in self.sup.children}
+
     def start(self, name: str, args: list[str]) -> subprocess.Popen:
-        log = (self.tmp / f"{name}.log").open("w")
-        p = subprocess.Popen([*RDV, *args], cwd=REPO, stdin=subprocess.DEVNULL, stdout=log,
-                             stderr=subprocess.STDOUT, start_new_session=True)
-        log.close()
-        self.procs[name] = p
-        return p
+        return self.sup.spawn(name, [*RDV, *args]).proc
 
     def log(self, name: str) -> str:
-        path = self.tmp / f"{name}.log"
-        return path.read_text() if path.exists() else ""
+        return self.sup.log(name)
 
     def tail(self, n: int = 1500) -> str:
         return "\n".join(f"--- {k} ---\n{self.log(k)[-n:]}" for k in self.procs)
@@ -202,37 +204,17 @@ class Procs:
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         self.expected_dead.add(name)
-        os.killpg(self.procs[name].pid, sig)
+        self.sup.signal(name, sig)
         self.procs[name].wait(timeout=10)
 
     def stop_all(self, timeout_s: float = 10.0) -> dict[str, int | None]:
         """SIGTERM every group, wait with a deadline, SIGKILL the rest; exit statuses."""
-        for p in self.procs.values():
-            if p.poll() is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(p.pid, signal.SIGTERM)
-        deadline = time.monotonic() + timeout_s
-        for p in self.procs.values():
-            try:
-                p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-        for p in self.procs.values():
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(p.pid, signal.SIGKILL)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                p.wait(timeout=5)
-        return {k: p.returncode for k, p in self.procs.items()}
+        self.sup.term_s = timeout_s
+        return self.sup.teardown()
 
     def assert_none_left(self) -> None:
         """No process is left in any group these children led."""
-        left = []
-        for name, p in self.procs.items():
-            try:
-                os.killpg(p.pid, 0)
-                left.append(name)
-            except ProcessLookupError:
-                pass
+        left = self.sup.left_behind()
         assert not left, f"processes left behind in the groups of {left}"
 
 

@@ -8,10 +8,18 @@ is its body's odometry.
 Sim time: the core's clock is the time stamp of its latest odometry. It acts (guidance
 and command) on the first odometry at or after its next control time, publishes a
 beacon when its beacon period has elapsed, and a status a few times per sim second.
+It also follows the world's clock (:meth:`AgentCore.on_clock`), through which no single
+time stamp can pin it (:mod:`rdv.comms.receive`): an odometry stamped more than
+``future_s`` after the world clock is refused, and so is a beacon stamped that far after
+the later of the two clocks; an own clock found ahead of the world's (a forged first
+odometry, before the world clock was heard) is given up at the next odometry.
 
 Receive path for a beacon from another agent:
-dimension/future checks → impairment (range, loss, delay; :mod:`rdv.comms.impairment`) →
-delay line (sim time) → neighbour table (:mod:`rdv.agent.neighbours`).
+future/dimension checks → impairment (range, loss, delay; :mod:`rdv.comms.impairment`) →
+delay line (sim time) → neighbour table (:mod:`rdv.agent.neighbours`), which keeps each
+neighbour until ``stale_s`` after its latest beacon *arrived* (so a delay is not death).
+Every refusal is counted by reason and source key (:class:`rdv.comms.receive.Rejections`),
+and sent in the status.
 """
 
 from __future__ import annotations
@@ -26,7 +34,8 @@ import numpy as np
 
 from rdv.agent.neighbours import NeighbourTable
 from rdv.comms.impairment import DelayLine, LinkImpairment
-from rdv.comms.messages import AgentStatus, Beacon, Command, Links, Netem, Odometry
+from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Netem, Odometry
+from rdv.comms.receive import ClockFollower, Rejections
 from rdv.kinds import KINDS, OdomView
 from rdv.math.guidance import guidance_and_neighbours
 from rdv.scenario.agent import AgentParams
@@ -111,7 +120,9 @@ class AgentCore:
         self.last_neighbours: tuple[int, ...] = ()
         self.seq = {"beacon": 0, "cmd": 0, "links": 0, "status": 0}
         self.sent = self.received = self.dropped_loss = self.dropped_range = 0
-        self.rejected = self.outdated = self.expired = self.missed_odometry = 0
+        self.outdated = self.expired = self.missed_odometry = 0
+        self.rejections = Rejections()    # by reason and source key (the process logs)
+        self.world_clock = ClockFollower(params.future_s)
         self.missed_beacons = 0
         self.odom_seq: SeqState | None = None          # the world's odometry sequence
         self.beacon_seq: dict[int, SeqState] = {}      # sender -> its beacon sequence
@@ -119,21 +130,47 @@ class AgentCore:
         self.faults: list[str] = []   # one-line descriptions the process logs once each
 
     # ------------------------------------------------------------------ receive path
-    def reject(self) -> None:
-        """A payload on a beacon key failed validation (the process logs it)."""
-        self.rejected += 1
+    @property
+    def rejected(self) -> int:
+        return self.rejections.total
 
-    def receive_beacon(self, b: Beacon, wall_ns: int | None = None) -> str:
+    def reject(self, key: str, reason: str, detail: str = "") -> None:
+        """A message for this agent was refused (counted by reason and source key)."""
+        self.rejections(key, reason, detail)
+
+    def on_clock(self, c: Clock, key: str = "world clock") -> bool:
+        """Follow the world's clock (a validated Clock). False if refused as too far ahead."""
+        if self.world_clock.offer(c.t):
+            return True
+        self.reject(key, "future", f"clock stamped t = {c.t:g} s")
+        return False
+
+    def _clock_now(self) -> float | None:
+        """The agent's sim time, as far as it knows one: its odometry's, else the world
+        clock's (None before either)."""
+        if self.odom is not None:
+            return self.now
+        return self.world_clock.t
+
+    def _ahead(self, t: float) -> bool:
+        """Whether stamp ``t`` is more than future_s after the later of the agent's clocks."""
+        refs = [r for r in (self.now if self.odom is not None else None,
+                            self.world_clock.t) if r is not None]
+        return bool(refs) and t > max(refs) + self.p.future_s
+
+    def receive_beacon(self, b: Beacon, wall_ns: int | None = None, key: str = "") -> str:
         """Run one validated beacon through the receive path; return what happened."""
         if b.src == self.id:
             return "self"
+        key = key or f"agent {b.src}"
+        if self._ahead(b.t):                     # before anything else: it changes nothing
+            self.reject(key, "future", f"beacon stamped t = {b.t:g} s")
+            return "rejected"
         self._count_missed_beacons(b.src, b.seq)     # a beacon rejected below did arrive
         own = self.odom
         if own is not None and len(b.position) != len(own.position):
-            self.rejected += 1
-            return "rejected"
-        if b.t > self.now + self.p.max_future_s and own is not None:
-            self.rejected += 1
+            self.reject(key, "dimension", f"{len(b.position)}-D beacon, {len(own.position)}-D "
+                        "body")
             return "rejected"
         self.received += 1
         if own is not None and not math.isinf(self.link.config.range_m):
@@ -151,8 +188,8 @@ class AgentCore:
         # odometry is the sender's present (our clock only moves with our odometry, and
         # senders act at other phases), not news from the future.
         if verdict.deliver_t <= max(self.now, b.t) + _T_TOL:
-            return self._deliver(b, wall_ns)
-        self.delay.push(verdict.deliver_t, b.src, b)
+            return self._deliver(b, key, wall_ns)
+        self.delay.push(verdict.deliver_t, b.src, (b, key))
         return "delayed"
 
     def _count_missed_beacons(self, src: int, seq: int) -> None:
@@ -162,11 +199,12 @@ class AgentCore:
         missed, self.beacon_seq[src] = sequence_gap(self.beacon_seq.get(src), seq)
         self.missed_beacons += missed
 
-    def _deliver(self, b: Beacon, wall_ns: int | None) -> str:
+    def _deliver(self, b: Beacon, key: str, wall_ns: int | None) -> str:
         if own_dim_mismatch(self.odom, b):
-            self.rejected += 1
+            self.reject(key, "dimension")
             return "rejected"
-        result = self.table.offer(b)
+        now = self._clock_now()          # arrival, in the agent's sim time (see the table)
+        result = self.table.offer(b, now)
         if result == "outdated":
             self.outdated += 1
         elif result in ("new", "updated") and len(self.latencies_ms) < _LATENCY_CAP:
@@ -194,15 +232,30 @@ class AgentCore:
         return True
 
     # ------------------------------------------------------------------ acting
-    def on_odometry(self, odom: Odometry, wall_ns: int | None = None) -> Actions:
-        """Take the body's odometry; act if a control period has elapsed."""
+    def admit_odometry(self, odom: Odometry, key: str = "odometry") -> bool:
+        """Whether ``odom`` may become this agent's odometry: its body's, and not stamped
+        more than future_s after the world clock (refusals are counted)."""
         if odom.body != self.id:
+            self.reject(key, "body", f"odometry of body {odom.body}")
+            return False
+        world_t = self.world_clock.t
+        if world_t is not None and odom.t > world_t + self.p.future_s:
+            self.reject(key, "future", f"odometry stamped t = {odom.t:g} s, the world "
+                        f"clock is at {world_t:g} s")
+            return False
+        return True
+
+    def on_odometry(self, odom: Odometry, wall_ns: int | None = None,
+                    key: str = "odometry") -> Actions:
+        """Take the body's odometry; act if a control period has elapsed."""
+        if not self.admit_odometry(odom, key):
             return Actions()
         if odom.kind != self.p.kind:
             msg = f"odometry says body kind {odom.kind!r}, agent is {self.p.kind!r}"
             if msg not in self.faults:
                 self.faults.append(msg)
             return Actions()
+        world_t = self.world_clock.t
         missed, self.odom_seq = sequence_gap(self.odom_seq, odom.seq)
         self.missed_odometry += missed
         last = self.last_command
@@ -210,29 +263,44 @@ class AgentCore:
             # The world sent this time again (it is waiting in lockstep): re-send.
             return Actions(command=last)
         if odom.t + _T_TOL < self.now:
-            return Actions()                      # an older odometry, out of order
+            if world_t is None or self.now <= world_t + self.p.future_s:
+                return Actions()                  # an older odometry, out of order
+            self._resync()                        # our clock is ahead of the world's
         self.odom = odom
         self.now = odom.t
         if self.now + _T_TOL < self.next_control_t:
             return Actions()
         return self._act(wall_ns)
 
+    def _resync(self) -> None:
+        """The agent's own clock was found ahead of the world's (it took a forged first
+        odometry before the world clock was heard, or the world restarted): start over
+        from the next odometry, on the world's time."""
+        self.next_control_t = self.next_beacon_t = self.next_status_t = -math.inf
+        self.last_command = None
+
     def _act(self, wall_ns: int | None) -> Actions:
         odom = self.odom
         assert odom is not None
         now = self.now
-        for b in self.delay.pop_due(now + _T_TOL):
-            self._deliver(b, wall_ns)
-        self.expired += len(self.table.expire(now))
+        for b, key in self.delay.pop_due(now + _T_TOL):
+            self._deliver(b, key, wall_ns)
         dim = len(odom.position)
         if self.table.dim_unchecked:
             # Beacons that arrived before the first odometry could not be checked then.
             for i in self.table.ids():
                 held = self.table.get(i)
-                if held is not None and len(held.position) != dim:
-                    self.table.depart(i, -math.inf)
-                    self.rejected += 1
+                if held is None:
+                    continue
+                if len(held.position) != dim:
+                    self.table.drop(i)
+                    self.reject(f"agent {i}", "dimension")
+                elif self._ahead(held.t):
+                    self.table.drop(i)
+                    self.reject(f"agent {i}", "future", f"beacon stamped t = {held.t:g} s")
+            self.table.cap_arrivals(now)
             self.table.dim_unchecked = False
+        self.expired += len(self.table.expire(now))
         own = np.asarray(odom.position, dtype=np.float64)
         ids, positions = self.table.snapshot(dim)
         gains = self.gains if self.gains.size == self.p.L else float(self.gains[0])
@@ -288,7 +356,9 @@ class AgentCore:
                            table=self.table.ids(),
                            neighbours=self.last_neighbours, latency_p50_ms=p50,
                            latency_p99_ms=p99, impairment=self.link.config,
-                           netem_nonce=self.netem_nonce, final=final)
+                           netem_nonce=self.netem_nonce, final=final,
+                           rejections=self.rejections.counts(), stale_s=self.p.stale_s,
+                           rate_hz=self.p.rate_hz)
 
     def _next(self, stream: str) -> int:
         n = self.seq[stream]

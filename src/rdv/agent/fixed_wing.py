@@ -28,24 +28,27 @@ MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached th
    MAV_CMD_GUIDED_CHANGE_SPEED and MAV_CMD_GUIDED_CHANGE_ALTITUDE (ArduPlane keeps them
    until the next mode change; after one, they are sent again).
 
-Bad telemetry (NaN, out of range) and a silent vehicle are logged and counted, never
-fatal. SIGINT/SIGTERM or the death of the launcher stop it.
+Its receive side on the swarm (beacons, the world clock, netem, liveliness) is the agent
+process's own (:class:`rdv.agent.node.AgentReceiver`, through the typed inbox), so it
+refuses and counts what an agent process refuses. Bad telemetry (NaN, out of range) and
+a silent vehicle are logged and counted, never fatal. SIGINT/SIGTERM or the death of the
+launcher stop it.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import queue
 import time
 from dataclasses import dataclass, field, replace
 
 from rdv.agent.core import AgentCore
-from rdv.agent.node import FINAL_LINGER_S, on_beacon, put_message
-from rdv.comms import codec, keys
+from rdv.agent.node import FINAL_LINGER_S, AgentReceiver, put_message
+from rdv.comms import keys
 from rdv.comms.config import ConfigError
-from rdv.comms.messages import MAX_ABS_POSITION_M, Netem, Odometry, VehicleStatus
-from rdv.comms.proc import CountLog, SourceLog, install_stop_signals, parent_alive
+from rdv.comms.inbox import Inbox
+from rdv.comms.messages import MAX_ABS_POSITION_M, Odometry, VehicleStatus
+from rdv.comms.proc import CountLog
 from rdv.comms.session import Bus, SessionOptions
 from rdv.math.geodesy import GeodeticPoint
 from rdv.scenario import AgentParams
@@ -54,7 +57,6 @@ __all__ = ["FixedWingConfig", "odometry_from_telemetry", "run"]
 
 log = logging.getLogger("rdv.agent.fixed_wing")
 
-_BEACON, _ALIVE, _NETEM, _STOP = range(4)
 _SILENT_WALL_S = 3.0
 _GUIDED_RETRY_S = 2.0   # vehicle seconds between requests for GUIDED after a refusal
 
@@ -116,8 +118,7 @@ def run(config: FixedWingConfig) -> int:
     from rdv.mavlink.link import VehicleLink, describe_vehicle, flies_arduplane
 
     swarm, i = config.swarm, config.params.agent_id
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
-    install_stop_signals(inbox, _STOP)
+    inbox = Inbox(config.parent_pid, logger=log)
     # Telemetry (GLOBAL_POSITION_INT) is asked for at the control rate, and the core acts
     # on the first fix at or after its next control time. The vehicle's fixes sit on its
     # own step grid (120 Hz for JSBSim, 50 Hz for the point mass: 20 Hz comes as 0.04 s
@@ -127,14 +128,12 @@ def run(config: FixedWingConfig) -> int:
     # two fixes in one batch, being slow, acts once).
     # The agent's clock is its vehicle's. Vehicles following one world clock agree, but
     # a bridge that cannot sustain the speed falls behind it, so a neighbour's beacon can
-    # be stamped seconds "ahead": refuse only what is absurd (> 30 s ahead).
+    # be stamped seconds after this agent's clock; never after the world's, which the
+    # core follows too and measures "ahead" from.
     telemetry_hz = max(config.params.control_rate_hz or config.params.rate_hz, 10.0)
-    core = AgentCore(replace(config.params, control_rate_hz=telemetry_hz / 0.7,
-                             max_future_s=max(config.params.max_future_s, 30.0)))
+    core = AgentCore(replace(config.params, control_rate_hz=telemetry_hz / 0.7))
     ctl = core.control_params
     failed_steps = CountLog(log, "agent %d: control step failed (%d so far): %s", i)
-    bad_beacon = SourceLog(log, "bad beacon")
-    bad_netem = SourceLog(log, "bad netem")
     bad_telemetry = 0
     link = VehicleLink(config.mavlink, origin=config.origin,
                        setpoint_rate_hz=config.setpoint_rate_hz,
@@ -149,7 +148,8 @@ def run(config: FixedWingConfig) -> int:
                 link.wait_heartbeat(timeout_s=1.0)
                 break
             except TimeoutError:
-                stop_reason = _stop_requested(inbox, config.parent_pid)
+                inbox.drain()
+                stop_reason = inbox.stop_reason
                 if time.monotonic() > deadline:
                     log.error("agent %d: no vehicle heartbeat on %s in %g s", i,
                               config.mavlink, config.connect_timeout_wall_s)
@@ -169,10 +169,8 @@ def run(config: FixedWingConfig) -> int:
 
         # ------------------------------------------------------------ the swarm
         bus = Bus(config.session)
-        put = inbox.put
-        bus.subscribe(keys.beacons_all(swarm), lambda k, p: put((_BEACON, k, p)))
-        bus.subscribe(keys.netem_all(swarm), lambda k, p: put((_NETEM, k, p)))
-        bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
+        rx = AgentReceiver([core], inbox)
+        rx.subscribe(bus, swarm, odometry=False)    # its odometry is its vehicle's
         pub_beacon = bus.publisher(keys.beacon(swarm, i))
         pub_links = bus.publisher(keys.links(swarm, i))
         pub_status = bus.publisher(keys.status(swarm, i))
@@ -183,12 +181,10 @@ def run(config: FixedWingConfig) -> int:
 
         last_fix_t: float | None = None
         odom_seq = 0
-        faults_logged = 0
         last_rx_wall = time.monotonic()
         silent = False
         silences = clock_jumps = 0
         next_vehicle_status_t = -math.inf
-        next_parent_check = time.monotonic() + 1.0
         while stop_reason is None:
             tel = link.telemetry
             if link.poll(0.005):
@@ -227,26 +223,22 @@ def run(config: FixedWingConfig) -> int:
                     # One number per usable fix: unusable ones are counted apart, and
                     # fixes the link replaced between polls are not odometry missed.
                     odom_seq += 1
+                    inbox.drain()             # the world clock and netem first, then
+                    rx.drain_beacons()        # the beacons, as in an agent process
                     u = _act(core, odom, pub_beacon, pub_links, pub_status, failed_steps)
                     if u is not None:
                         pilot.fly(u, t_fix)
                 if t_fix >= next_vehicle_status_t:
                     next_vehicle_status_t = t_fix + 1.0
                     put_message(pub_vehicle, pilot.status(t_fix, silences), core.faults)
-                    if len(core.faults) > faults_logged:
-                        for f in core.faults[faults_logged:]:
-                            log.error("agent %d: %s", i, f)
-                        faults_logged = len(core.faults)
+                rx.log_faults()
             # On the vehicle's clock; while it is silent that clock stands still, so keep
             # the heartbeat going on wall time: a vehicle that listens (udpin) and comes
             # back only answers a companion it hears from.
             link.tick(time.monotonic() if silent else None)
-            stop_reason = _drain(inbox, core, bad_beacon, bad_netem)
-            now = time.monotonic()
-            if stop_reason is None and now >= next_parent_check:
-                next_parent_check = now + 1.0
-                if not parent_alive(config.parent_pid):
-                    stop_reason = "parent exited"
+            inbox.drain()
+            rx.drain_beacons()
+            stop_reason = inbox.stop_reason
         span = pilot.guided_span_s
         sent = pilot.commands_sent
         log.info("agent %d stopping (%s); %d %s sent in %.1f s of vehicle time in "
@@ -438,37 +430,3 @@ def _act(core: AgentCore, odom: Odometry, pub_beacon, pub_links, pub_status,
     if cmd is None or len(cmd.u) != 5 or not all(math.isfinite(x) for x in cmd.u):
         return None
     return cmd.u
-
-
-def _drain(inbox: queue.SimpleQueue, core: AgentCore, bad_beacon: SourceLog,
-           bad_netem: SourceLog) -> str | None:
-    while True:
-        try:
-            kind, key, payload = inbox.get_nowait()
-        except queue.Empty:
-            return None
-        if kind == _BEACON:
-            on_beacon(key, payload, [core], bad_beacon)   # the same receive path as node.py
-        elif kind == _ALIVE:
-            if not payload:
-                j = keys.agent_id_from_key(key)
-                if j is not None:
-                    core.peer_departed(j)
-        elif kind == _NETEM:
-            try:
-                core.apply_netem(codec.decode(payload, Netem))
-            except codec.DecodeError as err:
-                bad_netem(key, str(err))
-        elif kind == _STOP:
-            return str(key)
-
-
-def _stop_requested(inbox: queue.SimpleQueue, parent_pid: int | None) -> str | None:
-    while True:
-        try:
-            kind, key, _ = inbox.get_nowait()
-        except queue.Empty:
-            break
-        if kind == _STOP:
-            return str(key)
-    return None if parent_alive(parent_pid) else "parent exited"

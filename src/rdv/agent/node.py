@@ -6,10 +6,10 @@
 * beacons stay in a ring buffer inside Zenoh (:meth:`rdv.comms.session.Bus.subscribe_newest`)
   until the main thread drains them, every ``rx_period_s`` of wall time and whenever
   anything else wakes it, so it always drains them before acting on an odometry;
-* the other subscriptions' callbacks (odometry, liveliness, netem) only enqueue
-  ``(kind, key, payload)`` on one queue, which the main thread drains in batches:
-  beacons, liveliness and netem first, then odometry, which is what makes an agent act
-  (see :mod:`rdv.agent.core`).
+* the other subscriptions (odometry, the world clock, liveliness, netem) go through the
+  process's typed inbox (:class:`rdv.comms.inbox.Inbox`), drained on the main thread in
+  batches; the newest *valid* odometry per local agent is kept, and once the beacons are
+  drained it makes that agent act (see :mod:`rdv.agent.core`).
 
 Why beacons are pulled: they are the only traffic that grows with the swarm (N − 1 per
 beacon period per agent), and agents act at staggered phases, so pushed beacons arrived
@@ -22,9 +22,12 @@ which for state broadcasts is the right loss: their senders' newer beacons follo
 agent counts them, with any other loss on the way, as gaps in the senders' sequence
 numbers (``missed_beacons`` in its status).
 
-Each beacon payload is decoded once per process and offered to every local agent's own
-receive path; co-located agents still hear each other only through Zenoh. A bad payload
-never raises: it is counted by every local agent and logged once per source key.
+:class:`AgentReceiver` is that receive side (beacons, world clock, netem, liveliness),
+shared with the fixed-wing agent (:mod:`rdv.agent.fixed_wing`). Each payload is decoded
+once per process and offered to every local agent's own receive path; co-located agents
+still hear each other only through Zenoh. A bad payload never raises: it is counted by
+reason and source key by every agent it was for (in their statuses) and logged once per
+key; so is a message whose ``src`` is not its key's owner.
 
 SIGINT/SIGTERM (or the death of the parent launcher, when ``parent_pid`` is set) stop
 the loop; each agent then publishes a final status and the session closes.
@@ -34,23 +37,23 @@ from __future__ import annotations
 
 import logging
 import math
-import queue
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from rdv.agent.core import Actions, AgentCore
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
-from rdv.comms.messages import Beacon, Message, Netem, Odometry
-from rdv.comms.proc import SourceLog, install_stop_signals, parent_alive
+from rdv.comms.inbox import Inbox
+from rdv.comms.messages import Beacon, Clock, Message, Netem, Odometry
+from rdv.comms.receive import receive
 from rdv.comms.session import CONTROL, Bus, Publisher, SessionOptions
 from rdv.scenario import AgentParams
 
-__all__ = ["AgentProcessConfig", "run"]
+__all__ = ["AgentProcessConfig", "AgentReceiver", "put_message", "run"]
 
 log = logging.getLogger("rdv.agent")
 
-_ODOM, _ALIVE, _NETEM, _STOP = range(4)
 _BATCH = 4096
 RX_PERIOD_S = 0.01          # wall s between beacon drains (the latency it may add)
 FINAL_LINGER_S = 0.1        # wall s the final statuses get to leave before the session closes
@@ -117,110 +120,112 @@ def put_message(pub: Publisher, msg: Message, faults: list[str]) -> bool:
         return False
 
 
+class AgentReceiver:
+    """The receive side of an agent process, for its local agents' cores: beacons (pulled
+    from a ring inside Zenoh), the world clock, netem changes and liveliness (through the
+    process's inbox). Every refusal is counted by each core it was for and logged once per
+    source key by the inbox's :class:`~rdv.comms.receive.Rejections`."""
+
+    def __init__(self, bus: Bus, swarm: str, cores: list[AgentCore], inbox: Inbox) -> None:
+        self.cores = cores
+        self.inbox = inbox
+        self._faults_logged = [0] * len(cores)
+        self.beacons = bus.subscribe_newest(keys.beacons_all(swarm), BEACON_RING)
+        bus.subscribe(keys.clock(swarm), inbox.messages(Clock, self._on_clock, self.reject))
+        bus.subscribe(keys.netem_all(swarm), inbox.messages(Netem, self._on_netem, self.reject))
+        bus.subscribe_liveliness(keys.alive_all(swarm), inbox.raw(self._on_alive))
+
+    def reject(self, key: str, reason: str, detail: str = "") -> None:
+        """A message for every local agent was refused."""
+        self.inbox.rejections(key, reason, detail)
+        for c in self.cores:
+            c.reject(key, reason, detail)
+
+    def rejecter(self, core: AgentCore) -> Callable[[str, str, str], None]:
+        """The refusal counter of a message for ``core`` alone (its odometry)."""
+        def reject(key: str, reason: str, detail: str = "") -> None:
+            self.inbox.rejections(key, reason, detail)
+            core.reject(key, reason, detail)
+        return reject
+
+    def drain_beacons(self) -> None:
+        """Offer every beacon buffered since the last drain to every local agent."""
+        for key, payload in self.beacons.drain():
+            b = receive(key, payload, Beacon, self.reject)
+            if b is None:
+                continue
+            wall = time.time_ns()
+            for c in self.cores:
+                c.receive_beacon(b, wall, key)
+
+    def _on_clock(self, key: str, c: Clock) -> None:
+        for core in self.cores:
+            core.on_clock(c, key)
+
+    def _on_netem(self, key: str, msg: Netem) -> None:
+        for core in self.cores:
+            core.apply_netem(msg)
+
+    def _on_alive(self, key: str, alive: bool) -> None:
+        if not alive:
+            j = keys.agent_id_from_key(key)
+            if j is not None:
+                for c in self.cores:
+                    c.peer_departed(j)
+
+    def log_faults(self) -> None:
+        """Log each core's new fault descriptions (once each)."""
+        for k, c in enumerate(self.cores):
+            if len(c.faults) > self._faults_logged[k]:
+                for f in c.faults[self._faults_logged[k]:]:
+                    log.error("agent %d: %s", c.id, f)
+                self._faults_logged[k] = len(c.faults)
+
+
 def run(config: AgentProcessConfig) -> int:
     """Run the agents until stopped. Returns the process exit status (0)."""
     swarm = config.swarm
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
-    install_stop_signals(inbox, _STOP)
+    inbox = Inbox(config.parent_pid, logger=log)
     bus = Bus(config.session)
     agents: dict[int, _Agent] = {}
-    bad_beacon = SourceLog(log, "bad beacon")
-    bad_odom = SourceLog(log, "bad odometry")
-    bad_netem = SourceLog(log, "bad netem")
-    stop_reason = None
+    pending: dict[int, Odometry] = {}    # the newest valid odometry per agent, not acted on
+
+    def odometry_for(core: AgentCore) -> Callable[[str, Odometry], None]:
+        def on_odometry(key: str, odom: Odometry) -> None:
+            held = pending.get(core.id)
+            if core.admit_odometry(odom, key) and (held is None or odom.t >= held.t):
+                pending[core.id] = odom
+        return on_odometry
+
     try:
-        put = inbox.put
-        beacons = bus.subscribe_newest(keys.beacons_all(swarm), BEACON_RING)
-        bus.subscribe(keys.netem_all(swarm), lambda k, p: put((_NETEM, k, p)))
-        bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
         for params in config.agents:
-            i = params.agent_id
-            agents[i] = _Agent(bus, swarm, params)
-            bus.subscribe(keys.odom(swarm, i), lambda k, p, i=i: put((_ODOM, i, p)))
+            agents[params.agent_id] = _Agent(bus, swarm, params)
+        local = list(agents.values())
+        rx = AgentReceiver(bus, swarm, [a.core for a in local], inbox)
+        for i, a in agents.items():
+            bus.subscribe(keys.odom(swarm, i), inbox.messages(Odometry, odometry_for(a.core),
+                                                                rx.rejecter(a.core)))
         for i in agents:
             bus.declare_token(keys.alive(swarm, i))
         ids = sorted(agents)
         log.info("agents %s up in swarm %r (%s, zid %s)", _ids_text(ids), swarm,
                  config.session.mode, bus.zid())
-        local = list(agents.values())
-        cores = [a.core for a in local]
-        next_parent_check = time.monotonic() + 1.0
-        while stop_reason is None:
-            try:
-                first = inbox.get(timeout=config.rx_period_s)
-            except queue.Empty:
-                first = None
-            batch = [] if first is None else [first]
-            while len(batch) < _BATCH:
-                try:
-                    batch.append(inbox.get_nowait())
-                except queue.Empty:
-                    break
-            for key, payload in beacons.drain():
-                on_beacon(key, payload, cores, bad_beacon)
+        while not inbox.stopped:
+            inbox.drain(timeout_s=config.rx_period_s, max_items=_BATCH)
+            rx.drain_beacons()
             # Only the newest odometry per local agent: a process that lags acts on the
             # present, not on a backlog of stale fixes.
-            odoms: dict[int, bytes] = {}
-            for kind, key, payload in batch:
-                if kind == _ODOM:
-                    odoms[key] = payload
-                elif kind == _ALIVE:
-                    if not payload:
-                        j = keys.agent_id_from_key(key)
-                        if j is not None:
-                            for c in cores:
-                                c.peer_departed(j)
-                elif kind == _NETEM:
-                    try:
-                        msg = codec.decode(payload, Netem)
-                    except codec.DecodeError as err:
-                        bad_netem(key, str(err))
-                        continue
-                    for c in cores:
-                        c.apply_netem(msg)
-                elif kind == _STOP:
-                    stop_reason = key
-            for i, payload in odoms.items():
+            for i, odom in pending.items():
                 a = agents[i]
-                try:
-                    odom = codec.decode(payload, Odometry)
-                except codec.DecodeError as err:
-                    bad_odom(keys.odom(swarm, i), str(err))
-                    continue
-                a.publish(a.core.on_odometry(odom))
-                if len(a.core.faults) > a.faults_logged:
-                    for f in a.core.faults[a.faults_logged:]:
-                        log.error("agent %d: %s", i, f)
-                    a.faults_logged = len(a.core.faults)
-            now = time.monotonic()
-            if now >= next_parent_check:
-                next_parent_check = now + 1.0
-                if not parent_alive(config.parent_pid):
-                    stop_reason = "parent exited"
-        log.info("agents %s stopping (%s)", _ids_text(ids), stop_reason)
+                a.publish(a.core.on_odometry(odom, key=keys.odom(swarm, i)))
+            pending.clear()
+            rx.log_faults()
+        log.info("agents %s stopping (%s)", _ids_text(ids), inbox.stop_reason)
         for a in local:
             put_message(a.pub_status, a.core.status(final=True), a.core.faults)
         return 0
     finally:
-        bus.close(linger_s=FINAL_LINGER_S if stop_reason is not None else 0.0)
-
-
-def on_beacon(key: str, payload: bytes, cores: list[AgentCore], bad: SourceLog) -> None:
-    """Decode one beacon payload and offer it to every local agent (counted, logged once
-    per source and ignored when malformed or sent under another agent's key)."""
-    try:
-        b = codec.decode(payload, Beacon)
-        key_id = keys.agent_id_from_key(key)
-        if key_id != b.src:
-            raise codec.DecodeError("field", f"sender id {b.src} does not match the key", "src")
-    except codec.DecodeError as err:
-        bad(key, str(err))
-        for c in cores:
-            c.reject()
-        return
-    wall = time.time_ns()
-    for c in cores:
-        c.receive_beacon(b, wall)
+        bus.close(linger_s=FINAL_LINGER_S if inbox.stopped else 0.0)
 
 
 def _ids_text(ids: list[int]) -> str:

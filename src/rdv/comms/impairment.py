@@ -15,14 +15,19 @@ link's fate for a given beacon does not depend on arrival order or timing, and e
   than half the beacon period, beacons of one link arrive out of order.
 
 All times are sim-time seconds and all distances metres.
+
+The configurations are frozen :class:`msgspec.Struct` types, so that they travel inside
+messages (an agent's status, an ``rdv netem`` change) as they are: their checks run when
+they are made *and* when they are decoded.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
+
+import msgspec
 
 from rdv.comms.config import ConfigError, field_float, field_int
 
@@ -34,6 +39,7 @@ __all__ = [
     "LinkImpairment",
     "Verdict",
     "link_uniform",
+    "stale_time_warning",
 ]
 
 _M64 = (1 << 64) - 1
@@ -61,8 +67,7 @@ def link_uniform(seed: int, receiver: int, sender: int, seq: int, stream: int) -
     return _draw(_link_key(seed, receiver, sender), seq, stream)
 
 
-@dataclass(frozen=True)
-class GilbertElliott:
+class GilbertElliott(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """Two-state bursty loss: good → bad with p_gb, bad → good with p_bg per beacon.
 
     loss_good and loss_bad are the loss probabilities in each state. The stationary
@@ -89,8 +94,7 @@ class GilbertElliott:
         return (self.p_gb, self.p_bg, self.loss_good, self.loss_bad)
 
 
-@dataclass(frozen=True)
-class ImpairmentConfig:
+class ImpairmentConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """One receiver's impairment. Defaults: a perfect channel."""
 
     loss: float = 0.0
@@ -135,8 +139,7 @@ class ImpairmentConfig:
         return ", ".join(parts)
 
 
-@dataclass(frozen=True)
-class ImpairmentUpdate:
+class ImpairmentUpdate(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """A run-time change (``rdv netem``): None leaves a field unchanged.
 
     ``ge_off`` removes bursty loss, ``range_off`` removes the range limit.
@@ -178,7 +181,7 @@ class ImpairmentUpdate:
             changes["range_m"] = self.range_m
         if self.range_off:
             changes["range_m"] = math.inf
-        return replace(cfg, **changes) if changes else cfg
+        return msgspec.structs.replace(cfg, **changes) if changes else cfg
 
     def then(self, later: ImpairmentUpdate) -> ImpairmentUpdate:
         """The single update equivalent to applying ``self`` and then ``later``."""
@@ -284,3 +287,40 @@ class DelayLine:
             heapq.heapify(keep)
             self._heap = keep
         return dropped
+
+
+def stale_time_warning(stale_s: float, beacon_period_s: float, config: ImpairmentConfig,
+                       delay_growth_s: float = 0.0) -> str | None:
+    """Why a neighbour table with stale time ``stale_s`` cannot carry ``config`` (one
+    line), or None if it can.
+
+    Staleness counts from a beacon's arrival (:mod:`rdv.agent.neighbours`), so a delay
+    as such never expires a neighbour: what the stale time must carry is the longest gap
+    between two arrivals from one sender. Without loss that is a beacon period T, plus
+    twice the jitter J (a reordered beacon does not refresh the entry), plus the growth
+    of the delay when it is raised while the swarm runs (the beacons then on their way
+    arrive, the next ones that much later): stale_s > T + 2·J + ΔD. Loss p stretches the
+    gap by whole periods; with k = ⌊(stale_s − 2·J − ΔD) / T⌋ periods of slack, a
+    neighbour is dropped by loss alone with probability p^k per period, which is kept
+    below 1 %.
+    """
+    steady = beacon_period_s + 2.0 * config.jitter_s
+    growth = max(0.0, delay_growth_s)
+    what = (f"delay {config.delay_s:g} s" + (f" (up {growth:g} s)" if growth > 0 else "")
+            + f", jitter {config.jitter_s:g} s")
+    if stale_s <= steady:
+        return (f"{what}: a neighbour's beacons arrive up to {steady:g} s apart, more than "
+                f"the stale time {stale_s:g} s, so neighbours are dropped between arrivals "
+                f"(a stale time above {steady:g} s carries it)")
+    if stale_s <= steady + growth:
+        return (f"{what}: the beacons already on their way arrive, the next ones {growth:g} s "
+                f"later: a gap of {steady + growth:g} s, more than the stale time "
+                f"{stale_s:g} s, so every neighbour is dropped once, until the delayed "
+                f"beacons arrive (a stale time above {steady + growth:g} s carries it)")
+    slack = math.floor((stale_s - 2.0 * config.jitter_s) / beacon_period_s)
+    p = config.mean_loss
+    if p > 0.0 and p ** slack > 0.01:
+        return (f"{what}, loss {p:g}: with {slack} beacon periods in the stale time "
+                f"{stale_s:g} s, loss alone drops a neighbour in {100 * p ** slack:.0f} % "
+                "of the periods")
+    return None

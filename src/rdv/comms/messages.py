@@ -1,29 +1,34 @@
-"""The messages between processes: typed, frozen dataclasses.
+"""The messages between processes: typed, frozen :class:`msgspec.Struct` types.
 
-Every message carries its schema version (``VERSION``, checked on decode), the sender
-id ``src`` (an agent id ≥ 0, or WORLD_ID / TOOL_ID), a sequence number ``seq`` (per
-sender and key, from 0) and the sim time ``t`` in seconds at which it was produced.
-Vectors are tuples of floats in SI units (metres, m/s, radians). Encoding lives in
-:mod:`rdv.comms.codec`; nothing here does I/O.
+Every message carries its schema version (``VERSION``; on the wire the type tag is
+``"<TYPE>/<VERSION>"``, e.g. ``"beacon/2"``, checked on decode), the sender id ``src`` (an
+agent id ≥ 0, or WORLD_ID / TOOL_ID), a sequence number ``seq`` (per sender and key, from
+0) and the sim time ``t`` in seconds at which it was produced. Vectors are tuples of
+floats in SI units (metres, m/s, radians). Encoding lives in :mod:`rdv.comms.codec`;
+nothing here does I/O.
 
-Limits (``MAX_*``) are the bounds past which a value is "absurd" and the message is
-rejected on decode.
+The field types carry their limits (``Annotated[..., Meta(...)]``): ranges, lengths,
+finite floats, the kind-name pattern. msgspec checks them when a message is *decoded*
+(constructing one in code checks nothing); the ``MAX_*`` values are the bounds past which
+a value is "absurd" and the message is rejected.
 """
 
-from __future__ import annotations
+import math
+from typing import Annotated, ClassVar
 
-from dataclasses import dataclass
-from typing import ClassVar
+from msgspec import Meta, Struct
 
 from rdv.comms.impairment import ImpairmentConfig, ImpairmentUpdate
 
 __all__ = [
+    "KIND_PATTERN",
     "MAX_ABS_COMMAND",
     "MAX_ABS_POSITION_M",
     "MAX_ABS_VELOCITY_MPS",
     "MAX_AUX",
     "MAX_DIM",
     "MAX_IDS",
+    "MAX_REJECTION_SOURCES",
     "MAX_TIME_S",
     "MESSAGE_TYPES",
     "TOOL_ID",
@@ -37,6 +42,7 @@ __all__ = [
     "Metrics",
     "Netem",
     "Odometry",
+    "Rejections",
     "VehicleStatus",
 ]
 
@@ -50,10 +56,67 @@ MAX_ABS_COMMAND = 1.0e6        # any command component (kind-specific units)
 MAX_AUX = 16                   # kind-specific extra odometry values
 MAX_TIME_S = 1.0e9             # sim time, and any duration
 MAX_IDS = 100_000              # id lists (status tables, metrics)
+MAX_REJECTION_SOURCES = 64     # source keys a rejection count names (the rest: "other")
+KIND_PATTERN = r"^[a-z][a-z0-9_]{0,31}$"
+_MAX_U63 = 2**63 - 1
+_MAX_ID = 2**31 - 1
 
 
-@dataclass(frozen=True)
-class Beacon:
+def _reals(abs_max: float) -> object:
+    """A finite float in [−abs_max, abs_max] (NaN and ±inf fail the range)."""
+    return Annotated[float, Meta(ge=-abs_max, le=abs_max)]
+
+
+Time = Annotated[float, Meta(ge=0.0, le=MAX_TIME_S)]
+Src = Annotated[int, Meta(ge=TOOL_ID, le=_MAX_ID)]
+Seq = Annotated[int, Meta(ge=0, le=_MAX_U63)]
+Count = Annotated[int, Meta(ge=0, le=_MAX_U63)]
+WallNs = Annotated[int, Meta(ge=0, le=_MAX_U63)]
+Nonce = Annotated[int, Meta(ge=0, le=_MAX_U63)]
+AgentId = Annotated[int, Meta(ge=0, le=_MAX_ID)]
+Ids = Annotated[tuple[AgentId, ...], Meta(max_length=MAX_IDS)]
+Kind = Annotated[str, Meta(pattern=KIND_PATTERN)]
+Position = Annotated[tuple[_reals(MAX_ABS_POSITION_M), ...], Meta(min_length=1,
+                                                                   max_length=MAX_DIM)]
+Velocity = Annotated[tuple[_reals(MAX_ABS_VELOCITY_MPS), ...], Meta(min_length=1,
+                                                                     max_length=MAX_DIM)]
+Heading = Annotated[float, Meta(ge=-2.0 * math.pi, le=2.0 * math.pi)] | None
+Distance = Annotated[float, Meta(ge=0.0, le=MAX_ABS_POSITION_M * 10)]
+Latency = Annotated[float, Meta(ge=0.0, le=1e9)] | None
+Reason = Annotated[str, Meta(pattern=r"^[a-z][a-z_]{0,31}$")]
+SourceKey = Annotated[str, Meta(max_length=256)]
+
+
+class _Message(Struct, frozen=True, forbid_unknown_fields=True, tag_field="T"):
+    """Common to every message: the wire tag ``T`` is ``"<TYPE>/<VERSION>"``."""
+
+    TYPE: ClassVar[str]
+    VERSION: ClassVar[int]
+
+
+class Rejections(Struct, frozen=True, forbid_unknown_fields=True):
+    """What a process refused to act on, as counts: ``by_reason`` (reason, count) pairs,
+    and ``by_source`` (key expression, count) pairs for at most MAX_REJECTION_SOURCES
+    keys (later ones are counted under ``"other"``). The reasons are the codec's
+    (:data:`rdv.comms.codec.DECODE_REASONS`) and the receive paths' own (``src``: not
+    the key's owner; ``future``: stamped too far ahead; ``dimension``, ``kind``, ...)."""
+
+    by_reason: Annotated[tuple[tuple[Reason, Count], ...], Meta(max_length=64)] = ()
+    by_source: Annotated[tuple[tuple[SourceKey, Count], ...],
+                         Meta(max_length=MAX_REJECTION_SOURCES + 1)] = ()
+
+    @property
+    def total(self) -> int:
+        return sum(n for _, n in self.by_reason)
+
+    def reasons(self) -> dict[str, int]:
+        return dict(self.by_reason)
+
+    def sources(self) -> dict[str, int]:
+        return dict(self.by_source)
+
+
+class Beacon(_Message, tag="beacon/2"):
     """An agent's state broadcast (``agent/<id>/beacon``), at its beacon rate.
 
     position (M,) m and velocity (M,) m/s from its body's odometry; heading (rad) when
@@ -62,19 +125,18 @@ class Beacon:
     """
 
     TYPE: ClassVar[str] = "beacon"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    kind: str
-    position: tuple[float, ...]
-    velocity: tuple[float, ...]
-    heading: float | None
-    wall_ns: int
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    kind: Kind
+    position: Position
+    velocity: Velocity
+    heading: Heading
+    wall_ns: WallNs
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(_Message, tag="cmd/2"):
     """An agent's command to its body (``agent/<id>/cmd``).
 
     ``u`` is kind-specific (single integrator: the velocity Uc (M,), m/s); the world's
@@ -84,60 +146,60 @@ class Command:
     """
 
     TYPE: ClassVar[str] = "cmd"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    kind: str
-    u: tuple[float, ...]
-    next_t: float
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    kind: Kind
+    u: Annotated[tuple[_reals(MAX_ABS_COMMAND), ...], Meta(min_length=1, max_length=MAX_AUX)]
+    next_t: Time
 
 
-@dataclass(frozen=True)
-class Odometry:
-    """A body's state as its agent's sensor sees it (``agent/<id>/odom``), from the world.
+class Odometry(_Message, tag="odom/2"):
+    """A body's state as its agent's sensor sees it (``world/odom/<id>``), from the world.
 
     ``aux`` holds kind-specific extra values (documented by the body registry).
     """
 
     TYPE: ClassVar[str] = "odom"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    body: int
-    kind: str
-    position: tuple[float, ...]
-    velocity: tuple[float, ...]
-    heading: float | None
-    aux: tuple[float, ...]
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    body: AgentId
+    kind: Kind
+    position: Position
+    velocity: Velocity
+    heading: Heading
+    aux: Annotated[tuple[_reals(MAX_ABS_COMMAND), ...], Meta(max_length=MAX_AUX)]
 
 
-@dataclass(frozen=True)
-class Links:
+class Links(_Message, tag="links/2"):
     """The neighbours an agent used for its guidance, in priority order, and Uc (M,)."""
 
     TYPE: ClassVar[str] = "links"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    neighbours: tuple[int, ...]
-    guidance: tuple[float, ...]
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    neighbours: Ids
+    guidance: Annotated[tuple[_reals(MAX_ABS_VELOCITY_MPS * 1e3), ...],
+                        Meta(min_length=1, max_length=MAX_DIM)]
 
 
-@dataclass(frozen=True)
-class AgentStatus:
+class AgentStatus(_Message, tag="status/4"):
     """An agent's counters (``agent/<id>/status``), a few times per sim second.
 
     sent:           beacons it published.
     received:       well-formed beacons from others that reached its receive path.
     dropped_loss:   ... of those lost to independent or bursty loss (impairment).
     dropped_range:  ... of those not heard because the sender was out of range.
-    rejected:       payloads on beacon keys that failed validation (malformed, unknown
-                    version, NaN/inf, absurd values, spoofed sender).
+    rejected:       messages its receive path refused: beacons (malformed, another
+                    version, NaN/inf, absurd values, not from the key's owner, stamped
+                    too far ahead, of another dimension), and odometry and netem changes
+                    refused likewise; ``rejections`` breaks them down by reason and key.
     outdated:       delivered beacons older than the one already held for that sender.
-    expired:        table entries dropped for staleness (sim time).
+    expired:        table entries dropped for staleness (sim time since they arrived).
     missed_beacons: beacons from others that never reached its receive path (gaps in each
                     sender's sequence numbers): lost by the network, by Zenoh under
                     congestion, or from a full receive ring (one that arrives out of
@@ -153,99 +215,104 @@ class AgentStatus:
     latency_*_ms:   publish → table latency (wall clock), over the last status period.
     impairment:     the impairment in effect; netem_nonce the last ``rdv netem`` applied.
     final:          True for the last status, sent on shutdown.
+    stale_s, rate_hz: its neighbour-table stale time and beacon rate (what ``rdv netem``
+                    checks a delay against).
     """
 
     TYPE: ClassVar[str] = "status"
-    VERSION: ClassVar[int] = 3
-    src: int
-    seq: int
-    t: float
-    kind: str
-    sent: int
-    received: int
-    dropped_loss: int
-    dropped_range: int
-    rejected: int
-    outdated: int
-    expired: int
-    missed_beacons: int
-    missed_odometry: int
-    table: tuple[int, ...]
-    neighbours: tuple[int, ...]
-    latency_p50_ms: float | None
-    latency_p99_ms: float | None
+    VERSION: ClassVar[int] = 4
+    src: Src
+    seq: Seq
+    t: Time
+    kind: Kind
+    sent: Count
+    received: Count
+    dropped_loss: Count
+    dropped_range: Count
+    rejected: Count
+    outdated: Count
+    expired: Count
+    missed_beacons: Count
+    missed_odometry: Count
+    table: Ids
+    neighbours: Ids
+    latency_p50_ms: Latency
+    latency_p99_ms: Latency
     impairment: ImpairmentConfig
-    netem_nonce: int
+    netem_nonce: Nonce
     final: bool
+    rejections: Rejections
+    stale_s: Annotated[float, Meta(gt=0.0, le=MAX_TIME_S)]
+    rate_hz: Annotated[float, Meta(gt=0.0, le=1e6)]
 
     @property
     def dropped(self) -> int:
         return self.dropped_loss + self.dropped_range
 
 
-@dataclass(frozen=True)
-class Clock:
-    """The world's sim clock (``clock``): t = tick · dt.
+class Clock(_Message, tag="clock/2"):
+    """The world's sim clock (``world/clock``): t = tick · dt.
 
     speed: the requested speed (0: lockstep, as fast as the participants allow);
     rate: measured sim seconds per wall second since the previous clock message.
     """
 
     TYPE: ClassVar[str] = "clock"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    tick: int
-    dt: float
-    speed: float
-    rate: float
-    wall_ns: int
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    tick: Annotated[int, Meta(ge=0, le=2**62)]
+    dt: Annotated[float, Meta(ge=1e-9, le=1e3)]
+    speed: Annotated[float, Meta(ge=0.0, le=1e6)]
+    rate: Annotated[float, Meta(ge=0.0, le=1e9)]
+    wall_ns: WallNs
 
 
-@dataclass(frozen=True)
-class Metrics:
-    """Ground-truth swarm metrics from rdv/math/metrics.py (``metrics``).
+class Metrics(_Message, tag="metrics/2"):
+    """Ground-truth swarm metrics from rdv/math/metrics.py (``world/metrics``).
 
     ids (N,), positions (N, M) m and travelled (N,) m (path length since the body
     appeared) of the alive bodies; diameter and d_xm (eq. 22, with ``eps``) in metres.
+    ``rejected``: what the world refused (commands, netem changes), by reason and key.
     """
 
     TYPE: ClassVar[str] = "metrics"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    alive: int
-    ids: tuple[int, ...]
-    positions: tuple[tuple[float, ...], ...]
-    travelled: tuple[float, ...]
-    diameter: float
-    dxm: float
-    eps: float
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    alive: Count
+    ids: Ids
+    positions: Annotated[tuple[Position, ...], Meta(max_length=MAX_IDS)]
+    travelled: Annotated[tuple[_reals(MAX_ABS_POSITION_M * 1e3), ...],
+                         Meta(max_length=MAX_IDS)]
+    diameter: Distance
+    dxm: Distance
+    eps: Annotated[float, Meta(ge=0.0, le=1e9)]
+    rejected: Rejections
 
 
-@dataclass(frozen=True)
-class Netem:
-    """A run-time impairment change (``netem``) for one agent (``target``) or all (None).
+class Netem(_Message, tag="netem/2"):
+    """A run-time impairment change (``ctl/netem``) for one agent (``target``) or all
+    (None); the world replays the changes so far on ``world/netem`` to agents that join.
 
     ``reset`` first returns the target(s) to the scenario's impairment; then ``update``
     applies. ``nonce`` identifies the change; agents echo it in their status.
     """
 
     TYPE: ClassVar[str] = "netem"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    nonce: int
-    target: int | None
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    nonce: Nonce
+    target: AgentId | None
     reset: bool
     update: ImpairmentUpdate
 
 
-@dataclass(frozen=True)
-class VehicleStatus:
+class VehicleStatus(_Message, tag="vehicle/2"):
     """How a fixed-wing agent flies its MAVLink vehicle (``agent/<id>/vehicle``), 1 Hz of
     the vehicle's time; ``t`` is that time.
 
@@ -262,18 +329,18 @@ class VehicleStatus:
     """
 
     TYPE: ClassVar[str] = "vehicle"
-    VERSION: ClassVar[int] = 1
-    src: int
-    seq: int
-    t: float
-    interface: str
-    mode: str
-    commands_sent: int
-    command_rate_hz: float
-    expected_rate_hz: float
-    refused: int
-    failsafe_entries: int
-    silences: int
+    VERSION: ClassVar[int] = 2
+    src: Src
+    seq: Seq
+    t: Time
+    interface: Kind
+    mode: Kind
+    commands_sent: Count
+    command_rate_hz: Annotated[float, Meta(ge=0.0, le=1e6)]
+    expected_rate_hz: Annotated[float, Meta(ge=0.0, le=1e6)]
+    refused: Count
+    failsafe_entries: Count
+    silences: Count
     final: bool
 
 

@@ -1,45 +1,23 @@
 """Process plumbing shared by every ``rdv`` process (no Zenoh, no numpy).
 
-* :class:`SourceLog`: log a problem once per source, count every occurrence;
 * :class:`CountLog`: count a recurring problem, log it at the 1st, 10th, 100th, ...;
-* :func:`install_stop_signals`: SIGINT/SIGTERM become a stop item on the inbox;
 * :func:`parent_alive` / :func:`parent_pid_from_env`: children of ``rdv up`` exit when
   their launcher is gone (``RDV_PARENT_PID``), so a killed launcher leaves no orphans;
 * :func:`configure_logging`: one-line log records on stderr.
+
+A process's inbox, its stop signals and its parent check are :class:`rdv.comms.inbox.Inbox`.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-import queue
-import signal
 import sys
 
-__all__ = ["PARENT_ENV", "CountLog", "SourceLog", "configure_logging",
-           "install_stop_signals", "parent_alive", "parent_pid_from_env"]
+__all__ = ["PARENT_ENV", "CountLog", "configure_logging", "parent_alive",
+           "parent_pid_from_env"]
 
 PARENT_ENV = "RDV_PARENT_PID"
-
-
-class SourceLog:
-    """Log a problem once per source (e.g. a key expression); count every occurrence."""
-
-    def __init__(self, logger: logging.Logger, what: str) -> None:
-        self.logger = logger
-        self.what = what
-        self.counts: dict[str, int] = {}
-
-    def __call__(self, source: str, detail: str) -> None:
-        n = self.counts.get(source, 0)
-        self.counts[source] = n + 1
-        if n == 0:
-            self.logger.warning("%s from %s: %s (logged once per source; further ones are "
-                                "only counted)", self.what, source, detail)
-
-    @property
-    def total(self) -> int:
-        return sum(self.counts.values())
 
 
 class CountLog:
@@ -60,15 +38,6 @@ class CountLog:
         if self.count == self._next_logged:
             self._next_logged *= 10
             self.logger.warning(self.message, *self.args, self.count, detail)
-
-
-def install_stop_signals(inbox: queue.SimpleQueue, tag: int) -> None:
-    """SIGINT/SIGTERM enqueue ``(tag, signal name, b"")`` (SimpleQueue.put is reentrant)."""
-    def handler(signum: int, frame: object) -> None:
-        inbox.put((tag, signal.Signals(signum).name, b""))
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
 
 
 def parent_pid_from_env() -> int | None:

@@ -5,18 +5,24 @@ Only the options given change; ``--reset`` first returns to the scenario's setti
 It publishes the change, then waits until every targeted alive agent reports it in its
 status (agents apply it at their next control step, within one beacon period), and
 prints when each one did, in sim time. Exit 0 when all acknowledged, 1 otherwise.
+
+It warns (one line) when the agents' stale time cannot carry the new setting
+(:func:`rdv.comms.impairment.stale_time_warning`): a delay raised by ΔD while the swarm
+runs leaves a gap of ΔD + a beacon period + 2·jitter between a neighbour's arrivals.
+Messages it reads are checked as every receiver checks them; a refused one is counted
+and named in the last line, never raised.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import queue
 import time
 
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
-from rdv.comms.impairment import GilbertElliott, ImpairmentUpdate
+from rdv.comms.impairment import GilbertElliott, ImpairmentUpdate, stale_time_warning
+from rdv.comms.inbox import Inbox
 from rdv.comms.messages import TOOL_ID, AgentStatus, Clock, Netem
 from rdv.comms.session import (
     CONTROL,
@@ -98,31 +104,6 @@ def _alive_agents(bus: Bus, swarm: str, deadline: float, wanted: int | None) -> 
         time.sleep(0.2)   # between queries: a poll of the swarm's presence, not a sync
 
 
-def _newest_clock(inbox: queue.SimpleQueue, clock: Clock | None, until_wall_s: float
-                  ) -> Clock | None:
-    """The newest world clock in the inbox (its other items are dropped): with no clock
-    yet, wait for one until ``until_wall_s``; then take only what is queued."""
-    while True:
-        try:
-            if clock is None:
-                left = until_wall_s - time.monotonic()
-                if left <= 0.0:
-                    return None
-                kind, payload = inbox.get(timeout=min(0.2, left))
-            else:
-                kind, payload = inbox.get_nowait()
-        except queue.Empty:
-            if clock is not None:
-                return clock
-            continue
-        if kind == "clock":
-            try:
-                c = codec.decode(payload, Clock)
-            except codec.DecodeError:
-                continue
-            clock = c if clock is None or c.t > clock.t else clock
-
-
 def main(args: argparse.Namespace) -> int:
     update = update_from_args(args)
     if update.empty and not args.reset:
@@ -133,41 +114,48 @@ def main(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise ConfigError("--swarm", str(err)) from None
     opts = options_from_args(args, identity_of("operator", args.swarm))
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    inbox = Inbox(stop_signals=False)
+    clocks: list[Clock] = []                  # the newest valid clock, once heard
+    acked: dict[int, AgentStatus] = {}
+    before: dict[int, AgentStatus] = {}       # each agent's last status before the change
+    nonce = int.from_bytes(os.urandom(7), "big") or 1
+    targets: set[int] = set()
+
+    def on_clock(key: str, c: Clock) -> None:
+        if not clocks or c.t > clocks[0].t:
+            clocks[:] = [c]
+
+    def on_status(key: str, s: AgentStatus) -> None:
+        if s.netem_nonce == nonce:
+            if s.src in targets and s.src not in acked:
+                acked[s.src] = s
+        elif not sent:
+            before[s.src] = s
+
+    sent = False
     bus = Bus(opts)
     try:
-        bus.subscribe(keys.clock(args.swarm), lambda k, p: inbox.put(("clock", p)))
-        bus.subscribe(keys.statuses_all(args.swarm), lambda k, p: inbox.put(("status", p)))
+        bus.subscribe(keys.clock(args.swarm), inbox.messages(Clock, on_clock))
+        bus.subscribe(keys.statuses_all(args.swarm), inbox.messages(AgentStatus, on_status))
         deadline = time.monotonic() + args.wait
-        clock = _newest_clock(inbox, None, deadline)
-        if clock is None:
+        while not clocks and time.monotonic() < deadline:
+            inbox.drain(timeout_s=0.2)
+        if not clocks:
             print(f"rdv netem: no world clock from swarm {args.swarm!r} within {args.wait:g} s")
             return 1
         alive = _alive_agents(bus, args.swarm, deadline, args.agent)
-        targets = alive if args.agent is None else alive & {args.agent}
+        targets |= alive if args.agent is None else alive & {args.agent}
         if not targets:
             print(f"rdv netem: no alive agent to change (alive: {sorted(alive)})")
             return 1
-        clock = _newest_clock(inbox, clock, deadline)   # sent_t ≤ the true send time
-        nonce = int.from_bytes(os.urandom(7), "big") or 1
-        msg = Netem(src=TOOL_ID, seq=0, t=clock.t, nonce=nonce, target=args.agent,
+        inbox.drain()    # the freshest clock before sending (sent_t ≤ the true send time)
+        sent_t = clocks[0].t
+        msg = Netem(src=TOOL_ID, seq=0, t=sent_t, nonce=nonce, target=args.agent,
                     reset=args.reset, update=update)
         bus.put(keys.netem(args.swarm), codec.encode(msg), CONTROL)
-        sent_t = clock.t
-        acked: dict[int, AgentStatus] = {}
+        sent = True
         while set(acked) < targets and time.monotonic() < deadline + args.wait:
-            try:
-                kind, payload = inbox.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            if kind == "clock":
-                continue
-            try:
-                s = codec.decode(payload, AgentStatus)
-            except codec.DecodeError:
-                continue
-            if s.netem_nonce == nonce and s.src in targets and s.src not in acked:
-                acked[s.src] = s
+            inbox.drain(timeout_s=0.2)
         for i in sorted(targets):
             s = acked.get(i)
             if s is None:
@@ -179,6 +167,30 @@ def main(args: argparse.Namespace) -> int:
         lag = max((s.t - sent_t for s in acked.values()), default=0.0)
         print(f"rdv netem: {len(acked)}/{len(targets)} agents applied the change "
               f"(latest {lag:.3f} s of sim time after it was sent at t = {sent_t:.3f} s)")
+        warning = carry_warning(acked, before)
+        if warning:
+            print(f"rdv netem: warning: {warning}")
+        if inbox.rejections.total:
+            print(f"rdv netem: refused {inbox.rejections.total} messages: "
+                  + ", ".join(f"{k} {n}" for k, n in sorted(inbox.rejections.by_reason.items())))
         return 0 if ok else 1
     finally:
         bus.close()
+
+
+def carry_warning(acked: dict[int, AgentStatus], before: dict[int, AgentStatus]) -> str | None:
+    """One line if some agents' stale time cannot carry the impairment they acknowledged
+    (with the growth of their delay since their status before the change)."""
+    by_text: dict[str, list[int]] = {}
+    for i, s in acked.items():
+        old = before.get(i)
+        growth = s.impairment.delay_s - old.impairment.delay_s if old is not None else 0.0
+        text = stale_time_warning(s.stale_s, 1.0 / s.rate_hz, s.impairment, growth)
+        if text is not None:
+            by_text.setdefault(text, []).append(i)
+    if not by_text:
+        return None
+    text, ids = max(by_text.items(), key=lambda kv: len(kv[1]))
+    more = f" (and {len(by_text) - 1} other warnings)" if len(by_text) > 1 else ""
+    shown = ",".join(map(str, sorted(ids)[:8])) + ("..." if len(ids) > 8 else "")
+    return f"agents {shown}: {text}{more}"

@@ -21,17 +21,12 @@ from __future__ import annotations
 
 import argparse
 import logging
-import queue
 
 from rdv.comms import keys
 from rdv.comms.acl import access_control
 from rdv.comms.config import ConfigError
-from rdv.comms.proc import (
-    configure_logging,
-    install_stop_signals,
-    parent_alive,
-    parent_pid_from_env,
-)
+from rdv.comms.inbox import Inbox
+from rdv.comms.proc import configure_logging, parent_pid_from_env
 from rdv.comms.security import Security, resolve_security
 from rdv.comms.session import (
     Bus,
@@ -126,13 +121,11 @@ def main(args: argparse.Namespace) -> int:
                      else "warn")
     if opts.security is None:
         log.warning("INSECURE: no TLS, no authentication, no access control")
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
-    install_stop_signals(inbox, 0)
+    inbox = Inbox(parent_pid_from_env())
     try:
         bus = Bus(opts)
     except ConnectionError as err:
         raise ConfigError("--listen", str(err)) from None
-    parent = parent_pid_from_env()
     try:
         what = (f"swarm {args.swarm!r}, mutual TLS and access control" if opts.security
                 else "insecure")
@@ -141,14 +134,8 @@ def main(args: argparse.Namespace) -> int:
                  f", connected to {', '.join(opts.connect)}" if opts.connect else "")
         print("router ready", flush=True)
         last = -1
-        while True:
-            try:
-                inbox.get(timeout=5.0)
-                break
-            except queue.Empty:
-                pass
-            if not parent_alive(parent):
-                break
+        while not inbox.stopped:
+            inbox.drain(timeout_s=5.0)
             n = bus.session_count()
             if n != last:
                 log.info("%d sessions connected", n)

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import queue
 import time
 
-from rdv.comms import codec, keys
+from rdv.comms import keys
 from rdv.comms.config import ConfigError
+from rdv.comms.inbox import Inbox
 from rdv.comms.messages import AgentStatus, Clock, Metrics
 from rdv.comms.session import Bus, add_session_arguments, identity_of, options_from_args
 
@@ -34,7 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict:
-    """Alive agents, world presence, latest status per agent, latest clock and metrics.
+    """Alive agents, world presence, latest status per agent, latest clock and metrics,
+    and what this tool refused (``rejected``: a :class:`~rdv.comms.receive.Rejections`).
 
     Presence comes from liveliness subscribers (with history), and from one liveliness
     query once the first message from the swarm has arrived: a query sent earlier, before
@@ -45,50 +46,56 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     nothing for ``find_s`` (at least ``wait_s``) wall seconds is reported as not found.
     Joining a mesh of peers can take seconds on a loaded machine, so the two waits are
     separate; and a newly joined peer hears only the peers it is linked to so far, so
-    it also waits until no new agent has appeared for SETTLE_S.
+    it also waits until no new agent has appeared for SETTLE_S. Each message is checked
+    as every receiver checks it (decoded, from its key's owner); the latest valid one per
+    key is kept.
     """
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
-    bus.subscribe(keys.statuses_all(swarm), lambda k, p: inbox.put(("status", p)))
-    bus.subscribe(keys.clock(swarm), lambda k, p: inbox.put(("clock", p)))
-    bus.subscribe(keys.metrics(swarm), lambda k, p: inbox.put(("metrics", p)))
-    bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: inbox.put(("alive", (k, a))))
-    bus.subscribe_liveliness(keys.world_alive(swarm), lambda k, a: inbox.put(("world", a)))
-    deadline = time.monotonic() + max(wait_s, find_s)
+    inbox = Inbox(stop_signals=False)
     alive: set[int] = set()
-    world = heard = False
     statuses: dict[int, AgentStatus] = {}
-    clock = metrics = None
-    settled_at = time.monotonic() + SETTLE_S
+    st: dict = {"world": False, "heard": False, "clock": None, "metrics": None,
+                "settled_at": time.monotonic() + SETTLE_S}
+
+    def heard(key: str, msg: object) -> None:
+        st["heard"] = True
+
+    def on_status(key: str, s: AgentStatus) -> None:
+        statuses[s.src] = s
+        heard(key, s)
+
+    def on_clock(key: str, c: Clock) -> None:
+        st["clock"] = c
+        heard(key, c)
+
+    def on_metrics(key: str, m: Metrics) -> None:
+        st["metrics"] = m
+        heard(key, m)
+
+    def on_alive(key: str, up: bool) -> None:
+        i = keys.agent_id_from_key(key)
+        if i is not None:
+            if up and i not in alive:
+                st["settled_at"] = time.monotonic() + SETTLE_S
+            (alive.add if up else alive.discard)(i)
+
+    def on_world(key: str, up: bool) -> None:
+        st["world"] = bool(up)
+
+    bus.subscribe(keys.statuses_all(swarm), inbox.messages(AgentStatus, on_status))
+    bus.subscribe(keys.clock(swarm), inbox.messages(Clock, on_clock))
+    bus.subscribe(keys.metrics(swarm), inbox.messages(Metrics, on_metrics))
+    bus.subscribe_liveliness(keys.alive_all(swarm), inbox.raw(on_alive))
+    bus.subscribe_liveliness(keys.world_alive(swarm), inbox.raw(on_world))
+    deadline = time.monotonic() + max(wait_s, find_s)
+    queried = False
     while time.monotonic() < deadline:
-        if heard and set(statuses) >= alive and (clock is not None or not world) and \
-                time.monotonic() >= settled_at:
+        if st["heard"] and set(statuses) >= alive and (
+                st["clock"] is not None or not st["world"]) and \
+                time.monotonic() >= st["settled_at"]:
             break
-        try:
-            kind, payload = inbox.get(timeout=0.1)
-        except queue.Empty:
-            continue
-        if kind == "alive":
-            i = keys.agent_id_from_key(payload[0])
-            if i is not None:
-                if payload[1] and i not in alive:
-                    settled_at = time.monotonic() + SETTLE_S
-                (alive.add if payload[1] else alive.discard)(i)
-            continue
-        if kind == "world":
-            world = bool(payload)
-            continue
-        try:
-            if kind == "status":
-                s = codec.decode(payload, AgentStatus)
-                statuses[s.src] = s
-            elif kind == "clock":
-                clock = codec.decode(payload, Clock)
-            else:
-                metrics = codec.decode(payload, Metrics)
-        except codec.DecodeError:
-            continue
-        if not heard:
-            heard = True
+        inbox.drain(timeout_s=0.1)
+        if st["heard"] and not queried:
+            queried = True
             deadline = time.monotonic() + wait_s
             # Declarations have been exchanged now, so a liveliness query finds every
             # token; the subscriber's history alone can arrive after this first message.
@@ -96,9 +103,9 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
                 i = keys.agent_id_from_key(key)
                 if i is not None:
                     alive.add(i)
-    return {"alive": sorted(alive), "world": world,
-            "statuses": {i: s for i, s in statuses.items() if i in alive}, "clock": clock,
-            "metrics": metrics}
+    return {"alive": sorted(alive), "world": st["world"],
+            "statuses": {i: s for i, s in statuses.items() if i in alive},
+            "clock": st["clock"], "metrics": st["metrics"], "rejected": inbox.rejections}
 
 
 def main(args: argparse.Namespace) -> int:
@@ -110,6 +117,7 @@ def main(args: argparse.Namespace) -> int:
     with Bus(opts) as bus:
         info = collect(bus, args.swarm, args.wait)
     alive, statuses, clock = info["alive"], info["statuses"], info["clock"]
+    metrics, own = info["metrics"], info["rejected"]
     if args.json:
         print(json.dumps({
             "swarm": args.swarm, "world": info["world"], "t": clock.t if clock else None,
@@ -119,9 +127,17 @@ def main(args: argparse.Namespace) -> int:
                 "neighbours": list(statuses[i].neighbours), "sent": statuses[i].sent,
                 "received": statuses[i].received, "dropped": statuses[i].dropped,
                 "rejected": statuses[i].rejected,
+                "rejected_by_reason": statuses[i].rejections.reasons(),
+                "rejected_by_source": statuses[i].rejections.sources(),
                 "missed_beacons": statuses[i].missed_beacons,
                 "missed_odometry": statuses[i].missed_odometry,
-                "impairment": statuses[i].impairment.describe()} for i in alive}}, indent=2))
+                "stale_s": statuses[i].stale_s,
+                "impairment": statuses[i].impairment.describe()} for i in alive},
+            "world_rejected": None if metrics is None else {
+                "by_reason": metrics.rejected.reasons(),
+                "by_source": metrics.rejected.sources()},
+            "status_rejected": {"by_reason": own.by_reason, "by_source": own.by_source}},
+            indent=2))
         return 0 if alive or info["world"] else 1
     if not alive and not info["world"]:
         print(f"rdv status: no swarm {args.swarm!r} found (no world, no agents)")
@@ -139,4 +155,8 @@ def main(args: argparse.Namespace) -> int:
         used = ",".join(map(str, s.neighbours)) or "-"
         print(f"  {i:>5} {s.kind:<18} {len(s.table):>5} {used:<12} {s.sent:>7} {s.received:>8} "
               f"{s.dropped:>8} {s.rejected:>8}  {s.impairment.describe()}")
+    for who, counts in (("the world", None if metrics is None else metrics.rejected.reasons()),
+                        ("rdv status", own.by_reason)):
+        if counts:
+            print(f"  {who} refused: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items())))
     return 0

@@ -9,7 +9,11 @@ backlog to fall behind on), keeps the newest per key, decodes only those into a
 :class:`rdv.monitor.swarm_view.SwarmState` and logs one frame on the ``sim_time`` timeline
 through :mod:`rdv.monitor.rerun_log` (batches: one call per entity per frame, whatever the
 number of messages). Metrics (every row is plotted) and liveliness come by callbacks,
-which only enqueue. Per-agent beacon counters are logged at most once per
+which only enqueue on the monitor's typed inbox (:class:`rdv.comms.inbox.Inbox`). For
+each key it keeps the newest *valid* sample (it decodes newest first until one is valid),
+from the key's owner and not stamped more than ``future_s`` after the world clock it
+follows (:class:`rdv.comms.receive.ClockFollower`), so junk cannot hide an agent nor a
+forged stamp pin one or the timeline. Per-agent beacon counters are logged at most once per
 ``--counters-every`` wall seconds per agent; warnings (stale neighbours, rejected
 beacons, missed odometry, isolation, failsafe, restarts) go to each agent's text log as
 they happen.
@@ -20,7 +24,8 @@ Sinks (any combination; default ``--rrd rdv-<swarm>.rrd`` when none is given):
 endpoints such as ``tcp/HOST:PORT`` given to ``--connect`` still go to Zenoh), ``--serve``
 runs a gRPC server in this process and prints its URL (open it with ``rerun URL``).
 
-Bad payloads are counted and logged once per source key; they never stop the monitor.
+Refused samples are counted by reason and source key (in the summary) and logged once per
+key; they never stop the monitor.
 It stops on SIGINT/SIGTERM (up to 1.5 s later, while the world and the agents it sees
 stop too; at once on a second signal or when there are none), when its launcher
 (``rdv up``) dies, after ``--duration`` wall seconds, or (``--exit-with-world``) once
@@ -34,7 +39,6 @@ import argparse
 import json
 import logging
 import math
-import queue
 import resource
 import time
 from collections import deque
@@ -43,16 +47,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rdv.comms import codec, keys
+from rdv.comms import keys
 from rdv.comms.config import ConfigError, field_float
+from rdv.comms.inbox import Inbox
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Metrics, VehicleStatus
-from rdv.comms.proc import (
-    SourceLog,
-    configure_logging,
-    install_stop_signals,
-    parent_alive,
-    parent_pid_from_env,
-)
+from rdv.comms.proc import configure_logging, parent_pid_from_env
+from rdv.comms.receive import ClockFollower, future_bound_s, receive
 from rdv.comms.session import (
     Bus,
     SessionOptions,
@@ -66,10 +66,6 @@ __all__ = ["MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
 
 log = logging.getLogger("rdv.monitor")
 
-_BEACON, _LINKS, _CMD, _STATUS, _METRICS, _CLOCK, _ALIVE, _WORLD, _STOP, _VEHICLE = range(10)
-_TYPES = {_BEACON: Beacon, _LINKS: Links, _CMD: Command, _STATUS: AgentStatus,
-          _METRICS: Metrics, _CLOCK: Clock, _VEHICLE: VehicleStatus}
-_PER_AGENT = (_BEACON, _LINKS, _CMD, _STATUS, _VEHICLE)
 _SIGNAL_GRACE_S = 1.5       # after SIGINT/SIGTERM, while the world and agents stop too
 _KEEP = 100_000              # per-frame figures kept for the summary (hours at 10 Hz)
 
@@ -94,6 +90,7 @@ class MonitorConfig:
     stats_json: Path | None = None
     parent_pid: int | None = None
     air: bool = True
+    future_s: float = future_bound_s(0.1)   # a stamp this far past the world clock: refused
     loiter_radius_m: float | None = None   # aircraft scenarios: their common orbit radius R
 
     def __post_init__(self) -> None:
@@ -142,7 +139,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> MonitorConfig:
-    eps, by_id, timeout, air, radius = 1.0, (), 0.5, True, None
+    eps, by_id, timeout, air, future, radius = 1.0, (), 0.5, True, future_bound_s(0.1), None
     if args.scenario:
         from rdv.scenario import load_scenario
 
@@ -151,6 +148,7 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
         by_id = tuple((a.agent_id, a.params.eps_m) for a in scn.agents)
         timeout = scn.world.command_timeout_s
         air = scn.dim == 3
+        future = scn.future_s
         radius = scn.loiter_radius_m
     # --connect takes both kinds of address: a viewer URL (it has "://") for Rerun, and
     # Zenoh endpoints (tcp/HOST:PORT) for the session.
@@ -172,7 +170,7 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
                          exit_with_world=args.exit_with_world, eps_m=eps, eps_by_id=by_id,
                          command_timeout_s=timeout, counters_every_s=args.counters_every,
                          stats_json=args.stats_json, parent_pid=parent_pid_from_env(),
-                         air=air, loiter_radius_m=radius)
+                         air=air, future_s=future, loiter_radius_m=radius)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -202,11 +200,20 @@ def run(config: MonitorConfig) -> int:
     if config.rrd is not None:
         print(f"rdv monitor: recording swarm {sw!r} to {config.rrd}  (open it with: rerun "
               f"{config.rrd})", flush=True)
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
-    install_stop_signals(inbox, _STOP)
+    inbox = Inbox(config.parent_pid, logger=log)
     st = SwarmState(default_eps_m=config.eps_m, eps_by_id=dict(config.eps_by_id))
     trails = Trails(every_s=config.trail_every_s)
-    bad = SourceLog(log, "bad message")
+    bad = inbox.rejections
+    clock = ClockFollower(config.future_s)
+
+    def reject(key: str, reason: str, detail: str = "") -> None:
+        """Counted and logged once per key, to stderr and the recording's monitor/log."""
+        first = key not in bad.by_source
+        bad(key, reason, detail)
+        if first:
+            out.monitor_text(st.t, "WARN", f"bad message from {key}: {reason} {detail} "
+                                           "(further ones from there are only counted)")
+
     try:
         bus = Bus(config.session)
     except BaseException:
@@ -224,103 +231,96 @@ def run(config: MonitorConfig) -> int:
     wall0 = time.monotonic()
     cpu0 = _cpu_s()
     stop = None
+    metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
+    world = {"seen": False, "up": False}
+
+    def on_metrics(key: str, m: Metrics) -> None:
+        if clock.ahead(m.t):
+            reject(key, "future", f"metrics stamped t = {m.t:g} s")
+        elif not metrics_rows or m.t > metrics_rows[-1].t:
+            metrics_rows.append(m)
+
+    def on_alive(key: str, alive: bool) -> None:
+        i = keys.agent_id_from_key(key)
+        if i is not None:
+            st.on_alive(i, bool(alive))
+            if not alive:
+                out.agent_text(st.t, i, "INFO", "left the swarm (liveliness token gone)")
+
+    def on_world(key: str, alive: bool) -> None:
+        world["up"] = bool(alive)
+        world["seen"] = world["seen"] or world["up"]
+        out.monitor_text(st.t, "INFO", f"world {'up' if alive else 'gone'}")
+
     try:
-        put = inbox.put
         # High-rate keys are pulled once per frame from buffers inside Zenoh (the newest
         # samples kept): no Python on Zenoh's threads for them, no backlog to fall behind
-        # on. Metrics (every row is plotted) and liveliness come by callback.
+        # on. Metrics (every row is plotted) and liveliness come through the inbox.
         cap = config.buffer
-        pulls = [(_BEACON, bus.subscribe_newest(keys.beacons_all(sw), cap)),
-                 (_LINKS, bus.subscribe_newest(keys.links_all(sw), cap)),
-                 (_CMD, bus.subscribe_newest(keys.cmds_all(sw), cap)),
-                 (_STATUS, bus.subscribe_newest(keys.statuses_all(sw), cap)),
-                 (_CLOCK, bus.subscribe_newest(keys.clock(sw), 64)),
-                 (_VEHICLE, bus.subscribe_newest(keys.vehicles_all(sw), cap))]
+        pulls = [(cls, bus.subscribe_newest(k, cap)) for cls, k in (
+            (Beacon, keys.beacons_all(sw)), (Links, keys.links_all(sw)),
+            (Command, keys.cmds_all(sw)), (AgentStatus, keys.statuses_all(sw)),
+            (VehicleStatus, keys.vehicles_all(sw)))]
         vehicles: dict[int, VehicleStatus] = {}
-        bus.subscribe(keys.metrics(sw), lambda k, p: put((_METRICS, k, p)))
-        bus.subscribe_liveliness(keys.alive_all(sw), lambda k, a: put((_ALIVE, k, a)))
-        bus.subscribe_liveliness(keys.world_alive(sw), lambda k, a: put((_WORLD, k, a)))
+        clock_pull = bus.subscribe_newest(keys.clock(sw), 64)
+        bus.subscribe(keys.metrics(sw), inbox.messages(Metrics, on_metrics, reject))
+        bus.subscribe_liveliness(keys.alive_all(sw), inbox.raw(on_alive))
+        bus.subscribe_liveliness(keys.world_alive(sw), inbox.raw(on_world))
         log.info("watching swarm %r (%s, %g Hz frames)", sw, config.session.mode, config.hz)
-        metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
-        metrics_t = -1.0
         imp_logged: dict[str, tuple[float, float]] = {}
         imp_due = 0.0
         counters_due: dict[int, float] = {}
         counters_seq: dict[int, int] = {}
-        world_seen = world_up = False
         world_gone_at: float | None = None
         signalled: tuple[str, float] | None = None
         alive_logged = -1
         next_frame = time.monotonic() + period
-        next_parent = time.monotonic() + 1.0
         while stop is None:
-            timeout = max(0.0, next_frame - time.monotonic())
-            try:
-                item = inbox.get(timeout=timeout)
-            except queue.Empty:
-                item = None
-            while item is not None:
-                tag, key, payload = item
-                if tag == _STOP:
-                    if signalled is not None or not (world_up or st.alive_count()):
-                        stop = key                 # a second signal, or nothing to wait for
-                    else:
-                        signalled = (key, time.monotonic())
-                elif tag == _ALIVE:
-                    i = keys.agent_id_from_key(key)
-                    if i is not None:
-                        st.on_alive(i, bool(payload))
-                        if not payload:
-                            out.agent_text(st.t, i, "INFO", "left the swarm (liveliness "
-                                                            "token gone)")
-                elif tag == _WORLD:
-                    world_up = bool(payload)
-                    world_seen = world_seen or world_up
-                    out.monitor_text(st.t, "INFO", f"world {'up' if world_up else 'gone'}")
-                elif tag == _METRICS:
-                    n_msgs += 1
-                    msg = _decode(tag, key, payload, bad, out, st.t)
-                    if msg is not None and msg.t > metrics_t:
-                        metrics_rows.append(msg)
-                        metrics_t = msg.t
-                try:
-                    item = inbox.get_nowait()
-                except queue.Empty:
-                    item = None
+            n_msgs += inbox.drain(timeout_s=max(0.0, next_frame - time.monotonic()))
+            if inbox.stop_requests and signalled is None:
+                signalled = (inbox.stop_reason or "", time.monotonic())
+            if signalled is not None and (inbox.stop_requests > 1 or not (
+                    world["up"] or st.alive_count())):
+                stop = signalled[0]            # a second signal, or nothing to wait for
             now = time.monotonic()
             if now < next_frame and stop is None:
                 continue
             # ---- one frame
             c0 = time.process_time()
-            newest: dict[str, tuple[int, bytes]] = {}
-            for tag, pull in pulls:
+            for key, payload in clock_pull.drain():
+                n_msgs += 1
+                c = receive(key, payload, Clock, reject)
+                if c is not None and not clock.offer(c.t):
+                    reject(key, "future", f"clock stamped t = {c.t:g} s")
+            if clock.t is not None:
+                st.on_clock(clock.t)
+            by_key: dict[str, tuple[type, list[bytes]]] = {}
+            for cls, pull in pulls:
                 for key, payload in pull.drain():
                     n_msgs += 1
-                    newest[key] = (tag, payload)     # decimation: the newest per key only
+                    by_key.setdefault(key, (cls, []))[1].append(payload)
             got_ns = time.time_ns()
-            for key, (tag, payload) in newest.items():
-                msg = _decode(tag, key, payload, bad, out, st.t)
+            for key, (cls, payloads) in by_key.items():
+                msg = _newest_valid(key, cls, payloads, reject, clock)
                 if msg is None:
                     continue
-                if tag == _BEACON:
+                if type(msg) is Beacon:
                     st.on_beacon(msg)
                     if msg.wall_ns:
                         lags_ms.append((got_ns - msg.wall_ns) / 1e6)
-                elif tag == _LINKS:
+                elif type(msg) is Links:
                     st.on_links(msg)
-                elif tag == _CMD:
+                elif type(msg) is Command:
                     if st.on_command(msg):
                         out.agent_text(st.t, msg.src, "INFO", "commanding again (failsafe "
                                                               "over)")
-                elif tag == _STATUS:
-                    for level, text in st.on_status(msg):
-                        out.agent_text(msg.t, msg.src, level, text)
-                elif tag == _CLOCK:
-                    st.on_clock(msg.t)
-                elif tag == _VEHICLE:
+                elif type(msg) is VehicleStatus:
                     held = vehicles.get(msg.src)
                     if held is None or (msg.t, msg.seq) >= (held.t, held.seq) or msg.final:
                         vehicles[msg.src] = msg
+                else:
+                    for level, text in st.on_status(msg):
+                        out.agent_text(msg.t, msg.src, level, text)
             f = st.frame()
             if len(f):
                 out.frame(f, trails)
@@ -362,21 +362,19 @@ def run(config: MonitorConfig) -> int:
                 next_frame = now + period
             if config.duration_s is not None and now - wall0 >= config.duration_s:
                 stop = "duration"
-            if signalled is not None and (not (world_up or st.alive_count()) or
+            if signalled is not None and (not (world["up"] or st.alive_count()) or
                                           now - signalled[1] > _SIGNAL_GRACE_S):
                 # stopped by a signal: a short grace while the swarm stops with it (rdv up
                 # signals everyone at once), for the agents' final statuses and departures
                 stop = signalled[0]
-            if config.exit_with_world and world_seen and not world_up:
+            if config.exit_with_world and world["seen"] and not world["up"]:
                 # a short grace for the agents' final statuses and departures
                 if world_gone_at is None:
                     world_gone_at = now
                 if st.alive_count() == 0 or now - world_gone_at > 3.0:
                     stop = "world gone"
-            if now >= next_parent:
-                next_parent = now + 1.0
-                if not parent_alive(config.parent_pid):
-                    stop = "launcher gone"
+            if inbox.stop_reason == "parent exited":
+                stop = "launcher gone"
         # the latest counters of every agent, whatever the throttle
         _counters(st, out, counters_due, counters_seq, math.inf, 0.0)
     finally:
@@ -387,7 +385,8 @@ def run(config: MonitorConfig) -> int:
     stats = {
         "swarm": sw, "stop": stop, "wall_s": wall, "cpu_s": cpu,
         "cpu_fraction": cpu / wall if wall > 0 else 0.0, "frames": frames,
-        "messages": n_msgs, "bad_messages": bad.total, "agents_seen": len(st.agents),
+        "messages": n_msgs, "bad_messages": bad.total, "rejected": bad.by_reason,
+        "rejected_by_source": bad.by_source, "agents_seen": len(st.agents),
         "frames_behind": behind,
         # lags: per frame the median (p99) of the beacons taken since the previous frame,
         # then the median of those over frames; first/last quarter of the run likewise
@@ -429,23 +428,16 @@ def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int], n
         seq[a.agent_id] = s.seq
 
 
-def _decode(tag: int, key: str, payload: bytes, bad: SourceLog, out=None, t: float = 0.0):
-    """The message, or None if it is not valid: counted, and logged once per key (to
-    stderr, and to the recording's ``monitor/log`` when ``out`` is given)."""
-    try:
-        msg = codec.decode(payload, _TYPES[tag])
-    except codec.DecodeError as err:
-        _bad(bad, key, str(err), out, t)
-        return None
-    if tag in _PER_AGENT and keys.agent_id_from_key(key) != msg.src:
-        _bad(bad, key, f"sender {msg.src} does not match the key", out, t)
-        return None
-    return msg
-
-
-def _bad(bad: SourceLog, key: str, detail: str, out, t: float) -> None:
-    first = key not in bad.counts
-    bad(key, detail)
-    if first and out is not None:
-        out.monitor_text(t, "WARN", f"bad message from {key}: {detail} (further ones from "
-                                    "there are only counted)")
+def _newest_valid(key: str, cls: type, payloads: list[bytes], reject, clock: ClockFollower):
+    """The newest valid ``cls`` among one key's samples (newest first: older ones behind a
+    valid one are superseded unread), refusing those from another sender or stamped more
+    than the clock's bound ahead of it."""
+    for payload in reversed(payloads):
+        msg = receive(key, payload, cls, reject)
+        if msg is None:
+            continue
+        if clock.ahead(msg.t):
+            reject(key, "future", f"stamped t = {msg.t:g} s")
+            continue
+        return msg
+    return None

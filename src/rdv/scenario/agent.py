@@ -8,6 +8,7 @@ from typing import Any
 
 from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.impairment import ImpairmentConfig
+from rdv.comms.receive import future_bound_s
 from rdv.kinds import KINDS
 
 __all__ = ["AgentParams"]
@@ -22,10 +23,12 @@ class AgentParams:
     eps_m, L, gains   ε, L and a_ij of eq. 4 (gains: one value, or one per rank 1..L).
     rate_hz           beacon rate (rdv agent --rate).
     control_rate_hz   guidance + command rate; None means the beacon rate. Must be ≥ it.
-    stale_s           a table entry older than this (sim time) is dropped.
+    stale_s           a table entry whose beacon arrived longer ago than this (sim time)
+                      is dropped.
     status_rate_hz    status messages per sim second.
-    max_future_s      beacons stamped further than this ahead of the agent's clock are
-                      absurd and rejected.
+    max_future_s      messages stamped further than this ahead of the agent's clocks are
+                      refused (``future``); None: :func:`rdv.comms.receive.future_bound_s`
+                      of the control period (the scenario passes its world clock rate).
     control           the kind's control table (see rdv.kinds).
     impairment        the receive-path impairment at start (the scenario's).
     phase_s           the agent acts (guidance, command, beacon) at t = phase_s + k·T,
@@ -44,7 +47,7 @@ class AgentParams:
     control_rate_hz: float | None = None
     stale_s: float = 2.0
     status_rate_hz: float = 2.0
-    max_future_s: float = 5.0
+    max_future_s: float | None = None
     control: tuple[tuple[str, Any], ...] = ()
     impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
     phase_s: float | None = None
@@ -67,7 +70,8 @@ class AgentParams:
                         max_value=1000.0)
         field_float(self.stale_s, "stale", min_value=0.0, min_exclusive=True)
         field_float(self.status_rate_hz, "status_rate", min_value=0.0, min_exclusive=True)
-        field_float(self.max_future_s, "max_future", min_value=0.0)
+        if self.max_future_s is not None:
+            field_float(self.max_future_s, "max_future", min_value=0.0, min_exclusive=True)
         if not isinstance(self.impairment, ImpairmentConfig):
             raise ConfigError("impairment", "must be an ImpairmentConfig")
         KINDS[self.kind].control_params(dict(self.control))
@@ -89,3 +93,10 @@ class AgentParams:
     @property
     def beacon_period_s(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def future_s(self) -> float:
+        """How far ahead of the agent's clocks a stamp may be (sim s)."""
+        if self.max_future_s is not None:
+            return self.max_future_s
+        return future_bound_s(self.control_period_s)

@@ -79,6 +79,7 @@ common centre (rdv.math.metrics.orbit_convergence), held for ``hold``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import tomllib
@@ -90,8 +91,9 @@ from typing import Any
 import numpy as np
 
 from rdv.comms.config import ConfigError, field_float, field_int, geodetic_origin
-from rdv.comms.impairment import GilbertElliott, ImpairmentConfig
+from rdv.comms.impairment import GilbertElliott, ImpairmentConfig, stale_time_warning
 from rdv.comms.messages import MAX_ABS_POSITION_M
+from rdv.comms.receive import future_bound_s
 from rdv.kinds import KINDS, InitialPose
 from rdv.kinds.fixed_wing import VEHICLE_BACKENDS, VehicleSpec
 from rdv.math.geodesy import GeodeticPoint
@@ -152,6 +154,7 @@ class Scenario:
     impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
     description: str = ""
     geodetic_origin: GeodeticPoint | None = None
+    warnings: tuple[str, ...] = ()     # one line each: what the scenario may not carry
 
     @property
     def vehicle_agents(self) -> tuple[AgentSpec, ...]:
@@ -178,6 +181,13 @@ class Scenario:
     @property
     def ids(self) -> tuple[int, ...]:
         return tuple(a.agent_id for a in self.agents)
+
+    @property
+    def future_s(self) -> float:
+        """How far after the clock it follows an observer (``rdv up``, the monitor) lets a
+        stamp be: the agents' bound (:func:`rdv.comms.receive.future_bound_s`), the
+        largest of them."""
+        return max(a.params.future_s for a in self.agents)
 
     @property
     def metrics_eps_m(self) -> float:
@@ -474,6 +484,8 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     for where, fields_, pose, join_at in raw:
         try:
             params = AgentParams(**fields_, impairment=impairment)
+            params = dataclasses.replace(params, max_future_s=future_bound_s(
+                params.control_period_s, 1.0 / world.clock_rate_hz))
         except ConfigError as err:
             raise ConfigError(f"{where}.{err.field}", str(err).split(": ", 1)[-1],
                               source) from None
@@ -492,7 +504,24 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
                           f"computed with it); got {radii}", source)
     return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
                     convergence=conv, impairment=impairment,
-                    description=top.get("description", _string, ""), geodetic_origin=origin)
+                    description=top.get("description", _string, ""), geodetic_origin=origin,
+                    warnings=_stale_warnings(agents, source))
+
+
+def _stale_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
+    """One line per distinct way the agents' stale times cannot carry the impairment."""
+    by_text: dict[str, list[int]] = {}
+    for a in agents:
+        p = a.params
+        text = stale_time_warning(p.stale_s, p.beacon_period_s, p.impairment)
+        if text is not None:
+            by_text.setdefault(text, []).append(a.agent_id)
+    return tuple(f"{source}: agents {_id_ranges(ids)}: {text}" for text, ids in by_text.items())
+
+
+def _id_ranges(ids: list[int]) -> str:
+    ids = sorted(ids)
+    return ",".join(map(str, ids)) if len(ids) <= 6 else f"{ids[0]}..{ids[-1]} ({len(ids)})"
 
 
 def _vehicle_spec(where: str, params: AgentParams, pose: InitialPose, dim: int,

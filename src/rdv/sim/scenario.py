@@ -16,8 +16,9 @@ lockstep timeouts), which cannot change its outcome and are not listed.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Any
+
+import msgspec
 
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentConfig
@@ -76,7 +77,7 @@ def _one_setting(scn: Scenario) -> AgentSpec:
 
 def _left_out(scn: Scenario, config: SimConfig) -> list[str]:
     out = []
-    if replace(scn.impairment, seed=0) != ImpairmentConfig():
+    if msgspec.structs.replace(scn.impairment, seed=0) != ImpairmentConfig():
         imp = scn.impairment
         parts = [f"loss {imp.loss:g}" if imp.loss else "",
                  "bursty loss" if imp.ge is not None else "",

@@ -232,17 +232,23 @@ class WorldCore:
         self.started = True
 
     # ------------------------------------------------------------------ commands
-    def set_command(self, cmd: Command) -> str | None:
-        """Store a validated command. Returns an error string if it does not fit."""
+    def set_command(self, cmd: Command) -> tuple[str, str] | None:
+        """Store a validated command. Returns (reason, description) if it is refused:
+        ``body`` (its agent has no body), ``kind``, ``field`` (wrong width), or ``future``:
+        stamped after the world's own time (an agent answers odometry the world sent, so
+        no genuine command is; one step of slack), which would otherwise make every later
+        genuine command look old and pin the body."""
         kind = self.kind_of.get(cmd.src)
         if kind is None:
-            return f"command from agent {cmd.src}, which has no body"
+            return "body", f"command from agent {cmd.src}, which has no body"
         if cmd.kind != kind:
-            return f"command of kind {cmd.kind!r} for a {kind} body"
+            return "kind", f"command of kind {cmd.kind!r} for a {kind} body"
         g = self.groups[kind]
         width = g.kind.command_size(self.p.dim)
         if len(cmd.u) != width:
-            return f"command has {len(cmd.u)} values, a {kind} takes {width}"
+            return "field", f"command has {len(cmd.u)} values, a {kind} takes {width}"
+        if cmd.t > self.t + self.p.dt_s + 1e-9:
+            return "future", f"command stamped t = {cmd.t:g} s at t = {self.t:g} s"
         r = g.row(cmd.src)
         if cmd.t < g.cmd_t[r]:
             return None                                  # an older one, reordered

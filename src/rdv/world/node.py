@@ -4,15 +4,20 @@
 
 1. drain the inbox (liveliness: bodies appear and vanish with their agents; commands;
    netem changes, which it remembers and replays to agents that join later);
-2. publish the odometry :meth:`WorldCore.odometry_due` names;
+2. publish the clock (at its rate, before the odometry of the same tick, so that agents
+   have the world's time to check the odometry against) and the odometry
+   :meth:`WorldCore.odometry_due` names;
 3. **speed K > 0**: wait for the tick's wall-clock deadline (K sim s per wall s);
    **speed 0 (lockstep)**: wait until every body due at this tick has its command for
    this tick, and every scenario join due by now has appeared, each with a wall-clock
    deadline (then it steps without them and logs it once);
-4. publish the clock and the metrics at their rates; step.
+4. publish the metrics at their rate; step.
 
 Before the first step the clock holds at 0 until the start quorum of bodies is present.
-Bad commands are counted and logged once per source key, never raised.
+Refused messages (undecodable, not from their key's owner, a command stamped ahead of the
+world's time, for a body it does not have, ...) are counted by reason and source key,
+logged once per key, never raised, and published in every Metrics message (``rejected``)
+for ``rdv up`` and ``rdv status`` to show.
 """
 
 from __future__ import annotations
@@ -20,7 +25,6 @@ from __future__ import annotations
 import collections
 import logging
 import os
-import queue
 import time
 from dataclasses import dataclass, field
 
@@ -28,8 +32,8 @@ from rdv.comms import codec, keys
 from rdv.comms.clock import Pacer
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentUpdate
+from rdv.comms.inbox import Inbox
 from rdv.comms.messages import WORLD_ID, Clock, Command, Metrics, Netem, Odometry
-from rdv.comms.proc import SourceLog, install_stop_signals, parent_alive
 from rdv.comms.session import CONTROL, Bus, SessionOptions
 from rdv.world.core import WorldCore, WorldParams
 
@@ -37,7 +41,6 @@ __all__ = ["NetemMemory", "WorldConfig", "run"]
 
 log = logging.getLogger("rdv.world")
 
-_CMD, _ALIVE, _NETEM, _STOP = range(4)
 _REPUBLISH_WALL_S = 0.2
 
 
@@ -89,7 +92,7 @@ class NetemMemory:
 
 
 class _World:
-    def __init__(self, config: WorldConfig, bus: Bus, inbox: queue.SimpleQueue) -> None:
+    def __init__(self, config: WorldConfig, bus: Bus, inbox: Inbox) -> None:
         self.config = config
         self.p = config.params
         self.core = WorldCore(self.p)
@@ -105,57 +108,43 @@ class _World:
         self.pub_netem = bus.publisher(keys.netem_replay(swarm), CONTROL)
         self.seq = {"clock": 0, "metrics": 0, "netem": 0}
         self.netem = NetemMemory()
-        self.bad_cmd = SourceLog(log, "bad command")
+        self.rejections = inbox.rejections
         self.once: set[str] = set()
-        self.stop_reason: str | None = None
         self.clock_samples: collections.deque[tuple[float, float]] = collections.deque()
 
     # ------------------------------------------------------------------ inbox
+    @property
+    def stop_reason(self) -> str | None:
+        return self.inbox.stop_reason
+
     def drain(self, timeout: float | None = None) -> None:
         """Handle queued messages; block up to ``timeout`` wall seconds for the first."""
-        try:
-            item = self.inbox.get(timeout=timeout) if timeout else self.inbox.get_nowait()
-        except queue.Empty:
-            return
-        while True:
-            self.handle(*item)
-            try:
-                item = self.inbox.get_nowait()
-            except queue.Empty:
-                return
+        self.inbox.drain(timeout_s=timeout or 0.0)
 
-    def handle(self, kind: int, key: str, payload: object) -> None:
-        if kind == _CMD:
-            try:
-                cmd = codec.decode(payload, Command)
-                if keys.agent_id_from_key(key) != cmd.src:
-                    raise codec.DecodeError("field", "sender id does not match the key", "src")
-            except codec.DecodeError as err:
-                self.bad_cmd(key, str(err))
-                return
-            err_text = self.core.set_command(cmd)
-            if err_text:
-                self.bad_cmd(key, err_text)
-        elif kind == _ALIVE:
-            agent_id = keys.agent_id_from_key(key)
-            if agent_id is None:
-                return
-            if payload:
-                self.on_join(agent_id)
-            elif self.core.remove_body(agent_id):
-                self.odom_sent.pop(agent_id, None)   # a body back at this tick is new
-                log.info("t=%.2f s: agent %d left; body removed (%d present)", self.core.t,
-                         agent_id, len(self.core.kind_of))
-        elif kind == _NETEM:
-            try:
-                msg = codec.decode(payload, Netem)
-            except codec.DecodeError as err:
-                self.log_once(f"netem:{key}", f"bad netem on {key}: {err}")
-                return
-            if msg.src != WORLD_ID:
-                self.netem.record(msg)
-        elif kind == _STOP:
-            self.stop_reason = key
+    def subscribe(self) -> None:
+        bus, inbox, swarm = self.bus, self.inbox, self.swarm
+        bus.subscribe(keys.cmds_all(swarm), inbox.messages(Command, self.on_command))
+        bus.subscribe(keys.netem(swarm), inbox.messages(Netem, self.on_netem))
+        bus.subscribe_liveliness(keys.alive_all(swarm), inbox.raw(self.on_alive))
+
+    def on_command(self, key: str, cmd: Command) -> None:
+        refused = self.core.set_command(cmd)
+        if refused is not None:
+            self.rejections(key, *refused)
+
+    def on_netem(self, key: str, msg: Netem) -> None:
+        self.netem.record(msg)
+
+    def on_alive(self, key: str, alive: bool) -> None:
+        agent_id = keys.agent_id_from_key(key)
+        if agent_id is None:
+            return
+        if alive:
+            self.on_join(agent_id)
+        elif self.core.remove_body(agent_id):
+            self.odom_sent.pop(agent_id, None)   # a body back at this tick is new
+            log.info("t=%.2f s: agent %d left; body removed (%d present)", self.core.t,
+                     agent_id, len(self.core.kind_of))
 
     def on_join(self, agent_id: int) -> None:
         if agent_id in self.p.bodiless_ids:     # an aircraft: it flies its own vehicle
@@ -245,7 +234,8 @@ class _World:
             src=WORLD_ID, seq=self._next("metrics"), t=self.core.t, alive=len(mt["ids"]),
             ids=tuple(mt["ids"]), positions=tuple(map(tuple, mt["positions"].tolist())),
             travelled=tuple(mt["travelled"].tolist()), diameter=float(mt["diameter"]),
-            dxm=float(mt["dxm"]), eps=self.p.metrics_eps_m)))
+            dxm=float(mt["dxm"]), eps=self.p.metrics_eps_m,
+            rejected=self.rejections.counts())))
 
     def _next(self, stream: str) -> int:
         n = self.seq[stream]
@@ -253,10 +243,6 @@ class _World:
         return n
 
     # ------------------------------------------------------------------ waiting
-    def check_parent(self) -> None:
-        if not parent_alive(self.config.parent_pid):
-            self.stop_reason = "parent exited"
-
     def wait_start(self) -> None:
         """Hold the clock at 0 until the start quorum is present (wall deadline)."""
         core = self.core
@@ -275,7 +261,6 @@ class _World:
                 core.start_anyway()
                 break
             self.drain(timeout=min(0.5, deadline - now))
-            self.check_parent()
 
     def lockstep_wait(self) -> None:
         core = self.core
@@ -301,14 +286,15 @@ class _World:
                             core.t, joins)
                 core.give_up_joins(joins)
             if now >= republish and waiting:
-                # Odometry sent before the agent's subscription reached us is lost: resend.
+                # Odometry sent before the agent's subscription reached us is lost: resend
+                # it, after the clock it is checked against (which may be lost likewise).
+                self.publish_clock()
                 self.publish_odometry(resend_to=set(waiting))
                 republish = now + _REPUBLISH_WALL_S
             ends = [republish if waiting else join_deadline, join_deadline]
             if waiting:
                 ends.append(cmd_deadline)
             self.drain(timeout=max(1e-4, min(ends) - now))
-            self.check_parent()
             self.publish_odometry()     # only bodies that joined meanwhile get one
             waiting = core.waiting_for()
             joins = core.joins_pending()
@@ -319,7 +305,7 @@ class _World:
         self.drain()
         self.wait_start()
         pacer = Pacer(p.speed, p.dt_s, time.monotonic(), core.tick) if p.speed > 0 else None
-        next_parent = time.monotonic() + 1.0
+        clock_tick = -1
         while self.stop_reason is None:
             self.drain()
             if pacer is not None:
@@ -328,26 +314,22 @@ class _World:
                 while (rem := pacer.deadline(core.tick) - time.monotonic()) > 0 and \
                         self.stop_reason is None:
                     self.drain(timeout=rem)
+            if core.tick % core.clock_every == 0 and core.tick != clock_tick:
+                self.publish_clock()
+                clock_tick = core.tick
             self.publish_odometry()
             if pacer is None:
                 self.lockstep_wait()
                 if not core.kind_of and not core.joins_pending():
                     # Lockstep with nobody to wait for: the clock holds (nothing to run).
                     self.drain(timeout=0.5)
-                    self.check_parent()
                     continue
-            if core.tick % core.clock_every == 0:
-                self.publish_clock()
             if core.tick % core.metrics_every == 0:
                 self.publish_metrics()
             if p.max_time_s is not None and core.t >= p.max_time_s - 1e-9:
-                self.stop_reason = f"max time {p.max_time_s:g} s reached"
+                self.inbox.stop_reason = f"max time {p.max_time_s:g} s reached"
                 break
             core.step()
-            now = time.monotonic()
-            if now >= next_parent:
-                next_parent = now + 1.0
-                self.check_parent()
         if pacer is not None and pacer.slips:
             log.info("the clock slipped %d times (fell > %.2f s behind speed %g)", pacer.slips,
                      pacer.max_lag_s, p.speed)
@@ -355,16 +337,12 @@ class _World:
 
 def run(config: WorldConfig) -> int:
     """Run the world until stopped (signal, parent exit, or max_time). Returns 0."""
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
-    install_stop_signals(inbox, _STOP)
+    inbox = Inbox(config.parent_pid, logger=log)
     bus = Bus(config.session)
     try:
         w = _World(config, bus, inbox)
-        put = inbox.put
+        w.subscribe()
         swarm = config.swarm
-        bus.subscribe(keys.cmds_all(swarm), lambda k, pl: put((_CMD, k, pl)))
-        bus.subscribe(keys.netem(swarm), lambda k, pl: put((_NETEM, k, pl)))
-        bus.subscribe_liveliness(keys.alive_all(swarm), lambda k, a: put((_ALIVE, k, a)))
         bus.declare_token(keys.world_alive(swarm))
         p = config.params
         log.info("world up: swarm %r, %d scenario bodies, dt %g s, speed %s, zid %s", swarm,

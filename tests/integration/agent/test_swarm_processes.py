@@ -102,7 +102,8 @@ def test_garbage_and_nan_beacons_are_counted_and_change_nothing(env):
 
     payloads = [b"", b"\xff\x00garbage", msgpack.packb([1, 2, 3]), os.urandom(64),
                 variant(position=[math.nan, 0.0]), variant(velocity=[math.inf, 0.0]),
-                variant(v=99), variant(T="odom"), variant(position=[1e15, 0.0]),
+                variant(T="beacon/99"), variant(T="odom/2"), variant(position=[1e15, 0.0]),
+                variant(kind=[1]),                    # unhashable: once a TypeError
                 variant(src=5),                       # sender does not match the key
                 variant(position=[1.0, 2.0, 3.0, 4.0], velocity=[0.0] * 4)]
     sources = [keys.beacon(obs.swarm, 99), keys.beacon(obs.swarm, 2)]   # 2 is a real agent
@@ -117,10 +118,15 @@ def test_garbage_and_nan_beacons_are_counted_and_change_nothing(env):
     m = obs.wait_for(lambda: obs.converged(DELTA, 6), 120, "convergence", procs)
     assert m.alive == 6
     for i in range(6):
-        assert obs.statuses[i][-1].rejected == n_bad           # counted, every one, exactly
+        last = obs.statuses[i][-1]
+        assert last.rejected == n_bad                          # counted, every one, exactly
+        reasons = last.rejections.reasons()
+        assert set(reasons) == {"malformed", "nonfinite", "version", "type", "absurd", "src",
+                                "field"}, reasons
+        assert last.rejections.sources() == {key: n_bad // 2 for key in sources}
         log = procs.log(f"agent{i}")
         for key in sources:                                     # logged once per source
-            assert log.count(f"bad beacon from {key}:") == 1, log[-2000:]
+            assert log.count(f"bad message from {key}:") == 1, log[-2000:]
     procs.check_running()                                       # nothing crashed
 
 

@@ -216,7 +216,8 @@ def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_pat
     assert s["agents_seen"] >= 1
     for key in (keys.beacon(swarm, 4), keys.beacon(swarm, 5), keys.links(swarm, 3)):
         assert log.count(f"bad message from {key}:") == 1, log
-    assert "does not match the key" in log
+    assert "is not the owner of the key" in log
+    assert s["rejected"].get("src", 0) >= 1 and s["rejected"].get("malformed", 0) >= 1, s
     verify(tmp_path / "b.rrd")
     from rdv.monitor.rerun_log import read_recording
 

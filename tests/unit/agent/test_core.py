@@ -13,7 +13,7 @@ from rdv.agent.core import AgentCore, sequence_gap
 from rdv.agent.node import put_message
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentConfig, ImpairmentUpdate
-from rdv.comms.messages import TOOL_ID, WORLD_ID, Beacon, Netem, Odometry
+from rdv.comms.messages import TOOL_ID, WORLD_ID, Beacon, Clock, Netem, Odometry
 from rdv.math.guidance import guidance_and_neighbours
 from rdv.scenario import AgentParams
 
@@ -110,8 +110,11 @@ def test_absurd_beacons_are_rejected_not_raised():
                        velocity=(0.0, 0.0, 0.0), heading=None, wall_ns=0)
     assert core.receive_beacon(wrong_dim) == "rejected"
     assert core.receive_beacon(beacon(2, 1e6, (1.0, 1.0))) == "rejected"   # far future
-    core.reject()
+    core.reject("rdv/s/agent/4/beacon", "malformed")
     assert core.rejected == 3 and len(core.table) == 0
+    counts = core.status().rejections
+    assert counts.reasons() == {"dimension": 1, "future": 1, "malformed": 1}
+    assert counts.sources() == {"agent 1": 1, "agent 2": 1, "rdv/s/agent/4/beacon": 1}
     assert core.on_odometry(odom(0.1)).command.u == (0.0, 0.0)
 
 
@@ -319,3 +322,56 @@ def test_a_message_that_cannot_be_encoded_is_skipped_and_described_once():
     assert not put_message(pub, core.status(), faults)
     assert len(pub.payloads) == 1 and len(faults) == 1
     assert faults[0].startswith("cannot publish a status message")
+
+
+def clock(t):
+    return Clock(src=WORLD_ID, seq=round(t * 10), t=t, tick=round(t * 100), dt=0.01,
+                 speed=0.0, rate=1.0, wall_ns=0)
+
+
+def test_a_stamp_far_ahead_cannot_pin_the_agent():
+    """One odometry or beacon stamped t = 1e9 would make every later genuine one look
+    old; it is refused against the world clock, and changes nothing."""
+    core = AgentCore(AgentParams(agent_id=0))          # future_s = 1 s at 10 Hz
+    assert core.p.future_s == 1.0
+    assert core.on_clock(clock(5.0))
+    assert core.on_odometry(odom(1e9, (50.0, 50.0)), key="k").command is None
+    assert core.on_odometry(odom(5.0, (1.0, 0.0))).command is not None
+    assert core.now == 5.0 and core.odom.position == (1.0, 0.0)
+    assert core.receive_beacon(beacon(1, 1e9, (9.0, 9.0), seq=10**9)) == "rejected"
+    assert core.receive_beacon(beacon(1, 5.0, (2.0, 0.0), seq=3)) == "new"
+    assert core.missed_beacons == 0                   # the forged seq touched nothing
+    assert core.on_odometry(odom(5.1, (1.0, 0.0))).command.u == pytest.approx((1.0, 0.0))
+    assert not core.on_clock(clock(1e9))              # a clock too: refused, and counted
+    assert core.world_clock.t == 5.0
+    assert core.rejections.by_reason == {"future": 3}
+
+
+def test_a_forged_first_odometry_is_given_up_once_the_world_clock_is_heard():
+    core = AgentCore(AgentParams(agent_id=0))
+    core.on_odometry(odom(1e6, (50.0, 50.0)))          # no clock yet: taken as it came
+    core.on_clock(clock(0.2))
+    out = core.on_odometry(odom(0.2, (1.0, 1.0)))      # older, but the world says 0.2
+    assert out.command is not None and core.now == 0.2
+    assert core.on_odometry(odom(0.3, (1.0, 1.0))).command is not None
+
+
+def test_a_two_second_delay_is_carried_by_a_two_second_stale_time():
+    """Figs. 26-27: a 2 s delay with stale = 2 s. Staleness counts from the arrival, so
+    the delayed neighbour stays in the table and the guidance uses its delayed position."""
+    core = AgentCore(AgentParams(agent_id=0, stale_s=2.0,
+                                 impairment=ImpairmentConfig(delay_s=2.0)))
+    seen = []
+    for k in range(60):
+        t = round(0.1 * k, 2)
+        core.on_clock(clock(t))
+        core.receive_beacon(beacon(1, t, (10.0 + t, 0.0), seq=k))
+        out = core.on_odometry(odom(t))
+        seen.append(out.links.neighbours if out.links else None)
+    assert seen[:20] == [()] * 20                      # nothing has arrived before 2 s
+    assert all(n == (1,) for n in seen[21:]), seen
+    assert core.expired == 0
+    held = core.table.get(1)
+    assert held.t == pytest.approx(core.now - 2.0)     # the delayed position is used
+    # at t = 6 the position it sent at t = 4
+    assert core.on_odometry(odom(6.0)).command.u == pytest.approx((10.0 + 4.0, 0.0))

@@ -38,6 +38,22 @@ def test_staleness_is_in_sim_time():
     assert tab.expire(100.0) == [2]
 
 
+def test_staleness_counts_from_the_arrival_not_the_stamp():
+    """A beacon delayed by 2 s (the paper's delayed case) is news until stale_s after it
+    arrived: delay is not death."""
+    tab = NeighbourTable(0, stale_s=1.0)
+    assert tab.offer(b(1, 5.0, pos=(1.0, 0.0)), arrived_t=7.0) == "new"
+    assert tab.arrived(1) == 7.0
+    assert tab.expire(7.9) == [] and tab.get(1).position == (1.0, 0.0)
+    tab.offer(b(1, 5.5), arrived_t=7.5)                  # the next one refreshes it
+    assert tab.expire(8.4) == []
+    assert tab.offer(b(1, 5.2), arrived_t=8.45) == "outdated"   # reordered: no refresh
+    assert tab.expire(8.6) == [1] and tab.arrived(1) is None
+    tab.offer(b(2, 9.0), arrived_t=None)                 # no clock yet: its stamp
+    tab.cap_arrivals(3.0)
+    assert tab.arrived(2) == 3.0
+
+
 def test_departure_drops_at_once_and_refuses_stragglers():
     tab = NeighbourTable(0, stale_s=5.0)
     tab.offer(b(3, 2.0))

@@ -1,4 +1,5 @@
-"""The msgpack codec: round trips for every message, and strict rejection of bad input."""
+"""The msgpack codec: round trips for every message, and strict rejection of bad input
+(the property-based fuzzing of it is in test_receive_fuzz.py)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import math
 import random
 
 import msgpack
+import msgspec
 import numpy as np
 import pytest
 
@@ -31,18 +33,21 @@ SAMPLES = [
                   dropped_loss=9, dropped_range=1, rejected=2, outdated=1, expired=0,
                   missed_beacons=5, missed_odometry=3, table=(0, 2, 5), neighbours=(2,),
                   latency_p50_ms=0.4, latency_p99_ms=2.5, impairment=IMP, netem_nonce=77,
-                  final=False),
+                  final=False, rejections=m.Rejections(by_reason=(("malformed", 2), ("future", 1)),
+                                                       by_source=(("rdv/s/agent/4/beacon", 3),)),
+                  stale_s=2.0, rate_hz=10.0),
     m.AgentStatus(src=1, seq=3, t=0.3, kind="single_integrator", sent=0, received=0,
                   dropped_loss=0, dropped_range=0, rejected=0, outdated=0, expired=0,
                   missed_beacons=0, missed_odometry=0, table=(), neighbours=(), latency_p50_ms=None,
                   latency_p99_ms=None,
-                  impairment=ImpairmentConfig(), netem_nonce=0, final=True),
+                  impairment=ImpairmentConfig(), netem_nonce=0, final=True,
+                  rejections=m.Rejections(), stale_s=0.5, rate_hz=20),
     m.Clock(src=m.WORLD_ID, seq=1, t=2.0, tick=200, dt=0.01, speed=0.0, rate=37.5, wall_ns=5),
     m.Metrics(src=m.WORLD_ID, seq=1, t=2.0, alive=2, ids=(0, 3),
               positions=((1.0, 2.0), (3.0, 4.0)), travelled=(1.5, 0.0), diameter=2.83,
-              dxm=2.83, eps=1.0),
+              dxm=2.83, eps=1.0, rejected=m.Rejections(by_reason=(("src", 1),))),
     m.Metrics(src=m.WORLD_ID, seq=0, t=0.0, alive=0, ids=(), positions=(), travelled=(),
-              diameter=0.0, dxm=0.0, eps=1.0),
+              diameter=0.0, dxm=0.0, eps=1.0, rejected=m.Rejections()),
     m.Netem(src=m.TOOL_ID, seq=0, t=3.0, nonce=1, target=None, reset=False,
             update=ImpairmentUpdate(loss=0.3, delay_s=0.5)),
     m.Netem(src=m.TOOL_ID, seq=0, t=3.0, nonce=2, target=5, reset=True,
@@ -89,8 +94,14 @@ B = SAMPLES[0]
     (b"\x00" * (codec.MAX_PAYLOAD + 1), "malformed"),
     (_mutated(B, T="nope"), "type"),
     (_mutated(B, T="cmd", v=1), "type"),            # a cmd tag on a beacon
-    (_mutated(B, v=2), "version"),
-    (_mutated(B, v=True), "version"),
+    (_mutated(B, T="beacon/1"), "version"),
+    (_mutated(B, T="beacon/99"), "version"),
+    (_mutated(B, T="beacon/x", seq="not even a number"), "version"),
+    (msgpack.packb({"T": "beacon", "v": 1, "src": 3}), "version"),   # another build's envelope
+    (msgpack.packb({"T": "beacon", "v": True}), "version"),
+    (msgpack.packb({"T": 7}), "type"),
+    (msgpack.packb({"src": 3}), "type"),
+    (_mutated(B, v=2), "field"),
     (_mutated(B, extra=1), "field"),
     (_mutated(B, position=[math.nan, 1.0]), "nonfinite"),
     (_mutated(B, velocity=[1.0, math.inf]), "nonfinite"),
@@ -109,6 +120,24 @@ B = SAMPLES[0]
     (_mutated(B, seq=1.5), "field"),
     (_mutated(B, kind="Not A Kind"), "field"),
     (_mutated(B, kind=7), "field"),
+    (_mutated(B, kind=[1]), "field"),                    # unhashable: once a TypeError
+    (_mutated(B, kind={"a": 1}), "field"),
+    (_mutated(B, kind="x" * 100_000), "field"),
+    (_mutated(B, position=[[[[1.0]]]]), "field"),
+    (_mutated(B, position=list(range(10_000))), "absurd"),
+    (_mutated(B, wall_ns=2**64 - 1), "absurd"),
+    (_mutated(B, src=-3), "absurd"),
+    (_mutated(B, heading=7.0), "absurd"),
+    (msgpack.packb({**msgpack.unpackb(codec.encode(B)), 5: 1}), "field"),      # an int key
+    (msgpack.packb({**msgpack.unpackb(codec.encode(B)), "position": msgpack.ExtType(5, b"x")}),
+     "field"),
+    (b"\x91" * 1_000_000, "malformed"),                  # nested a million deep
+    (b"\x81\xa1T" + b"\x91" * 100_000 + b"\x01", "malformed"),
+    (b"\xdd\xff\xff\xff\xff", "malformed"),             # an array of 2**32 - 1: claimed
+    (b"\x83\xa1T\xa8beacon/2\xa3src\x01\xa8position\xdd\xff\xff\xff\xff", "malformed"),
+    (b"\xdf\xff\xff\xff\xff", "malformed"),
+    (b"\xd4\x05\x00", "malformed"),                       # an ext type, not a map
+    (b"\xcf" + b"\xff" * 8, "malformed"),                  # the largest uint64
     (_mutated(B, wall_ns=None), "field"),
 ])
 def test_bad_payloads_raise_decode_error(payload, reason):
@@ -131,10 +160,33 @@ def test_metrics_lengths_must_agree():
 
 
 def test_encode_refuses_what_decode_would_reject():
-    for bad in (dict(position=(math.nan, 0.0)), dict(t=-1.0), dict(kind="Bad Kind")):
-        fields = {**B.__dict__, **bad}
+    for bad in (dict(position=(math.nan, 0.0)), dict(t=-1.0), dict(kind="Bad Kind"),
+                dict(seq=2**70), dict(position=(1.0, 2.0, 3.0)), dict(kind=object())):
         with pytest.raises(codec.EncodeError):
-            codec.encode(m.Beacon(**fields))
+            codec.encode(msgspec.structs.replace(B, **bad))
+    with pytest.raises(codec.EncodeError):
+        codec.encode({"T": "beacon/2"})
+
+
+def test_nested_values_are_checked_too():
+    s = SAMPLES[5]
+    d = msgpack.unpackb(codec.encode(s))
+    for where, value, reason in (("loss", math.nan, "nonfinite"), ("loss", 2.0, "absurd"),
+                                 ("seed", -1, "absurd"), ("zz", 1, "field")):
+        bad = {**d, "impairment": {**d["impairment"], where: value}}
+        with pytest.raises(codec.DecodeError) as info:
+            codec.decode(msgpack.packb(bad), m.AgentStatus)
+        assert info.value.reason == reason, (where, info.value)
+    bad = {**d, "rejections": {"by_reason": [["Not A Reason", 1]], "by_source": []}}
+    with pytest.raises(codec.DecodeError) as info:
+        codec.decode(msgpack.packb(bad), m.AgentStatus)
+    assert info.value.reason == "field"
+
+
+def test_tag_anywhere_in_the_map():
+    d = msgpack.unpackb(codec.encode(B))
+    tag = d.pop("T")
+    assert codec.decode(msgpack.packb({**d, "T": tag}), m.Beacon) == B
 
 
 def test_random_garbage_only_ever_raises_decode_error():

@@ -1,33 +1,16 @@
-"""Process plumbing shared by every rdv process (rdv/comms/proc.py)."""
+"""Process plumbing shared by every rdv process (rdv/comms/proc.py). The inbox, its stop
+signals and the refusal counts are tested with comms.inbox and comms.receive."""
 
 from __future__ import annotations
 
 import logging
 import os
-import queue
-import signal
 
 import pytest
 
-from rdv.comms.proc import (
-    PARENT_ENV,
-    CountLog,
-    SourceLog,
-    install_stop_signals,
-    parent_alive,
-    parent_pid_from_env,
-)
+from rdv.comms.proc import PARENT_ENV, CountLog, parent_alive, parent_pid_from_env
 
 pytestmark = pytest.mark.unit
-
-
-def test_source_log_logs_once_per_source_and_counts_all(caplog):
-    log = SourceLog(logging.getLogger("t.source"), "bad beacon")
-    with caplog.at_level(logging.WARNING):
-        for src in ("a", "a", "b", "a"):
-            log(src, "detail")
-    assert log.counts == {"a": 3, "b": 1} and log.total == 4
-    assert len(caplog.records) == 2
 
 
 def test_count_log_logs_at_powers_of_ten(caplog):
@@ -55,15 +38,3 @@ def test_parent_from_the_environment(monkeypatch):
     monkeypatch.setenv(PARENT_ENV, "not a pid")
     assert parent_pid_from_env() is None and parent_alive(None)
     assert not parent_alive(os.getppid() + 1_000_000)
-
-
-def test_stop_signals_become_inbox_items():
-    inbox: queue.SimpleQueue = queue.SimpleQueue()
-    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        install_stop_signals(inbox, 99)
-        os.kill(os.getpid(), signal.SIGTERM)
-        assert inbox.get(timeout=5.0) == (99, "SIGTERM", b"")
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)

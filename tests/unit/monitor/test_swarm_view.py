@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rdv.comms.impairment import ImpairmentConfig
-from rdv.comms.messages import AgentStatus, Beacon, Command, Links
+from rdv.comms.messages import AgentStatus, Beacon, Command, Links, Rejections
 from rdv.monitor import swarm_view as sv
 
 pytestmark = pytest.mark.unit
@@ -28,7 +28,8 @@ def status(src, t=1.0, seq=0, table=(1,), expired=0, rejected=0, sent=10, receiv
                        missed_odometry=missed_odometry, table=tuple(table),
                        neighbours=tuple(table),
                        latency_p50_ms=None, latency_p99_ms=None,
-                       impairment=impairment or ImpairmentConfig(), netem_nonce=0, final=final)
+                       impairment=impairment or ImpairmentConfig(), netem_nonce=0, final=final,
+                       rejections=Rejections(), stale_s=2.0, rate_hz=10.0)
 
 
 def rot(q, v):

@@ -58,10 +58,20 @@ def test_step_applies_commands_then_the_failsafe():
 def test_commands_that_do_not_fit_are_refused():
     w = WorldCore(params())
     w.add_body(0)
-    assert "no body" in w.set_command(cmd(5, 0.0, (0.0, 0.0)))
+    assert w.set_command(cmd(5, 0.0, (0.0, 0.0)))[0] == "body"
     assert "kind" in w.set_command(Command(src=0, seq=0, t=0.0, kind="car", u=(1.0, 0.0),
                                            next_t=0.1))
-    assert "values" in w.set_command(cmd(0, 0.0, (1.0, 2.0, 3.0)))
+    assert "values" in w.set_command(cmd(0, 0.0, (1.0, 2.0, 3.0)))[1]
+
+
+def test_a_command_stamped_ahead_of_the_world_cannot_pin_its_body():
+    w = WorldCore(params())
+    w.add_body(0)
+    w.set_command(cmd(0, 0.0, (1.0, 0.0)))
+    assert w.set_command(cmd(0, 1e9, (50.0, 0.0)))[0] == "future"
+    w.step()
+    assert w.set_command(cmd(0, w.t, (0.0, 2.0))) is None      # the genuine next one counts
+    assert w.groups["single_integrator"].commands[0].tolist() == [0.0, 2.0]
 
 
 def test_lockstep_waits_for_the_due_agents_only():

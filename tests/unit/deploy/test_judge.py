@@ -1,0 +1,108 @@
+"""The convergence judge of rdv up (deploy.judge), by hand: diameter held for `hold` with
+every expected agent present, the aircraft's orbit criterion, every agent gone, a stalled
+sim clock, the timeout."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from rdv.comms.messages import WORLD_ID, Beacon, Metrics, Rejections
+from rdv.deploy.judge import CONVERGED, TIMEOUT, Judge, JudgeParams, View
+
+pytestmark = pytest.mark.unit
+
+P = JudgeParams(delta_m=0.1, hold_s=1.0, timeout_s=100.0, stall_wall_s=60.0)
+
+
+def metrics(t: float, diameter: float, ids=(0, 1, 2)) -> Metrics:
+    return Metrics(src=WORLD_ID, seq=0, t=t, alive=len(ids), ids=tuple(ids),
+                   positions=tuple((0.0, 0.0) for _ in ids), travelled=tuple(0.0 for _ in ids),
+                   diameter=diameter, dxm=diameter, eps=1.0, rejected=Rejections())
+
+
+def view(t: float, diameter: float | None = None, ids=(0, 1, 2), wall: float | None = None,
+         expected=(0, 1, 2), alive=(0, 1, 2), pending=False, **kw) -> View:
+    return View(t_s=t, wall_s=t if wall is None else wall,
+                metrics=None if diameter is None else metrics(t, diameter, ids),
+                expected=frozenset(expected), pending=pending, alive=frozenset(alive),
+                ever_alive=frozenset(kw.pop("ever_alive", alive)), **kw)
+
+
+def test_converged_when_the_diameter_holds_below_delta_for_hold():
+    j = Judge(P)
+    assert j.step(view(1.0, 5.0)) is None
+    assert j.step(view(2.0, 0.09)) is None and j.below_since == 2.0
+    assert j.step(view(2.5, 0.2)) is None and j.below_since is None     # back up: restart
+    assert j.step(view(3.0, 0.05)) is None
+    assert j.step(view(3.9, 0.05)) is None
+    assert j.step(view(4.0, 0.05)) == CONVERGED and j.below_since == 3.0
+
+
+def test_not_converged_while_an_expected_agent_is_missing_or_to_join():
+    j = Judge(P)
+    for t in (1.0, 2.0, 3.0):       # agent 2 runs but has no body in the metrics yet
+        assert j.step(view(t, 0.01, ids=(0, 1))) is None
+    for t in (4.0, 5.0, 6.0):       # a late joiner is still due
+        assert j.step(view(t, 0.01, pending=True)) is None
+    assert j.step(view(7.0, 0.01)) is None
+    assert j.step(view(8.0, 0.01)) == CONVERGED
+
+
+def test_every_agent_gone_ends_the_run():
+    j = Judge(P)
+    assert j.step(view(0.0, alive=(), ever_alive=())) is None     # none has come up yet
+    assert j.step(view(1.0, 5.0, alive=(0, 2))) is None           # some are still there
+    reason = j.step(view(1.1, 5.0, alive=(), ever_alive=(0, 1, 2)))
+    assert reason is not None and reason.startswith("every agent is gone")
+    late = Judge(P)                                                # a join is still due
+    assert late.step(view(1.0, 5.0, alive=(), ever_alive=(0,), pending=True)) is None
+
+
+def test_a_stalled_clock_and_the_timeout():
+    j = Judge(P)
+    assert j.step(view(5.0, 5.0, wall=0.0)) is None
+    assert j.step(view(5.0, 5.0, wall=59.0)) is None
+    assert "stalled" in j.step(view(5.0, 5.0, wall=61.0))
+    t = Judge(P)
+    assert t.step(view(99.9, 5.0)) is None
+    assert t.step(view(100.0, 5.0)) == TIMEOUT
+
+
+def aircraft(centre: tuple[float, float], r: float, n: int, t: float) -> dict[int, Beacon]:
+    """n aircraft on a circle of radius r about centre, flying counter-clockwise (so their
+    orbit centres, at r to their left, are the centre itself)."""
+    out = {}
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        pos = (centre[0] + r * math.cos(a), centre[1] + r * math.sin(a), 600.0 + 10 * k)
+        vel = (-25.0 * math.sin(a), 25.0 * math.cos(a), 0.0)
+        out[k + 1] = Beacon(src=k + 1, seq=0, t=t, kind="fixed_wing", position=pos,
+                            velocity=vel, heading=None, wall_ns=0)
+    return out
+
+
+def test_aircraft_converge_when_all_orbit_one_centre_for_hold_in_their_own_time():
+    p = JudgeParams(delta_m=50.0, hold_s=2.0, timeout_s=500.0,
+                    vehicle_ids=frozenset({1, 2, 3, 4}), loiter_radius_m=150.0)
+    ids = (1, 2, 3, 4)
+    j = Judge(p)
+    apart = aircraft((0.0, 0.0), 900.0, 4, 10.0)
+    assert j.step(view(10.0, expected=ids, alive=ids, aircraft=apart)) is None
+    assert j.orbit is not None and not j.orbit.converged
+    for t in (20.0, 21.0):
+        assert j.step(view(t, expected=ids, alive=ids,
+                           aircraft=aircraft((300.0, 0.0), 150.0, 4, t))) is None
+    # the world's clock is ahead of the aircraft's: the hold counts in theirs
+    assert j.step(view(40.0, expected=ids, alive=ids,
+                       aircraft=aircraft((300.0, 0.0), 150.0, 4, 21.5))) is None
+    assert j.step(view(41.0, expected=ids, alive=ids,
+                       aircraft=aircraft((300.0, 0.0), 150.0, 4, 22.0))) == CONVERGED
+    lo, hi = j.orbit_radii_range
+    assert lo == pytest.approx(150.0) and hi == pytest.approx(150.0)
+    # one aircraft down: not converged, whatever the others do
+    k = Judge(p)
+    for t in (20.0, 30.0):
+        assert k.step(view(t, expected=(1, 2, 3), alive=(1, 2, 3), ever_alive=ids,
+                           aircraft=aircraft((300.0, 0.0), 150.0, 4, t))) is None
