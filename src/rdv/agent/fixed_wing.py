@@ -44,10 +44,10 @@ from dataclasses import dataclass, field, replace
 
 from rdv.agent.core import AgentCore
 from rdv.agent.node import FINAL_LINGER_S, AgentReceiver, put_message
-from rdv.comms import keys
+from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
-from rdv.comms.messages import MAX_ABS_POSITION_M, Odometry, VehicleStatus
+from rdv.comms.messages import Odometry, VehicleStatus
 from rdv.comms.proc import CountLog
 from rdv.comms.session import Bus, SessionOptions
 from rdv.math.geodesy import GeodeticPoint
@@ -93,23 +93,25 @@ def odometry_from_telemetry(agent_id: int, seq: int, t_s: float,
                             position_enu_m: tuple[float, float, float] | None,
                             velocity_enu_mps: tuple[float, float, float] | None
                             ) -> Odometry | None:
-    """The core's odometry from one telemetry sample, or None if it is unusable (missing,
-    non-finite or absurd). Heading: the ENU course of the velocity (None when it is ~0)."""
-    if position_enu_m is None or velocity_enu_mps is None or not math.isfinite(t_s):
+    """The core's odometry from one telemetry sample, or None if it is unusable: missing,
+    faster than 1000 m/s, or what the codec would refuse in an odometry message
+    (non-finite, out of range, a time outside [0, MAX_TIME_S]). Heading: the ENU course
+    of the velocity (None when it is ~0)."""
+    if position_enu_m is None or velocity_enu_mps is None:
         return None
-    vals = (*position_enu_m, *velocity_enu_mps)
-    if not all(math.isfinite(x) for x in vals):
-        return None
-    if any(abs(x) > MAX_ABS_POSITION_M for x in position_enu_m):
-        return None
-    if any(abs(x) > 1000.0 for x in velocity_enu_mps):
+    if not all(abs(x) <= 1000.0 for x in velocity_enu_mps):      # also false for NaN
         return None
     ve, vn = velocity_enu_mps[0], velocity_enu_mps[1]
     heading = math.atan2(vn, ve) if math.hypot(ve, vn) > 1e-3 else None
-    return Odometry(src=agent_id, seq=seq, t=float(t_s), body=agent_id, kind="fixed_wing",
+    odom = Odometry(src=agent_id, seq=seq, t=float(t_s), body=agent_id, kind="fixed_wing",
                     position=tuple(float(x) for x in position_enu_m),
                     velocity=tuple(float(x) for x in velocity_enu_mps), heading=heading,
                     aux=())
+    try:
+        codec.encode(odom)          # the one set of rules for what an odometry may hold
+    except codec.EncodeError:
+        return None
+    return odom
 
 
 def run(config: FixedWingConfig) -> int:

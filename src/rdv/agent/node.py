@@ -47,7 +47,7 @@ from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import Beacon, Clock, Message, Netem, Odometry
 from rdv.comms.receive import receive
-from rdv.comms.session import CONTROL, Bus, Publisher, SessionOptions
+from rdv.comms.session import CONTROL, Bus, Publisher, Pull, SessionOptions
 from rdv.scenario import AgentParams
 
 __all__ = ["AgentProcessConfig", "AgentReceiver", "put_message", "run"]
@@ -122,18 +122,30 @@ def put_message(pub: Publisher, msg: Message, faults: list[str]) -> bool:
 
 class AgentReceiver:
     """The receive side of an agent process, for its local agents' cores: beacons (pulled
-    from a ring inside Zenoh), the world clock, netem changes and liveliness (through the
-    process's inbox). Every refusal is counted by each core it was for and logged once per
-    source key by the inbox's :class:`~rdv.comms.receive.Rejections`."""
+    from a ring inside Zenoh), the world clock, netem changes, liveliness and (for an
+    agent process) the odometry, through the process's inbox. Every refusal is counted
+    by each core it was for and logged once per source key by the inbox's
+    :class:`~rdv.comms.receive.Rejections`. The newest valid odometry of each core
+    waits in :attr:`pending` until the process acts on it."""
 
-    def __init__(self, bus: Bus, swarm: str, cores: list[AgentCore], inbox: Inbox) -> None:
+    def __init__(self, cores: list[AgentCore], inbox: Inbox) -> None:
         self.cores = cores
         self.inbox = inbox
+        self.pending: dict[int, Odometry] = {}
+        self.beacons: Pull | None = None
         self._faults_logged = [0] * len(cores)
+
+    def subscribe(self, bus: Bus, swarm: str, odometry: bool = True) -> None:
+        """Subscribe to the swarm's keys (and each core's odometry, with ``odometry``)."""
+        inbox = self.inbox
         self.beacons = bus.subscribe_newest(keys.beacons_all(swarm), BEACON_RING)
-        bus.subscribe(keys.clock(swarm), inbox.messages(Clock, self._on_clock, self.reject))
-        bus.subscribe(keys.netem_all(swarm), inbox.messages(Netem, self._on_netem, self.reject))
-        bus.subscribe_liveliness(keys.alive_all(swarm), inbox.raw(self._on_alive))
+        bus.subscribe(keys.clock(swarm), inbox.messages(Clock, self.on_clock, self.reject))
+        bus.subscribe(keys.netem_all(swarm), inbox.messages(Netem, self.on_netem, self.reject))
+        bus.subscribe_liveliness(keys.alive_all(swarm), inbox.raw(self.on_alive))
+        if odometry:
+            for core in self.cores:
+                bus.subscribe(keys.odom(swarm, core.id), inbox.messages(
+                    Odometry, self.odometry_handler(core), self.rejecter(core)))
 
     def reject(self, key: str, reason: str, detail: str = "") -> None:
         """A message for every local agent was refused."""
@@ -148,25 +160,37 @@ class AgentReceiver:
             core.reject(key, reason, detail)
         return reject
 
+    def odometry_handler(self, core: AgentCore) -> Callable[[str, Odometry], None]:
+        """The handler of ``core``'s odometry: it keeps the newest valid one in
+        :attr:`pending` (never the newest payload: a bad one is refused first)."""
+        def on_odometry(key: str, odom: Odometry) -> None:
+            held = self.pending.get(core.id)
+            if core.admit_odometry(odom, key) and (held is None or odom.t >= held.t):
+                self.pending[core.id] = odom
+        return on_odometry
+
     def drain_beacons(self) -> None:
         """Offer every beacon buffered since the last drain to every local agent."""
-        for key, payload in self.beacons.drain():
-            b = receive(key, payload, Beacon, self.reject)
-            if b is None:
-                continue
+        if self.beacons is not None:
+            for key, payload in self.beacons.drain():
+                self.on_beacon(key, payload)
+
+    def on_beacon(self, key: str, payload: bytes) -> None:
+        b = receive(key, payload, Beacon, self.reject)
+        if b is not None:
             wall = time.time_ns()
             for c in self.cores:
                 c.receive_beacon(b, wall, key)
 
-    def _on_clock(self, key: str, c: Clock) -> None:
+    def on_clock(self, key: str, c: Clock) -> None:
         for core in self.cores:
             core.on_clock(c, key)
 
-    def _on_netem(self, key: str, msg: Netem) -> None:
+    def on_netem(self, key: str, msg: Netem) -> None:
         for core in self.cores:
             core.apply_netem(msg)
 
-    def _on_alive(self, key: str, alive: bool) -> None:
+    def on_alive(self, key: str, alive: bool) -> None:
         if not alive:
             j = keys.agent_id_from_key(key)
             if j is not None:
@@ -187,24 +211,11 @@ def run(config: AgentProcessConfig) -> int:
     swarm = config.swarm
     inbox = Inbox(config.parent_pid, logger=log)
     bus = Bus(config.session)
-    agents: dict[int, _Agent] = {}
-    pending: dict[int, Odometry] = {}    # the newest valid odometry per agent, not acted on
-
-    def odometry_for(core: AgentCore) -> Callable[[str, Odometry], None]:
-        def on_odometry(key: str, odom: Odometry) -> None:
-            held = pending.get(core.id)
-            if core.admit_odometry(odom, key) and (held is None or odom.t >= held.t):
-                pending[core.id] = odom
-        return on_odometry
-
     try:
-        for params in config.agents:
-            agents[params.agent_id] = _Agent(bus, swarm, params)
+        agents = {p.agent_id: _Agent(bus, swarm, p) for p in config.agents}
         local = list(agents.values())
-        rx = AgentReceiver(bus, swarm, [a.core for a in local], inbox)
-        for i, a in agents.items():
-            bus.subscribe(keys.odom(swarm, i), inbox.messages(Odometry, odometry_for(a.core),
-                                                                rx.rejecter(a.core)))
+        rx = AgentReceiver([a.core for a in local], inbox)
+        rx.subscribe(bus, swarm)
         for i in agents:
             bus.declare_token(keys.alive(swarm, i))
         ids = sorted(agents)
@@ -215,10 +226,10 @@ def run(config: AgentProcessConfig) -> int:
             rx.drain_beacons()
             # Only the newest odometry per local agent: a process that lags acts on the
             # present, not on a backlog of stale fixes.
-            for i, odom in pending.items():
+            for i, odom in rx.pending.items():
                 a = agents[i]
                 a.publish(a.core.on_odometry(odom, key=keys.odom(swarm, i)))
-            pending.clear()
+            rx.pending.clear()
             rx.log_faults()
         log.info("agents %s stopping (%s)", _ids_text(ids), inbox.stop_reason)
         for a in local:

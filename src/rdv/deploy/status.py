@@ -51,50 +51,23 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     key is kept.
     """
     inbox = Inbox(stop_signals=False)
-    alive: set[int] = set()
-    statuses: dict[int, AgentStatus] = {}
-    st: dict = {"world": False, "heard": False, "clock": None, "metrics": None,
-                "settled_at": time.monotonic() + SETTLE_S}
-
-    def heard(key: str, msg: object) -> None:
-        st["heard"] = True
-
-    def on_status(key: str, s: AgentStatus) -> None:
-        statuses[s.src] = s
-        heard(key, s)
-
-    def on_clock(key: str, c: Clock) -> None:
-        st["clock"] = c
-        heard(key, c)
-
-    def on_metrics(key: str, m: Metrics) -> None:
-        st["metrics"] = m
-        heard(key, m)
-
-    def on_alive(key: str, up: bool) -> None:
-        i = keys.agent_id_from_key(key)
-        if i is not None:
-            if up and i not in alive:
-                st["settled_at"] = time.monotonic() + SETTLE_S
-            (alive.add if up else alive.discard)(i)
-
-    def on_world(key: str, up: bool) -> None:
-        st["world"] = bool(up)
-
-    bus.subscribe(keys.statuses_all(swarm), inbox.messages(AgentStatus, on_status))
-    bus.subscribe(keys.clock(swarm), inbox.messages(Clock, on_clock))
-    bus.subscribe(keys.metrics(swarm), inbox.messages(Metrics, on_metrics))
-    bus.subscribe_liveliness(keys.alive_all(swarm), inbox.raw(on_alive))
-    bus.subscribe_liveliness(keys.world_alive(swarm), inbox.raw(on_world))
+    view = _View()
+    msgs, raw = inbox.messages, inbox.raw
+    bus.subscribe(keys.statuses_all(swarm), msgs(AgentStatus, view.on_status))
+    bus.subscribe(keys.clock(swarm), msgs(Clock, view.on_clock))
+    bus.subscribe(keys.metrics(swarm), msgs(Metrics, view.on_metrics))
+    bus.subscribe_liveliness(keys.alive_all(swarm), raw(view.on_alive))
+    bus.subscribe_liveliness(keys.world_alive(swarm), raw(view.on_world))
     deadline = time.monotonic() + max(wait_s, find_s)
     queried = False
+    alive, statuses = view.alive, view.statuses
     while time.monotonic() < deadline:
-        if st["heard"] and set(statuses) >= alive and (
-                st["clock"] is not None or not st["world"]) and \
-                time.monotonic() >= st["settled_at"]:
+        if view.heard and set(statuses) >= alive and (
+                view.clock is not None or not view.world) and \
+                time.monotonic() >= view.settled_at:
             break
         inbox.drain(timeout_s=0.1)
-        if st["heard"] and not queried:
+        if view.heard and not queried:
             queried = True
             deadline = time.monotonic() + wait_s
             # Declarations have been exchanged now, so a liveliness query finds every
@@ -103,9 +76,44 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
                 i = keys.agent_id_from_key(key)
                 if i is not None:
                     alive.add(i)
-    return {"alive": sorted(alive), "world": st["world"],
+    return {"alive": sorted(alive), "world": view.world,
             "statuses": {i: s for i, s in statuses.items() if i in alive},
-            "clock": st["clock"], "metrics": st["metrics"], "rejected": inbox.rejections}
+            "clock": view.clock, "metrics": view.metrics, "rejected": inbox.rejections}
+
+
+class _View:
+    """What ``rdv status`` heard: the latest valid status per agent, clock and metrics,
+    who is alive, whether the world is; ``heard``: any valid message from the swarm."""
+
+    def __init__(self) -> None:
+        self.alive: set[int] = set()
+        self.statuses: dict[int, AgentStatus] = {}
+        self.world = self.heard = False
+        self.clock: Clock | None = None
+        self.metrics: Metrics | None = None
+        self.settled_at = time.monotonic() + SETTLE_S
+
+    def on_status(self, key: str, s: AgentStatus) -> None:
+        self.statuses[s.src] = s
+        self.heard = True
+
+    def on_clock(self, key: str, c: Clock) -> None:
+        self.clock = c
+        self.heard = True
+
+    def on_metrics(self, key: str, m: Metrics) -> None:
+        self.metrics = m
+        self.heard = True
+
+    def on_alive(self, key: str, up: bool) -> None:
+        i = keys.agent_id_from_key(key)
+        if i is not None:
+            if up and i not in self.alive:
+                self.settled_at = time.monotonic() + SETTLE_S
+            (self.alive.add if up else self.alive.discard)(i)
+
+    def on_world(self, key: str, up: bool) -> None:
+        self.world = bool(up)
 
 
 def main(args: argparse.Namespace) -> int:
