@@ -277,10 +277,11 @@ def test_the_agents_receive_side_survives_anything_and_refusals_change_nothing(w
 
 
 @FUZZ
-@given(t=st.floats(1.0 + 1.01, 1e9), what=st.sampled_from(["clock", "odom", "beacon"]))
+@given(t=st.floats(1.1 + 1.0 + 1e-6, 1e9), what=st.sampled_from(["clock", "odom", "beacon"]))
 def test_a_stamp_far_ahead_does_not_keep_the_genuine_newest_out(t, what):
-    """A forged message stamped t (more than the 1 s bound after the world clock): the
-    genuine messages that follow are still the ones held."""
+    """A forged message stamped t, more than the 1 s bound after the agent's clocks (its
+    odometry is at 1.1 s, the world clock at 1 s): the genuine messages that follow are
+    still the ones held. (One within the bound may hold an entry until its stamp.)"""
     a = Agents()
     forged = {"clock": clock(t, 99), "odom": odom(0, t, 99, (50.0, 50.0)),
               "beacon": beacon(5, t, 99, (50.0, 50.0))}[what]
