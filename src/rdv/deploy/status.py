@@ -37,8 +37,8 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     """Alive agents, world presence, latest status per agent, latest clock and metrics,
     and what this tool refused (``rejected``: a :class:`~rdv.comms.receive.Rejections`).
 
-    Presence comes from liveliness subscribers (with history), and from one liveliness
-    query once the first message from the swarm has arrived: a query sent earlier, before
+    Presence comes from liveliness subscribers (with history), and from liveliness
+    queries once the first message from the swarm has arrived: a query sent earlier, before
     this session has exchanged declarations with the swarm, would find nothing, and the
     subscriber's history can arrive after that first message. It returns once a message
     from the swarm has been heard (so declarations have arrived) and every alive agent's
@@ -46,9 +46,9 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     nothing for ``find_s`` (at least ``wait_s``) wall seconds is reported as not found.
     Joining a mesh of peers can take seconds on a loaded machine, so the two waits are
     separate; and a newly joined peer hears only the peers it is linked to so far, so
-    it also waits until no new agent has appeared for SETTLE_S. Each message is checked
-    as every receiver checks it (decoded, from its key's owner); the latest valid one per
-    key is kept.
+    it asks again every 0.5 s until no new agent has appeared for SETTLE_S. Each message
+    is checked as every receiver checks it (decoded, from its key's owner); the latest
+    valid one per key is kept.
     """
     inbox = Inbox(stop_signals=False)
     view = _View()
@@ -59,23 +59,31 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     bus.subscribe_liveliness(keys.alive_all(swarm), raw(view.on_alive))
     bus.subscribe_liveliness(keys.world_alive(swarm), raw(view.on_world))
     deadline = time.monotonic() + max(wait_s, find_s)
-    queried = False
+    next_query: float | None = None
     alive, statuses = view.alive, view.statuses
     while time.monotonic() < deadline:
-        if view.heard and set(statuses) >= alive and (
-                view.clock is not None or not view.world) and \
-                time.monotonic() >= view.settled_at:
+        now = time.monotonic()
+        if next_query is not None and set(statuses) >= alive and (
+                view.clock is not None or not view.world) and now >= view.settled_at:
             break
         inbox.drain(timeout_s=0.1)
-        if view.heard and not queried:
-            queried = True
-            deadline = time.monotonic() + wait_s
-            # Declarations have been exchanged now, so a liveliness query finds every
-            # token; the subscriber's history alone can arrive after this first message.
-            for key in bus.alive_tokens(keys.alive_all(swarm)):
-                i = keys.agent_id_from_key(key)
-                if i is not None:
-                    alive.add(i)
+        if not view.heard:
+            continue
+        if next_query is None:
+            deadline = now + wait_s
+            next_query = now
+        if now >= next_query:
+            # Declarations are being exchanged now that the swarm is heard: ask for the
+            # tokens until none is new for SETTLE_S (the subscribers' history can come
+            # later than the first message, and a flood of them can come first).
+            next_query = now + 0.5
+            found = {i for key in bus.alive_tokens(keys.alive_all(swarm))
+                     if (i := keys.agent_id_from_key(key)) is not None}
+            if not found <= alive:
+                alive |= found
+                view.settled_at = time.monotonic() + SETTLE_S
+            if bus.alive_tokens(keys.world_alive(swarm)):
+                view.world = True
     return {"alive": sorted(alive), "world": view.world,
             "statuses": {i: s for i, s in statuses.items() if i in alive},
             "clock": view.clock, "metrics": view.metrics, "rejected": inbox.rejections}

@@ -1,0 +1,257 @@
+"""The swarm as processes under the network the paper assumes and under an insider:
+real processes, real Zenoh on loopback (explicit endpoints, multicast off), each test
+with a swarm name and a hub port of its own.
+
+* Delay is not death: ``thirty`` with 50 % loss and a 2 s delay set live (``rdv netem``,
+  figs. 26-27) converges; and so it does with 30 % of its agents killed with kill -9.
+* ``rdv up`` notices when every agent is gone, within a second or two.
+* An insider publishing malformed messages on agent 3's own keys while the swarm runs
+  without agent 3: nothing crashes, every refusal is counted where an operator sees it
+  (``rdv status --json``, the summary), the rest converge.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+from swarm_support import RDV, REPO, TEN, Observer, descendants, scenario_text
+
+from rdv.comms import keys
+from rdv.comms.session import free_tcp_port, loopback_endpoint
+
+pytestmark = pytest.mark.integration
+INSIDER = Path(__file__).with_name("insider.py")
+
+
+class Up:
+    """``rdv up`` in the background (its own process group), its hub (the star's
+    router) on a port of its own, its output in ``up.log``, its summary in JSON."""
+
+    def __init__(self, tmp: Path, name: str, scenario: str | Path, *args: str) -> None:
+        self.swarm = f"{name}-{os.getpid()}"
+        self.endpoint = loopback_endpoint(free_tcp_port())
+        self.json = tmp / "summary.json"
+        self.log = tmp / "up.log"
+        with self.log.open("w") as f:
+            self.proc = subprocess.Popen(
+                [*RDV, "up", str(scenario), "--swarm", self.swarm, "--no-multicast",
+                 "--listen", self.endpoint, "--json", str(self.json), *args], cwd=REPO,
+                stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def session_args(self) -> list[str]:
+        """The Zenoh options of a process joining this swarm (a client of its hub)."""
+        return ["--mode", "client", "--connect", self.endpoint, "--no-multicast"]
+
+    def observer(self) -> Observer:
+        return Observer(self.swarm, mode="client", connect=(self.endpoint,))
+
+    def agent_processes(self) -> dict[int, psutil.Process]:
+        """The agent processes (one agent each), by agent id."""
+        out = {}
+        for p in descendants(self.proc.pid):
+            try:
+                cmd = p.cmdline()
+            except psutil.NoSuchProcess:
+                continue
+            if "agent" in cmd and "--ids" in cmd:
+                out[int(cmd[cmd.index("--ids") + 1])] = p
+        return out
+
+    def rdv(self, *args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
+        """Run another rdv command against this swarm."""
+        return subprocess.run([*RDV, *args, "--swarm", self.swarm, *self.session_args()],
+                              cwd=REPO, capture_output=True, text=True, timeout=timeout_s)
+
+    def wait(self, timeout_s: float) -> tuple[int, str, dict | None]:
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            raise AssertionError(f"rdv up did not finish in {timeout_s} s\n"
+                                 f"{self.text()[-4000:]}") from None
+        summary = json.loads(self.json.read_text()) if self.json.exists() else None
+        return self.proc.returncode, self.text(), summary
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(timeout=10)
+
+
+@pytest.fixture
+def launch(tmp_path):
+    """``launch(name, scenario, *args)`` starts rdv up (and an observer on its hub);
+    whatever happens, nothing is left running afterwards."""
+    ups: list[Up] = []
+    observers: list[Observer] = []
+
+    def start(name: str, scenario: str | Path, *args: str) -> tuple[Up, Observer]:
+        up = Up(tmp_path, name, scenario, *args)
+        ups.append(up)
+        obs = up.observer()
+        observers.append(obs)
+        return up, obs
+
+    yield start
+    for obs in observers:
+        obs.close()
+    for up in ups:
+        up.stop()
+        left = [p.pid for p in descendants(up.proc.pid)]
+        assert not left, f"processes left behind: {left}"
+
+
+def assert_no_crash(text: str) -> None:
+    assert "Traceback" not in text, text[-4000:]
+
+
+def delay_set_live(up: Up, obs: Observer) -> float:
+    """Once the swarm runs, set 50 % loss and a 2 s delay on every agent (figs. 26-27);
+    returns the sim time it was set at. rdv netem warns that a 2 s stale time cannot
+    carry the step up of the delay (every neighbour is dropped once)."""
+    obs.wait_for(lambda: (m := obs.last_metrics()) is not None and m.alive == 30 and
+                 m.t >= 1.0, 120, "thirty agents running")
+    t_set = obs.t
+    r = up.rdv("netem", "--loss", "0.5", "--delay", "2.0", "--wait", "30")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "30/30 agents applied the change" in r.stdout, r.stdout
+    assert "warning:" in r.stdout and "dropped once" in r.stdout, r.stdout
+    m = obs.last_metrics()
+    assert m.diameter > 10.0, m          # set while they are still far apart
+    return t_set
+
+
+@pytest.mark.timeout(420)
+def test_thirty_converge_with_half_the_beacons_lost_and_a_two_second_delay_set_live(launch):
+    """Figs. 26-27 as processes: the paper's 2 s delay, 50 % loss, set on a running swarm
+    whose stale time is 2 s. Beacons are kept from their arrival: the swarm converges."""
+    up, obs = launch("delay", "thirty", "--no-monitor", "--timeout", "400")
+    delay_set_live(up, obs)
+    status, text, s = up.wait(400)
+    assert status == 0, text[-4000:]
+    assert s["converged"] and s["alive"] == 30 and s["diameter_m"] <= 0.1
+    assert s["meeting_point_in_initial_hull"]
+    tot = s["totals"]
+    assert 0.40 <= tot["loss_fraction"] <= 0.55, tot        # half lost, since t ≈ 1 s
+    assert all(a["exit_code"] == 0 for a in s["agents"].values()), s["agents"]
+    assert_no_crash(text)
+
+
+@pytest.mark.timeout(420)
+def test_and_with_thirty_percent_of_the_agents_killed_during_the_run(launch):
+    """The same, and 9 of the 30 agents (chosen at random, seeded) killed with kill -9
+    a few seconds later: the world drops their bodies, their neighbours drop them at
+    once (liveliness), and the 21 left converge."""
+    up, obs = launch("killed", "thirty", "--no-monitor", "--timeout", "400")
+    t_set = delay_set_live(up, obs)
+    obs.wait_for(lambda: obs.t >= t_set + 3.0, 60, "3 s of the delayed swarm")
+    procs = up.agent_processes()
+    assert sorted(procs) == list(range(30)), sorted(procs)
+    doomed = sorted(int(i) for i in np.random.default_rng(30).choice(30, 9, replace=False))
+    for i in doomed:
+        procs[i].send_signal(signal.SIGKILL)
+    survivors = set(range(30)) - set(doomed)
+    obs.wait_for(lambda: (m := obs.last_metrics()) is not None and set(m.ids) == survivors,
+                 60, "the world to drop the killed agents' bodies")
+    status, text, s = up.wait(400)
+    assert status == 0, text[-4000:]
+    assert s["converged"] and s["alive"] == 21 and s["diameter_m"] <= 0.1
+    for i, a in s["agents"].items():
+        assert a["present_at_end"] == (int(i) in survivors), (i, a)
+        assert a["exit_code"] == (-9 if int(i) in doomed else 0), (i, a)
+    assert_no_crash(text)
+
+
+@pytest.mark.timeout(180)
+def test_rdv_up_notices_when_every_agent_is_gone(launch, tmp_path):
+    """kill -9 every agent of a running swarm: rdv up says so and exits 1 within a
+    second or two (their liveliness tokens vanish), not after the 60 s clock stall."""
+    scn = tmp_path / "five.toml"
+    scn.write_text(scenario_text(TEN[:5]).replace("timeout = 200.0", "timeout = 5000.0"))
+    up, obs = launch("gone", scn, "--no-monitor", "--speed", "1")
+    obs.wait_for(lambda: (m := obs.last_metrics()) is not None and m.alive == 5 and m.t > 0.5,
+                 90, "five agents running")
+    procs = up.agent_processes()
+    assert sorted(procs) == list(range(5))
+    for p in procs.values():
+        p.send_signal(signal.SIGKILL)
+    killed = time.monotonic()
+    status, text, s = up.wait(60)
+    noticed_s = time.monotonic() - killed
+    assert status == 1, text[-3000:]
+    assert s["reason"].startswith("every agent is gone"), s["reason"]
+    assert "NOT CONVERGED (every agent is gone" in text
+    # the decision, the teardown of the world and the router, and the summary
+    assert noticed_s < 6.0, noticed_s
+    print(f"rdv up exited {noticed_s:.2f} s after the last agent was killed")
+
+
+@pytest.mark.timeout(300)
+def test_an_insider_on_agent_3s_keys_crashes_nothing_and_is_counted(launch, tmp_path):
+    """Agent 3's keys, which its certificate would let it write, carry only malformed
+    messages (unhashable kinds, NaN, huge arrays, t = 1e9, other versions, another
+    sender) while the swarm runs without agent 3. Nothing crashes, every refusal is
+    counted where an operator sees it, and the other nine converge."""
+    agents = [(i, p) for i, p in enumerate(TEN) if i != 3]     # ids 0-2, 4-9: no agent 3
+    scn = tmp_path / "nine.toml"
+    # Slow gains at real time (about 30 s to converge), so the swarm is still running
+    # while the test reads the counts (a slower machine only gives it more time).
+    scn.write_text(scenario_text([]).replace("gains = 1.0", "gains = 0.3") + "".join(
+        f"[[agents]]\nid = {i}\nposition = [{x}, {y}]\n" for i, (x, y) in agents))
+    up, obs = launch("insider", scn, "--rrd", str(tmp_path / "insider.rrd"), "--speed", "1",
+                     "--timeout", "300")
+    obs.wait_for(lambda: (m := obs.last_metrics()) is not None and m.alive == 9, 90,
+                 "nine agents running")
+    # With TLS (added by the lead) the insider presents agent 3's certificate here.
+    insider = subprocess.Popen([sys.executable, str(INSIDER), "--swarm", up.swarm, "--id",
+                                "3", "--rate", "10", *up.session_args()], cwd=REPO,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True)
+    try:
+        first = insider.stdout.readline()
+        assert first.startswith("insider: publishing on"), first
+        obs.wait_for(lambda: all(obs.statuses.get(i) and obs.statuses[i][-1].rejected > 100
+                                 for i, _ in agents), 90, "every agent to count the insider")
+        r = up.rdv("status", "--json", "--wait", "10")
+        assert r.returncode == 0, r.stdout + r.stderr
+        seen = json.loads(r.stdout)
+        assert obs.last_metrics().diameter > 0.1       # all of it while they still move
+        for i, _ in agents:
+            a = seen["agents"][str(i)]
+            assert a["rejected_by_source"].get(keys.beacon(up.swarm, 3), 0) > 0, a
+            assert {"malformed", "version", "field", "nonfinite", "absurd", "src",
+                    "future"} <= set(a["rejected_by_reason"]), a["rejected_by_reason"]
+        world = seen["world_rejected"]
+        assert world["by_source"].get(keys.cmd(up.swarm, 3), 0) > 0, world
+        assert seen["status_rejected"]["by_source"].get(keys.status(up.swarm, 3), 0) > 0
+        status, text, s = up.wait(300)
+    finally:
+        insider.send_signal(signal.SIGTERM)
+        out, _ = insider.communicate(timeout=30)
+    assert "insider: sent" in out, out
+    assert status == 0, text[-4000:]
+    assert s["converged"] and s["alive"] == 9
+    assert s["meeting_point_in_initial_hull"]
+    for i, a in s["agents"].items():
+        assert a["exit_code"] == 0 and a["final_status"], (i, a)
+        assert a["rejected"] > 100 and a["rejected_by_reason"].get("future", 0) > 0, (i, a)
+    assert s["world_rejected"]["by_source"].get(keys.cmd(up.swarm, 3), 0) > 0
+    own = s["rejected_messages"]
+    assert own["by_source"].get(keys.status(up.swarm, 3), 0) > 0, own
+    assert {"malformed", "version", "src", "future"} <= set(own["by_reason"]), own
+    assert "the agents refused:" in text and "rdv up refused:" in text
+    monitor = [ln for ln in text.splitlines() if "rdv monitor: stopped" in ln]
+    assert monitor and " 0 bad)" not in monitor[-1], monitor
+    assert_no_crash(text)
