@@ -17,9 +17,13 @@ measured in this sim time.
   is the swarm's. Between two clock messages (the world publishes them every few ticks)
   the horizon is extrapolated at the measured rate, by at most one clock period, when
   the world runs paced (speed > 0); in lockstep (speed 0) never: the bridge never steps
-  past a time the world has published. The horizon never goes backwards. Zenoh is
-  reached only through :mod:`rdv.comms.session`, which imports it only when a session
-  opens.
+  past a time the world has published. The horizon never goes backwards. A clock
+  message is taken as every receiver takes one (:mod:`rdv.comms.receive`): it must
+  decode and come from the world's key, and one stamped more than ``ahead_s`` after the
+  clock followed so far is refused (a :class:`~rdv.comms.receive.ClockFollower`), so a
+  single forged stamp cannot set the bridge running free towards it; ``rejected``
+  counts the refusals. Zenoh is reached only through :mod:`rdv.comms.session`, which
+  imports it only when a session opens.
 
 (The swarm's own sim-time conventions, the world's tick grid and its pacer, are
 :mod:`rdv.comms.clock`.)
@@ -33,8 +37,9 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
-from rdv.comms import codec, keys
+from rdv.comms import keys
 from rdv.comms.messages import Clock
+from rdv.comms.receive import ClockFollower, Rejections, future_bound_s, receive
 from rdv.comms.session import Bus, SessionOptions
 
 __all__ = ["FollowedClock", "PacedClock", "SimClock", "WorldClockSubscriber"]
@@ -122,7 +127,8 @@ class WorldClockSubscriber:
     """The latest world clock of one swarm, with a bounded extrapolation."""
 
     def __init__(self, swarm: str, options: SessionOptions, *, bus: Bus | None = None,
-                 wall: Callable[[], float] = time.monotonic) -> None:
+                 wall: Callable[[], float] = time.monotonic,
+                 ahead_s: float = future_bound_s(0.1)) -> None:
         self._wall = wall
         self._lock = threading.Lock()
         self._t: float | None = None       # latest published sim time
@@ -132,21 +138,27 @@ class WorldClockSubscriber:
         self._speed = 0.0
         self._horizon = -float("inf")
         self.received = 0
-        self.rejected = 0
+        self.rejections = Rejections()
+        self._follower = ClockFollower(ahead_s)
         self.poll_s = 0.002
         self._own_bus = bus is None
         self.bus = bus or Bus(options)
         self.bus.subscribe(keys.clock(swarm), self._on_clock)
 
+    @property
+    def rejected(self) -> int:
+        return self.rejections.total
+
     def _on_clock(self, key: str, payload: bytes) -> None:
-        try:
-            c = codec.decode(payload, Clock)
-        except codec.DecodeError:
-            self.rejected += 1
+        c = receive(key, payload, Clock, self.rejections)
+        if c is None:
             return
         now = self._wall()
         with self._lock:
             self.received += 1
+            if not self._follower.offer(c.t):
+                self.rejections(key, "future", f"clock stamped t = {c.t:g} s")
+                return
             if self._t is not None and c.t <= self._t:
                 return                      # old or repeated (a paused world)
             if self._t is not None:

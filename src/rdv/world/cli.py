@@ -6,6 +6,7 @@ Parse flags, load the scenario into a :class:`rdv.world.core.WorldParams`, run.
 from __future__ import annotations
 
 import argparse
+import logging
 
 from rdv.comms.config import ConfigError
 from rdv.comms.proc import parent_pid_from_env
@@ -45,9 +46,12 @@ def config_from_args(args: argparse.Namespace):
         if args.quorum < 0:
             raise ConfigError("--quorum", f"must be ≥ 0, got {args.quorum}")
         params = replace(params, start_quorum=args.quorum)
+    parent = parent_pid_from_env()
+    if parent is None:       # started by hand: say what the scenario may not carry (rdv up
+        for warning in scn.warnings:                      # says it for its children)
+            logging.getLogger("rdv.world").warning("%s", warning)
     session = options_from_args(args, identity_of("world", args.swarm))
-    return WorldConfig(swarm=args.swarm, params=params, session=session,
-                       parent_pid=parent_pid_from_env())
+    return WorldConfig(swarm=args.swarm, params=params, session=session, parent_pid=parent)
 
 
 def main(args: argparse.Namespace) -> int:

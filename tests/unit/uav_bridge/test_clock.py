@@ -108,4 +108,9 @@ def test_world_clock_subscriber() -> None:
     assert sub.horizon_s() == pytest.approx(6.0)
     cb(keys.clock("s"), b"\x00garbage")
     assert sub.rejected == 1
+    tick(1e9, 2.0, 2.0)                    # one forged stamp: refused, the bridge holds
+    assert sub.rejected == 2 and sub.horizon_s() == pytest.approx(6.0)
+    tick(6.0, 2.0, 2.0)
+    wall.t += 0.1
+    assert sub.horizon_s() == pytest.approx(6.2)
     sub.close()
