@@ -29,7 +29,7 @@ from rdv.comms.acl import access_control
 from rdv.comms.identity import Identity
 from rdv.comms.messages import AgentStatus, Clock, Links, Metrics
 from rdv.comms.receive import Rejections, receive
-from rdv.comms.security import Security
+from rdv.comms.security import Security, read_hub
 from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
 from rdv.deploy.supervisor import Supervisor
 
@@ -51,7 +51,11 @@ def make_pki(directory: Path, swarm: str,
     return directory
 
 
-def security_of(pki_dir: Path, identity: Identity, agent_groups=None) -> Security:
+def security_of(pki_dir: Path | None, identity: Identity, agent_groups=None
+                ) -> Security | None:
+    """The security of ``identity`` from ``pki_dir`` (None: insecure)."""
+    if pki_dir is None:
+        return None
     acl = (access_control(identity.swarm, agent_groups) if agent_groups is not None
            else None)
     return Security(credentials=pki.load_credentials(pki_dir, identity), identity=identity,
@@ -60,9 +64,10 @@ def security_of(pki_dir: Path, identity: Identity, agent_groups=None) -> Securit
 
 class Observer:
     """The test's own Zenoh session: the swarm's router (by default) or a client of one,
-    and the recorder of what the swarm publishes."""
+    and the recorder of what the swarm publishes. ``pki_dir`` None: plain transport (a
+    swarm run with --insecure)."""
 
-    def __init__(self, swarm: str, pki_dir: Path, mode: str = "router",
+    def __init__(self, swarm: str, pki_dir: Path | None, mode: str = "router",
                  connect: tuple[str, ...] = (),
                  agent_groups: tuple[tuple[int, ...], ...] = DEFAULT_GROUPS) -> None:
         self.swarm = swarm
@@ -78,7 +83,7 @@ class Observer:
         self.rejections = Rejections()     # what the observer refused (as every receiver)
         if mode == "router":
             self.port = free_tcp_port()
-            self.endpoint = loopback_endpoint(self.port, "tls")
+            self.endpoint = loopback_endpoint(self.port, "tcp" if pki_dir is None else "tls")
             opts = SessionOptions(mode="router", listen=(self.endpoint,), connect=connect,
                                   multicast=False,
                                   security=security_of(pki_dir, Identity(swarm, "router"),
@@ -170,7 +175,7 @@ class Observer:
     def child_args(self) -> list[str]:
         """Flags of a child that joins through this observer, with its credentials."""
         return ["--mode", "client", "--connect", self.endpoint, "--no-multicast",
-                "--pki", str(self.pki_dir)]
+                *(["--insecure"] if self.pki_dir is None else ["--pki", str(self.pki_dir)])]
 
     def close(self) -> None:
         self.bus.close()
@@ -252,3 +257,15 @@ def scenario_text(positions: list[tuple[float, float]], *, extra: str = "", agen
 
 TEN = [(2.0, 3.0), (27.0, 4.0), (15.0, 28.0), (8.0, 17.0), (22.0, 19.0), (4.0, 26.0),
        (28.0, 27.0), (14.0, 9.0), (19.0, 13.5), (10.5, 22.0)]
+
+
+def wait_hub(run_dir: Path, up: subprocess.Popen, timeout_s: float) -> tuple[str, ...]:
+    """The hub endpoints a secure ``rdv up`` records in its local run directory."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        hub = read_hub(run_dir)
+        if hub:
+            return hub
+        assert up.poll() is None, "rdv up exited before its hub was up"
+        time.sleep(0.05)       # polling a file for its appearance, bounded by the deadline
+    raise AssertionError(f"no hub recorded in {run_dir} within {timeout_s} s")

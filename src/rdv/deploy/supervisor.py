@@ -6,9 +6,11 @@ with ``RDV_PARENT_PID`` set so that it exits by itself if the launcher dies. A c
 output (stdout and stderr) is forwarded line by line, each line prefixed with the
 child's name, to ``on_line`` (a reader thread per child), or written to
 ``<log_dir>/<name>.log``. :meth:`Supervisor.teardown` sends SIGTERM to every group,
-waits up to ``term_s`` wall seconds (calling ``wait_hook`` meanwhile, if given, else
-polling), sends SIGKILL to what is left and reaps them all, so that nothing outlives
-the launcher.
+waits (calling ``wait_hook`` meanwhile, if given, else polling), sends SIGKILL to what is
+left and reaps them all, so that nothing outlives the launcher. The wait is ``term_s``
+wall seconds, or TERM_PER_CHILD_S per running child if that is longer: the children stop
+at once and contend for the CPU (an agent process takes about 0.2 s of it to close its
+session and exit; thirty of them on this project's 2 cores, over 3 s).
 
 ``rdv up`` runs its hub router, its monitor and the swarm under three supervisors (torn
 down in that order's reverse); the integration tests run theirs under one
@@ -30,9 +32,10 @@ from typing import Any, TextIO
 
 from rdv.comms.proc import PARENT_ENV
 
-__all__ = ["TEARDOWN_TERM_S", "Child", "Supervisor"]
+__all__ = ["TEARDOWN_TERM_S", "TERM_PER_CHILD_S", "Child", "Supervisor"]
 
 TEARDOWN_TERM_S = 3.0
+TERM_PER_CHILD_S = 0.15
 
 
 @dataclass
@@ -146,10 +149,11 @@ class Supervisor:
                 os.killpg(c.pgid, sig)
 
     def teardown(self, wait_hook: Callable[[float], Any] | None = None) -> dict[str, int | None]:
-        """SIGTERM every group, wait up to ``term_s``, SIGKILL what is left; reap all.
-        Returns each child's exit status."""
+        """SIGTERM every group, wait (see the module docstring), SIGKILL what is left;
+        reap all. Returns each child's exit status."""
+        grace = max(self.term_s, TERM_PER_CHILD_S * len(self.running()))
         self.signal_all(signal.SIGTERM)
-        deadline = time.monotonic() + self.term_s
+        deadline = time.monotonic() + grace
         while self.running() and time.monotonic() < deadline:
             if wait_hook is not None:
                 wait_hook(0.05)

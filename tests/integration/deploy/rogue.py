@@ -28,7 +28,16 @@ from pathlib import Path
 from rdv.comms import codec, keys, pki
 from rdv.comms.identity import Identity
 from rdv.comms.impairment import ImpairmentUpdate
-from rdv.comms.messages import TOOL_ID, WORLD_ID, Beacon, Clock, Command, Metrics, Netem
+from rdv.comms.messages import (
+    TOOL_ID,
+    WORLD_ID,
+    Beacon,
+    Clock,
+    Command,
+    Metrics,
+    Netem,
+    Rejections,
+)
 from rdv.comms.security import Security
 from rdv.comms.session import CONTROL, Bus, SessionOptions
 
@@ -59,7 +68,7 @@ def forgeries(swarm: str, seq: int, own: int | None) -> list[tuple[str, bytes]]:
     out.append((keys.metrics(swarm), codec.encode(Metrics(
         src=WORLD_ID, seq=MARK_SEQ + seq, t=1e8, alive=10, ids=tuple(range(10)),
         positions=tuple(FAR for _ in range(10)), travelled=(0.0,) * 10, diameter=0.0,
-        dxm=0.0, eps=1.0))))
+        dxm=0.0, eps=1.0, rejected=Rejections()))))
     return out
 
 

@@ -11,34 +11,22 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial import Delaunay
-from swarm_support import RDV, REPO, TEN, scenario_text
+from swarm_support import RDV, REPO, TEN, scenario_text, wait_hub
 
 from rdv.comms import codec, keys, pki
 from rdv.comms.identity import Identity
 from rdv.comms.messages import AgentStatus
-from rdv.comms.security import Security, read_hub
+from rdv.comms.security import Security
 from rdv.comms.session import Bus, SessionOptions
 
 pytestmark = pytest.mark.integration
 ROGUE = Path(__file__).with_name("rogue.py")
 MARK_SEQ = 4_242_424          # rogue.MARK_SEQ
-
-
-def wait_hub(run_dir: Path, up: subprocess.Popen, timeout_s: float) -> tuple[str, ...]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        hub = read_hub(run_dir)
-        if hub:
-            return hub
-        assert up.poll() is None, "rdv up exited before its hub was up"
-        time.sleep(0.05)       # polling a file for its appearance, bounded by the deadline
-    raise AssertionError(f"no hub recorded in {run_dir} within {timeout_s} s")
 
 
 class Recorder:
