@@ -2,7 +2,7 @@
 one agent's own keys (``agent/<id>/**``, all that agent's certificate would allow with
 access control) nothing but malformed messages, until it is stopped.
 
-    python tests/integration/insider.py --swarm S --id 3 --rate 10 [zenoh options]
+    python tests/integration/deploy/insider.py --swarm S --id 3 --rate 10 [zenoh options]
 
 Every round, on the agent's beacon, command, links and status keys: bytes that are not
 msgpack, nesting a hundred thousand deep, a beacon whose ``kind`` is a msgpack array
