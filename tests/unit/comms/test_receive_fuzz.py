@@ -41,6 +41,7 @@ from rdv.comms.messages import (
     Metrics,
     Netem,
     Odometry,
+    VehicleStatus,
 )
 from rdv.comms.messages import Rejections as RejectionCounts
 from rdv.comms.receive import ClockFollower, Rejections, receive
@@ -54,9 +55,10 @@ from rdv.mavlink.io import mavlink as mv
 from rdv.mavlink.link import VehicleLink
 from rdv.monitor.node import _newest_valid
 from rdv.scenario import AgentParams, load_scenario
-from rdv.uav_bridge.inner_loops import Envelope
-from rdv.uav_bridge.state import AircraftState
-from rdv.uav_bridge.vehicle import Vehicle, VehicleConfig
+from rdv.uav_bridge.arduplane import ArduPlane
+from rdv.uav_bridge.pointmass_backend import PointMassBackend
+from rdv.uav_bridge.state import InitialCondition
+from rdv.uav_bridge.vehicle import VehicleConfig
 from rdv.world.core import BodyInit, WorldParams
 from rdv.world.node import WorldConfig, _World
 
@@ -90,6 +92,9 @@ SAMPLES = [
             travelled=(1.5, 0.0), diameter=2.83, dxm=2.83, eps=1.0, rejected=RejectionCounts()),
     Netem(src=TOOL_ID, seq=0, t=3.0, nonce=2, target=5, reset=True,
           update=ImpairmentUpdate(ge=GilbertElliott(0.1, 0.2), range_off=True)),
+    VehicleStatus(src=3, seq=7, t=12.5, interface="reposition", mode="guided",
+                  commands_sent=12, command_rate_hz=1.0, expected_rate_hz=1.0, refused=0,
+                  failsafe_entries=0, silences=0, final=False),
 ]
 
 # ---------------------------------------------------------------------------- inputs
@@ -517,16 +522,13 @@ def vehicle_link():
 
 @pytest.fixture(scope="module")
 def bridge_side():
+    """The bridge's side: its endpoint and an ArduPlane personality on a point mass."""
     ep = MavEndpoint("udpin:127.0.0.1:0", source_system=7, source_component=1)
-    cfg = VehicleConfig(system_id=7, origin=GeodeticPoint.from_degrees(47.0, 8.0, 0.0),
-                        cruise_airspeed_mps=50.0)
-    state = AircraftState(time_s=0.0, lat_rad=math.radians(47.0), lon_rad=math.radians(8.0),
-                          alt_m=1000.0, v_north_mps=50.0, v_east_mps=0.0, v_down_mps=0.0,
-                          roll_rad=0.0, pitch_rad=0.02, yaw_rad=0.0, roll_rate_rps=0.0,
-                          pitch_rate_rps=0.0, yaw_rate_rps=0.0, airspeed_mps=50.0,
-                          eas_mps=47.6, alpha_rad=0.02, beta_rad=0.0, throttle=0.7,
-                          air_density_kgpm3=1.11)
-    yield ep, Vehicle(cfg, ep.mav, Envelope(), state), state
+    backend = PointMassBackend(InitialCondition(math.radians(47.0), math.radians(8.0), 1000.0,
+                                                0.0, 50.0))
+    cfg = VehicleConfig(7, GeodeticPoint.from_degrees(47.0, 8.0, 400.0), 50.0,
+                        min_interval_s=backend.dt_s)
+    yield ep, ArduPlane(cfg, ep.mav, backend.envelope, backend.state), backend.state
     ep.close()
 
 
@@ -548,7 +550,7 @@ def test_the_agents_vehicle_link_survives_any_datagram(vehicle_link, data):
 
 @FUZZ
 @given(data=datagrams())
-def test_the_bridges_vehicle_survives_any_datagram_and_takes_only_finite_setpoints(
+def test_the_bridges_vehicle_survives_any_datagram_and_flies_only_finite_targets(
         bridge_side, data):
     ep, vehicle, state = bridge_side
     out: list[Any] = []
@@ -556,14 +558,8 @@ def test_the_bridges_vehicle_survives_any_datagram_and_takes_only_finite_setpoin
     for m in out:
         vehicle.handle(m, 1.0, state)
         vehicle.replies()
-    sp = vehicle._setpoint
-    if sp is not None:
-        for name in ("v_north_mps", "v_east_mps", "v_down_mps", "turn_rate_rps", "roll_rad",
-                     "pitch_rad", "throttle"):
-            value = getattr(sp, name, None)
-            assert value is None or math.isfinite(value), (name, value)
-    vehicle.control_target(1.0, state)
+    target = vehicle.control_target(1.0, state)
+    for name in ("roll_rad", "pitch_rad", "gamma_rad", "airspeed_mps", "throttle"):
+        value = getattr(target, name)
+        assert value is None or math.isfinite(value), (name, value)
     vehicle.outgoing(1.0, state)
-
-
-_ = TOOL_ID   # (netem payloads come from SAMPLES: src TOOL_ID)
