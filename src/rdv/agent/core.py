@@ -140,7 +140,7 @@ class AgentCore:
 
     def on_clock(self, c: Clock, key: str = "world clock") -> bool:
         """Follow the world's clock (a validated Clock). False if refused as too far ahead."""
-        if self.world_clock.offer(c.t):
+        if self.world_clock.offer(c.t, c.speed):
             return True
         self.reject(key, "future", f"clock stamped t = {c.t:g} s")
         return False
@@ -153,10 +153,11 @@ class AgentCore:
         return self.world_clock.t
 
     def _ahead(self, t: float) -> bool:
-        """Whether stamp ``t`` is more than future_s after the later of the agent's clocks."""
+        """Whether stamp ``t`` is further after the later of the agent's clocks than the
+        world clock's bound (future_s, more in a fast paced run)."""
         refs = [r for r in (self.now if self.odom is not None else None,
                             self.world_clock.t) if r is not None]
-        return bool(refs) and t > max(refs) + self.p.future_s
+        return bool(refs) and t > max(refs) + self.world_clock.bound_s
 
     def receive_beacon(self, b: Beacon, wall_ns: int | None = None, key: str = "") -> str:
         """Run one validated beacon through the receive path; return what happened."""
@@ -239,7 +240,7 @@ class AgentCore:
             self.reject(key, "body", f"odometry of body {odom.body}")
             return False
         world_t = self.world_clock.t
-        if world_t is not None and odom.t > world_t + self.p.future_s:
+        if world_t is not None and odom.t > world_t + self.world_clock.bound_s:
             self.reject(key, "future", f"odometry stamped t = {odom.t:g} s, the world "
                         f"clock is at {world_t:g} s")
             return False
@@ -263,7 +264,7 @@ class AgentCore:
             # The world sent this time again (it is waiting in lockstep): re-send.
             return Actions(command=last)
         if odom.t + _T_TOL < self.now:
-            if world_t is None or self.now <= world_t + self.p.future_s:
+            if world_t is None or self.now <= world_t + self.world_clock.bound_s:
                 return Actions()                  # an older odometry, out of order
             self._resync()                        # our clock is ahead of the world's
         self.odom = odom

@@ -16,9 +16,11 @@ than ``ahead_s`` after the clock it follows: an agent, its world clock (the worl
 ``Clock`` messages) and its own odometry; the world, its own tick time (one step);
 ``rdv up`` and the monitor, the world clock. ``ahead_s`` comes from the scenario
 (:func:`future_bound_s`): 1 s, or five control periods plus two clock periods if that is
-longer. Messages from a sender that acts at another phase, or travels a little faster
-than the clock, are well within it; a forged stamp can hold a neighbour's entry, or an
-agent's control, for at most that long.
+longer; in a paced run it grows by the clock's speed times WALL_LAG_S (half a wall
+second of delivery and scheduling lag on a loaded machine is that much sim time at K×).
+Messages from a sender that acts at another phase, or travels a little faster than the
+clock, are well within it; a forged stamp can hold a neighbour's entry, or an agent's
+control, for at most that long.
 """
 
 from __future__ import annotations
@@ -30,11 +32,13 @@ from rdv.comms import codec, keys
 from rdv.comms.messages import MAX_REJECTION_SOURCES
 from rdv.comms.messages import Rejections as RejectionCounts
 
-__all__ = ["OTHER_SOURCES", "ClockFollower", "Rejections", "future_bound_s", "receive"]
+__all__ = ["OTHER_SOURCES", "WALL_LAG_S", "ClockFollower", "Rejections", "future_bound_s",
+           "receive"]
 
 T = TypeVar("T")
 OTHER_SOURCES = "other"         # the source key of rejections past MAX_REJECTION_SOURCES
 _MAX_KEY = 256
+WALL_LAG_S = 0.5                # wall s of lag a stamp may carry, times the run's speed
 
 
 def future_bound_s(control_period_s: float, clock_period_s: float = 0.1) -> float:
@@ -103,7 +107,9 @@ class ClockFollower:
     further ahead, which is remembered: if the next refused stamp lies within ``ahead_s``
     after it, the clock really jumped (messages lost on the way) and is followed there.
     So a single forged stamp can neither pin the clock nor move it more than ``ahead_s``.
-    The clock never goes back.
+    The clock never goes back. The bound is :attr:`bound_s`: ``ahead_s``, plus the speed
+    the sender's clock last said it runs at (sim s per wall s; 0 in lockstep) times
+    WALL_LAG_S.
     """
 
     def __init__(self, ahead_s: float, start_s: float | None = None) -> None:
@@ -111,22 +117,31 @@ class ClockFollower:
             raise ValueError(f"ahead_s must be > 0, got {ahead_s!r}")
         self.ahead_s = ahead_s
         self.t = start_s
+        self.speed = 0.0
         self._candidate: float | None = None
 
-    def offer(self, t: float) -> bool:
-        """Take one stamp (sim s); False if it is refused as too far ahead."""
+    @property
+    def bound_s(self) -> float:
+        return self.ahead_s + self.speed * WALL_LAG_S
+
+    def offer(self, t: float, speed: float | None = None) -> bool:
+        """Take one stamp (sim s; with the speed its clock runs at, when it says so);
+        False if it is refused as too far ahead."""
         held = self.t
-        if held is None or t <= held + self.ahead_s:
+        bound = self.bound_s
+        if held is None or t <= held + bound:
             self.t = t if held is None else max(held, t)
-            return True
-        c = self._candidate
-        if c is not None and c < t <= c + self.ahead_s:
+        else:
+            c = self._candidate
+            if c is None or not c < t <= c + bound:
+                self._candidate = t
+                return False
             self.t, self._candidate = t, None
-            return True
-        self._candidate = t
-        return False
+        if speed is not None:
+            self.speed = speed
+        return True
 
     def ahead(self, t: float) -> bool:
         """Whether stamp ``t`` (of another stream) is too far ahead of this clock; never,
         before the clock has a time."""
-        return self.t is not None and t > self.t + self.ahead_s
+        return self.t is not None and t > self.t + self.bound_s

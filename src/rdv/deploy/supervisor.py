@@ -99,7 +99,8 @@ class Supervisor:
 
     # ------------------------------------------------------------------ looking
     def child(self, name: str) -> Child:
-        for c in self.children:
+        """The latest child started under ``name`` (one may be started again)."""
+        for c in reversed(self.children):
             if c.name == name:
                 return c
         raise KeyError(name)

@@ -279,7 +279,7 @@ class _Events:
         st = self.st
         if st.frozen:
             return
-        if not self.clock.offer(c.t):
+        if not self.clock.offer(c.t, c.speed):
             self.reject(key, "future", f"clock stamped t = {c.t:g} s")
             return
         if st.clock is None or c.t >= st.clock.t:

@@ -290,7 +290,7 @@ def run(config: MonitorConfig) -> int:
             for key, payload in clock_pull.drain():
                 n_msgs += 1
                 c = receive(key, payload, Clock, reject)
-                if c is not None and not clock.offer(c.t):
+                if c is not None and not clock.offer(c.t, c.speed):
                     reject(key, "future", f"clock stamped t = {c.t:g} s")
             if clock.t is not None:
                 st.on_clock(clock.t)

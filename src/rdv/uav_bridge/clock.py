@@ -156,7 +156,7 @@ class WorldClockSubscriber:
         now = self._wall()
         with self._lock:
             self.received += 1
-            if not self._follower.offer(c.t):
+            if not self._follower.offer(c.t, c.speed):
                 self.rejections(key, "future", f"clock stamped t = {c.t:g} s")
                 return
             if self._t is not None and c.t <= self._t:

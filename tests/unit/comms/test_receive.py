@@ -13,7 +13,14 @@ import pytest
 from rdv.comms import codec, keys
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import MAX_REJECTION_SOURCES, WORLD_ID, Beacon, Clock
-from rdv.comms.receive import OTHER_SOURCES, ClockFollower, Rejections, future_bound_s, receive
+from rdv.comms.receive import (
+    OTHER_SOURCES,
+    WALL_LAG_S,
+    ClockFollower,
+    Rejections,
+    future_bound_s,
+    receive,
+)
 
 pytestmark = pytest.mark.unit
 
@@ -68,6 +75,14 @@ def test_the_clock_follower_cannot_be_pinned_by_one_stamp():
     assert not first.ahead(1e9) and first.offer(500.0) and first.t == 500.0
     with pytest.raises(ValueError):
         ClockFollower(0.0)
+
+
+def test_in_a_fast_paced_run_the_bound_carries_half_a_wall_second():
+    c = ClockFollower(1.0, start_s=0.0)
+    assert c.offer(0.1, speed=8.0) and c.bound_s == pytest.approx(1.0 + 8.0 * WALL_LAG_S)
+    assert not c.ahead(4.0) and c.ahead(5.2)
+    assert c.offer(0.2, speed=0.0) and c.bound_s == 1.0          # lockstep: none
+    assert not c.offer(50.0, speed=1e6) and c.speed == 0.0        # a refused one says nothing
 
 
 def test_the_future_bound_comes_from_the_scenario():
