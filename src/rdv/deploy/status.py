@@ -16,6 +16,7 @@ from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import AgentStatus, Clock, Metrics
+from rdv.comms.receive import ClockFollower, Rejections, future_bound_s
 from rdv.comms.session import Bus, add_session_arguments, identity_of, options_from_args
 
 __all__ = ["FIND_S", "SETTLE_S", "add_arguments", "collect", "main"]
@@ -51,7 +52,7 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     valid one per key is kept.
     """
     inbox = Inbox(stop_signals=False)
-    view = _View()
+    view = _View(inbox.rejections)
     msgs, raw = inbox.messages, inbox.raw
     bus.subscribe(keys.statuses_all(swarm), msgs(AgentStatus, view.on_status))
     bus.subscribe(keys.clock(swarm), msgs(Clock, view.on_clock))
@@ -91,9 +92,16 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
 
 class _View:
     """What ``rdv status`` heard: the latest valid status per agent, clock and metrics,
-    who is alive, whether the world is; ``heard``: any valid message from the swarm."""
+    who is alive, whether the world is; ``heard``: any valid message from the swarm.
 
-    def __init__(self) -> None:
+    Statuses and metrics stamped further ahead of the world's clock than a scenario's
+    shortest future bound (:func:`rdv.comms.receive.future_bound_s`, with the world clock's
+    own speed) are refused as every receiver refuses them: the holder of an agent's
+    certificate could otherwise make that agent's row show a stamp of t = 1e9."""
+
+    def __init__(self, reject: Rejections) -> None:
+        self.reject = reject
+        self.world_clock = ClockFollower(future_bound_s(0.0))
         self.alive: set[int] = set()
         self.statuses: dict[int, AgentStatus] = {}
         self.world = self.heard = False
@@ -101,17 +109,30 @@ class _View:
         self.metrics: Metrics | None = None
         self.settled_at = time.monotonic() + SETTLE_S
 
+    def _ahead(self, key: str, what: str, t: float) -> bool:
+        if self.world_clock.ahead(t):
+            self.reject(key, "future", f"{what} stamped t = {t:g} s, the world clock is at "
+                                       f"{self.world_clock.t:g} s")
+            return True
+        return False
+
     def on_status(self, key: str, s: AgentStatus) -> None:
-        self.statuses[s.src] = s
-        self.heard = True
+        if not self._ahead(key, "status", s.t):
+            self.statuses[s.src] = s
+            self.heard = True
 
     def on_clock(self, key: str, c: Clock) -> None:
-        self.clock = c
+        if not self.world_clock.offer(c.t, c.speed):
+            self.reject(key, "future", f"clock stamped t = {c.t:g} s")
+            return
+        if self.clock is None or c.t >= self.clock.t:
+            self.clock = c
         self.heard = True
 
     def on_metrics(self, key: str, m: Metrics) -> None:
-        self.metrics = m
-        self.heard = True
+        if not self._ahead(key, "metrics", m.t):
+            self.metrics = m
+            self.heard = True
 
     def on_alive(self, key: str, up: bool) -> None:
         i = keys.agent_id_from_key(key)

@@ -1,6 +1,7 @@
 """An insider for the integration tests (not a test module): a process that publishes on
 one agent's own keys (``agent/<id>/**``, all that agent's certificate would allow with
-access control) nothing but malformed messages, until it is stopped.
+access control) nothing but malformed messages, until it is stopped. With TLS it holds
+that agent's own certificate, as a thief of it would.
 
     python tests/integration/deploy/insider.py --swarm S --id 3 --rate 10 [zenoh options]
 
@@ -25,7 +26,7 @@ import msgpack
 from rdv.comms import codec, keys
 from rdv.comms.impairment import ImpairmentConfig
 from rdv.comms.messages import AgentStatus, Beacon, Command, Links, Rejections
-from rdv.comms.session import Bus, add_session_arguments, options_from_args
+from rdv.comms.session import Bus, add_session_arguments, identity_of, options_from_args
 
 
 def valid(i: int, src: int, t: float) -> dict[str, bytes]:
@@ -84,7 +85,10 @@ def main() -> int:
     key_of = {"beacon": keys.beacon, "cmd": keys.cmd, "links": keys.links,
               "status": keys.status}
     sent = 0
-    with Bus(options_from_args(args)) as bus:
+    # With TLS it presents agent <id>'s own certificate (stolen: from --pki DIR, or the
+    # local run of the swarm), so the router's access control lets it write agent <id>'s
+    # keys, and nothing else.
+    with Bus(options_from_args(args, identity_of("agent", args.swarm, [args.id]))) as bus:
         print(f"insider: publishing on {keys.owned_prefix(args.swarm, 'agent', args.id)}",
               flush=True)
         while not stop["now"]:

@@ -231,24 +231,20 @@ def test_rdv_up_notices_when_every_agent_is_gone(launch, tmp_path):
 
 @pytest.mark.timeout(300)
 def test_an_insider_on_agent_3s_keys_crashes_nothing_and_is_counted(launch, tmp_path):
-    """Agent 3's keys, which its certificate would let it write, carry only malformed
+    """A process holding agent 3's own certificate (stolen from the run) puts malformed
     messages (unhashable kinds, NaN, huge arrays, t = 1e9, other versions, another
-    sender) while the swarm runs without agent 3. Nothing crashes, every refusal is
-    counted where an operator sees it, and the other nine converge."""
-    agents = [(i, p) for i, p in enumerate(TEN) if i != 3]     # ids 0-2, 4-9: no agent 3
-    scn = tmp_path / "nine.toml"
+    sender) on agent 3's keys, the only ones the router lets it write, while the real
+    swarm, agent 3 included, runs over TLS. Nothing crashes, every refusal is counted
+    where an operator sees it, and all ten converge."""
+    agents = list(enumerate(TEN))
+    scn = tmp_path / "ten.toml"
     # Slow gains at real time (about 30 s to converge), so the swarm is still running
     # while the test reads the counts (a slower machine only gives it more time).
-    scn.write_text(scenario_text([]).replace("gains = 1.0", "gains = 0.3") + "".join(
-        f"[[agents]]\nid = {i}\nposition = [{x}, {y}]\n" for i, (x, y) in agents))
-    # Plain transport: with TLS the insider would present agent 3's certificate (its
-    # session options are the ordinary ones), and the router's access control would have
-    # to let agent 3 write although the scenario has no agent 3.
+    scn.write_text(scenario_text(TEN).replace("gains = 1.0", "gains = 0.3"))
     up, obs = launch("insider", scn, "--rrd", str(tmp_path / "insider.rrd"), "--speed", "1",
-                     "--timeout", "300", secure=False)
-    obs.wait_for(lambda: (m := obs.last_metrics()) is not None and m.alive == 9, 90,
-                 "nine agents running")
-    # With TLS (added by the lead) the insider presents agent 3's certificate here.
+                     "--timeout", "300")
+    obs.wait_for(lambda: (m := obs.last_metrics()) is not None and m.alive == 10, 90,
+                 "ten agents running")
     insider = subprocess.Popen([sys.executable, str(INSIDER), "--swarm", up.swarm, "--id",
                                 "3", "--rate", "10", *up.session_args()], cwd=REPO,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -265,8 +261,10 @@ def test_an_insider_on_agent_3s_keys_crashes_nothing_and_is_counted(launch, tmp_
         for i, _ in agents:
             a = seen["agents"][str(i)]
             assert a["rejected_by_source"].get(keys.beacon(up.swarm, 3), 0) > 0, a
-            assert {"malformed", "version", "field", "nonfinite", "absurd", "src",
-                    "future"} <= set(a["rejected_by_reason"]), a["rejected_by_reason"]
+            # (agent 3 drops a well-formed beacon in its own name as its own: no "future")
+            expected = {"malformed", "version", "field", "nonfinite", "absurd", "src",
+                        *(("future",) if i != 3 else ())}
+            assert expected <= set(a["rejected_by_reason"]), (i, a["rejected_by_reason"])
         world = seen["world_rejected"]
         assert world["by_source"].get(keys.cmd(up.swarm, 3), 0) > 0, world
         assert seen["status_rejected"]["by_source"].get(keys.status(up.swarm, 3), 0) > 0
@@ -276,11 +274,12 @@ def test_an_insider_on_agent_3s_keys_crashes_nothing_and_is_counted(launch, tmp_
         out, _ = insider.communicate(timeout=30)
     assert "insider: sent" in out, out
     assert status == 0, text[-4000:]
-    assert s["converged"] and s["alive"] == 9
+    assert s["converged"] and s["alive"] == 10
     assert s["meeting_point_in_initial_hull"]
     for i, a in s["agents"].items():
-        assert a["exit_code"] == 0 and a["final_status"], (i, a)
-        assert a["rejected"] > 100 and a["rejected_by_reason"].get("future", 0) > 0, (i, a)
+        assert a["exit_code"] in (0, -signal.SIGKILL) and a["final_status"], (i, a)
+        assert a["rejected"] > 100, (i, a)
+        assert i == "3" or a["rejected_by_reason"].get("future", 0) > 0, (i, a)
     assert s["world_rejected"]["by_source"].get(keys.cmd(up.swarm, 3), 0) > 0
     own = s["rejected_messages"]
     assert own["by_source"].get(keys.status(up.swarm, 3), 0) > 0, own

@@ -410,7 +410,8 @@ def test_rdv_ups_handlers_survive_anything_and_refusals_change_nothing(what, dat
 @FUZZ
 @given(what=st.sampled_from(["status", "clock", "metrics"]), data=st.data())
 def test_rdv_status_handlers_survive_anything(what, data):
-    view, inbox = _View(), Inbox(stop_signals=False)
+    inbox = Inbox(stop_signals=False)
+    view = _View(inbox.rejections)
     cls, handler, key = {"status": (AgentStatus, view.on_status, keys.status(SWARM, 1)),
                          "clock": (Clock, view.on_clock, keys.clock(SWARM)),
                          "metrics": (Metrics, view.on_metrics, keys.metrics(SWARM))}[what]

@@ -106,3 +106,31 @@ def test_aircraft_converge_when_all_orbit_one_centre_for_hold_in_their_own_time(
     for t in (20.0, 30.0):
         assert k.step(view(t, expected=(1, 2, 3), alive=(1, 2, 3), ever_alive=ids,
                            aircraft=aircraft((300.0, 0.0), 150.0, 4, t))) is None
+
+
+def test_rdv_status_refuses_a_status_stamped_far_ahead_of_the_world_clock():
+    """The holder of agent 3's certificate could otherwise make agent 3's row show
+    t = 1e9 for good (the newest arrival is displayed)."""
+    from rdv.comms import keys
+    from rdv.comms.impairment import ImpairmentConfig
+    from rdv.comms.messages import AgentStatus, Clock, Rejections
+    from rdv.comms.receive import Rejections as Refusals
+    from rdv.deploy.status import _View
+
+    refusals = Refusals()
+    view = _View(refusals)
+
+    def status(t):
+        return AgentStatus(src=3, seq=0, t=t, kind="single_integrator", sent=1, received=0,
+                           dropped_loss=0, dropped_range=0, rejected=0, outdated=0,
+                           expired=0, missed_beacons=0, missed_odometry=0, table=(),
+                           neighbours=(), latency_p50_ms=None, latency_p99_ms=None,
+                           impairment=ImpairmentConfig(), netem_nonce=0, final=False,
+                           rejections=Rejections(), stale_s=2.0, rate_hz=10.0)
+
+    view.on_clock(keys.clock("s"), Clock(src=-1, seq=0, t=5.0, tick=500, dt=0.01, speed=1.0,
+                                         rate=1.0, wall_ns=0))
+    view.on_status(keys.status("s", 3), status(5.1))
+    view.on_status(keys.status("s", 3), status(1e9))
+    assert view.statuses[3].t == 5.1
+    assert refusals.counts().by_reason == (("future", 1),)
