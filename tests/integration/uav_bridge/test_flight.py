@@ -3,8 +3,12 @@ models: bank on command, ArduPlane's 3 s attitude timeout, then a guided reposit
 to and loitered.
 
 The bridge listens (``udpin``) and the companion reaches it (``udpout``), the other way
-round from the ground-station test. The bridge runs at 10× real time; the companion
-streams on the vehicle's clock, so its 20 Hz holds in sim time.
+round from the ground-station test. The companion streams on the vehicle's clock, so its
+20 Hz holds in sim time, as long as this process gets the CPU when it is due: ArduPlane
+drops an attitude target after 3 s of sim time without one, which is 0.3 s of wall time
+at 10× real time, less than a loaded 2-core machine can promise a test process. So the
+attitude part runs at 2× (1.5 s of wall time of slack), and the long reposition, which
+needs no stream, at 10×.
 """
 
 from __future__ import annotations
@@ -46,20 +50,32 @@ def hold_for(link: VehicleLink, sim_s: float):  # type: ignore[no-untyped-def]
     return samples
 
 
+ORIGIN = GeodeticPoint.from_degrees(-35.36, 149.16, 0.0)
+
+
+def guided_bridge(tmp_path: Path, backend: str, speed: float):  # type: ignore[no-untyped-def]
+    port = free_udp_port()
+    b = bridge(tmp_path, "--mavlink", f"udpin:127.0.0.1:{port}", "--speed", repr(speed),
+               "--backend", backend, "--lat", "-35.36", "--lon", "149.16", "--alt-m", "1200",
+               "--heading-deg", "0", "--airspeed-mps", "50", sysid=5)
+    return b, f"udpout:127.0.0.1:{port}"
+
+
+def into_guided(link: VehicleLink) -> None:
+    assert link.wait_heartbeat(20) == 5
+    assert link.set_message_interval("ATTITUDE", 20) == mv.MAV_RESULT_ACCEPTED
+    assert link.arm() == mv.MAV_RESULT_ACCEPTED
+    assert link.set_mode("GUIDED") == mv.MAV_RESULT_ACCEPTED
+    assert link.wait_for(lambda t: t.mode_name == "GUIDED", 5.0)
+
+
 @pytest.mark.parametrize("backend", ["jsbsim", "pointmass"])
 def test_bank_failsafe_resume(tmp_path: Path, backend: str) -> None:
-    port = free_udp_port()
-    origin = GeodeticPoint.from_degrees(-35.36, 149.16, 0.0)
-    with bridge(tmp_path, "--mavlink", f"udpin:127.0.0.1:{port}", "--speed", "10",
-                "--backend", backend, "--lat", "-35.36", "--lon", "149.16", "--alt-m", "1200",
-                "--heading-deg", "0", "--airspeed-mps", "50", sysid=5) as b:
-        link = VehicleLink(f"udpout:127.0.0.1:{port}", origin=origin)
+    ctx, url = guided_bridge(tmp_path, backend, 2.0)
+    with ctx as b:
+        link = VehicleLink(url, origin=ORIGIN)
         try:
-            assert link.wait_heartbeat(20) == 5
-            assert link.set_message_interval("ATTITUDE", 20) == mv.MAV_RESULT_ACCEPTED
-            assert link.arm() == mv.MAV_RESULT_ACCEPTED
-            assert link.set_mode("GUIDED") == mv.MAV_RESULT_ACCEPTED
-            assert link.wait_for(lambda t: t.mode_name == "GUIDED", 5.0)
+            into_guided(link)
 
             # --- attitude setpoint: bank 30° right within a few seconds, and hold it
             link.set_attitude(math.radians(30), math.radians(3))
@@ -86,7 +102,24 @@ def test_bank_failsafe_resume(tmp_path: Path, backend: str) -> None:
             took = run_until(link, lambda t: deg(t.roll_rad) > 0.0, 10.0)
             assert took is not None and 2.8 <= took <= 5.0, took
             assert link.telemetry.mode_name == "GUIDED" and not link.telemetry.failsafe
+            assert b.alive()
+        finally:
+            link.close()
+        code, err, stats = b.stop()
+    assert code == 0, err
+    assert stats is not None and stats["autopilot"] == "arduplane"
+    assert stats["vehicle"]["failsafe_entries"] == 0
+    assert stats["vehicle"]["ignored_total"] == 0, stats["vehicle"]["ignored"]
+    assert stats["vehicle"]["handler_errors"] == 0
 
+
+@pytest.mark.parametrize("backend", ["jsbsim", "pointmass"])
+def test_reposition_flown_and_loitered(tmp_path: Path, backend: str) -> None:
+    ctx, url = guided_bridge(tmp_path, backend, 10.0)
+    with ctx as b:
+        link = VehicleLink(url, origin=ORIGIN)
+        try:
+            into_guided(link)
             # --- a reposition 2 km west: flown to and loitered counter-clockwise at 441 m
             lat, lon = math.radians(-35.36), math.radians(149.16 - 2000.0 / 90_800.0)
             link.reposition(lat, lon, 1200.0, radius_m=441.0, ccw=True, change_mode=False)
