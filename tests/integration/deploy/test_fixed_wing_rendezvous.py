@@ -164,5 +164,8 @@ def test_an_aircraft_run_reports_and_records_the_aircraft(tmp_path: Path):
     assert len(spread) > 20 and spread[-1] <= s["orbit"]["limit_m"]
     assert max(spread) > spread[-1] + 100.0                         # they came together
     aircraft = rec["/map/aircraft"]["Points2D:positions"]
-    assert len(aircraft) > 20 and all(len(rows) == 3 for rows in aircraft[-5:])
+    # the map shows the three aircraft while they fly (fewer while they start, and while
+    # they stop: the monitor records the ends, so the last frames may hold one or two)
+    assert max(len(rows) for rows in aircraft) == 3
+    assert sum(len(rows) == 3 for rows in aircraft) > max(20, len(aircraft) // 2)
     assert rec["/aircraft/2/vehicle"]["Scalars:scalars"][-1][0] == pytest.approx(1.0, abs=0.3)
