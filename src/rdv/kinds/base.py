@@ -162,6 +162,12 @@ class Kind:
     describe(control params)  what the simulator's summary reports of the controller
     check_period(control params, T)   ConfigError when the sampled controller cannot work
                               at control period T (None: any T)
+    keep_clear(commands, odom, params, clearances)   the commands (n, C) made to respect
+                              each row's separation barrier (a
+                              :class:`rdv.math.separation.Clearance` per row) in the
+                              body's own motion, where that is not the guidance: a car's
+                              speed along its heading, a double integrator's braking
+                              (None: the projected guidance is the body's velocity)
     """
 
     name: str
@@ -176,18 +182,23 @@ class Kind:
     sim_knobs: tuple[str, ...] = ()
     describe: Callable[[Any], dict[str, Any]] = lambda params: {}
     check_period: Callable[[Any, float], None] | None = None
+    keep_clear: Callable[[Rows, OdomRows, Any, list[Any]], Rows] | None = None
 
     def command_size(self, m: int) -> int:
         return self.command_layout(m).size
 
-    def command(self, uc: np.ndarray, view: OdomView, params: Any, state: Any
-                ) -> tuple[np.ndarray, Any]:
+    def command(self, uc: np.ndarray, view: OdomView, params: Any, state: Any,
+                clearance: Any = None) -> tuple[np.ndarray, Any]:
         """One agent's command (C,) from its guidance Uc (M,) and its own reading; the
-        state is (sim time of this call, the controller's state)."""
+        state is (sim time of this call, the controller's state). With a ``clearance``
+        (:class:`rdv.math.separation.Clearance`) the command also keeps the barrier."""
         t_prev, inner = (None, None) if state is None else state
         dt_s = 0.0 if t_prev is None else max(0.0, view.t - t_prev)
-        u, inner = self.control(np.asarray(uc, dtype=np.float64)[None, :], OdomRows.of(view),
+        odom = OdomRows.of(view)
+        u, inner = self.control(np.asarray(uc, dtype=np.float64)[None, :], odom,
                                 params, inner, dt_s)
+        if clearance is not None and self.keep_clear is not None:
+            u = self.keep_clear(u, odom, params, [clearance])
         return u[0], (view.t, inner)
 
     @property

@@ -1,11 +1,21 @@
-"""The car-like UGV: a kinematic bicycle (eqs. 47-48, erratum 3) and its controller
-(eqs. 49-50).
+"""The car-like UGV: a kinematic bicycle (eqs. 47-48, erratum 3) and its controllers:
+section IV's law (eqs. 49-50) and a gathering law for a real steering stop.
 
 * State row [x, y, θ, v] (m, m, rad, m/s), and [z] after them when M = 3: a car on the
-  plane z = const, so cars can share a 3-D world with aircraft.
-* Command (ω_h rad/s, φ rad): rear-wheel speed and steering, Q⁻¹(K1·|Uc|,
-  K2·wrap(arg Uc − θ)) from the agent's own pose. Control table ``K1``, ``K2`` and the
-  agent's model of its car: ``wheel_radius_m``, ``wheelbase_m``, ``max_steer_rad``.
+  plane z = const, so cars can share a 3-D world with aircraft. The position is the rear
+  axle's midpoint (the bicycle's reference point): a car's body disc, when the scenario
+  gives it a size, is centred there.
+* Command (ω_h rad/s, φ rad): rear-wheel speed and steering, from the agent's own pose.
+  Control table: ``law`` ``"paper"`` (the default: Q⁻¹(K1·|Uc|, K2·wrap(arg Uc − θ)),
+  eqs. 49-50 as printed, with ``K1``, ``K2``) or ``"gather"`` (eq. 50 on the nose or
+  the tail, whichever faces X + τ·Uc, slowing with the heading error, a turning
+  manoeuvre when that point is inside a turning circle, and a stop near it:
+  :func:`rdv.math.control.car_gather_command`, with ``K1``, ``K2``, ``lookahead_s``,
+  ``stop_m`` (default 2·R_min), ``hysteresis``); and the agent's model of its car:
+  ``wheel_radius_m``,
+  ``wheelbase_m``, ``max_steer_rad``. With a separation to keep, either law's speed is
+  then limited to what the barrier allows along the car's heading
+  (:func:`rdv.math.separation.safe_speeds`).
 * Body parameters (``[world.bodies.car]``): ``wheel_radius_m``, ``wheelbase_m``,
   ``max_steer_rad``, ``max_wheel_speed_radps``. Odometry: position, velocity
   v·(cos θ, sin θ[, 0]), heading θ. Failsafe: stop (ω_h = 0, φ = 0).
@@ -22,10 +32,20 @@ import numpy as np
 
 from rdv.comms.config import ConfigError
 from rdv.kinds.base import Body, InitialPose, Kind, Layout, OdomRows, checked, number, table
-from rdv.math.control import CarGains, car_control
+from rdv.math.control import (
+    CarGains,
+    CarGatherGains,
+    car_control,
+    car_gather_command,
+    car_wheel_command,
+)
 from rdv.math.dynamics import POSE_THETA, POSE_X, POSE_Y, CarParams, car_rates, car_step
+from rdv.math.separation import Clearance, safe_speeds
 
-__all__ = ["KIND", "CarControl"]
+__all__ = ["CONTROL_LAWS", "KIND", "CarControl"]
+
+# The car's controllers: section IV's law as printed, and the gathering law.
+CONTROL_LAWS = ("paper", "gather")
 
 _PARTS = (("xy", ("x_m", "y_m")), ("theta", ("theta_rad",)), ("v", ("v_mps",)))
 _PLANE, _SPACE = Layout.of(*_PARTS), Layout.of(*_PARTS, ("z", ("z_m",)))
@@ -36,8 +56,16 @@ _COMMAND = Layout.of(("wheel_speed", ("wheel_speed_radps",)), ("steer", ("steer_
 
 @dataclass(frozen=True)
 class CarControl:
+    """The car's controller: ``gains`` of eq. 50 (law "paper") or of the gathering law
+    (``gather`` set: law "gather"), and the agent's ``model`` of its car."""
+
     gains: CarGains
     model: CarParams
+    gather: CarGatherGains | None = None
+
+    @property
+    def law(self) -> str:
+        return "paper" if self.gather is None else "gather"
 
 
 def state_layout(m: int) -> Layout:
@@ -124,34 +152,85 @@ def lead(row: np.ndarray, position: np.ndarray, velocity: np.ndarray, params: Ca
     return out
 
 
+_GATHER = CarGatherGains()
+
+
 def control_params(mapping: Mapping[str, Any]) -> CarControl:
-    p = _model_table(mapping, {"K1": 0.5, "K2": 4.0}, "control.")
-    vals = {k: number(v, k, "control.") for k, v in p.items()}
-    return checked(lambda: CarControl(
-        CarGains(K1=vals["K1"], K2=vals["K2"]),
-        CarParams(wheel_radius_m=vals["wheel_radius_m"], wheelbase_m=vals["wheelbase_m"],
-                  max_steer_rad=vals["max_steer_rad"])), "control")
+    law = mapping.get("law", "paper")
+    if law not in CONTROL_LAWS:
+        raise ConfigError("control.law", f"must be one of {', '.join(CONTROL_LAWS)}, "
+                          f"got {law!r}")
+    gather_keys = {"lookahead_s": _GATHER.lookahead_s, "stop_m": None,
+                   "hysteresis": _GATHER.hysteresis}
+    p = _model_table({k: v for k, v in mapping.items() if k != "law"},
+                     {"K1": 0.5, "K2": 4.0, **(gather_keys if law == "gather" else {})},
+                     "control.")
+    vals = {k: None if v is None else number(v, k, "control.") for k, v in p.items()}
+    model = checked(lambda: CarParams(wheel_radius_m=vals["wheel_radius_m"],
+                                      wheelbase_m=vals["wheelbase_m"],
+                                      max_steer_rad=vals["max_steer_rad"]), "control")
+    gather = None
+    if law == "gather":
+        gather = checked(lambda: CarGatherGains(
+            K1=vals["K1"], K2=vals["K2"], lookahead_s=vals["lookahead_s"],
+            stop_m=vals["stop_m"], hysteresis=vals["hysteresis"]), "control")
+    return checked(lambda: CarControl(CarGains(K1=vals["K1"], K2=vals["K2"]), model, gather),
+                   "control")
 
 
-def control(uc: np.ndarray, odom: OdomRows, params: CarControl, state: None, dt_s: float
-            ) -> tuple[np.ndarray, None]:
+def _poses(odom: OdomRows) -> np.ndarray:
     if odom.headings is None:
         raise ValueError("car odometry carries no heading")
-    pose = np.column_stack([odom.positions[:, 0], odom.positions[:, 1], odom.headings])
+    return np.column_stack([odom.positions[:, 0], odom.positions[:, 1], odom.headings])
+
+
+def control(uc: np.ndarray, odom: OdomRows, params: CarControl, state: Any, dt_s: float
+            ) -> tuple[np.ndarray, Any]:
+    pose = _poses(odom)
+    if params.gather is not None:
+        v, steer, state = car_gather_command(pose, uc[:, :2], params.gather, params.model,
+                                             state)
+        wheel, steer = car_wheel_command(v, steer, params.model)
+        return np.stack([wheel, steer], axis=1), state
     wheel, steer = car_control(pose, uc[:, :2], params.gains, params.model)
     return np.stack([wheel, steer], axis=1), None
+
+
+def keep_clear(commands: np.ndarray, odom: OdomRows, params: CarControl,
+               clearances: list[Clearance]) -> np.ndarray:
+    """The speed v = r·ω_h limited to what the barrier allows along the heading."""
+    out = commands.copy()
+    r = params.model.wheel_radius_m
+    theta = _poses(odom)[:, POSE_THETA]
+    m = odom.positions.shape[1]
+    for i, c in enumerate(clearances):
+        if c.empty:
+            continue
+        heading = np.zeros(m)
+        heading[:2] = math.cos(theta[i]), math.sin(theta[i])
+        lo, hi = safe_speeds(heading, c)
+        out[i, 0] = min(max(commands[i, 0] * r, lo), hi) / r
+    return out
 
 
 def sim_params(config: Any) -> tuple[CarParams, CarControl]:
     return config.car, CarControl(CarGains(K1=config.K1, K2=config.K2), config.car)
 
 
+def _describe(p: CarControl) -> dict[str, Any]:
+    out: dict[str, Any] = {"K1": p.gains.K1, "K2": p.gains.K2, "law": p.law}
+    if p.gather is not None:
+        out.update(lookahead_s=p.gather.lookahead_s,
+                   stop_m=p.gather.stop_radius_m(p.model))
+    return out
+
+
 KIND = Kind(
     name="car",
     doc="kinematic bicycle; command (ω_h rad/s, φ rad) = Q⁻¹(K1|Uc|, K2·wrap(arg Uc − θ)) "
-        "(eqs. 49-50); state [x, y, θ, v(, z)]; failsafe stop",
+        "(eqs. 49-50), or the gathering law; state [x, y, θ, v(, z)]; failsafe stop",
     control_params=control_params, control=control, command_layout=command_layout,
     body=Body(params=body_params, state_layout=state_layout, init=init, step=step,
               odometry=odometry, failsafe=failsafe, start=start, lead=lead),
     dims=(2, 3), sim_params=sim_params, sim_knobs=("K1", "K2", "car"),
-    describe=lambda p: {"K1": p.gains.K1, "K2": p.gains.K2})
+    describe=_describe, keep_clear=keep_clear)

@@ -10,6 +10,9 @@
   added after the actuator: (M,) for every body of the kind; the simulator also takes
   one row per agent), ``failsafe_damping_per_s`` (a silent agent's body brakes with
   U = −k·Ẋ; default 1). Odometry: position, velocity; no heading.
+* With a separation to keep, the body tracks the projected guidance with a lag, so its
+  command also brakes, at rate b + Kd, any part of its own velocity that closes on a
+  neighbour faster than the barrier allows (:func:`rdv.math.separation.brake`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from rdv.kinds.base import Body, Kind, Layout, OdomRows, axes, checked, number, 
 from rdv.kinds.integrators import Drift, drift_rows
 from rdv.math.control import DoubleIntegratorGains, double_integrator_control
 from rdv.math.dynamics import double_integrator_step, saturate
+from rdv.math.separation import Clearance, brake
 
 __all__ = ["KIND", "DoubleIntegratorBody"]
 
@@ -84,6 +88,14 @@ def control(uc: np.ndarray, odom: OdomRows, params: DoubleIntegratorGains, state
     return double_integrator_control(odom.velocities, uc, params), None
 
 
+def keep_clear(commands: np.ndarray, odom: OdomRows, params: DoubleIntegratorGains,
+               clearances: list[Clearance]) -> np.ndarray:
+    out = commands.copy()
+    for i, c in enumerate(clearances):
+        out[i] += brake(odom.velocities[i], c, params.b + params.Kd)
+    return out
+
+
 def check_period(params: DoubleIntegratorGains, period_s: float) -> None:
     if period_s * (params.b + params.Kd) >= 2.0:
         raise ConfigError("dt", f"dt·(b + Kd) = {period_s * (params.b + params.Kd):.3g} ≥ 2: "
@@ -105,4 +117,5 @@ KIND = Kind(
               step=step, odometry=integrators.odometry, failsafe=failsafe, start=start,
               actuated=actuated, lead=integrators.lead),
     sim_params=sim_params, sim_knobs=("b", "Kd", "saturation", "drift"),
-    describe=lambda p: {"b": p.b, "Kd": p.Kd}, check_period=check_period)
+    describe=lambda p: {"b": p.b, "Kd": p.Kd}, check_period=check_period,
+    keep_clear=keep_clear)

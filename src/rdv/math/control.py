@@ -9,7 +9,9 @@ All functions take N agents at once (rows); an agent process passes N = 1. Shape
 units are given per function; symbols follow the paper:
 
 * Double integrator Ẍ = U (eq. 33): plain damping (eq. 34) and NADF (eqs. 35-36).
-* Car-like UGV (eqs. 47-50): λc = (K1·|Uc|, K2·wrap(arg Uc − θ)), U = Q⁻¹(λc).
+* Car-like UGV (eqs. 47-50): λc = (K1·|Uc|, K2·wrap(arg Uc − θ)), U = Q⁻¹(λc); and a
+  gathering law for a car with a real steering stop (pure pursuit, reversing, a turning
+  manoeuvre and a stop: :func:`car_gather_command`), beyond the paper.
 * Point-mass aircraft (eqs. 57-64): the gradient law
   U̇ = K_u J_uᵀ [K_λ J_λᵀ (Uc − F(λ)) − Q(λ, U)], integrated.
 
@@ -48,6 +50,8 @@ from rdv.math.dynamics import (
 __all__ = [
     "AircraftGains",
     "CarGains",
+    "CarGatherGains",
+    "CarGatherState",
     "DoubleIntegratorGains",
     "aircraft_aim_velocity",
     "aircraft_control_rate",
@@ -56,13 +60,16 @@ __all__ = [
     "aircraft_trim",
     "car_command",
     "car_control",
+    "car_gather_command",
     "car_inverse",
+    "car_wheel_command",
     "double_integrator_control",
     "enu_psi_rad",
     "feasible_guidance",
     "flight_jacobian_lambda",
     "flight_jacobian_u",
     "loiter_radius_m",
+    "min_turning_radius_m",
     "nadf_damping",
     "ned_course_rad",
     "ned_velocity_setpoint",
@@ -229,6 +236,147 @@ def car_control(pose: np.ndarray, uc: np.ndarray, gains: CarGains, model: CarPar
     """Ud_i = Q⁻¹(λc_i) (eqs. 49-50): (ω_h (N,) rad/s, φ (N,) rad) from pose and Uc."""
     v, w = car_command(pose, uc, gains)
     return car_inverse(v, w, model)
+
+
+# --------------------------------------------------------------------------- car: gathering law
+
+
+@dataclass(frozen=True)
+class CarGatherGains:
+    """Gains of the gathering car law (:func:`car_gather_command`).
+
+    K1, K2        as in eq. 50: speed K1·|Uc| (dimensionless), turn rate K2·(heading
+                  error) (1/s), here of the axis the car pursues with (nose or tail).
+    lookahead_s   τ: the car steers for the point T = X + τ·Uc (with eq. 4's gain a and
+                  L = 1, τ = 1/a puts T on the neighbour followed), s.
+    stop_m        the car stands still while |T − X| = τ|Uc| ≤ this, m. None: 2·R_min,
+                  the turning circle's diameter (a target farther than that is never
+                  inside a turning circle, so the car never needs to manoeuvre).
+    hysteresis    relative margin before a mode flips back (stop → drive, manoeuvre →
+                  pursuit), so a target on a boundary does not make the car dither.
+    uc_min_mps    below this |Uc| the guidance has no direction: the car stands still.
+    """
+
+    K1: float = 0.5
+    K2: float = 4.0
+    lookahead_s: float = 1.0
+    stop_m: float | None = None
+    hysteresis: float = 0.2
+    uc_min_mps: float = 1e-9
+
+    def __post_init__(self) -> None:
+        _positive(self.K1, "K1")
+        _positive(self.K2, "K2")
+        _positive(self.lookahead_s, "lookahead_s")
+        if self.stop_m is not None:
+            _positive(self.stop_m, "stop_m", zero_ok=True)
+        _positive(self.hysteresis, "hysteresis", zero_ok=True)
+        _positive(self.uc_min_mps, "uc_min_mps")
+
+    def stop_radius_m(self, model: CarParams) -> float:
+        return 2.0 * min_turning_radius_m(model) if self.stop_m is None else self.stop_m
+
+
+@dataclass(frozen=True)
+class CarGatherState:
+    """The gathering law's modes, one row per car: ``direction`` +1 forward / −1 reverse
+    (the way it pursues), ``turning`` in the turning manoeuvre, ``stopped`` standing."""
+
+    direction: np.ndarray
+    turning: np.ndarray
+    stopped: np.ndarray
+
+
+# Pursuit slows with the heading error e of its axis, |v| = K1·|Uc|·max(cos e, this), but
+# never to 0: a car that does not move cannot turn.
+_SPEED_FLOOR = 0.2
+# Near e = ±90° the car keeps the way (forward or reverse) it already pursues in.
+_FLIP_COS = math.sin(math.radians(10.0))
+
+
+def min_turning_radius_m(model: CarParams) -> float:
+    """R_min = Ln / tan φ_max: the tightest circle the rear axle can drive, m."""
+    return model.wheelbase_m / math.tan(model.max_steer_rad)
+
+
+def car_gather_command(pose: np.ndarray, uc: np.ndarray, gains: CarGatherGains,
+                       model: CarParams, state: CarGatherState | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, CarGatherState]:
+    """A car law that gathers with a real steering stop: signed speed v (N,) m/s,
+    steering φ (N,) rad and the next modes, from pose (N, 3) and guidance Uc (N, 2).
+
+    Why the printed law (eqs. 49-50) circles. It drives forward at K1·|Uc| whatever the
+    heading error and asks for a turn rate K2·Δθ, which a steering stop caps at
+    v·tan φ_max / Ln: the car can turn no tighter than R_min = Ln / tan φ_max. A target
+    within 2·R_min·|sin e| of the car (e = arg Uc − θ) lies inside one of its two turning
+    circles, and a car that keeps driving forward can never point at it: it orbits it.
+    Five cars on the Fig. 19 cycle settle into a polygon of circumradius about R_min,
+    turning at full lock, each chasing the next round the circle for ever. Prop. 7
+    assumes θ ≈ arg Uc is reachable, i.e. unbounded steering. And no smooth static
+    feedback can bring a car to rest at a point with a chosen heading (Brockett's
+    condition fails for the bicycle): a car can be brought near a point and to rest,
+    with whatever heading it has, which is gathering within a radius.
+
+    The law steers for T = X + τ·Uc, d = τ|Uc| away, with the axis (nose or tail) whose
+    heading error e_a is smaller (forward when cos e > 0, in reverse when T is behind):
+
+    * **stop** while d ≤ stop_m (default 2·R_min): v = 0, φ = 0;
+    * **manoeuvre** while T is inside a turning circle (d < 2·R_min·|sin e|, possible only
+      with stop_m < 2·R_min): the car drives *away* from T at full lock, steered so that
+      its pursuing axis swings towards T, until T leaves the circle (a three-point
+      turn's first leg);
+    * **pursuit** otherwise: eq. 50 on the pursuing axis, turn rate K2·e_a (capped by the
+      steering stop), at |v| = K1·|Uc|·max(cos e_a, 0.2), slower the more the axis is off.
+      T outside both turning circles can be faced by turning no tighter than R_min, so
+      pursuit ends pointing at T (a turn, then straight).
+
+    Why not pure pursuit (the arc through X and T tangent to the car, κ = 2 sin e/d):
+    in a regular polygon of cars on the Fig. 19 cycle that arc *is* the circumcircle, so
+    the polygon just rotates. Turning faster than the arc (K2 ≫ K1, as Prop. 7 asks)
+    cuts the chords and shrinks it. With the priority protocol a stopped car is close to
+    its first priority neighbour: with stop_m < ε and τ = 1/a (L = 1, no separation)
+    that neighbour lies inside β_i, so every other agent does too (eq. 3 puts the agents
+    outside β_i first): a swarm of stopped cars lies within ε of each of them.
+    """
+    P, _ = _rows(pose, "pose", 3)
+    u, _ = _rows(uc, "uc", 2)
+    n = P.shape[0]
+    h = gains.hysteresis
+    norm = np.hypot(u[:, 0], u[:, 1])
+    d = gains.lookahead_s * norm
+    e = wrap_angle_rad(np.arctan2(u[:, 1], u[:, 0]) - P[:, POSE_THETA])
+    cos_e = np.cos(e)
+    if state is None:
+        state = CarGatherState(direction=np.where(cos_e < 0.0, -1.0, 1.0),
+                               turning=np.zeros(n, dtype=bool), stopped=np.zeros(n, dtype=bool))
+    stop = gains.stop_radius_m(model)
+    stopped = (norm <= gains.uc_min_mps) | np.where(state.stopped, d <= stop * (1.0 + h),
+                                                     d <= stop)
+    need = 2.0 * min_turning_radius_m(model) * np.abs(np.sin(e))
+    turning = np.where(state.turning, d < need * (1.0 + h), d < need) & ~stopped
+    direction = np.where(cos_e > _FLIP_COS, 1.0,
+                         np.where(cos_e < -_FLIP_COS, -1.0, state.direction))
+    e_axis = np.where(direction > 0.0, e, wrap_angle_rad(e - math.pi))
+    speed = gains.K1 * norm
+    pursue = speed * np.maximum(np.cos(e_axis), _SPEED_FLOOR)
+    phi_pursue = np.arctan2(model.wheelbase_m * gains.K2 * e_axis * direction, pursue)
+    phi_turn = -direction * np.sign(e_axis) * model.max_steer_rad
+    v = np.where(turning, -direction * speed, direction * pursue)
+    phi = np.where(turning, phi_turn, phi_pursue)
+    v = np.where(stopped, 0.0, v)
+    phi = np.clip(np.where(stopped, 0.0, phi), -model.max_steer_rad, model.max_steer_rad)
+    return v, phi, CarGatherState(direction=direction, turning=turning, stopped=stopped)
+
+
+def car_wheel_command(v_mps: np.ndarray, steer_rad: np.ndarray, model: CarParams
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """(ω_h (N,) rad/s, φ (N,) rad) for a signed speed v and a steering angle: ω_h = v/r
+    within the wheel-speed limit, φ within the steering stop."""
+    wheel = np.asarray(v_mps, dtype=np.float64) / model.wheel_radius_m
+    if model.max_wheel_speed_radps is not None:
+        wheel = np.clip(wheel, -model.max_wheel_speed_radps, model.max_wheel_speed_radps)
+    return wheel, np.clip(np.asarray(steer_rad, dtype=np.float64), -model.max_steer_rad,
+                          model.max_steer_rad)
 
 
 # =========================================================================== point-mass aircraft

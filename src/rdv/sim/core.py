@@ -11,7 +11,9 @@ guidance and its control, and the bodies integrate that control held over the st
 Options beyond the paper's protocol (section V): a fixed directed communication graph
 instead of the nearest-neighbour choice (``graph``; ``"cycle"`` is Fig. 19), a delay on
 what agents hear of each other, per-component actuator saturation, external drift
-forces, and a leader driven along a path (cooperative tracking, Fig. 30).
+forces, and a leader driven along a path (cooperative tracking, Fig. 30). Beyond the
+paper: bodies with a size (contacts are counted) and a separation the agents keep
+(:mod:`rdv.math.separation`), judged "gathered" (:func:`rdv.math.metrics.gathered`).
 
 ``run(config)`` is the entry point; ``rdv.cli.sim`` is its command-line shell.
 """
@@ -33,6 +35,7 @@ from rdv.math import metrics
 from rdv.math.control import AircraftGains
 from rdv.math.dynamics import INTEGRATORS, CarParams, PointMassAircraftParams, rk4_step
 from rdv.math.guidance import check_positions, guidance_and_neighbours, swarm_guidance
+from rdv.math.separation import Separation, keep_separation, swarm_clearances
 
 __all__ = [
     "DYNAMICS",
@@ -116,6 +119,18 @@ class SimConfig:
     start            start poses, one per agent (a scenario's): they set N, M and each
                      body's start state (kind.body.init), in place of n_agents, box_m,
                      seed, init_path, heading_rad and run()'s initial state.
+
+    Bodies with a size (beyond the paper; all None / 0: the paper's point model):
+    radius_m         each body's radius r, m: one for all, or one per agent. Two bodies
+                     closer than r_i + r_j are in contact (counted, once per pair and
+                     episode).
+    gap_m            the gap s the agents keep between their bodies, m (None: they keep
+                     none): each keeps D = 2·max r + s to every agent it hears, the graph's
+                     or not (rdv.math.separation); needs ε > D with the protocol.
+    keep_rate_per_s  the barrier rate γ of that separation, 1/s (γ·dt < 1).
+    gather_radius_m  with a size or a gap, convergence is "gathered": every body within
+                     this radius of one common centre and no contact, held for hold_s
+                     (None: rdv.math.metrics.gathering_radius_m(N, D)); δ is then unused.
     """
 
     n_agents: int = 200
@@ -156,6 +171,10 @@ class SimConfig:
     control: Any = None
     body: Any = None
     start: tuple[InitialPose, ...] | None = None
+    radius_m: float | tuple[float, ...] = 0.0
+    gap_m: float | None = None
+    keep_rate_per_s: float = 2.0
+    gather_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         field_int(self.n_agents, "agents", min_value=1)
@@ -199,6 +218,13 @@ class SimConfig:
         field_float(self.airspeed_mps, "airspeed", min_value=0.0, min_exclusive=True)
         field_float(self.diverge_factor, "diverge-factor", min_value=1.0, min_exclusive=True)
         field_float(self.dxm_every_s, "dxm-every", min_value=0.0)
+        for r in np.atleast_1d(np.asarray(self.radius_m, dtype=np.float64)):
+            field_float(float(r), "radius", min_value=0.0)
+        if self.gap_m is not None:
+            field_float(self.gap_m, "gap", min_value=0.0)
+        field_float(self.keep_rate_per_s, "keep-rate", min_value=0.0, min_exclusive=True)
+        if self.gather_radius_m is not None:
+            field_float(self.gather_radius_m, "gather-radius", min_value=0.0)
         self._check_combinations()
 
     def _check_combinations(self) -> None:
@@ -229,6 +255,14 @@ class SimConfig:
             if arr.ndim != 2 or not np.isfinite(arr).all():
                 raise ConfigError("drift", f"must be finite rows (N, M) or (1, M); got shape "
                                   f"{arr.shape}")
+        if self.gap_m is not None:
+            if self.keep_rate_per_s * self.dt_s >= 1.0:
+                raise ConfigError("keep-rate", f"γ·dt = {self.keep_rate_per_s * self.dt_s:.3g}"
+                                  " ≥ 1: the sampled barrier would overshoot")
+            if self.graph is None and not self.eps_m > self.keep_m:
+                raise ConfigError("eps", f"ε = {self.eps_m:g} m must exceed the distance the "
+                                  f"agents keep, D = {self.keep_m:g} m (agents held D apart "
+                                  "would follow each other and stand still)")
         if isinstance(self.graph, str | Path) and str(self.graph) != "cycle" \
                 and not Path(self.graph).is_file():
             raise ConfigError("graph", f"must be 'cycle' or a graph file; no such file: "
@@ -258,6 +292,41 @@ class SimConfig:
     @property
     def delay_steps(self) -> int:
         return round(self.delay_s / self.dt_s)
+
+    @property
+    def sized(self) -> bool:
+        """Bodies with a size or a separation: judged "gathered", not by δ."""
+        return self.gap_m is not None or bool(np.any(np.asarray(self.radius_m) > 0.0))
+
+    def radii(self, n: int) -> np.ndarray:
+        """Each body's radius (N,) m."""
+        r = np.asarray(self.radius_m, dtype=np.float64).reshape(-1)
+        if r.size == 1:
+            return np.full(n, float(r[0]))
+        if r.size != n:
+            raise ConfigError("radius", f"needs one radius or one per agent ({n}); got "
+                              f"{r.size}")
+        return r.copy()
+
+    @property
+    def keep_m(self) -> float:
+        """D = 2·max r + s, the centre distance the agents keep (m; 0 without a gap)."""
+        if self.gap_m is None:
+            return 0.0
+        return 2.0 * float(np.max(np.asarray(self.radius_m))) + self.gap_m
+
+    @property
+    def separation(self) -> Separation | None:
+        return (None if self.gap_m is None else
+                Separation(keep_m=max(self.keep_m, 1e-12), rate_per_s=self.keep_rate_per_s))
+
+    def gather_limit_m(self, n: int) -> float:
+        """R_g for N bodies: the given radius, or the default of N and D (for a swarm
+        that keeps no gap, D = the largest r_i + r_j)."""
+        if self.gather_radius_m is not None:
+            return self.gather_radius_m
+        keep = self.keep_m if self.gap_m is not None else 2.0 * float(self.radii(n).max())
+        return metrics.gathering_radius_m(n, keep)
 
 
 @dataclass(frozen=True)
@@ -307,6 +376,10 @@ class SimResult:
     state_trajectory: np.ndarray | None = field(default=None, repr=False)
     control_trajectory: np.ndarray | None = field(default=None, repr=False)
     guidance_trajectory: np.ndarray | None = field(default=None, repr=False)
+    min_gap_m: np.ndarray | None = field(default=None, repr=False)
+    enclosing_m: np.ndarray | None = field(default=None, repr=False)
+    contact_events: tuple[tuple[int, int, int], ...] = ()
+    gather_limit_m: float | None = None
 
     @property
     def Tc_time_s(self) -> float | None:
@@ -363,6 +436,15 @@ class SimResult:
             out["max_control_command"] = float(self.command_max.max())
             out["control_names"] = list(self.control_names)
             out["control_max_abs"] = [float(x) for x in self.control_max_abs]
+        if self.min_gap_m is not None:
+            out["radius_m"] = c.radius_m
+            out["gap_m"] = c.gap_m
+            out["keep_m"] = c.keep_m
+            out["gather_radius_m"] = self.gather_limit_m
+            out["enclosing_radius_final_m"] = float(self.enclosing_m[-1])
+            out["min_gap_m"] = float(self.min_gap_m.min())
+            out["contacts"] = len(self.contact_events)
+            out["contact_events"] = [list(e) for e in self.contact_events]
         if self.tracking_error_m is not None:
             half = self.tracking_error_m[self.tracking_error_m.size // 2:]
             out["tracking_error_max_m"] = float(self.tracking_error_m.max())
@@ -540,9 +622,12 @@ class _Swarm:
     def state(self) -> np.ndarray:
         return self.states.copy()
 
-    def control(self, uc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def control(self, uc: np.ndarray, clearances: list | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
         cmd, self.control_state = self.kind.control(uc, self.odometry(), self.control_params,
                                                     self.control_state, self.dt_s)
+        if clearances is not None and self.kind.keep_clear is not None:
+            cmd = self.kind.keep_clear(cmd, self.odometry(), self.control_params, clearances)
         return cmd, self.body.actuated(cmd, self.body_params)
 
     def advance(self, command: np.ndarray, dt_s: float) -> None:
@@ -694,21 +779,22 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
     dxm_stride = max(1, round(config.dxm_every_s / dt))
     dxm_held = [0.0]
 
-    def guide(pos: np.ndarray, k: int) -> tuple[np.ndarray, float]:
-        """Uc (N, M) from what each agent hears, and d_xm of the true positions."""
+    def guide(pos: np.ndarray, k: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """Uc (N, M) from what each agent hears, d_xm of the true positions, and where
+        each agent hears the others (N, M)."""
         history.append(pos.copy())
         heard = history[0] if len(history) > delay else initial
         if nbrs is None and delay == 0:
             if 1 < n <= _SMALL_N:
                 uc, nearest = _small_swarm_guidance(pos, eps, L, gain)
-                return uc, metrics.dxm_from_nearest(nearest, eps)
+                return uc, metrics.dxm_from_nearest(nearest, eps), pos
             sg = swarm_guidance(pos, eps, L, gain)
-            return sg.uc, metrics.dxm_from_nearest(sg.distances[:, 0], eps)
+            return sg.uc, metrics.dxm_from_nearest(sg.distances[:, 0], eps), pos
         if n > 1 and k % dxm_stride == 0:
             dxm_held[0] = (metrics.dxm_from_nearest(_small_swarm_guidance(pos, eps, 1, 1.0)[1],
                                                     eps)
                            if n <= _SMALL_N else metrics.dxm(pos, eps))
-        return _heard_guidance(pos, heard, nbrs, eps, L, gain), dxm_held[0]
+        return _heard_guidance(pos, heard, nbrs, eps, L, gain), dxm_held[0], heard
 
     followers = np.ones(n, dtype=bool)
     if leader is not None:
@@ -716,6 +802,15 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
     stall_steps = (math.ceil(config.stall_window_s / dt)
                    if config.stall_window_s > 0 and leader is None else 0)
     hold_steps = math.ceil(config.hold_time_s / dt - 1e-9)
+
+    separation = config.separation
+    sized = config.sized
+    radii = config.radii(n)
+    gather_limit = config.gather_limit_m(n) if sized else None
+    gaps: list[float] = []
+    enclosing: list[float] = []
+    events: list[tuple[int, int, int]] = []
+    touching: set[tuple[int, int]] = set()
 
     diam: list[float] = []
     dxm: list[float] = []
@@ -735,9 +830,22 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
     streak_start: int | None = None
     while True:
         pos = body.positions()
-        uc, d_xm = guide(pos, step)
-        cmd, applied = body.control(uc)
+        uc, d_xm, heard = guide(pos, step)
+        clearances = None
+        if separation is not None and n > 1:
+            clearances = swarm_clearances(pos, heard, separation)
+            uc = np.stack([keep_separation(uc[i], clearances[i]) for i in range(n)])
+        cmd, applied = body.control(uc, clearances)
         diam.append(_diameter(pos))
+        met = diam[-1] <= config.delta_m
+        if sized:
+            con = metrics.contacts(pos, radii)
+            gaps.append(con.min_gap_m if n > 1 else math.inf)
+            now = set(con.pairs)
+            events.extend((step, i, j) for i, j in sorted(now - touching))
+            touching = now
+            enclosing.append(metrics.enclosing_radius_m(pos)[1])
+            met = enclosing[-1] <= gather_limit and not now
         dxm.append(d_xm if n > 1 else 0.0)
         a_f = np.abs(applied[followers])
         effort.append(float(a_f.max()) if a_f.size else 0.0)
@@ -751,7 +859,7 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
         if step > 0 and on_step is not None:
             on_step(StepInfo(step, step * dt, diam[-1], dxm[-1]))
 
-        if diam[-1] <= config.delta_m:
+        if met:
             streak_start = step if streak_start is None else streak_start
         else:
             streak_start = None
@@ -782,12 +890,15 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
 
     diam_arr = np.asarray(diam)
     names = body.control_names
+    tc = metrics.convergence_index(diam_arr, config.delta_m)
+    if sized:
+        tc = None if streak_start is None or not converged else streak_start
     return SimResult(
         config=config,
         converged=bool(converged),
         stalled=bool(stalled),
         steps=step,
-        Tc_steps=metrics.convergence_index(diam_arr, config.delta_m),
+        Tc_steps=tc,
         diameter_m=diam_arr,
         dxm_m=np.asarray(dxm),
         travelled_m=travelled,
@@ -805,4 +916,8 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
         state_trajectory=np.stack(rec_state),
         control_trajectory=np.stack(rec_ctrl),
         guidance_trajectory=np.stack(rec_uc),
+        min_gap_m=np.asarray(gaps) if sized else None,
+        enclosing_m=np.asarray(enclosing) if sized else None,
+        contact_events=tuple(events),
+        gather_limit_m=gather_limit,
     )
