@@ -14,6 +14,11 @@ time stamp can pin it (:mod:`rdv.comms.receive`): an odometry stamped more than
 the later of the two clocks; an own clock found ahead of the world's (a forged first
 odometry, before the world clock was heard) is given up at the next odometry.
 
+With a separation to keep (the scenario's bodies have a size), the guidance is then
+limited so that the agent never closes on any agent in its table faster than the
+barrier allows (:mod:`rdv.math.separation`), and the kind applies the same barrier to
+its own motion (a car's speed along its heading).
+
 Receive path for a beacon from another agent:
 future/dimension checks → impairment (range, loss, delay; :mod:`rdv.comms.impairment`) →
 delay line (sim time) → neighbour table (:mod:`rdv.agent.neighbours`), which keeps each
@@ -38,6 +43,7 @@ from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Netem
 from rdv.comms.receive import ClockFollower, Rejections
 from rdv.kinds import KINDS, OdomView
 from rdv.math.guidance import guidance_and_neighbours
+from rdv.math.separation import clearance, keep_separation
 from rdv.scenario.agent import AgentParams
 
 __all__ = ["Actions", "AgentCore"]
@@ -106,6 +112,7 @@ class AgentCore:
         self.control_params = self.spec.control_params(dict(params.control))
         self.control_state: Any = None
         self.gains = np.asarray(params.gains, dtype=np.float64)
+        self.separation = params.separation
         self.table = NeighbourTable(self.id, params.stale_s)
         self.link = LinkImpairment(self.id, params.impairment)
         self.delay = DelayLine()
@@ -315,11 +322,15 @@ class AgentCore:
             uc, chosen = guidance_and_neighbours(
                 point(own[None, :], own_v[None, :], self.control_params)[0],
                 point(positions, vel, self.control_params), self.p.eps_m, self.p.L, gains)
+        keep = None
+        if self.separation is not None:     # every agent heard counts, not only the L
+            keep = clearance(own, positions, self.separation)
+            uc = keep_separation(uc, keep)
         view = OdomView(t=now, position=own,
                         velocity=np.asarray(odom.velocity, dtype=np.float64),
                         heading=odom.heading, aux=np.asarray(odom.aux, dtype=np.float64))
         u, self.control_state = self.spec.command(uc, view, self.control_params,
-                                                  self.control_state)
+                                                  self.control_state, keep)
         self.last_neighbours = tuple(int(i) for i in ids[chosen])
         self.next_control_t = next_instant(now, self.p.control_phase_s,
                                            self.p.control_period_s)

@@ -86,6 +86,8 @@ def _metrics_shape(msg: m.Metrics) -> None:
         raise DecodeError("field", "ids, positions and travelled differ in length")
     if msg.positions and len({len(p) for p in msg.positions}) != 1:
         raise DecodeError("field", "rows of different lengths", "positions")
+    if len(msg.new_contacts) % 2:
+        raise DecodeError("field", "must hold pairs of ids", "new_contacts")
 
 
 _CHECKS: dict[type, Callable[[Any], None]] = {m.Beacon: _same_dimension,

@@ -82,6 +82,7 @@ Velocity = Annotated[tuple[_reals(MAX_ABS_VELOCITY_MPS), ...], Meta(min_length=1
                                                                      max_length=MAX_DIM)]
 Heading = Annotated[float, Meta(ge=-2.0 * math.pi, le=2.0 * math.pi)] | None
 Distance = Annotated[float, Meta(ge=0.0, le=MAX_ABS_POSITION_M * 10)]
+Gap = _reals(MAX_ABS_POSITION_M * 10) | None            # between two bodies; < 0: overlap
 Latency = Annotated[float, Meta(ge=0.0, le=1e9)] | None
 Reason = Annotated[str, Meta(pattern=r"^[a-z][a-z_]{0,31}$")]
 SourceKey = Annotated[str, Meta(max_length=256)]
@@ -269,16 +270,22 @@ class Clock(_Message, tag="clock/2"):
     wall_ns: WallNs
 
 
-class Metrics(_Message, tag="metrics/2"):
+class Metrics(_Message, tag="metrics/3"):
     """Ground-truth swarm metrics from rdv/math/metrics.py (``world/metrics``).
 
     ids (N,), positions (N, M) m and travelled (N,) m (path length since the body
     appeared) of the alive bodies; diameter and d_xm (eq. 22, with ``eps``) in metres.
     ``rejected``: what the world refused (commands, netem changes), by reason and key.
+
+    Bodies with a size (None / empty / 0 in the paper's point model): ``gap`` the
+    smallest gap d_ij − r_i − r_j between two bodies now and ``min_gap`` since the
+    start, m (negative: in contact); ``contacts`` the contact episodes since the start
+    (one per pair each time it comes into contact); ``new_contacts`` the pairs whose
+    episode began since the previous metrics, as ids flattened (i0, j0, i1, j1, ...).
     """
 
     TYPE: ClassVar[str] = "metrics"
-    VERSION: ClassVar[int] = 2
+    VERSION: ClassVar[int] = 3
     src: Src
     seq: Seq
     t: Time
@@ -291,6 +298,16 @@ class Metrics(_Message, tag="metrics/2"):
     dxm: Distance
     eps: Annotated[float, Meta(ge=0.0, le=1e9)]
     rejected: Rejections
+    gap: Gap = None
+    min_gap: Gap = None
+    contacts: Count = 0
+    new_contacts: Ids = ()
+
+    @property
+    def contact_pairs(self) -> tuple[tuple[int, int], ...]:
+        """``new_contacts`` as (i, j) pairs."""
+        c = self.new_contacts
+        return tuple((c[k], c[k + 1]) for k in range(0, len(c) - 1, 2))
 
 
 class Netem(_Message, tag="netem/2"):

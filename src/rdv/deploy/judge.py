@@ -6,7 +6,8 @@ agents' latest beacons and the wall time. :meth:`Judge.step` returns the reason 
 is over, or None:
 
 * ``converged``: the diameter ≤ δ held for ``hold`` sim seconds with every expected
-  agent present in the world's metrics and none still to join; for fixed-wing agents,
+  agent present in the world's metrics and none still to join (for bodies with a size:
+  *gathered*, :func:`ground_met`, held as long); for fixed-wing agents,
   every scenario aircraft within R + δ of one common centre
   (:func:`rdv.math.metrics.orbit_convergence`), held for ``hold`` in the aircraft's own
   time (their beacons' stamps, which lag the world's clock when a bridge cannot keep
@@ -27,7 +28,8 @@ import numpy as np
 
 from rdv.comms.messages import Beacon, Metrics
 
-__all__ = ["CONVERGED", "TIMEOUT", "Judge", "JudgeParams", "View", "orbit_radii"]
+__all__ = ["CONVERGED", "TIMEOUT", "Judge", "JudgeParams", "View", "gather_check", "ground_met",
+           "orbit_radii"]
 
 CONVERGED = "converged"
 TIMEOUT = "timeout"
@@ -37,7 +39,9 @@ _TOL = 1e-9
 @dataclass(frozen=True)
 class JudgeParams:
     """δ (m), hold (sim s), the timeout (sim s) and the clock-stall limit (wall s); the
-    fixed-wing agents' ids and their common loiter radius R (m)."""
+    fixed-wing agents' ids and their common loiter radius R (m); for bodies with a size,
+    the gathering radius R_g (m; None: the paper's point model, judged by δ) and the
+    bodies' radii as (id, m) pairs."""
 
     delta_m: float
     hold_s: float
@@ -45,6 +49,8 @@ class JudgeParams:
     stall_wall_s: float = 60.0
     vehicle_ids: frozenset[int] = frozenset()
     loiter_radius_m: float = 0.0
+    gather_radius_m: float | None = None
+    body_radii: tuple[tuple[int, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -107,7 +113,7 @@ class Judge:
                 self.below_since = self.orbit_below_since
                 return CONVERGED
         elif m is not None and not v.pending and expected and expected <= set(m.ids) and \
-                m.diameter <= p.delta_m:
+                ground_met(m, p):
             if self.below_since is None:
                 self.below_since = m.t
             if m.t - self.below_since >= p.hold_s - _TOL and orbits_ok:
@@ -140,6 +146,26 @@ class Judge:
         elif radii and self.orbit_radii_range is not None:
             lo, hi = self.orbit_radii_range
             self.orbit_radii_range = (min(lo, *radii), max(hi, *radii))
+
+
+def ground_met(m: Metrics, p: JudgeParams) -> bool:
+    """Whether the world's bodies meet the criterion at one metrics sample: the diameter
+    ≤ δ (the paper's point model), or for bodies with a size *gathered*
+    (:func:`rdv.math.metrics.gathered`: every body within R_g of one common centre, no
+    two in contact) with no contact episode begun since the previous sample."""
+    if p.gather_radius_m is None:
+        return m.diameter <= p.delta_m
+    return not m.new_contacts and gather_check(m, p).gathered
+
+
+def gather_check(m: Metrics, p: JudgeParams) -> Any:
+    """:func:`rdv.math.metrics.gathered` of the bodies in ``m``, with R_g = p's (0 for
+    the point model)."""
+    from rdv.math.metrics import gathered
+
+    radii = dict(p.body_radii)
+    return gathered(np.asarray(m.positions, dtype=np.float64).reshape(len(m.ids), -1),
+                    np.array([radii.get(i, 0.0) for i in m.ids]), p.gather_radius_m or 0.0)
 
 
 def orbit_radii(beacons: Mapping[int, Beacon], loiter_radius_m: float) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from scipy.optimize import linprog  # imported up front: at teardown it cost ~1.
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics
 from rdv.comms.receive import Rejections
 from rdv.deploy.aircraft import AircraftTracker, DegradationThresholds
-from rdv.deploy.judge import CONVERGED, Judge, orbit_radii
+from rdv.deploy.judge import CONVERGED, Judge, gather_check, orbit_radii
 from rdv.scenario import Scenario
 
 __all__ = ["RunState", "human", "in_convex_hull", "summary", "totals"]
@@ -48,6 +48,7 @@ class RunState:
     clock_started_wall: float | None = None    # when the sim clock first moved
     stopped_wall: float | None = None
     aircraft: AircraftTracker | None = None
+    contact_events: list[tuple[float, int, int]] = field(default_factory=list)  # (t, i, j)
 
     @property
     def t(self) -> float:
@@ -168,6 +169,7 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
             "ids": sorted(st.beacons), **orbit_radii(st.beacons, radius),
             "radii_range_in_hold_m": (None if judge.orbit_radii_range is None
                                       else list(judge.orbit_radii_range))},
+        "gathered": _gathered(scn, st, judge),
         "agents": agents,
         "aircraft": air,
         "degraded": air["degraded"] if air is not None else [],
@@ -176,6 +178,21 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
         "rejected_messages": _refusals(refused),
         "world_rejected": None if m is None else _refusals(m.rejected),
     }
+
+
+def _gathered(scn: Scenario, st: RunState, judge: Judge) -> dict[str, Any] | None:
+    """For bodies with a size: the gathering criterion at the end, the gaps, and every
+    contact episode the world reported (sim time of the metrics that carried it, ids)."""
+    m = st.metrics
+    if not scn.sized or m is None:
+        return None
+    check = gather_check(m, judge.p) if m.ids else None
+    return {"radius_m": None if check is None else check.radius_m,
+            "limit_m": scn.gather_radius_m, "keep_m": scn.keep_m,
+            "gap_m": scn.separation.gap_m if scn.separation is not None else None,
+            "centre_m": None if check is None else list(check.centre_m),
+            "final_gap_m": m.gap, "min_gap_m": m.min_gap, "contacts": m.contacts,
+            "contact_events": [{"t_s": t, "ids": [i, j]} for t, i, j in st.contact_events]}
 
 
 def _reasons(counts: Mapping[str, int]) -> str:
@@ -195,13 +212,14 @@ def human(s: dict[str, Any]) -> str:
         verdict += " but DEGRADED"
     air = s.get("aircraft")
     aircraft_only = air is not None and air["flying"] == s["alive"]
+    delta_text = "" if s.get("gathered") else f" (δ = {s['delta_m']:g})"
     lines = [
         f"rdv up: {verdict} ({s['reason']}) at "
         f"t = {s['time_s']:.2f} s sim{tc}, {s['wall_s']:.1f} s wall",
         *[f"  degraded: {why}" for why in degraded],
         *([] if aircraft_only else [
-            f"  {s['alive']} agents, diameter {'-' if dm is None else f'{dm:.4f}'} m "
-            f"(δ = {s['delta_m']:g}), meeting point {mp_text}"
+            f"  {s['alive']} agents, diameter {'-' if dm is None else f'{dm:.4f}'} m"
+            f"{delta_text}, meeting point {mp_text}"
             + ("" if s["meeting_point_in_initial_hull"] is None else
                f" ({'inside' if s['meeting_point_in_initial_hull'] else 'OUTSIDE'} the "
                "initial hull)")]),
@@ -229,6 +247,17 @@ def human(s: dict[str, Any]) -> str:
     if tot["missed_odometry"]:
         lines.append(f"  odometry missed by the agents: {tot['missed_odometry']} (lost on the way, "
                      "or replaced before their process got to it)")
+    g = s.get("gathered")
+    if g is not None:
+        radius = "-" if g["radius_m"] is None else f"{g['radius_m']:.3f}"
+        gaps = ("-" if g["min_gap_m"] is None else
+                f"{g['final_gap_m']:.3f} m at the end, {g['min_gap_m']:.3f} m at least")
+        lines.append(f"  gathered within {radius} m of one centre (R_g = {g['limit_m']:.3f} m, "
+                     f"agents keep D = {g['keep_m']:.3f} m); smallest gap {gaps}; "
+                     f"{g['contacts']} contact episode(s)")
+        for ev in g["contact_events"][:10]:
+            lines.append(f"    contact at t = {ev['t_s']:.2f} s: agents {ev['ids'][0]} and "
+                         f"{ev['ids'][1]}")
     orbit = s.get("orbit")
     if orbit is not None:
         lines.append(f"  aircraft {orbit['ids']}: all within {orbit['spread_m']:.0f} m of "

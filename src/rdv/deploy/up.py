@@ -5,7 +5,9 @@ starts the local Zenoh hub, spawns the world and then one process per agent (or
 ``--per-process N`` agents per process) as children in their own process group,
 forwards their logs with a prefix (:mod:`rdv.deploy.supervisor`), prints progress, and
 stops when the convergence judge (:mod:`rdv.deploy.judge`) says so: at convergence
-(diameter ≤ δ held for ``hold`` sim seconds, with every expected agent present), when
+(diameter ≤ δ held for ``hold`` sim seconds, with every expected agent present; for
+bodies with a size, *gathered*: every body within the scenario's gathering radius of one
+common centre and no contact), when
 every agent is gone (their liveliness tokens: within a second of the last one dying),
 when the sim clock stalls, or at ``--timeout`` (sim seconds). It prints the summary
 (:mod:`rdv.deploy.summary`) and exits 0 only if the swarm converged.
@@ -293,6 +295,7 @@ class _Events:
         st = self.st
         if st.frozen or self._ahead(key, "metrics", m.t):
             return
+        st.contact_events.extend((m.t, i, j) for i, j in m.contact_pairs)
         if st.metrics is None or m.t >= st.metrics.t:
             st.metrics = m
             for i, d, pos in zip(m.ids, m.travelled, m.positions, strict=True):
@@ -502,7 +505,9 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
     judge = Judge(JudgeParams(delta_m=conv.delta_m, hold_s=conv.hold_s,
                               timeout_s=config.timeout_s, stall_wall_s=_CLOCK_STALL_WALL_S,
                               vehicle_ids=scn.vehicle_ids,
-                              loiter_radius_m=scn.loiter_radius_m or 0.0))
+                              loiter_radius_m=scn.loiter_radius_m or 0.0,
+                              gather_radius_m=scn.gather_radius_m,
+                              body_radii=tuple(scn.radii_m.items()) if scn.sized else ()))
     own, child_opts, hub_eps = _hub(config, security)
     swarm = _Swarm(config, children, child_opts.to_args(creds.pki_dir), plan)
     t_wall0 = time.monotonic()
@@ -790,6 +795,8 @@ def _progress(out: TextIO, tty: bool, st: RunState, judge: Judge, expected: int,
         line = (f"  t = {m.t:7.2f} s ({rate})  alive {m.alive}/{expected}  diameter "
                 f"{m.diameter:8.3f} m  d_xm {m.dxm:7.3f} m  beacons rx {tot['received']} "
                 f"dropped {tot['dropped']} ({lossp:.0f} %)")
+        if m.gap is not None:
+            line += f"  gap {m.gap:6.3f} m  contacts {m.contacts}"
     if tty:
         out.write("\r\033[K" + line)
     else:

@@ -162,12 +162,13 @@ class Kind:
     describe(control params)  what the simulator's summary reports of the controller
     check_period(control params, T)   ConfigError when the sampled controller cannot work
                               at control period T (None: any T)
-    keep_clear(commands, odom, params, clearances)   the commands (n, C) made to respect
-                              each row's separation barrier (a
-                              :class:`rdv.math.separation.Clearance` per row) in the
-                              body's own motion, where that is not the guidance: a car's
-                              speed along its heading, a double integrator's braking
-                              (None: the projected guidance is the body's velocity)
+    control_apart(uc, odom, params, state, dt_s, clearances)   the controller of an agent
+                              that keeps a separation: as ``control``, and each row also
+                              keeps its barrier (a :class:`rdv.math.separation.Clearance`
+                              per row) in the body's own motion where that is not the
+                              guidance: a car's speed along its heading, a double
+                              integrator's braking (None: ``control``, whose input is the
+                              projected guidance, which a single integrator moves at)
     """
 
     name: str
@@ -182,7 +183,15 @@ class Kind:
     sim_knobs: tuple[str, ...] = ()
     describe: Callable[[Any], dict[str, Any]] = lambda params: {}
     check_period: Callable[[Any, float], None] | None = None
-    keep_clear: Callable[[Rows, OdomRows, Any, list[Any]], Rows] | None = None
+    control_apart: Callable[[Rows, OdomRows, Any, Any, float, list[Any]], tuple[Rows, Any]] \
+        | None = None
+
+    def steer(self, uc: Rows, odom: OdomRows, params: Any, state: Any, dt_s: float,
+              clearances: list[Any] | None = None) -> tuple[Rows, Any]:
+        """``control``, or ``control_apart`` when the rows keep a separation."""
+        if clearances is not None and self.control_apart is not None:
+            return self.control_apart(uc, odom, params, state, dt_s, clearances)
+        return self.control(uc, odom, params, state, dt_s)
 
     def command_size(self, m: int) -> int:
         return self.command_layout(m).size
@@ -194,11 +203,8 @@ class Kind:
         (:class:`rdv.math.separation.Clearance`) the command also keeps the barrier."""
         t_prev, inner = (None, None) if state is None else state
         dt_s = 0.0 if t_prev is None else max(0.0, view.t - t_prev)
-        odom = OdomRows.of(view)
-        u, inner = self.control(np.asarray(uc, dtype=np.float64)[None, :], odom,
-                                params, inner, dt_s)
-        if clearance is not None and self.keep_clear is not None:
-            u = self.keep_clear(u, odom, params, [clearance])
+        u, inner = self.steer(np.asarray(uc, dtype=np.float64)[None, :], OdomRows.of(view),
+                              params, inner, dt_s, None if clearance is None else [clearance])
         return u[0], (view.t, inner)
 
     @property

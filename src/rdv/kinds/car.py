@@ -196,21 +196,25 @@ def control(uc: np.ndarray, odom: OdomRows, params: CarControl, state: Any, dt_s
     return np.stack([wheel, steer], axis=1), None
 
 
-def keep_clear(commands: np.ndarray, odom: OdomRows, params: CarControl,
-               clearances: list[Clearance]) -> np.ndarray:
-    """The speed v = r·ω_h limited to what the barrier allows along the heading."""
-    out = commands.copy()
-    r = params.model.wheel_radius_m
-    theta = _poses(odom)[:, POSE_THETA]
+def control_apart(uc: np.ndarray, odom: OdomRows, params: CarControl, state: Any,
+                  dt_s: float, clearances: list[Clearance]) -> tuple[np.ndarray, Any]:
+    """Either law, with the speed along the heading kept to what the barrier allows
+    (the gathering law also backs off when blocked)."""
+    pose = _poses(odom)
     m = odom.positions.shape[1]
+    lo, hi = np.empty(len(clearances)), np.empty(len(clearances))
     for i, c in enumerate(clearances):
-        if c.empty:
-            continue
         heading = np.zeros(m)
-        heading[:2] = math.cos(theta[i]), math.sin(theta[i])
-        lo, hi = safe_speeds(heading, c)
-        out[i, 0] = min(max(commands[i, 0] * r, lo), hi) / r
-    return out
+        heading[:2] = math.cos(pose[i, POSE_THETA]), math.sin(pose[i, POSE_THETA])
+        lo[i], hi[i] = safe_speeds(heading, c)
+    if params.gather is not None:
+        v, steer, state = car_gather_command(pose, uc[:, :2], params.gather, params.model,
+                                             state, speed_limits=(lo, hi))
+        wheel, steer = car_wheel_command(v, steer, params.model)
+        return np.stack([wheel, steer], axis=1), state
+    wheel, steer = car_control(pose, uc[:, :2], params.gains, params.model)
+    r = params.model.wheel_radius_m
+    return np.stack([np.clip(wheel * r, lo, hi) / r, steer], axis=1), None
 
 
 def sim_params(config: Any) -> tuple[CarParams, CarControl]:
@@ -233,4 +237,4 @@ KIND = Kind(
     body=Body(params=body_params, state_layout=state_layout, init=init, step=step,
               odometry=odometry, failsafe=failsafe, start=start, lead=lead),
     dims=(2, 3), sim_params=sim_params, sim_knobs=("K1", "K2", "car"),
-    describe=_describe, keep_clear=keep_clear)
+    describe=_describe, control_apart=control_apart)

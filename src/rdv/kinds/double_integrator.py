@@ -88,12 +88,12 @@ def control(uc: np.ndarray, odom: OdomRows, params: DoubleIntegratorGains, state
     return double_integrator_control(odom.velocities, uc, params), None
 
 
-def keep_clear(commands: np.ndarray, odom: OdomRows, params: DoubleIntegratorGains,
-               clearances: list[Clearance]) -> np.ndarray:
-    out = commands.copy()
+def control_apart(uc: np.ndarray, odom: OdomRows, params: DoubleIntegratorGains, state: None,
+                  dt_s: float, clearances: list[Clearance]) -> tuple[np.ndarray, None]:
+    out = double_integrator_control(odom.velocities, uc, params)
     for i, c in enumerate(clearances):
         out[i] += brake(odom.velocities[i], c, params.b + params.Kd)
-    return out
+    return out, None
 
 
 def check_period(params: DoubleIntegratorGains, period_s: float) -> None:
@@ -118,4 +118,4 @@ KIND = Kind(
               actuated=actuated, lead=integrators.lead),
     sim_params=sim_params, sim_knobs=("b", "Kd", "saturation", "drift"),
     describe=lambda p: {"b": p.b, "Kd": p.Kd}, check_period=check_period,
-    keep_clear=keep_clear)
+    control_apart=control_apart)

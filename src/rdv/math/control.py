@@ -280,11 +280,13 @@ class CarGatherGains:
 @dataclass(frozen=True)
 class CarGatherState:
     """The gathering law's modes, one row per car: ``direction`` +1 forward / −1 reverse
-    (the way it pursues), ``turning`` in the turning manoeuvre, ``stopped`` standing."""
+    (the way it pursues), ``turning`` in the turning manoeuvre (the target inside a
+    turning circle, or the way blocked by a neighbour), ``stopped`` standing."""
 
     direction: np.ndarray
     turning: np.ndarray
     stopped: np.ndarray
+    blocked: np.ndarray | None = None
 
 
 # Pursuit slows with the heading error e of its axis, |v| = K1·|Uc|·max(cos e, this), but
@@ -300,7 +302,8 @@ def min_turning_radius_m(model: CarParams) -> float:
 
 
 def car_gather_command(pose: np.ndarray, uc: np.ndarray, gains: CarGatherGains,
-                       model: CarParams, state: CarGatherState | None = None
+                       model: CarParams, state: CarGatherState | None = None,
+                       speed_limits: tuple[np.ndarray, np.ndarray] | None = None
                        ) -> tuple[np.ndarray, np.ndarray, CarGatherState]:
     """A car law that gathers with a real steering stop: signed speed v (N,) m/s,
     steering φ (N,) rad and the next modes, from pose (N, 3) and guidance Uc (N, 2).
@@ -329,6 +332,13 @@ def car_gather_command(pose: np.ndarray, uc: np.ndarray, gains: CarGatherGains,
       steering stop), at |v| = K1·|Uc|·max(cos e_a, 0.2), slower the more the axis is off.
       T outside both turning circles can be faced by turning no tighter than R_min, so
       pursuit ends pointing at T (a turn, then straight).
+
+    With ``speed_limits`` (lo (N,), hi (N,)) m/s, the speeds along the heading that keep
+    the separation barrier (:func:`rdv.math.separation.safe_speeds`), the speed is kept
+    within them, and a car whose way is **blocked** (a neighbour ahead lets it have
+    less than half the pursuit speed) manoeuvres the other way, at full lock towards T,
+    until that way lets it have the whole pursuit speed: it backs off and turns round
+    the neighbour instead of waiting nose to nose.
 
     Why not pure pursuit (the arc through X and T tangent to the car, κ = 2 sin e/d):
     in a regular polygon of cars on the Fig. 19 cycle that arc *is* the circumcircle, so
@@ -359,13 +369,23 @@ def car_gather_command(pose: np.ndarray, uc: np.ndarray, gains: CarGatherGains,
     e_axis = np.where(direction > 0.0, e, wrap_angle_rad(e - math.pi))
     speed = gains.K1 * norm
     pursue = speed * np.maximum(np.cos(e_axis), _SPEED_FLOOR)
+    blocked = np.zeros(n, dtype=bool)
+    if speed_limits is not None:
+        lo, hi = (np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)) for x in speed_limits)
+        room = np.where(direction > 0.0, hi, -lo)           # along the pursuing way
+        was = state.blocked if state.blocked is not None else blocked
+        blocked = ~stopped & ~turning & np.where(was, room < pursue, room < 0.5 * pursue)
+    away = turning | blocked
     phi_pursue = np.arctan2(model.wheelbase_m * gains.K2 * e_axis * direction, pursue)
     phi_turn = -direction * np.sign(e_axis) * model.max_steer_rad
-    v = np.where(turning, -direction * speed, direction * pursue)
-    phi = np.where(turning, phi_turn, phi_pursue)
+    v = np.where(away, -direction * speed, direction * pursue)
+    phi = np.where(away, phi_turn, phi_pursue)
     v = np.where(stopped, 0.0, v)
+    if speed_limits is not None:
+        v = np.clip(v, lo, hi)
     phi = np.clip(np.where(stopped, 0.0, phi), -model.max_steer_rad, model.max_steer_rad)
-    return v, phi, CarGatherState(direction=direction, turning=turning, stopped=stopped)
+    return v, phi, CarGatherState(direction=direction, turning=turning, stopped=stopped,
+                                  blocked=blocked)
 
 
 def car_wheel_command(v_mps: np.ndarray, steer_rad: np.ndarray, model: CarParams

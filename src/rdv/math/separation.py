@@ -167,17 +167,18 @@ def _project(u: np.ndarray, A: np.ndarray, b: np.ndarray) -> np.ndarray | None:
         return U1[int(np.argmax(ok))]
     m = u.shape[0]
     for size in range(2, min(m, cand.size) + 1):
-        for S in itertools.combinations(cand.tolist(), size):
-            AS = A[list(S)]
-            G = AS @ AS.T
-            if abs(np.linalg.det(G)) < 1e-12:
-                continue                            # dependent rows: a smaller set has it
-            lam = np.linalg.solve(G, b[list(S)] - AS @ u)
-            if (lam < -tol).any():
-                continue
-            U = u + AS.T @ lam
-            if (A @ U - b >= -10.0 * tol).all():
-                return U
+        S = np.array(list(itertools.combinations(cand.tolist(), size)), dtype=np.intp)
+        AS = A[S]                                           # (P, size, M)
+        G = AS @ AS.transpose(0, 2, 1)
+        ok = np.abs(np.linalg.det(G)) > 1e-12               # dependent rows: a smaller set
+        if not ok.any():
+            continue
+        S, AS, G = S[ok], AS[ok], G[ok]
+        lam = np.linalg.solve(G, (b[S] - AS @ u)[..., None])[..., 0]
+        U = u[None, :] + np.einsum("psm,ps->pm", AS, lam)
+        good = (lam >= -tol).all(axis=1) & ((A @ U.T - b[:, None]) >= -10.0 * tol).all(axis=0)
+        if good.any():
+            return U[int(np.argmax(good))]
     return None
 
 

@@ -11,6 +11,7 @@ from rdv.scenario.loader import (
     AgentSpec,
     Convergence,
     Scenario,
+    SeparationSettings,
     VehicleSpec,
     WorldSettings,
     find_scenario,
@@ -19,6 +20,7 @@ from rdv.scenario.loader import (
     shipped_scenarios,
 )
 
-__all__ = ["SCENARIO_DIR", "AgentParams", "AgentSpec", "Convergence", "Scenario", "VehicleSpec",
+__all__ = ["SCENARIO_DIR", "AgentParams", "AgentSpec", "Convergence", "Scenario",
+           "SeparationSettings", "VehicleSpec",
            "WorldSettings", "find_scenario", "load_scenario", "parse_scenario",
            "shipped_scenarios"]

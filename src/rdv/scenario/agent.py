@@ -10,6 +10,7 @@ from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.impairment import ImpairmentConfig
 from rdv.comms.receive import future_bound_s
 from rdv.kinds import KINDS
+from rdv.math.separation import Separation
 
 __all__ = ["AgentParams"]
 
@@ -36,6 +37,12 @@ class AgentParams:
                       id (golden-ratio sequence), so a swarm's beacons do not all leave
                       in one instant and every receiver drains them as they come rather
                       than in one burst of N − 1.
+    keep_m            D, the centre distance the agent keeps to every agent it hears
+                      (rdv.math.separation; None: it keeps none, the paper's point
+                      model). Needs ε > D (agents held D apart would otherwise follow
+                      each other and stand still).
+    keep_rate_per_s   γ, the barrier rate of that separation; γ·T < 1 for the control
+                      period T.
     """
 
     agent_id: int
@@ -51,6 +58,8 @@ class AgentParams:
     control: tuple[tuple[str, Any], ...] = ()
     impairment: ImpairmentConfig = field(default_factory=ImpairmentConfig)
     phase_s: float | None = None
+    keep_m: float | None = None
+    keep_rate_per_s: float = 2.0
 
     def __post_init__(self) -> None:
         field_int(self.agent_id, "id", min_value=0, max_value=2**31 - 1)
@@ -77,6 +86,25 @@ class AgentParams:
         KINDS[self.kind].control_params(dict(self.control))
         if self.phase_s is not None:
             field_float(self.phase_s, "phase", min_value=0.0)
+        field_float(self.keep_rate_per_s, "separation.rate", min_value=0.0, min_exclusive=True)
+        if self.keep_m is not None:
+            field_float(self.keep_m, "keep", min_value=0.0, min_exclusive=True)
+            if not self.eps_m > self.keep_m:
+                raise ConfigError("eps", f"ε = {self.eps_m:g} m must exceed the distance "
+                                  f"the agents keep, D = {self.keep_m:g} m (2·largest radius "
+                                  "+ gap): agents held D apart would follow each other and "
+                                  "stand still")
+            if self.keep_rate_per_s * self.control_period_s >= 1.0:
+                raise ConfigError("separation.rate", f"γ·T = {self.keep_rate_per_s:g}·"
+                                  f"{self.control_period_s:g} s ≥ 1: the sampled barrier "
+                                  "would overshoot (raise the control rate or lower γ)")
+
+    @property
+    def separation(self) -> Separation | None:
+        """What the agent keeps (rdv.math.separation), or None."""
+        if self.keep_m is None:
+            return None
+        return Separation(keep_m=self.keep_m, rate_per_s=self.keep_rate_per_s)
 
     @property
     def control_period_s(self) -> float:

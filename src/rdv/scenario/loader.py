@@ -21,12 +21,20 @@ Format (every key optional except the agents; units: m, s, Hz)::
     lockstep_deadline = 2.0       # wall s to wait for one agent's command in lockstep
     start_timeout = 60.0          # wall s to wait for the agents to join
     [world.bodies.double_integrator]   # per-kind body parameters (the kinds: rdv/kinds/)
+    [world.radius]                # body radius per kind, m (none: the paper's point model)
+    car = 0.3
 
     [convergence]
     delta = 0.1                   # δ: converged when the diameter ≤ δ ...
     hold = 1.0                    # ... for this long (sim s)
     timeout = 300.0               # sim s; `rdv up --timeout` overrides
     eps = 1.0                     # ε for d_xm (default: the agents' ε if shared, else min)
+    gather_radius = 2.5           # R_g, for bodies with a size (see below)
+
+    [separation]                  # the agents keep their bodies apart (rdv.math.separation)
+    gap = 0.1                     # s: the gap between bodies, m; each agent keeps
+                                  # D = 2·(largest radius) + s to every agent it hears
+    rate = 2.0                    # γ, the barrier rate, 1/s (γ / control_rate < 1)
 
     [agent_defaults]              # for every agent unless it says otherwise
     kind = "single_integrator"
@@ -36,6 +44,7 @@ Format (every key optional except the agents; units: m, s, Hz)::
     rate = 10.0                   # beacon rate
     control_rate = 10.0           # guidance/command rate (≥ rate; default: rate)
     stale = 2.0                   # neighbour-table staleness, sim s
+    radius = 0.2                  # the body's radius, m (overrides [world.radius])
     [agent_defaults.control]      # the kind's controller parameters
 
     [impairment]                  # every agent's receive path
@@ -75,6 +84,17 @@ common centre (rdv.math.metrics.orbit_convergence), held for ``hold``.
     box = 30.0                    # uniform in [0, box]^M (or [lo, hi])
     seed = 1
     first_id = 0
+
+Bodies with a size. A radius (per kind in ``[world.radius]``, or per agent) makes the
+bodies discs: the world counts contacts (two bodies closer than the sum of their radii).
+``[separation]`` makes every agent keep D = 2·r_max + gap to every agent it hears, with
+no planner (rdv.math.separation); it needs ε > D for every agent (2·R_g or more works
+best: see the scenario ``cars``). Convergence of such a scenario is *gathered*: every
+body within R_g of one common centre and no contact, held for ``hold`` (δ is then
+unused); R_g is ``gather_radius``, or by default rdv.math.metrics.gathering_radius_m(N,
+D) (D = the largest r_i + r_j without a gap). Such scenarios are planar (dim ≤ 2), their
+start poses must not be in contact, and generated agents are drawn again until none is
+closer than D to another.
 """
 
 from __future__ import annotations
@@ -99,8 +119,8 @@ from rdv.kinds.fixed_wing import VEHICLE_BACKENDS, VehicleSpec
 from rdv.math.geodesy import GeodeticPoint
 from rdv.scenario.agent import AgentParams
 
-__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "VehicleSpec",
-           "WorldSettings", "find_scenario", "load_scenario", "parse_scenario",
+__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "SeparationSettings",
+           "VehicleSpec", "WorldSettings", "find_scenario", "load_scenario", "parse_scenario",
            "shipped_scenarios"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
@@ -127,6 +147,15 @@ class Convergence:
     hold_s: float = 1.0
     timeout_s: float = 300.0
     eps_m: float | None = None
+    gather_radius_m: float | None = None
+
+
+@dataclass(frozen=True)
+class SeparationSettings:
+    """The gap s (m) every agent keeps between bodies, and the barrier rate γ (1/s)."""
+
+    gap_m: float
+    rate_per_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -137,6 +166,7 @@ class AgentSpec:
     pose: InitialPose
     join_at_s: float = 0.0
     vehicle: VehicleSpec | None = None
+    radius_m: float = 0.0
 
     @property
     def agent_id(self) -> int:
@@ -155,6 +185,34 @@ class Scenario:
     description: str = ""
     geodetic_origin: GeodeticPoint | None = None
     warnings: tuple[str, ...] = ()     # one line each: what the scenario may not carry
+    separation: SeparationSettings | None = None
+
+    @property
+    def sized(self) -> bool:
+        """Bodies with a size, or a separation to keep: convergence is "gathered"."""
+        return self.separation is not None or any(a.radius_m > 0.0 for a in self.agents)
+
+    @property
+    def radii_m(self) -> dict[int, float]:
+        return {a.agent_id: a.radius_m for a in self.agents}
+
+    @property
+    def keep_m(self) -> float:
+        """The centre distance D the agents keep: 2·r_max + gap; without a separation,
+        the largest r_i + r_j (what contact means), m."""
+        r = max((a.radius_m for a in self.agents), default=0.0)
+        return 2.0 * r + (self.separation.gap_m if self.separation is not None else 0.0)
+
+    @property
+    def gather_radius_m(self) -> float | None:
+        """R_g of a sized scenario (given, or the default of N and D); None otherwise."""
+        if not self.sized:
+            return None
+        if self.convergence.gather_radius_m is not None:
+            return self.convergence.gather_radius_m
+        from rdv.math.metrics import gathering_radius_m
+
+        return gathering_radius_m(len(self.agents), self.keep_m)
 
     @property
     def vehicle_agents(self) -> tuple[AgentSpec, ...]:
@@ -303,7 +361,8 @@ def _gains(v: Any, f: str) -> tuple[float, ...]:
     return tuple(field_float(x, f, min_value=0.0, min_exclusive=True) for x in vals)
 
 
-_AGENT_KEYS = ("kind", "eps", "L", "gains", "rate", "control_rate", "stale", "control")
+_AGENT_KEYS = ("kind", "eps", "L", "gains", "rate", "control_rate", "stale", "control",
+               "radius")
 _VEHICLE_KEYS = ("aircraft", "airspeed", "backend")
 
 
@@ -349,6 +408,10 @@ def _agent_fields(ctx: _Ctx) -> dict[str, Any]:
     return out
 
 
+def _radius_field(ctx: _Ctx) -> dict[str, float]:
+    return {"radius": ctx.get("radius", _num(0.0, 1e4))} if ctx.has("radius") else {}
+
+
 def _impairment(ctx: _Ctx | None) -> ImpairmentConfig:
     if ctx is None:
         return ImpairmentConfig()
@@ -379,7 +442,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     """Validate a parsed TOML document (see the module docstring for the format)."""
     top = _Ctx(dict(data), "", source)
     top.only(("name", "description", "dim", "world", "convergence", "agent_defaults",
-              "impairment", "agents", "random_agents", "geodetic_origin"))
+              "impairment", "agents", "random_agents", "geodetic_origin", "separation"))
     origin = top.get("geodetic_origin", geodetic_origin, None)
     name = top.get("name", _string, default_name)
     dim = top.get("dim", _integer(1, 3), 2)
@@ -388,7 +451,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     wctx = top.sub("world")
     if wctx is not None:
         wctx.only(("dt", "speed", "odom_rate", "metrics_rate", "clock_rate", "command_timeout",
-                   "lockstep_deadline", "start_timeout", "bodies"))
+                   "lockstep_deadline", "start_timeout", "bodies", "radius"))
         rate = _num(0.0, 10_000.0, lo_excl=True)
         body_params: list[tuple[str, tuple[tuple[str, Any], ...]]] = []
         bctx = wctx.sub("bodies")
@@ -415,14 +478,31 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
             start_timeout_wall_s=wctx.get("start_timeout", _num(0.0), 60.0),
             body_params=tuple(body_params))
 
+    kind_radius: dict[str, float] = {}
+    rctx_w = wctx.sub("radius") if wctx is not None else None
+    if rctx_w is not None:
+        for kind in rctx_w.data:
+            _kind(kind, rctx_w.path(kind))
+            kind_radius[kind] = rctx_w.get(kind, _num(0.0, 1e4))
+
     conv = Convergence()
     cctx = top.sub("convergence")
     if cctx is not None:
-        cctx.only(("delta", "hold", "timeout", "eps"))
+        cctx.only(("delta", "hold", "timeout", "eps", "gather_radius"))
         conv = Convergence(delta_m=cctx.get("delta", _num(0.0, lo_excl=True), 0.1),
                            hold_s=cctx.get("hold", _num(0.0), 1.0),
                            timeout_s=cctx.get("timeout", _num(0.0, lo_excl=True), 300.0),
-                           eps_m=cctx.get("eps", _num(0.0), None))
+                           eps_m=cctx.get("eps", _num(0.0), None),
+                           gather_radius_m=cctx.get("gather_radius", _num(0.0, lo_excl=True),
+                                                    None))
+
+    separation = None
+    sctx = top.sub("separation")
+    if sctx is not None:
+        sctx.only(("gap", "rate"))
+        separation = SeparationSettings(gap_m=sctx.get("gap", _num(0.0, 1e4), 0.0),
+                                        rate_per_s=sctx.get("rate", _num(0.0, 1e3, lo_excl=True),
+                                                            2.0))
 
     impairment = _impairment(top.sub("impairment"))
     defaults: dict[str, Any] = {}
@@ -430,7 +510,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     dctx = top.sub("agent_defaults")
     if dctx is not None:
         dctx.only((*_AGENT_KEYS, *_VEHICLE_KEYS))
-        defaults = _agent_fields(dctx)
+        defaults = {**_agent_fields(dctx), **_radius_field(dctx)}
         vehicle_defaults = _vehicle_fields(dctx)
 
     raw: list[tuple[str, dict[str, Any], InitialPose, float]] = []
@@ -454,7 +534,8 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
         pose = InitialPose(position=actx.get("position", _vector(dim)),
                            heading=actx.get("heading", _num(-2 * math.pi, 2 * math.pi)),
                            velocity=actx.get("velocity", _vector(dim)))
-        fields_ = {**defaults, **_agent_fields(actx), "agent_id": agent_id}
+        fields_ = {**defaults, **_agent_fields(actx), **_radius_field(actx),
+                   "agent_id": agent_id}
         raw.append((actx.where, fields_, pose, actx.get("join_at", _num(0.0), 0.0)))
 
     rctx = top.sub("random_agents")
@@ -467,7 +548,15 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
         seed = rctx.get("seed", _integer(0, 2**63 - 1), 0)
         first = rctx.get("first_id", _integer(0, 2**31 - 1), 0)
         rng = np.random.default_rng(seed)
-        pos = rng.uniform(box[0], box[1], size=(count, dim))
+        r_gen = _radius_of(defaults, kind_radius)
+        if separation is None and r_gen == 0.0 and not any(
+                _radius_of(f, kind_radius) for _, f, _, _ in raw):
+            pos = rng.uniform(box[0], box[1], size=(count, dim))
+        else:
+            r_max = max([r_gen, *(_radius_of(f, kind_radius) for _, f, _, _ in raw)])
+            apart = 2.0 * r_max + (separation.gap_m if separation is not None else 0.0)
+            placed = [np.asarray(p.position) for _, _, p, _ in raw]
+            pos = _spread(rng, count, dim, box, apart, placed, rctx)
         for k in range(count):
             agent_id = first + k
             if agent_id in seen:
@@ -480,8 +569,18 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
         raise ConfigError("agents", "the scenario has no agents ([[agents]] or "
                           "[random_agents])", source)
 
+    radius = {where: _radius_of(f, kind_radius) for where, f, _, _ in raw}
+    keep = None
+    if separation is not None:
+        keep = 2.0 * max(radius.values()) + separation.gap_m
+        if keep <= 0.0:
+            raise ConfigError("separation.gap", "with no body radius the gap must be > 0",
+                              source)
     agents = []
     for where, fields_, pose, join_at in raw:
+        fields_ = {k: v for k, v in fields_.items() if k != "radius"}
+        if keep is not None:
+            fields_.update(keep_m=keep, keep_rate_per_s=separation.rate_per_s)
         try:
             params = AgentParams(**fields_, impairment=impairment)
             params = dataclasses.replace(params, max_future_s=future_bound_s(
@@ -493,7 +592,10 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
         if params.kind in VEHICLE_KINDS:
             vehicle = _vehicle_spec(where, params, pose, dim, origin,
                                     vehicle_fields.get(where, vehicle_defaults), source)
-        agents.append(AgentSpec(params=params, pose=pose, join_at_s=join_at, vehicle=vehicle))
+        agents.append(AgentSpec(params=params, pose=pose, join_at_s=join_at, vehicle=vehicle,
+                                radius_m=radius[where]))
+    if keep is not None or any(radius.values()):
+        _check_sized(agents, dim, source)
     if not any(a.join_at_s == 0.0 for a in agents):
         raise ConfigError("agents", "at least one agent must start at join_at = 0", source)
     radii = {a.agent_id: _loiter_radius(a.params) for a in agents
@@ -505,7 +607,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
                     convergence=conv, impairment=impairment,
                     description=top.get("description", _string, ""), geodetic_origin=origin,
-                    warnings=_stale_warnings(agents, source))
+                    warnings=_stale_warnings(agents, source), separation=separation)
 
 
 def _stale_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
@@ -522,6 +624,46 @@ def _stale_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
 def _id_ranges(ids: list[int]) -> str:
     ids = sorted(ids)
     return ",".join(map(str, ids)) if len(ids) <= 6 else f"{ids[0]}..{ids[-1]} ({len(ids)})"
+
+
+def _radius_of(fields_: Mapping[str, Any], kind_radius: Mapping[str, float]) -> float:
+    """An agent's body radius: its own ``radius``, else its kind's in [world.radius]."""
+    if "radius" in fields_:
+        return float(fields_["radius"])
+    return float(kind_radius.get(fields_.get("kind", "single_integrator"), 0.0))
+
+
+def _spread(rng: np.random.Generator, count: int, dim: int, box: tuple[float, float],
+            apart_m: float, placed: list[np.ndarray], ctx: _Ctx) -> np.ndarray:
+    """``count`` uniform positions in the box, each drawn again until it is at least
+    ``apart_m`` from every position before it (deterministic for the seed)."""
+    out: list[np.ndarray] = []
+    others = [p for p in placed if len(p) == dim]
+    for k in range(count):
+        for _ in range(10_000):
+            p = rng.uniform(box[0], box[1], size=dim)
+            if all(float(np.linalg.norm(p - q)) >= apart_m for q in (*others, *out)):
+                out.append(p)
+                break
+        else:
+            raise ctx.error("box", f"cannot place agent {k} of {count} at least {apart_m:g} m "
+                            "from the others (the bodies' size and gap): enlarge the box")
+    return np.asarray(out).reshape(count, dim)
+
+
+def _check_sized(agents: list[AgentSpec], dim: int, source: str) -> None:
+    """Bodies with a size live in the plane and must not start in contact."""
+    if dim > 2:
+        raise ConfigError("dim", f"bodies with a size are judged in the plane: dim must be "
+                          f"≤ 2, got {dim}", source)
+    from rdv.math.metrics import contacts
+
+    X = np.array([a.pose.position for a in agents], dtype=np.float64)
+    c = contacts(X, np.array([a.radius_m for a in agents]))
+    if c.pairs:
+        i, j = c.pairs[0]
+        raise ConfigError("agents", f"agents {agents[i].agent_id} and {agents[j].agent_id} "
+                          f"start in contact (gap {c.gaps[0]:.3g} m)", source)
 
 
 def _vehicle_spec(where: str, params: AgentParams, pose: InitialPose, dim: int,

@@ -624,10 +624,8 @@ class _Swarm:
 
     def control(self, uc: np.ndarray, clearances: list | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
-        cmd, self.control_state = self.kind.control(uc, self.odometry(), self.control_params,
-                                                    self.control_state, self.dt_s)
-        if clearances is not None and self.kind.keep_clear is not None:
-            cmd = self.kind.keep_clear(cmd, self.odometry(), self.control_params, clearances)
+        cmd, self.control_state = self.kind.steer(uc, self.odometry(), self.control_params,
+                                                  self.control_state, self.dt_s, clearances)
         return cmd, self.body.actuated(cmd, self.body_params)
 
     def advance(self, command: np.ndarray, dt_s: float) -> None:

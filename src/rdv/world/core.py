@@ -7,6 +7,11 @@ Time is an integer tick: t = tick · dt. Per tick the process (1) publishes odom
 the bodies :meth:`odometry_due` names, (2) in lockstep waits until :meth:`waiting_for`
 is empty, (3) calls :meth:`step`.
 
+Bodies with a size (the scenario's radii): after every step the world finds the bodies
+closer than the sum of their radii. A pair coming into contact starts an *episode*
+(:meth:`WorldCore.take_contact_events` hands each one out once, for the process to log);
+the smallest gap and the episodes are part of :meth:`WorldCore.swarm_metrics`.
+
 A body's command is the latest its agent sent; if that is older than
 ``command_timeout_s`` of sim time (or there is none), the body gets its kind's failsafe
 (zero) command. Lockstep bookkeeping per body: ``next_due`` is the tick of its agent's
@@ -31,7 +36,7 @@ from rdv.kinds import KINDS, Body, InitialPose, Kind, OdomRows
 from rdv.math import metrics
 from rdv.scenario import Scenario
 
-__all__ = ["BODIES", "BodyInit", "WorldCore", "WorldParams", "world_params"]
+__all__ = ["BODIES", "BodyInit", "ContactEvent", "WorldCore", "WorldParams", "world_params"]
 
 # The kinds whose bodies the world integrates (the others fly MAVLink vehicles).
 BODIES: dict[str, Kind] = {name: kind for name, kind in KINDS.items() if kind.body is not None}
@@ -39,12 +44,24 @@ BODIES: dict[str, Kind] = {name: kind for name, kind in KINDS.items() if kind.bo
 
 @dataclass(frozen=True)
 class BodyInit:
-    """A body the scenario defines: its agent id, kind, pose, and join time (sim s)."""
+    """A body the scenario defines: its agent id, kind, pose, join time (sim s) and
+    radius (m; 0: a point)."""
 
     agent_id: int
     kind: str
     pose: InitialPose
     join_at_s: float = 0.0
+    radius_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class ContactEvent:
+    """Two bodies came into contact at sim time t: ids i < j, their gap (m, < 0)."""
+
+    t: float
+    i: int
+    j: int
+    gap_m: float
 
 
 @dataclass(frozen=True)
@@ -124,7 +141,7 @@ def world_params(scn: Scenario, *, speed: float | None = None,
     w = scn.world
     return WorldParams(
         dim=scn.dim,
-        bodies=tuple(BodyInit(a.agent_id, a.params.kind, a.pose, a.join_at_s)
+        bodies=tuple(BodyInit(a.agent_id, a.params.kind, a.pose, a.join_at_s, a.radius_m)
                      for a in scn.agents if a.params.kind in BODIES),
         dt_s=w.dt_s, speed=w.speed if speed is None else speed,
         odom_rate_hz=w.odom_rate_hz, clock_rate_hz=w.clock_rate_hz,
@@ -178,6 +195,13 @@ class WorldCore:
         q = p.start_quorum
         self.start_quorum = sum(1 for b in p.bodies if b.join_at_s <= 0.0) if q is None else q
         self.started = self.start_quorum == 0
+        self.sized = any(b.radius_m > 0.0 for b in p.bodies)
+        self.touching: set[tuple[int, int]] = set()
+        self.contact_count = 0
+        self.gap_m: float | None = None           # the smallest gap now
+        self.min_gap_m: float | None = None       # ... and since the start
+        self._events: list[ContactEvent] = []     # not yet taken by the process
+        self._unreported: list[tuple[int, int]] = []   # not yet in a metrics message
 
     # ------------------------------------------------------------------ time
     @property
@@ -328,6 +352,29 @@ class WorldCore:
             after = g.body.odometry(g.states, g.params).positions
             g.travelled = g.travelled + np.sqrt(((after - before) ** 2).sum(axis=1))
         self.tick += 1
+        if self.sized:
+            self._check_contacts()
+
+    def _check_contacts(self) -> None:
+        ids, P, _ = self.snapshot()
+        if len(ids) < 2:
+            self.touching = set()
+            return
+        c = metrics.contacts(P, np.array([self.by_id[i].radius_m for i in ids]))
+        self.gap_m = c.min_gap_m
+        self.min_gap_m = c.min_gap_m if self.min_gap_m is None else min(self.min_gap_m,
+                                                                         c.min_gap_m)
+        now = {(ids[a], ids[b]): gap for (a, b), gap in zip(c.pairs, c.gaps, strict=True)}
+        for pair in sorted(set(now) - self.touching):
+            self.contact_count += 1
+            self._events.append(ContactEvent(self.t, pair[0], pair[1], now[pair]))
+            self._unreported.append(pair)
+        self.touching = set(now)
+
+    def take_contact_events(self) -> list[ContactEvent]:
+        """The contact episodes that began since the last call, each handed out once."""
+        out, self._events = self._events, []
+        return out
 
     # ------------------------------------------------------------------ observation
     def odometry(self, kind: str) -> OdomRows:
@@ -353,8 +400,18 @@ class WorldCore:
         return [ids[i] for i in order], P[order], D[order]
 
     def swarm_metrics(self) -> Mapping[str, Any]:
+        """Ids, positions, travelled, diameter and d_xm of the present bodies; with sizes
+        the gaps, the contact count and the episodes begun since the previous call."""
         ids, P, D = self.snapshot()
         n = len(ids)
+        new, self._unreported = self._unreported, []
         return {"ids": ids, "positions": P, "travelled": D,
                 "diameter": metrics.diameter(P) if n else 0.0,
-                "dxm": metrics.dxm(P, self.p.metrics_eps_m) if n else 0.0}
+                "dxm": metrics.dxm(P, self.p.metrics_eps_m) if n else 0.0,
+                "gap": _finite(self.gap_m), "min_gap": _finite(self.min_gap_m),
+                "contacts": self.contact_count,
+                "new_contacts": tuple(i for pair in new for i in pair)}
+
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)

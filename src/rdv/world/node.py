@@ -11,7 +11,8 @@
    **speed 0 (lockstep)**: wait until every body due at this tick has its command for
    this tick, and every scenario join due by now has appeared, each with a wall-clock
    deadline (then it steps without them and logs it once);
-4. publish the metrics at their rate; step.
+4. publish the metrics at their rate; step (and log each contact episode between
+   bodies with a size, once).
 
 Before the first step the clock holds at 0 until the start quorum of bodies is present.
 Refused messages (undecodable, not from their key's owner, a command stamped ahead of the
@@ -235,7 +236,8 @@ class _World:
             ids=tuple(mt["ids"]), positions=tuple(map(tuple, mt["positions"].tolist())),
             travelled=tuple(mt["travelled"].tolist()), diameter=float(mt["diameter"]),
             dxm=float(mt["dxm"]), eps=self.p.metrics_eps_m,
-            rejected=self.rejections.counts())))
+            rejected=self.rejections.counts(), gap=mt["gap"], min_gap=mt["min_gap"],
+            contacts=mt["contacts"], new_contacts=mt["new_contacts"])))
 
     def _next(self, stream: str) -> int:
         n = self.seq[stream]
@@ -330,6 +332,9 @@ class _World:
                 self.inbox.stop_reason = f"max time {p.max_time_s:g} s reached"
                 break
             core.step()
+            for ev in core.take_contact_events():
+                log.warning("t=%.2f s: contact between agents %d and %d (gap %.3f m)", ev.t,
+                            ev.i, ev.j, ev.gap_m)
         if pacer is not None and pacer.slips:
             log.info("the clock slipped %d times (fell > %.2f s behind speed %g)", pacer.slips,
                      pacer.max_lag_s, p.speed)

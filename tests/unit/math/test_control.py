@@ -10,16 +10,20 @@ import pytest
 from rdv.math.control import (
     AircraftGains,
     CarGains,
+    CarGatherGains,
     DoubleIntegratorGains,
     aircraft_control_step,
     aircraft_trim,
     car_command,
     car_control,
+    car_gather_command,
     car_inverse,
+    car_wheel_command,
     double_integrator_control,
     feasible_guidance,
     flight_jacobian_lambda,
     flight_jacobian_u,
+    min_turning_radius_m,
     nadf_damping,
 )
 from rdv.math.dynamics import (
@@ -134,6 +138,84 @@ def test_car_heading_converges_to_arg_uc(theta0_deg):
         pose = car_step(pose, wheel, steer, 0.01, m)
     err = wrap_angle_rad(pose[0, POSE_THETA] - math.atan2(1.0, -1.0))
     assert abs(err) < 1e-3
+
+
+REAL = CarParams(max_steer_rad=math.radians(35.0))          # R_min = 0.25 / tan 35° = 0.357 m
+
+
+def test_min_turning_radius():
+    assert min_turning_radius_m(REAL) == pytest.approx(0.25 / math.tan(math.radians(35.0)))
+
+
+def test_gather_law_hand_values():
+    g = CarGatherGains(K1=0.5, K2=4.0, stop_m=0.1, hysteresis=0.2)
+    pose = np.zeros((1, 3))
+    v, phi, st = car_gather_command(pose, np.array([[2.0, 0.0]]), g, REAL)
+    assert (v[0], phi[0]) == pytest.approx((1.0, 0.0))          # ahead: forward at K1·|Uc|
+    v, phi, st = car_gather_command(pose, np.array([[-2.0, 0.0]]), g, REAL)
+    assert (v[0], phi[0], st.direction[0]) == pytest.approx((-1.0, 0.0, -1.0))  # reverse
+    v, phi, st = car_gather_command(pose, np.array([[0.08, 0.0]]), g, REAL)
+    assert (v[0], phi[0], bool(st.stopped[0])) == (0.0, 0.0, True)   # d = 0.08 ≤ stop
+    # 0.3 m to the left: inside the left turning circle (0.3 < 2·0.357): back off at full
+    # lock, steering right, which turns the nose left (ω = v·tan φ / Ln > 0).
+    v, phi, st = car_gather_command(pose, np.array([[0.0, 0.3]]), g, REAL)
+    assert bool(st.turning[0]) and v[0] == pytest.approx(-0.15)
+    assert phi[0] == pytest.approx(-REAL.max_steer_rad)
+    # Off to the left and far: forward, slower by cos e, turning left at K2·e.
+    e = math.atan2(0.5, 2.0)
+    v, phi, _ = car_gather_command(pose, np.array([[2.0, 0.5]]), g, REAL)
+    assert v[0] == pytest.approx(0.5 * math.hypot(2.0, 0.5) * math.cos(e))
+    assert phi[0] == pytest.approx(math.atan2(0.25 * 4.0 * e, v[0]))      # tan φ = Ln·ω/v
+    v, phi, _ = car_gather_command(pose, np.array([[2.0, 2.0]]), g, REAL)
+    assert phi[0] == pytest.approx(REAL.max_steer_rad)                   # at the stop
+    # Blocked ahead (the barrier lets it have 0.1 of 1 m/s): it backs off instead.
+    v, _, st = car_gather_command(pose, np.array([[2.0, 0.0]]), g, REAL,
+                                  speed_limits=(np.array([-0.6]), np.array([0.1])))
+    assert bool(st.blocked[0]) and v[0] == pytest.approx(-0.6)
+    # A stopped car stays stopped until its target is beyond the hysteresis band.
+    _, _, st = car_gather_command(pose, np.array([[0.08, 0.0]]), g, REAL)
+    v, _, st = car_gather_command(pose, np.array([[0.11, 0.0]]), g, REAL, st)
+    assert v[0] == 0.0 and bool(st.stopped[0])
+    v, _, st = car_gather_command(pose, np.array([[0.13, 0.0]]), g, REAL, st)
+    assert v[0] > 0.0 and not bool(st.stopped[0])
+
+
+def _drive(law: str, target: np.ndarray, theta0: float, seconds: float, dt: float = 0.01
+           ) -> tuple[np.ndarray, float]:
+    """One car following Uc = T − X (a fixed target, a = 1) with either law."""
+    pose = np.array([[0.0, 0.0, theta0]])
+    g = CarGatherGains(K1=0.5, K2=4.0, stop_m=0.05)
+    state = None
+    closest = math.inf
+    for _ in range(round(seconds / dt)):
+        uc = target[None, :] - pose[:, :2]
+        if law == "gather":
+            v, phi, state = car_gather_command(pose, uc, g, REAL, state)
+            wheel, phi = car_wheel_command(v, phi, REAL)
+        else:
+            wheel, phi = car_control(pose, uc, CarGains(K1=0.5, K2=4.0), REAL)
+        pose = car_step(pose, wheel, phi, dt, REAL)
+        closest = min(closest, float(np.hypot(*(target - pose[0, :2]))))
+    return pose[0], closest
+
+
+@pytest.mark.parametrize("theta0_deg", [0.0, 90.0, 180.0, -135.0])
+@pytest.mark.parametrize("target", [(0.0, 0.3), (-0.2, 0.1), (3.0, -2.0)])
+def test_gather_law_reaches_any_target_and_stops(theta0_deg, target):
+    T = np.array(target)
+    pose, _ = _drive("gather", T, math.radians(theta0_deg), 60.0)
+    assert float(np.hypot(*(T - pose[:2]))) <= 0.05 * 1.2 + 1e-9
+
+
+def test_printed_law_with_a_steering_stop_orbits_a_target_inside_its_turning_circle():
+    """Eqs. 49-50 at ±35°: the target 0.3 m abeam lies inside the left turning circle
+    (centre 0.357 m to the left), so the car circles it and never comes within 0.25 m;
+    the gathering law reaches it."""
+    T = np.array([0.0, 0.3])
+    _, closest = _drive("paper", T, 0.0, 60.0)
+    assert closest > 0.25
+    _, closest = _drive("gather", T, 0.0, 60.0)
+    assert closest <= 0.06
 
 
 # ----------------------------------------------------------------------------- aircraft

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -87,3 +89,56 @@ def test_path_lengths_and_travel_stats():
     np.testing.assert_allclose(stats.meeting_point_m, [2.0, 1.0])
     np.testing.assert_allclose(stats.centroid_initial_m, [0.5, 0.5])
     assert stats.offset_m == pytest.approx(np.hypot(1.5, 0.5))
+
+
+# ----------------------------------------------------------------------------- bodies with a size
+
+
+def test_contacts_hand_checked():
+    X = np.array([[0.0, 0.0], [0.5, 0.0], [3.0, 0.0], [3.6, 0.0]])
+    r = np.array([0.3, 0.3, 0.3, 0.3])
+    c = metrics.contacts(X, r)
+    assert c.pairs == ((0, 1),)                     # 0.5 < 0.6; 0.6 touching is no contact
+    assert c.gaps == pytest.approx((-0.1,))
+    assert c.min_gap_m == pytest.approx(-0.1)
+    assert c.min_pair == (0, 1)
+    far = metrics.contacts(X[[0, 2]], r[:2])
+    assert far.pairs == () and far.min_gap_m == pytest.approx(2.4)
+    assert metrics.contacts(X[:1], r[:1]).min_gap_m == math.inf
+
+
+def test_contacts_tree_path_equals_the_dense_one(monkeypatch):
+    rng = np.random.default_rng(3)
+    X = rng.uniform(0.0, 30.0, size=(300, 2))
+    r = rng.uniform(0.1, 0.6, size=300)
+    tree = metrics.contacts(X, r)
+    monkeypatch.setattr(metrics, "_DENSE_CONTACTS", 10_000)
+    dense = metrics.contacts(X, r)
+    assert tree.pairs == dense.pairs and len(tree.pairs) > 10
+    assert tree.gaps == pytest.approx(dense.gaps)
+    assert tree.min_gap_m == pytest.approx(dense.min_gap_m)
+
+
+def test_gathering_radius_values_and_its_packing_bound():
+    assert metrics.gathering_radius_m(2, 1.0) == pytest.approx(1.0)
+    assert metrics.gathering_radius_m(20, 0.7) == pytest.approx(0.35 * math.sqrt(40.0))
+    # It is never below what the best packings need (Specht's tables: N = 5, 19, 20).
+    for n, ratio in ((2, 2.0), (5, 2.7013), (19, 4.8637), (20, 5.1223)):
+        best_centres = 0.5 * (ratio - 1.0)          # per D: centres within (r_N − 1)·D/2
+        assert metrics.gathering_radius_m(n, 1.0) > 1.2 * best_centres
+    with pytest.raises(ValueError):
+        metrics.gathering_radius_m(0, 1.0)
+
+
+def test_gathered_needs_the_radius_and_no_contact():
+    ring = np.array([[math.cos(a), math.sin(a)] for a in np.linspace(0, 2 * np.pi, 6)[:-1]])
+    ok = metrics.gathered(ring, np.full(5, 0.3), 1.0)
+    assert ok.gathered and ok.radius_m == pytest.approx(1.0)
+    np.testing.assert_allclose(ok.centre_m, [0.0, 0.0], atol=1e-12)
+    assert not metrics.gathered(ring, np.full(5, 0.3), 0.99).gathered
+    touching = metrics.gathered(ring, np.full(5, 0.6), 5.0)   # sides 1.18 < 1.2
+    assert not touching.gathered and len(touching.contacts.pairs) == 5
+    line = metrics.gathered(np.array([[0.0], [3.0]]), np.zeros(2), 1.5)
+    assert line.gathered and line.centre_m == (1.5,)
+    with pytest.raises(ValueError, match="plane"):
+        metrics.gathered(np.zeros((2, 3)), np.zeros(2), 1.0)
