@@ -11,7 +11,7 @@ section IV's law (eqs. 49-50) and a gathering law for a real steering stop.
   the tail, whichever faces X + τ·Uc, slowing with the heading error, a turning
   manoeuvre when that point is inside a turning circle, and a stop near it:
   :func:`rdv.math.control.car_gather_command`, with ``K1``, ``K2``, ``lookahead_s``,
-  ``stop_m`` (default 2·R_min), ``hysteresis``); and the agent's model of its car:
+  ``stop_m``, ``hysteresis``); and the agent's model of its car:
   ``wheel_radius_m``,
   ``wheelbase_m``, ``max_steer_rad``. With a separation to keep, either law's speed is
   then limited to what the barrier allows along the car's heading
@@ -160,7 +160,7 @@ def control_params(mapping: Mapping[str, Any]) -> CarControl:
     if law not in CONTROL_LAWS:
         raise ConfigError("control.law", f"must be one of {', '.join(CONTROL_LAWS)}, "
                           f"got {law!r}")
-    gather_keys = {"lookahead_s": _GATHER.lookahead_s, "stop_m": None,
+    gather_keys = {"lookahead_s": _GATHER.lookahead_s, "stop_m": _GATHER.stop_m,
                    "hysteresis": _GATHER.hysteresis}
     p = _model_table({k: v for k, v in mapping.items() if k != "law"},
                      {"K1": 0.5, "K2": 4.0, **(gather_keys if law == "gather" else {})},

@@ -251,7 +251,8 @@ class CarGatherGains:
                   L = 1, τ = 1/a puts T on the neighbour followed), s.
     stop_m        the car stands still while |T − X| = τ|Uc| ≤ this, m. None: 2·R_min,
                   the turning circle's diameter (a target farther than that is never
-                  inside a turning circle, so the car never needs to manoeuvre).
+                  inside a turning circle: the car never manoeuvres, and stops that far
+                  from its target).
     hysteresis    relative margin before a mode flips back (stop → drive, manoeuvre →
                   pursuit), so a target on a boundary does not make the car dither.
     uc_min_mps    below this |Uc| the guidance has no direction: the car stands still.
@@ -260,7 +261,7 @@ class CarGatherGains:
     K1: float = 0.5
     K2: float = 4.0
     lookahead_s: float = 1.0
-    stop_m: float | None = None
+    stop_m: float | None = 0.1
     hysteresis: float = 0.2
     uc_min_mps: float = 1e-9
 
@@ -323,7 +324,7 @@ def car_gather_command(pose: np.ndarray, uc: np.ndarray, gains: CarGatherGains,
     The law steers for T = X + τ·Uc, d = τ|Uc| away, with the axis (nose or tail) whose
     heading error e_a is smaller (forward when cos e > 0, in reverse when T is behind):
 
-    * **stop** while d ≤ stop_m (default 2·R_min): v = 0, φ = 0;
+    * **stop** while d ≤ stop_m: v = 0, φ = 0;
     * **manoeuvre** while T is inside a turning circle (d < 2·R_min·|sin e|, possible only
       with stop_m < 2·R_min): the car drives *away* from T at full lock, steered so that
       its pursuing axis swings towards T, until T leaves the circle (a three-point

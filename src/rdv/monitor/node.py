@@ -92,6 +92,7 @@ class MonitorConfig:
     air: bool = True
     future_s: float = future_bound_s(0.1)   # a stamp this far past the world clock: refused
     loiter_radius_m: float | None = None   # aircraft scenarios: their common orbit radius R
+    body_radii: tuple[tuple[int, float], ...] = ()   # bodies with a size (the scenario's)
 
     def __post_init__(self) -> None:
         try:
@@ -139,7 +140,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> MonitorConfig:
-    eps, by_id, timeout, air, future, radius = 1.0, (), 0.5, True, future_bound_s(0.1), None
+    eps, by_id, timeout, air, future, radius, radii = (1.0, (), 0.5, True, future_bound_s(0.1),
+                                                      None, ())
     if args.scenario:
         from rdv.scenario import load_scenario
 
@@ -150,6 +152,7 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
         air = scn.dim == 3
         future = scn.future_s
         radius = scn.loiter_radius_m
+        radii = tuple((a.agent_id, a.radius_m) for a in scn.agents if a.radius_m > 0.0)
     # --connect takes both kinds of address: a viewer URL (it has "://") for Rerun, and
     # Zenoh endpoints (tcp/HOST:PORT) for the session.
     viewer = args.viewer_url
@@ -170,7 +173,8 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
                          exit_with_world=args.exit_with_world, eps_m=eps, eps_by_id=by_id,
                          command_timeout_s=timeout, counters_every_s=args.counters_every,
                          stats_json=args.stats_json, parent_pid=parent_pid_from_env(),
-                         air=air, future_s=future, loiter_radius_m=radius)
+                         air=air, future_s=future, loiter_radius_m=radius,
+                         body_radii=radii)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -192,7 +196,7 @@ def run(config: MonitorConfig) -> int:
     spec = rerun_log.SinkSpec(rrd=config.rrd, spawn=config.spawn, connect=config.connect_url,
                               serve=config.serve)
     rec, url = rerun_log.open_recording(spec, air=config.air, name=f"rdv swarm {sw}")
-    out = rerun_log.MonitorLog(rec, air=config.air)
+    out = rerun_log.MonitorLog(rec, air=config.air, body_radii_m=dict(config.body_radii))
     if url:
         here = url.replace("0.0.0.0", "127.0.0.1")   # it listens on every interface
         print(f"rdv monitor: serving the recording at {url}  (open it with: rerun {here}, "
@@ -337,6 +341,13 @@ def run(config: MonitorConfig) -> int:
                 out.metrics([m.t for m in metrics_rows], [m.dxm for m in metrics_rows],
                             [m.diameter for m in metrics_rows],
                             [float(m.alive) for m in metrics_rows])
+                sized = [m for m in metrics_rows if m.gap is not None]
+                out.contacts([m.t for m in sized], [m.gap for m in sized],
+                             [float(m.contacts) for m in sized])
+                for m in sized:
+                    for i, j in m.contact_pairs:
+                        for a, b in ((i, j), (j, i)):
+                            out.agent_text(m.t, a, "WARN", f"in contact with agent {b}")
                 metrics_rows.clear()
             n_alive = st.alive_count()
             if n_alive != alive_logged:

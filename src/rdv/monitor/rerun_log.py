@@ -14,6 +14,8 @@ Entity layout (timeline ``sim_time``, a duration in sim seconds):
 ``world3d/aircraft/<id>``       Transform3D (position, attitude) of each aircraft, with a
                                 static box and nose arrow as its body (x fwd, y left, z up)
 ``metrics/d_xm``, ``metrics/diameter``, ``metrics/alive``   Scalars (the world's metrics)
+``metrics/gap``, ``metrics/contacts``   Scalars, for bodies with a size: the smallest gap
+                                between two bodies (m) and the contact episodes so far
 ``monitor/alive_tokens``        Scalars, agents whose liveliness token the monitor sees
 ``impairment/<setting>``        Scalars (min, max over agents) of loss, delay, jitter, range
 ``agents/<id>/beacons``         Scalars (received, dropped), one entity per agent
@@ -23,7 +25,8 @@ Entity layout (timeline ``sim_time``, a duration in sim seconds):
 ``aircraft/spread_m``, ``aircraft/<id>/distance_m``  Scalars: the orbit centres' spread
                                 and each aircraft's distance to the common centre
 ``aircraft/<id>/vehicle``       Scalars (command rate Hz, failsafe entries, lag s)
-``agents/<id>/log``             TextLog, that agent's warnings (stale neighbours, failsafe...)
+``agents/<id>/log``             TextLog, that agent's warnings (stale neighbours, failsafe,
+                                contact with another body...)
 ``monitor/log``                 TextLog, the monitor's own (bad messages, once per source)
 ==============================  ==========================================================
 
@@ -140,8 +143,10 @@ class MonitorLog:
     """Draws frames and series into one recording (the monitor's side of Rerun)."""
 
     def __init__(self, rec: rr.RecordingStream, agent_radius_m: float = 0.15,
-                 air: bool = True, trail_frames: int = 5) -> None:
+                 air: bool = True, trail_frames: int = 5,
+                 body_radii_m: dict[int, float] | None = None) -> None:
         self.rec = rec
+        self.body_radii = body_radii_m or {}      # ground bodies with a size: drawn to scale
         self.trail_frames = max(1, trail_frames)    # trails drawn every this many frames
         self._frames = 0
         self.air = air                # also draw the 3-D view (world3d/...)
@@ -164,7 +169,8 @@ class MonitorLog:
         r.log("world3d/links", rr.LineStrips3D.from_fields(colors=[(120, 120, 120, 140)]),
               static=True)
         for name, color in (("d_xm", (230, 57, 70)), ("diameter", (66, 135, 245)),
-                            ("alive", (46, 184, 92))):
+                            ("alive", (46, 184, 92)), ("gap", (120, 60, 200)),
+                            ("contacts", (200, 30, 30))):
             r.log(f"metrics/{name}", rr.SeriesLines(colors=[color], names=[name]), static=True)
         r.log("monitor/alive_tokens", rr.SeriesLines(colors=[(150, 150, 150)],
                                                      names=["alive tokens"]), static=True)
@@ -186,7 +192,8 @@ class MonitorLog:
         g = f.ground
         gi = np.flatnonzero(g)
         p2 = f.positions[gi, :2]
-        r.log("map/agents", rr.Points2D(p2, colors=rgb[gi], radii=self.radius,
+        radii = [self.body_radii.get(int(f.ids[k]), 0.0) or self.radius for k in gi]
+        r.log("map/agents", rr.Points2D(p2, colors=rgb[gi], radii=radii,
                                         labels=[labels[k] for k in gi], show_labels=True))
         r.log("map/eps", rr.LineStrips2D(circles(p2, f.eps[gi])))
         e = f.edges
@@ -284,6 +291,17 @@ class MonitorLog:
                         static=True)
                 r.log(f"aircraft/{i}/vehicle", rr.Scalars([
                     float(v.command_rate_hz), float(v.failsafe_entries), max(0.0, t - v.t)]))
+
+    def contacts(self, t: Sequence[float], gap: Sequence[float], contacts: Sequence[float]
+                 ) -> None:
+        """The smallest gap (m) and the contact episodes so far, one column batch each."""
+        self._static()
+        if not len(t):
+            return
+        tc = rr.TimeColumn(TIMELINE, duration=np.asarray(t, dtype=np.float64))
+        for name, v in (("gap", gap), ("contacts", contacts)):
+            self.rec.send_columns(f"metrics/{name}", indexes=[tc], columns=rr.Scalars.columns(
+                scalars=np.asarray(v, dtype=np.float64)))
 
     def alive_tokens(self, t: float, n: int) -> None:
         self._static()

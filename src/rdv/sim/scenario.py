@@ -2,8 +2,9 @@
 vocabulary for ``rdv up`` and the simulator.
 
 The simulator takes the scenario's agents (their kind, ε, L, gains a, control table and
-start poses), the kind's body table ``[world.bodies.<kind>]``, the world step dt and
-the convergence rule (δ, hold, timeout as a step limit). It runs one protocol setting
+start poses), the kind's body table ``[world.bodies.<kind>]``, the world step dt, the
+bodies' sizes and the separation they keep, and the convergence rule (δ, hold, timeout
+as a step limit; gathered, with R_g, for bodies with a size). It runs one protocol setting
 for the whole swarm, so the agents must share kind, ε, L, gains and control table
 (``rdv up`` runs mixed swarms). What it has no equivalent for is listed by
 :func:`config_from_scenario`, so the caller can say so: the network impairment (its
@@ -44,6 +45,11 @@ def config_from_scenario(scn: Scenario, **overrides: Any) -> tuple[SimConfig, li
         control=kind.control_params(dict(p.control)),
         body=kind.body.params(body_table),
         start=tuple(a.pose for a in scn.agents))
+    if scn.sized:
+        fields.update(radius_m=tuple(a.radius_m for a in scn.agents),
+                      gather_radius_m=scn.gather_radius_m)
+    if scn.separation is not None:
+        fields.update(gap_m=scn.separation.gap_m, keep_rate_per_s=scn.separation.rate_per_s)
     try:
         config = SimConfig(**{**fields, **overrides})
     except ConfigError as err:
