@@ -163,7 +163,8 @@ class Context:
         out = []
         for k, cfg in enumerate(configs):
             key = (cfg, _array_key(start), _array_key(initial_state))
-            n = cfg.n_agents if start is None else len(start)
+            n = len(start) if start is not None else (
+                len(cfg.start) if cfg.start is not None else cfg.n_agents)
             self.say(f"run {k + 1}/{len(configs)}{' (cached)' if key in self.cache else ''}: "
                      f"{cfg.dynamics}, N = {n}, ε = {cfg.eps_m:g}, L = {cfg.L}, seed {cfg.seed}")
             if key not in self.cache:

@@ -131,6 +131,9 @@ class SimConfig:
     gather_radius_m  with a size or a gap, convergence is "gathered": every body within
                      this radius of one common centre and no contact, held for hold_s
                      (None: rdv.math.metrics.gathering_radius_m(N, D)); δ is then unused.
+    settle_s         after convergence, keep running this long (sim s), to see what the
+                     swarm does once it has met; Tc is then the start of the first hold
+                     (0: stop at convergence).
     """
 
     n_agents: int = 200
@@ -175,6 +178,7 @@ class SimConfig:
     gap_m: float | None = None
     keep_rate_per_s: float = 2.0
     gather_radius_m: float | None = None
+    settle_s: float = 0.0
 
     def __post_init__(self) -> None:
         field_int(self.n_agents, "agents", min_value=1)
@@ -225,6 +229,7 @@ class SimConfig:
         field_float(self.keep_rate_per_s, "keep-rate", min_value=0.0, min_exclusive=True)
         if self.gather_radius_m is not None:
             field_float(self.gather_radius_m, "gather-radius", min_value=0.0)
+        field_float(self.settle_s, "settle", min_value=0.0)
         self._check_combinations()
 
     def _check_combinations(self) -> None:
@@ -826,6 +831,9 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
     step = 0
     stalled = diverged = converged = False
     streak_start: int | None = None
+    converged_at: int | None = None        # the step at which the criterion had held hold_s
+    tc_step: int | None = None             # ... and the step it began to hold
+    settle_steps = math.ceil(config.settle_s / dt - 1e-9)
     while True:
         pos = body.positions()
         uc, d_xm, heard = guide(pos, step)
@@ -861,14 +869,18 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
             streak_start = step if streak_start is None else streak_start
         else:
             streak_start = None
-        converged = streak_start is not None and step - streak_start >= hold_steps
+        if converged_at is None and streak_start is not None and \
+                step - streak_start >= hold_steps:
+            converged_at, tc_step = step, streak_start
+        converged = converged_at is not None
         if not math.isfinite(diam[-1]) or diam[-1] > config.diverge_factor * max(
                 diam[0], config.delta_m):
             diverged = True
         if stall_steps and step >= stall_steps and not converged:
             before = diam[-1 - stall_steps]
             stalled = before - diam[-1] <= 1e-9 * before
-        done = converged or diverged or stalled or step >= config.max_steps or n < 2
+        settled = converged and step - converged_at >= settle_steps
+        done = settled or diverged or stalled or step >= config.max_steps or n < 2
         if step == 0 or done or (config.record_every and step % config.record_every == 0):
             rec_steps.append(step)
             rec_pos.append(pos.copy())
@@ -888,9 +900,10 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
 
     diam_arr = np.asarray(diam)
     names = body.control_names
-    tc = metrics.convergence_index(diam_arr, config.delta_m)
+    tc = metrics.convergence_index(diam_arr, config.delta_m) if config.settle_s == 0.0 \
+        else tc_step
     if sized:
-        tc = None if streak_start is None or not converged else streak_start
+        tc = tc_step
     return SimResult(
         config=config,
         converged=bool(converged),

@@ -114,7 +114,7 @@ def test_context_settings_seeds_and_rng_come_from_the_experiment(tmp_path):
 def test_the_registry_holds_every_experiment_once_in_report_order():
     assert list(EXPERIMENTS) == ["fig1", "table1", "table2", "fig12", "fig11", "fig20_24",
                                  "fig25", "fig26_27", "fig28_29", "fig30", "fig31_35",
-                                 "fig36_39", "fig40_43"]
+                                 "fig36_39", "fig40_43", "cars5", "cars20", "point20"]
     for name, exp in EXPERIMENTS.items():
         assert exp.name == name and exp.title and callable(exp.run)
         assert isinstance(exp.quick, Settings) and isinstance(exp.full, Settings)
