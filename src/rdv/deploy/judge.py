@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 
 from rdv.comms.messages import Beacon, Metrics
+from rdv.scenario import Scenario
 
 __all__ = ["CONVERGED", "TIMEOUT", "Judge", "JudgeParams", "View", "gather_check", "ground_met",
-           "orbit_radii"]
+           "judge_params", "orbit_radii"]
 
 CONVERGED = "converged"
 TIMEOUT = "timeout"
@@ -51,6 +52,17 @@ class JudgeParams:
     loiter_radius_m: float = 0.0
     gather_radius_m: float | None = None
     body_radii: tuple[tuple[int, float], ...] = ()
+
+
+def judge_params(scn: Scenario, timeout_s: float, stall_wall_s: float = 60.0) -> JudgeParams:
+    """The judge's parameters for a scenario: its convergence rule, its aircraft and, for
+    bodies with a size, R_g and every body's radius."""
+    conv = scn.convergence
+    return JudgeParams(delta_m=conv.delta_m, hold_s=conv.hold_s, timeout_s=timeout_s,
+                       stall_wall_s=stall_wall_s, vehicle_ids=scn.vehicle_ids,
+                       loiter_radius_m=scn.loiter_radius_m or 0.0,
+                       gather_radius_m=scn.gather_radius_m,
+                       body_radii=tuple(scn.radii_m.items()) if scn.sized else ())
 
 
 @dataclass(frozen=True)

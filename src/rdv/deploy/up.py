@@ -88,7 +88,7 @@ from rdv.comms.session import (
     loopback_endpoint,
 )
 from rdv.deploy.aircraft import AircraftTracker, DegradationThresholds
-from rdv.deploy.judge import Judge, JudgeParams, View
+from rdv.deploy.judge import Judge, View, judge_params
 from rdv.deploy.local_run import LocalRun
 from rdv.deploy.summary import RunState, human, in_convex_hull, summary, totals
 from rdv.deploy.supervisor import Child, Supervisor
@@ -501,13 +501,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
     inbox = Inbox(logger=None, what="rdv up refused")
     ev = _Events(scn, inbox)
     st = ev.st
-    conv = scn.convergence
-    judge = Judge(JudgeParams(delta_m=conv.delta_m, hold_s=conv.hold_s,
-                              timeout_s=config.timeout_s, stall_wall_s=_CLOCK_STALL_WALL_S,
-                              vehicle_ids=scn.vehicle_ids,
-                              loiter_radius_m=scn.loiter_radius_m or 0.0,
-                              gather_radius_m=scn.gather_radius_m,
-                              body_radii=tuple(scn.radii_m.items()) if scn.sized else ()))
+    judge = Judge(judge_params(scn, config.timeout_s, _CLOCK_STALL_WALL_S))
     own, child_opts, hub_eps = _hub(config, security)
     swarm = _Swarm(config, children, child_opts.to_args(creds.pki_dir), plan)
     t_wall0 = time.monotonic()

@@ -375,3 +375,23 @@ def test_a_two_second_delay_is_carried_by_a_two_second_stale_time():
     assert held.t == pytest.approx(core.now - 2.0)     # the delayed position is used
     # at t = 6 the position it sent at t = 4
     assert core.on_odometry(odom(6.0)).command.u == pytest.approx((10.0 + 4.0, 0.0))
+
+
+def test_an_agent_that_keeps_a_separation_limits_its_guidance_by_every_agent_it_hears():
+    """Agent 0 follows agent 2 (5 m away, outside ε) but agent 1, heard 1.5 m ahead on
+    the way, is within the barrier (D = 1, γ = 2: it may close on 1 at 0.5 m/s)."""
+    core = AgentCore(AgentParams(agent_id=0, eps_m=2.0, keep_m=1.0, keep_rate_per_s=2.0))
+    core.on_odometry(odom(0.0))
+    core.receive_beacon(beacon(1, 0.05, (1.5, 0.0)))
+    core.receive_beacon(beacon(2, 0.05, (5.0, 1.0)))
+    out = core.on_odometry(odom(0.1))
+    assert out.links.neighbours == (2,)                 # eq. 4 still follows agent 2
+    np.testing.assert_allclose(out.command.u, (0.5, 1.0))   # U_x ≤ 0.5, U_y kept
+    np.testing.assert_allclose(out.links.guidance, out.command.u)
+
+
+def test_separation_parameters_are_checked():
+    with pytest.raises(ConfigError, match="must exceed the distance"):
+        AgentParams(agent_id=0, eps_m=0.5, keep_m=0.7)
+    with pytest.raises(ConfigError, match="γ·T"):
+        AgentParams(agent_id=0, eps_m=2.0, keep_m=0.7, keep_rate_per_s=20.0)

@@ -48,6 +48,10 @@ SAMPLES = [
               dxm=2.83, eps=1.0, rejected=m.Rejections(by_reason=(("src", 1),))),
     m.Metrics(src=m.WORLD_ID, seq=0, t=0.0, alive=0, ids=(), positions=(), travelled=(),
               diameter=0.0, dxm=0.0, eps=1.0, rejected=m.Rejections()),
+    m.Metrics(src=m.WORLD_ID, seq=2, t=3.0, alive=2, ids=(0, 3),
+              positions=((1.0, 2.0), (1.5, 2.0)), travelled=(1.5, 0.0), diameter=0.5,
+              dxm=0.5, eps=1.0, rejected=m.Rejections(), gap=-0.1, min_gap=-0.1,
+              contacts=2, new_contacts=(0, 3)),
     m.Netem(src=m.TOOL_ID, seq=0, t=3.0, nonce=1, target=None, reset=False,
             update=ImpairmentUpdate(loss=0.3, delay_s=0.5)),
     m.Netem(src=m.TOOL_ID, seq=0, t=3.0, nonce=2, target=5, reset=True,
@@ -156,6 +160,15 @@ def test_metrics_lengths_must_agree():
     d = msgpack.unpackb(codec.encode(SAMPLES[8]))
     d["travelled"] = [1.0]
     with pytest.raises(codec.DecodeError):
+        codec.decode(msgpack.packb(d), m.Metrics)
+
+
+def test_metrics_contacts_come_in_pairs():
+    sized = next(x for x in SAMPLES if isinstance(x, m.Metrics) and x.new_contacts)
+    assert sized.contact_pairs == ((0, 3),)
+    d = msgpack.unpackb(codec.encode(sized))
+    d["new_contacts"] = [0, 3, 5]
+    with pytest.raises(codec.DecodeError, match="pairs"):
         codec.decode(msgpack.packb(d), m.Metrics)
 
 

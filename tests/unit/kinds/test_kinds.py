@@ -153,3 +153,34 @@ def test_the_fixed_wing_kind_offers_what_the_bridge_flies():
 
     assert set(VEHICLE_BACKENDS) == set(BACKENDS)
     assert set(SIMULATED_AIRCRAFT) == set(AIRFRAMES) == set(POINTMASS_AIRCRAFT)
+
+
+def test_the_car_keeps_the_barrier_along_its_heading_and_the_gathering_law_backs_off():
+    """A car heading +x towards Uc = (3, 0), with a car it hears 0.8 m ahead (D = 0.7 m,
+    γ = 2 /s): the barrier allows 0.1 m/s forward. The printed law is held to that; the
+    gathering law, blocked, backs off at K1·|Uc| instead."""
+    from rdv.math.separation import Separation, clearance
+
+    view = OdomView(t=0.0, position=np.zeros(2), velocity=np.zeros(2), heading=0.0,
+                    aux=np.zeros(0))
+    keep = clearance(np.zeros(2), np.array([[0.8, 0.0]]), Separation(0.7, 2.0))
+    car = KINDS["car"]
+    printed = car.control_params({"max_steer_rad": 0.6})
+    u, _ = car.command(np.array([3.0, 0.0]), view, printed, None, keep)
+    assert u[0] * 0.05 == pytest.approx(0.1)                     # v = r·ω_h
+    u, _ = car.command(np.array([3.0, 0.0]), view, printed, None)
+    assert u[0] * 0.05 == pytest.approx(1.5)                     # no barrier: K1·|Uc|
+    gather = car.control_params({"law": "gather", "max_steer_rad": 0.6})
+    u, state = car.command(np.array([3.0, 0.0]), view, gather, None, keep)
+    assert u[0] * 0.05 == pytest.approx(-1.5) and bool(state[1].blocked[0])
+
+
+def test_the_car_laws_and_their_keys():
+    car = KINDS["car"]
+    assert car.control_params({}).law == "paper"
+    g = car.control_params({"law": "gather", "stop_m": 0.2, "lookahead_s": 2.0})
+    assert g.law == "gather" and g.gather.stop_m == 0.2 and g.gather.lookahead_s == 2.0
+    with pytest.raises(ConfigError, match=r"control\.law"):
+        car.control_params({"law": "drift"})
+    with pytest.raises(ConfigError, match=r"control\.stop_m"):
+        car.control_params({"stop_m": 0.2})                     # the printed law has none

@@ -144,3 +144,93 @@ def test_loading_an_aircraft_scenario_does_not_import_jsbsim():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=60)
     assert res.returncode == 0, res.stderr[-2000:] or "jsbsim was imported"
+
+
+SIZED = """
+name = "sized"
+[world.radius]
+car = 0.3
+single_integrator = 0.2
+[separation]
+gap = 0.1
+[agent_defaults]
+eps = 3.0
+control_rate = 20.0
+[[agents]]
+id = 0
+position = [0.0, 0.0]
+[[agents]]
+id = 1
+position = [2.0, 0.0]
+radius = 0.25
+[[agents]]
+id = 2
+position = [0.0, 2.0]
+kind = "car"
+"""
+
+
+def test_sizes_per_kind_and_per_agent_and_the_distance_kept(tmp_path):
+    s = load_scenario(write(tmp_path, SIZED))
+    assert [a.radius_m for a in s.agents] == [0.2, 0.25, 0.3]
+    assert s.sized and s.keep_m == pytest.approx(0.7)            # 2·0.3 + 0.1
+    assert all(a.params.keep_m == pytest.approx(0.7) for a in s.agents)
+    assert s.gather_radius_m == pytest.approx(0.35 * math.sqrt(6.0))
+    assert [b.radius_m for b in world_params(s).bodies] == [0.2, 0.25, 0.3]
+    given = load_scenario(write(tmp_path, SIZED + "[convergence]\ngather_radius = 1.5\n"))
+    assert given.gather_radius_m == 1.5
+    point = load_scenario("ten")
+    assert not point.sized and point.gather_radius_m is None
+    assert all(a.radius_m == 0.0 and a.params.keep_m is None for a in point.agents)
+
+
+@pytest.mark.parametrize("change, field", [
+    (("eps = 3.0", "eps = 0.5"), "agents[0].eps"),
+    (("[[agents]]\nid = 1\nposition = [2.0, 0.0]", "[[agents]]\nid = 1\nposition = [0.3, 0.0]"),
+     "agents"),
+    (("single_integrator = 0.2", "single_integrator = -1"), "world.radius.single_integrator"),
+    (("car = 0.3", "boat = 0.3"), "world.radius.boat"),
+    (("gap = 0.1", "gap = 0.1\nspeed = 1"), "separation.speed"),
+    (("gap = 0.1", "gap = 0.1\nrate = 25.0"), "agents[0].separation.rate"),   # γ·T ≥ 1
+    (('name = "sized"', 'name = "sized"\ndim = 3'), "agents[0].position"),
+])
+def test_bad_sizes_name_the_field(tmp_path, change, field):
+    text = SIZED.replace(*change)
+    assert text != SIZED
+    with pytest.raises(ConfigError) as info:
+        load_scenario(write(tmp_path, text))
+    assert info.value.field == field, str(info.value)
+
+
+def test_sized_scenarios_live_in_the_plane(tmp_path):
+    text = SIZED.replace('name = "sized"', 'name = "sized"\ndim = 3').replace(
+        "[0.0, 0.0]", "[0.0, 0.0, 0.0]").replace("[2.0, 0.0]", "[2.0, 0.0, 0.0]").replace(
+        "[0.0, 2.0]", "[0.0, 2.0, 0.0]").replace('kind = "car"', 'kind = "single_integrator"')
+    with pytest.raises(ConfigError, match="plane") as info:
+        load_scenario(write(tmp_path, text))
+    assert info.value.field == "dim"
+
+
+def test_generated_agents_with_a_size_are_drawn_apart(tmp_path):
+    text = """
+    [separation]
+    gap = 0.5
+    [agent_defaults]
+    eps = 3.0
+    radius = 0.5
+    [random_agents]
+    count = 25
+    box = 10.0
+    seed = 3
+    """
+    s = load_scenario(write(tmp_path, text))
+    import numpy as np
+    from scipy.spatial.distance import pdist
+
+    X = np.array([a.pose.position for a in s.agents])
+    assert pdist(X).min() >= 1.5
+    assert [a.pose for a in load_scenario(write(tmp_path, text, "again.toml")).agents] == \
+        [a.pose for a in s.agents]                                    # repeatable
+    with pytest.raises(ConfigError, match="enlarge the box") as info:
+        load_scenario(write(tmp_path, text.replace("count = 25", "count = 400")))
+    assert info.value.field == "random_agents.box"

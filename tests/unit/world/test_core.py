@@ -178,3 +178,43 @@ def test_netem_memory_replays_the_current_setting_to_a_new_agent():
     assert mem.replay_for(3) == (True, ImpairmentUpdate(range_m=5.0))
     mem.record(_netem(reset=True))
     assert mem.replay_for(3) == (True, ImpairmentUpdate())
+
+
+def test_contacts_are_found_every_step_and_each_episode_is_reported_once():
+    """Two bodies of 0.5 m, 2.05 m apart, driven at each other at 1 m/s each, then apart:
+    one contact episode, handed out once, in the next metrics only."""
+    bodies = (BodyInit(0, "single_integrator", InitialPose((0.0, 0.0)), radius_m=0.5),
+              BodyInit(1, "single_integrator", InitialPose((2.05, 0.0)), radius_m=0.5))
+    w = WorldCore(WorldParams(dim=2, bodies=bodies, dt_s=0.1, command_timeout_s=100.0))
+    w.add_body(0)
+    w.add_body(1)
+    w.set_command(cmd(0, 0.0, (1.0, 0.0)))
+    w.set_command(cmd(1, 0.0, (-1.0, 0.0)))
+    w.step()                                    # d = 1.85: gap 0.85
+    assert w.swarm_metrics()["gap"] == pytest.approx(0.85)
+    events = []
+    for _ in range(5):                          # d = 1.65, 1.45, 1.25, 1.05, 0.85
+        w.step()
+        events += w.take_contact_events()
+    m = w.swarm_metrics()
+    assert [(e.i, e.j) for e in events] == [(0, 1)]
+    assert events[0].t == pytest.approx(0.6) and events[0].gap_m == pytest.approx(-0.15)
+    assert m["contacts"] == 1 and m["new_contacts"] == (0, 1)
+    assert m["gap"] == pytest.approx(-0.15) and m["min_gap"] == pytest.approx(-0.15)
+    w.set_command(cmd(0, w.t, (-1.0, 0.0)))
+    w.set_command(cmd(1, w.t, (1.0, 0.0)))
+    for _ in range(3):
+        w.step()
+    assert w.take_contact_events() == []
+    m = w.swarm_metrics()
+    assert m["contacts"] == 1 and m["new_contacts"] == ()
+    assert m["gap"] == pytest.approx(0.45) and m["min_gap"] == pytest.approx(-0.15)
+
+
+def test_point_bodies_report_no_gaps():
+    w = WorldCore(params())
+    w.add_body(0)
+    w.add_body(1)
+    w.step()
+    m = w.swarm_metrics()
+    assert m["gap"] is None and m["min_gap"] is None and m["contacts"] == 0
