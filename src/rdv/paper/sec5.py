@@ -375,7 +375,9 @@ with ±85° stand for that, runs with a ±35° stop (typical for a real car) are
   Ln / tan φ_max ({real.wheelbase_m / math.tan(real.max_steer_rad):.2f} m at 35°), so
   once the group is smaller than a few turning radii the cars circle around each other
   instead of closing. Prop. 7's argument assumes θ ≈ arg Uc is achievable (the turn rate
-  K2·Δθ is always available); a bounded steering angle breaks that at low speed.
+  K2·Δθ is always available); a bounded steering angle breaks that at low speed. A car
+  law that reverses, manoeuvres and stops does gather with this stop (the sections
+  beyond the paper, at the end).
 * Eq. 48's printed ω = r·Ln·ω_h·tan φ is not used (units m·rad/s); ω = v·tan φ / Ln.
 """
     return Section(md, (f1,))
