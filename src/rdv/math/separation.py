@@ -45,11 +45,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Clearance", "Separation", "brake", "clearance", "keep_separation",
-           "safe_speeds", "swarm_clearances"]
+__all__ = ["Clearance", "Separation", "brake", "clearance", "keep_distance_m",
+           "keep_separation", "safe_speeds", "swarm_clearances"]
 
 _TOL = 1e-12
 _COINCIDENT_M = 1e-9
+
+
+def keep_distance_m(radii_m: object, gap_m: float) -> float:
+    """D = 2·max r + s: the centre distance every agent keeps, from the bodies' radii
+    (m) and the gap s (m). One D for every pair, since a beacon does not carry its
+    sender's size: the largest body sets it."""
+    r = np.asarray(radii_m, dtype=np.float64).reshape(-1)
+    return 2.0 * float(r.max(initial=0.0)) + float(gap_m)
 
 
 @dataclass(frozen=True)

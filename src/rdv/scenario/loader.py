@@ -94,7 +94,8 @@ body within R_g of one common centre and no contact, held for ``hold`` (δ is th
 unused); R_g is ``gather_radius``, or by default rdv.math.metrics.gathering_radius_m(N,
 D) (D = the largest r_i + r_j without a gap). Such scenarios are planar (dim ≤ 2), their
 start poses must not be in contact, and generated agents are drawn again until none is
-closer than D to another.
+closer than D to another; a scenario whose agents keep a separation with ε < 2·R_g is
+warned about (clumps may jam).
 """
 
 from __future__ import annotations
@@ -117,6 +118,7 @@ from rdv.comms.receive import future_bound_s
 from rdv.kinds import KINDS, InitialPose
 from rdv.kinds.fixed_wing import VEHICLE_BACKENDS, VehicleSpec
 from rdv.math.geodesy import GeodeticPoint
+from rdv.math.separation import keep_distance_m
 from rdv.scenario.agent import AgentParams
 
 __all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "SeparationSettings",
@@ -200,8 +202,8 @@ class Scenario:
     def keep_m(self) -> float:
         """The centre distance D the agents keep: 2·r_max + gap; without a separation,
         the largest r_i + r_j (what contact means), m."""
-        r = max((a.radius_m for a in self.agents), default=0.0)
-        return 2.0 * r + (self.separation.gap_m if self.separation is not None else 0.0)
+        return keep_distance_m([a.radius_m for a in self.agents],
+                               self.separation.gap_m if self.separation is not None else 0.0)
 
     @property
     def gather_radius_m(self) -> float | None:
@@ -553,8 +555,8 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
                 _radius_of(f, kind_radius) for _, f, _, _ in raw):
             pos = rng.uniform(box[0], box[1], size=(count, dim))
         else:
-            r_max = max([r_gen, *(_radius_of(f, kind_radius) for _, f, _, _ in raw)])
-            apart = 2.0 * r_max + (separation.gap_m if separation is not None else 0.0)
+            apart = keep_distance_m([r_gen, *(_radius_of(f, kind_radius) for _, f, _, _ in raw)],
+                                    separation.gap_m if separation is not None else 0.0)
             placed = [np.asarray(p.position) for _, _, p, _ in raw]
             pos = _spread(rng, count, dim, box, apart, placed, rctx)
         for k in range(count):
@@ -572,7 +574,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     radius = {where: _radius_of(f, kind_radius) for where, f, _, _ in raw}
     keep = None
     if separation is not None:
-        keep = 2.0 * max(radius.values()) + separation.gap_m
+        keep = keep_distance_m(list(radius.values()), separation.gap_m)
         if keep <= 0.0:
             raise ConfigError("separation.gap", "with no body radius the gap must be > 0",
                               source)
@@ -607,7 +609,9 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
                     convergence=conv, impairment=impairment,
                     description=top.get("description", _string, ""), geodetic_origin=origin,
-                    warnings=_stale_warnings(agents, source), separation=separation)
+                    warnings=(*_stale_warnings(agents, source),
+                              *_gather_warnings(agents, keep, conv, source)),
+                    separation=separation)
 
 
 def _stale_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
@@ -619,6 +623,22 @@ def _stale_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
         if text is not None:
             by_text.setdefault(text, []).append(a.agent_id)
     return tuple(f"{source}: agents {_id_ranges(ids)}: {text}" for text, ids in by_text.items())
+
+
+def _gather_warnings(agents: list[AgentSpec], keep_m: float | None, conv: Convergence,
+                     source: str) -> tuple[str, ...]:
+    """Agents that keep a separation with a priority zone too small to hold the gathered
+    swarm (ε < 2·R_g): clumps of them may follow each other and jam."""
+    if keep_m is None:
+        return ()
+    from rdv.math.metrics import gathering_radius_m
+
+    r_g = conv.gather_radius_m or gathering_radius_m(len(agents), keep_m)
+    small = [a.agent_id for a in agents if a.params.eps_m < 2.0 * r_g]
+    if not small:
+        return ()
+    return (f"{source}: agents {_id_ranges(small)}: ε below 2·R_g = {2.0 * r_g:.3g} m: bodies "
+            "that keep a separation may jam in clumps before they gather",)
 
 
 def _id_ranges(ids: list[int]) -> str:

@@ -35,7 +35,12 @@ from rdv.math import metrics
 from rdv.math.control import AircraftGains
 from rdv.math.dynamics import INTEGRATORS, CarParams, PointMassAircraftParams, rk4_step
 from rdv.math.guidance import check_positions, guidance_and_neighbours, swarm_guidance
-from rdv.math.separation import Separation, keep_separation, swarm_clearances
+from rdv.math.separation import (
+    Separation,
+    keep_distance_m,
+    keep_separation,
+    swarm_clearances,
+)
 
 __all__ = [
     "DYNAMICS",
@@ -316,9 +321,7 @@ class SimConfig:
     @property
     def keep_m(self) -> float:
         """D = 2·max r + s, the centre distance the agents keep (m; 0 without a gap)."""
-        if self.gap_m is None:
-            return 0.0
-        return 2.0 * float(np.max(np.asarray(self.radius_m))) + self.gap_m
+        return 0.0 if self.gap_m is None else keep_distance_m(self.radius_m, self.gap_m)
 
     @property
     def separation(self) -> Separation | None:
@@ -330,8 +333,7 @@ class SimConfig:
         that keeps no gap, D = the largest r_i + r_j)."""
         if self.gather_radius_m is not None:
             return self.gather_radius_m
-        keep = self.keep_m if self.gap_m is not None else 2.0 * float(self.radii(n).max())
-        return metrics.gathering_radius_m(n, keep)
+        return metrics.gathering_radius_m(n, keep_distance_m(self.radii(n), self.gap_m or 0.0))
 
 
 @dataclass(frozen=True)

@@ -234,3 +234,10 @@ def test_generated_agents_with_a_size_are_drawn_apart(tmp_path):
     with pytest.raises(ConfigError, match="enlarge the box") as info:
         load_scenario(write(tmp_path, text.replace("count = 25", "count = 400")))
     assert info.value.field == "random_agents.box"
+
+
+def test_a_priority_zone_that_cannot_hold_the_gathered_swarm_is_warned_about(tmp_path):
+    assert load_scenario(write(tmp_path, SIZED)).warnings == ()     # ε = 3 > 2·R_g = 1.71
+    small = load_scenario(write(tmp_path, SIZED.replace("eps = 3.0", "eps = 1.0")))
+    assert len(small.warnings) == 1 and "agents 0,1,2: ε below 2·R_g = 1.71 m" in \
+        small.warnings[0]
