@@ -10,15 +10,15 @@ helpers, :mod:`rdv.kinds.integrators` what the two integrators share). The world
 the agent processes and the simulator all use these entries, so a body has one state
 layout and one name everywhere:
 
-=======================  =============================================  ===============
+=======================  =============================================  ========================
 kind                     body                                           controller
-=======================  =============================================  ===============
+=======================  =============================================  ========================
 ``single_integrator``    Ẋ = U                                          U = Uc
 ``double_integrator``    Ẍ = U, saturation, drift (eq. 33)              NADF (eq. 36)
-``car``                  kinematic bicycle (eqs. 47-48)                 eqs. 49-50
+``car``                  kinematic bicycle (eqs. 47-48)                 eqs. 49-50, or gathering
 ``pointmass_aircraft``   eq. 58                                         eqs. 61-64
 ``fixed_wing``           a MAVLink vehicle (``rdv uav-bridge``)          eqs. 61-64 → setpoints
-=======================  =============================================  ===============
+=======================  =============================================  ========================
 """
 
 from rdv.kinds import car, double_integrator, fixed_wing, pointmass_aircraft, single_integrator

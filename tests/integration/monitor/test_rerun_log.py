@@ -68,3 +68,22 @@ def test_ground_on_the_map_aircraft_in_3d_with_attitude(tmp_path):
     assert d["/agents/7/log"]["TextLog:level"] == [["WARN"]]
     # the guidance arrows: agent 1's (0, 1) from its position; the car has no links
     assert d["/map/guidance"]["Arrows2D:vectors"][-1] == [[0.0, 1.0]]
+
+
+@pytest.mark.timeout(60)
+def test_bodies_with_a_size_are_drawn_to_scale_with_their_gaps_and_contacts(tmp_path):
+    path = tmp_path / "sized.rrd"
+    rec, _ = rl.open_recording(rl.SinkSpec(rrd=path), air=False)
+    out = rl.MonitorLog(rec, air=False, body_radii_m={1: 0.3})
+    st = SwarmState(default_eps_m=0.5)
+    for src, x in ((1, 0.0), (2, 2.0)):
+        st.on_beacon(Beacon(src=src, seq=0, t=0.0, kind="car", position=(x, 0.0),
+                            velocity=(0.0, 0.0), heading=0.0, wall_ns=1))
+    st.on_clock(0.0)
+    out.frame(st.frame())
+    out.contacts([0.0, 0.5], [0.4, -0.05], [0.0, 1.0])
+    out.close()
+    d = rl.read_recording(path)
+    assert d["/map/agents"]["Points2D:radii"][-1] == pytest.approx([0.3, 0.15])  # 2: default
+    assert d["/metrics/gap"]["Scalars:scalars"] == [[0.4], [-0.05]]
+    assert d["/metrics/contacts"]["sim_time"] == [0.0, 0.5]
