@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import threading
+from collections import Counter
+from collections.abc import Callable
 
 from rdv.comms import keys
 from rdv.comms.acl import access_control
@@ -35,13 +38,37 @@ from rdv.comms.session import (
     enable_zenoh_log,
     endpoints_are_loopback,
     identity_of,
+    tls_refusal,
 )
 
-__all__ = ["DEFAULT_LISTEN_HOST", "add_arguments", "main"]
+__all__ = ["DEFAULT_LISTEN_HOST", "TlsRefusals", "add_arguments", "main"]
 
 DEFAULT_LISTEN_HOST = "0.0.0.0"
 DEFAULT_PORT = 7447
 log = logging.getLogger("rdv.router")
+
+
+class TlsRefusals:
+    """The TLS handshakes a router refused, by reason (:func:`rdv.comms.session.tls_refusal`),
+    counted from the lines of its log as a launcher forwards them to ``sink``: a sink for
+    :class:`rdv.deploy.supervisor.Supervisor` (called from its reader threads). Zenoh
+    drops these sessions before any process of the swarm hears them, so the router's log
+    is the only place they show."""
+
+    def __init__(self, sink: Callable[[str], None]) -> None:
+        self._sink = sink
+        self._lock = threading.Lock()
+        self._counts: Counter[str] = Counter()
+
+    def __call__(self, line: str) -> None:
+        if (reason := tls_refusal(line)) is not None:
+            with self._lock:
+                self._counts[reason] += 1
+        self._sink(line)
+
+    def counts(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._counts)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -98,8 +98,11 @@ def _refusals(counts: Any) -> dict[str, Any]:
 
 def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge, reason: str,
             wall_s: float, exit_codes: Mapping[int, int | None], refused: Rejections,
-            degraded: DegradationThresholds | None = None) -> dict[str, Any]:
-    """The run as one JSON-able dict (the ``--json`` file)."""
+            degraded: DegradationThresholds | None = None,
+            router_refused: Mapping[str, int] | None = None) -> dict[str, Any]:
+    """The run as one JSON-able dict (the ``--json`` file). ``router_refused``: the TLS
+    handshakes the hub router refused, by reason (:class:`rdv.deploy.router.TlsRefusals`;
+    None when the run had no hub router of its own, or no TLS)."""
     m = st.metrics
     converged = reason == CONVERGED
     agents: dict[str, Any] = {}
@@ -177,6 +180,8 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
                                             if tot["received"] else 0.0)},
         "rejected_messages": _refusals(refused),
         "world_rejected": None if m is None else _refusals(m.rejected),
+        "router_refused": None if router_refused is None else {
+            "total": sum(router_refused.values()), "by_reason": dict(router_refused)},
     }
 
 
@@ -235,6 +240,10 @@ def human(s: dict[str, Any]) -> str:
     world = s.get("world_rejected")
     if world and world["total"]:
         lines.append(f"  the world refused: {_reasons(world['by_reason'])}")
+    router = s.get("router_refused")
+    if router and router["total"]:
+        lines.append(f"  the router refused {router['total']} TLS handshake(s): "
+                     f"{_reasons(router['by_reason'])} (no session was opened)")
     own = s["rejected_messages"]
     if own["total"]:
         lines.append(f"  rdv up refused: {_reasons(own['by_reason'])} (malformed, another "

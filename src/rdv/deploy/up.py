@@ -90,6 +90,7 @@ from rdv.comms.session import (
 from rdv.deploy.aircraft import AircraftTracker, DegradationThresholds
 from rdv.deploy.judge import Judge, View, judge_params
 from rdv.deploy.local_run import LocalRun
+from rdv.deploy.router import TlsRefusals
 from rdv.deploy.summary import RunState, human, in_convex_hull, summary, totals
 from rdv.deploy.supervisor import Child, Supervisor
 from rdv.scenario import Scenario, load_scenario
@@ -380,11 +381,12 @@ def _credentials(config: UpConfig, groups: list[tuple[int, ...]]) -> Iterator[_C
 def run(config: UpConfig) -> int:
     log_q: queue.SimpleQueue = queue.SimpleQueue()
     monitor = Supervisor(log_q.put)      # the monitor: stopped after the others, it records
-    hub_router = Supervisor(log_q.put)   # the star's router: stopped last, it carries the others
+    refusals = TlsRefusals(log_q.put)    # read off the hub router's log
+    hub_router = Supervisor(refusals)    # the star's router: stopped last, it carries the others
     plan = agent_process_groups(config.scenario, config.local_ids, config.per_process)
     with _credentials(config, [ids for _, ids in plan]) as creds:
         try:
-            return _run(config, log_q, monitor, hub_router, plan, creds)
+            return _run(config, log_q, monitor, hub_router, refusals, plan, creds)
         finally:                         # whatever escaped _run: nothing outlives the launcher
             monitor.teardown()
             hub_router.teardown()
@@ -487,8 +489,8 @@ class _Swarm:
 
 
 def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
-         hub_router: Supervisor, plan: list[tuple[float, tuple[int, ...]]],
-         creds: _Credentials) -> int:
+         hub_router: Supervisor, refusals: TlsRefusals,
+         plan: list[tuple[float, tuple[int, ...]]], creds: _Credentials) -> int:
     scn = config.scenario
     out = sys.stdout
     tty = out.isatty()
@@ -578,7 +580,9 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
         exit_codes = {i: c.proc.returncode for c in children.children for i in c.ids}
         result = summary(scn, config.swarm, config.speed, st, judge, reason,
                          time.monotonic() - t_wall0, exit_codes, inbox.rejections,
-                         config.degraded)
+                         config.degraded,
+                         refusals.counts() if security is not None and hub_router.children
+                         else None)
         _say(out, tty, human(result))
     finally:
         monitor.teardown()          # it has been closing its file meanwhile

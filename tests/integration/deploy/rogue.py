@@ -5,7 +5,8 @@
 ROLE is who it pretends to be, with what it holds:
 
 * ``none``: no certificate at all (a plain tcp/ session to the hub's port);
-* ``other-ca``: a certificate of the right common name from a CA of its own;
+* ``other-ca``: a certificate of the right common name from a CA of its own (it trusts
+  the swarm's CA, whose certificate is public, so the router is the one to refuse);
 * ``monitor``: the run's monitor certificate (stolen), which may only read;
 * ``agent3``: agent 3's certificate (stolen), which may write agent 3's keys only.
 
@@ -18,6 +19,7 @@ beacon as agent 4, commands, netem, clock, metrics), each stamped so the test ca
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 import tempfile
@@ -89,8 +91,10 @@ def main() -> int:
         d = Path(tempfile.mkdtemp()) / "pki"
         pki.init_ca(d, args.swarm)
         ident = Identity(args.swarm, "world")
+        # It trusts the swarm's CA (a CA certificate is public) and presents its own.
+        creds = dataclasses.replace(pki.issue(d, ident), ca=args.pki / "ca.crt")
         opts = SessionOptions(mode="client", connect=(args.connect,), multicast=False,
-                              security=Security(pki.issue(d, ident), ident))
+                              security=Security(creds, ident))
     else:
         ident = (Identity(args.swarm, "monitor") if args.role == "monitor"
                  else Identity.agent(args.swarm, 3))

@@ -125,4 +125,9 @@ def test_rogues_cannot_join_or_steer_a_secure_swarm(tmp_path):
     init = np.array([a["initial_position"] for a in s["agents"].values()])
     assert Delaunay(init).find_simplex(np.array(s["meeting_point"])[None, :])[0] >= 0
     assert all(a["rejected"] == 0 for a in s["agents"].values()), s["agents"]
+    # ... and the summary counts the handshakes the router refused, by reason.
+    refused = s["router_refused"]["by_reason"]
+    assert refused.get("not_tls", 0) >= 1 and refused.get("foreign_certificate", 0) >= 1, \
+        s["router_refused"]
+    assert "the router refused" in text and "foreign_certificate" in text, text[-3000:]
     assert not run_dir.exists()                  # the run's credentials are gone
