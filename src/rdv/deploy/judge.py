@@ -14,7 +14,10 @@ is over, or None:
   up), with all of them flying;
 * every agent gone: each agent that was ever alive has left (its liveliness token is
   gone: a kill -9 is seen within milliseconds) and none is still to join or to appear;
-* the sim clock stalled: no progress for ``stall_wall_s`` wall seconds;
+* the sim clock did not start: it stayed at 0 while no agent joined for ``start_wall_s``
+  wall seconds (each join restarts that wait: on a loaded machine agent processes come
+  up one after another, and slowly);
+* the sim clock stalled: once started, no progress for ``stall_wall_s`` wall seconds;
 * ``timeout``: the sim time reached ``timeout_s``.
 """
 
@@ -39,7 +42,7 @@ _TOL = 1e-9
 
 @dataclass(frozen=True)
 class JudgeParams:
-    """δ (m), hold (sim s), the timeout (sim s) and the clock-stall limit (wall s); the
+    """δ (m), hold (sim s), the timeout (sim s), the start and clock-stall limits (wall s); the
     fixed-wing agents' ids and their common loiter radius R (m); for bodies with a size,
     the gathering radius R_g (m; None: the paper's point model, judged by δ) and the
     bodies' radii as (id, m) pairs."""
@@ -48,18 +51,21 @@ class JudgeParams:
     hold_s: float
     timeout_s: float
     stall_wall_s: float = 60.0
+    start_wall_s: float = 60.0
     vehicle_ids: frozenset[int] = frozenset()
     loiter_radius_m: float = 0.0
     gather_radius_m: float | None = None
     body_radii: tuple[tuple[int, float], ...] = ()
 
 
-def judge_params(scn: Scenario, timeout_s: float, stall_wall_s: float = 60.0) -> JudgeParams:
+def judge_params(scn: Scenario, timeout_s: float, stall_wall_s: float = 60.0,
+                 start_wall_s: float = 60.0) -> JudgeParams:
     """The judge's parameters for a scenario: its convergence rule, its aircraft and, for
     bodies with a size, R_g and every body's radius."""
     conv = scn.convergence
     return JudgeParams(delta_m=conv.delta_m, hold_s=conv.hold_s, timeout_s=timeout_s,
-                       stall_wall_s=stall_wall_s, vehicle_ids=scn.vehicle_ids,
+                       stall_wall_s=stall_wall_s, start_wall_s=start_wall_s,
+                       vehicle_ids=scn.vehicle_ids,
                        loiter_radius_m=scn.loiter_radius_m or 0.0,
                        gather_radius_m=scn.gather_radius_m,
                        body_radii=tuple(scn.radii_m.items()) if scn.sized else ())
@@ -99,11 +105,19 @@ class Judge:
         self.last_t = -1.0
         self.last_t_wall: float | None = None
         self.gone_at: float | None = None           # sim s the last agent left
+        self.joined = 0                             # agents ever alive, before the start
+        self.joined_wall: float | None = None       # wall s of the latest join (or first view)
 
     def step(self, v: View) -> str | None:
         """The reason the run is over, or None."""
         p = self.p
-        if v.t_s > self.last_t or self.last_t_wall is None:
+        if v.t_s <= 0.0:                              # the world holds the clock at 0
+            if self.joined_wall is None or len(v.ever_alive) > self.joined:
+                self.joined, self.joined_wall = len(v.ever_alive), v.wall_s
+            elif v.wall_s - self.joined_wall > p.start_wall_s:
+                return (f"the sim clock did not start: {self.joined} agent(s) joined, and no "
+                        f"other for {p.start_wall_s:g} s (wall)")
+        elif v.t_s > self.last_t or self.last_t_wall is None:
             self.last_t, self.last_t_wall = v.t_s, v.wall_s
         elif v.wall_s - self.last_t_wall > p.stall_wall_s:
             return f"the sim clock stalled for {p.stall_wall_s:g} s (wall)"

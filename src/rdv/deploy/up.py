@@ -100,6 +100,11 @@ __all__ = ["UpConfig", "add_arguments", "config_from_args", "in_convex_hull", "m
 DEFAULT_SCENARIO = "ten"
 TOPOLOGIES = ("star", "mesh")
 _CLOCK_STALL_WALL_S = 60.0
+# Before the clock starts, how long rdv up and its world wait for the next agent to join:
+# the scenario's [world] start_timeout, or this much per process rdv up starts if longer.
+# A loaded 2-core machine (load 30) once brought no agent of twenty TLS processes up
+# within 60 s: they all import, open their sessions and handshake with the router at once.
+_START_WALL_S_PER_PROCESS = 6.0
 _FINAL_STATUS_WAIT_S = 1.0      # wall s the teardown waits for stopped agents' last status
 _RDV = [sys.executable, "-m", "rdv"]
 
@@ -454,9 +459,17 @@ class _Swarm:
         return [*_RDV, command, *self.common, *args, "--log-level", self.config.log_level,
                 *self.zargs]
 
+    @property
+    def start_wall_s(self) -> float:
+        """How long the world (and rdv up) wait for the next agent to join before the
+        clock starts (see _START_WALL_S_PER_PROCESS)."""
+        return max(self.scn.world.start_timeout_wall_s,
+                   _START_WALL_S_PER_PROCESS * len(self.pending))
+
     def spawn_world(self) -> Child:
-        return self.children.spawn("world", self._argv("world", "--speed",
-                                                       repr(self.config.speed)))
+        return self.children.spawn("world", self._argv(
+            "world", "--speed", repr(self.config.speed), "--start-timeout",
+            repr(self.start_wall_s)))
 
     def spawn_due(self, t: float) -> None:
         """Start the agent processes due to join by sim time ``t`` (the plan's groups: a
@@ -503,9 +516,9 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
     inbox = Inbox(logger=None, what="rdv up refused")
     ev = _Events(scn, inbox)
     st = ev.st
-    judge = Judge(judge_params(scn, config.timeout_s, _CLOCK_STALL_WALL_S))
     own, child_opts, hub_eps = _hub(config, security)
     swarm = _Swarm(config, children, child_opts.to_args(creds.pki_dir), plan)
+    judge = Judge(judge_params(scn, config.timeout_s, _CLOCK_STALL_WALL_S, swarm.start_wall_s))
     t_wall0 = time.monotonic()
     reason = "interrupted"
     bus = None
@@ -525,7 +538,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
             _say(out, tty, f"rdv up: warning: {warning}")
         rrd = _start_monitor(config, monitor, log_q, out, tty, swarm.zargs)
         world = swarm.spawn_world()
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + swarm.start_wall_s
         while not st.world_up and not inbox.stopped:
             ev.pump(0.1)
             _print_logs(log_q, out, tty)
@@ -534,7 +547,8 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
             if gone := hub_router.exited():
                 raise RuntimeError(gone)
             if time.monotonic() > deadline:
-                raise RuntimeError("the world did not come up within 60 s")
+                raise RuntimeError(f"the world did not come up within "
+                                   f"{swarm.start_wall_s:g} s")
         swarm.spawn_due(0.0)
         last_progress = 0.0
         reason = "timeout"

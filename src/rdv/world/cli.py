@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 
 from rdv.comms.config import ConfigError
 from rdv.comms.proc import parent_pid_from_env
@@ -27,6 +28,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quorum", type=int, default=None, metavar="N",
                    help="hold the clock until N agents joined (default: every agent the "
                         "scenario starts at t = 0)")
+    p.add_argument("--start-timeout", type=float, default=None, metavar="S",
+                   help="wall seconds to wait for that quorum (and for an agent due to join "
+                        "later) before going on without it (default: the scenario's [world] "
+                        "start_timeout, 60 s)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_session_arguments(p)
 
@@ -46,6 +51,11 @@ def config_from_args(args: argparse.Namespace):
         if args.quorum < 0:
             raise ConfigError("--quorum", f"must be ≥ 0, got {args.quorum}")
         params = replace(params, start_quorum=args.quorum)
+    if args.start_timeout is not None:
+        if not (args.start_timeout >= 0.0 and math.isfinite(args.start_timeout)):
+            raise ConfigError("--start-timeout", f"must be finite and ≥ 0, got "
+                                                 f"{args.start_timeout}")
+        params = replace(params, start_timeout_wall_s=args.start_timeout)
     parent = parent_pid_from_env()
     if parent is None:       # started by hand: say what the scenario may not carry (rdv up
         for warning in scn.warnings:                      # says it for its children)

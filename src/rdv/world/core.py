@@ -69,7 +69,8 @@ class WorldParams:
     """The world's rules. Times in sim seconds unless marked wall; rates per sim second.
 
     start_quorum        the clock holds at 0 until this many bodies are present (None:
-                        every body with join_at_s == 0), or start_timeout_wall_s passes.
+                        every body with join_at_s == 0), or no body has joined for
+                        start_timeout_wall_s (wall s; each join restarts the wait).
     lockstep_deadline_wall_s  in lockstep, how long to wait for one command before
                         stepping without it.
     bodiless_ids        scenario agents that have no body here (aircraft flown over

@@ -246,9 +246,12 @@ class _World:
 
     # ------------------------------------------------------------------ waiting
     def wait_start(self) -> None:
-        """Hold the clock at 0 until the start quorum is present (wall deadline)."""
+        """Hold the clock at 0 until the start quorum is present, or until no agent has
+        joined for ``start_timeout_wall_s`` (each join restarts the wait: on a loaded
+        machine agent processes come up one after another, and slowly)."""
         core = self.core
         deadline = time.monotonic() + self.p.start_timeout_wall_s
+        joined = len(core.kind_of)
         announced = False
         while not core.started and self.stop_reason is None:
             if not announced:
@@ -257,9 +260,12 @@ class _World:
                 self.publish_clock()
                 announced = True
             now = time.monotonic()
+            if len(core.kind_of) > joined:
+                joined, deadline = len(core.kind_of), now + self.p.start_timeout_wall_s
             if now >= deadline:
-                log.warning("start: only %d of %d agents after %.0f s; starting anyway",
-                            len(core.kind_of), core.start_quorum, self.p.start_timeout_wall_s)
+                log.warning("start: only %d of %d agents, and none joined for %.0f s; "
+                            "starting anyway", len(core.kind_of), core.start_quorum,
+                            self.p.start_timeout_wall_s)
                 core.start_anyway()
                 break
             self.drain(timeout=min(0.5, deadline - now))

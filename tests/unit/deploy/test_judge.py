@@ -70,6 +70,27 @@ def test_a_stalled_clock_and_the_timeout():
     assert t.step(view(100.0, 5.0)) == TIMEOUT
 
 
+def test_before_the_start_it_waits_while_agents_keep_joining():
+    """At t = 0 (the world holding its clock for its quorum) the wait restarts at every
+    join: agents that come up slowly, one after another, are not a stalled clock."""
+    p = JudgeParams(delta_m=0.1, hold_s=1.0, timeout_s=100.0, stall_wall_s=10.0,
+                    start_wall_s=30.0)
+    j = Judge(p)
+    assert j.step(view(0.0, wall=0.0, alive=(), ever_alive=())) is None
+    assert j.step(view(0.0, wall=29.0, alive=(), ever_alive=())) is None   # past stall_wall_s
+    assert j.step(view(0.0, wall=29.5, alive=(0,), ever_alive=(0,))) is None
+    assert j.step(view(0.0, wall=59.0, alive=(0,), ever_alive=(0,))) is None  # 29.5 s after
+    assert j.step(view(0.0, wall=59.4, alive=(0, 1), ever_alive=(0, 1))) is None
+    reason = j.step(view(0.0, wall=89.5, alive=(0, 1), ever_alive=(0, 1)))
+    assert reason == "the sim clock did not start: 2 agent(s) joined, and no other for 30 s (wall)"
+    # Once it runs, the stall limit applies from the clock's last move.
+    r = Judge(p)
+    assert r.step(view(0.0, wall=0.0)) is None
+    assert r.step(view(0.5, wall=25.0)) is None
+    assert r.step(view(0.5, wall=34.0)) is None
+    assert "stalled for 10 s" in r.step(view(0.5, wall=35.5))
+
+
 def aircraft(centre: tuple[float, float], r: float, n: int, t: float) -> dict[int, Beacon]:
     """n aircraft on a circle of radius r about centre, flying counter-clockwise (so their
     orbit centres, at r to their left, are the centre itself)."""
