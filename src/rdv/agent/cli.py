@@ -22,7 +22,9 @@ from rdv.comms.proc import parent_pid_from_env
 from rdv.comms.session import add_session_arguments, identity_of, options_from_args
 from rdv.scenario import AgentParams, load_scenario
 
-__all__ = ["add_arguments", "config_from_args", "main"]
+__all__ = ["LOG_LEVEL", "add_arguments", "config_from_args", "main"]
+
+LOG_LEVEL = "INFO"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -59,7 +61,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key-file", default=None, metavar="PATH",
                    help="MAVLink 2 signing key from a file (64 hex digits, mode 0600): "
                         "keeps the key out of the command line")
-    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_session_arguments(p)
 
 
@@ -158,10 +159,7 @@ def _process(config: Any) -> Callable[[Any], int]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from rdv.comms.proc import configure_logging
-
     config = config_from_args(args)
-    configure_logging(args.log_level)
     run = _process(config)
     try:
         return run(config)

@@ -3,36 +3,63 @@
 Each subcommand lives in its own module with two functions:
 
 * ``add_arguments(parser)`` declares its flags;
-* ``main(args) -> int`` builds the typed config and calls ``run(config)``.
+* ``main(args) -> int`` builds the typed config and calls ``run(config)``;
+
+and, optionally, ``LOG_LEVEL``: its default log level (``"WARNING"`` if absent; the
+long-running processes say ``"INFO"``).
 
 Only the selected subcommand's module is imported, so ``rdv sim`` never pays for
-importing Zenoh or Rerun. Bad input (argparse errors and :class:`ConfigError`) prints one
-line, ``rdv <command>: error: <message>``, and exits with status 2; never a traceback.
+importing Zenoh or Rerun. What every command shares is set here, once:
+
+* ``rdv --version``;
+* ``-v/--verbose``, ``-q/--quiet`` and ``--log-level`` on every command: the level is
+  ``--log-level`` if given, else the command's default moved one step per ``-v``
+  (towards DEBUG) or ``-q`` (towards ERROR); logging is configured with it (one-line
+  records on stderr) before the command runs, and the command reads it back as
+  ``args.log_level`` (``rdv up`` hands it to its children) and ``args.quiet``
+  (``-q`` also turns progress output off);
+* a :class:`~rdv.comms.config.SettingsWarning` (a setting that makes a run meaningless,
+  a run that diverged) is one line, ``rdv <command>: warning: <message>``;
+* bad input (argparse errors and :class:`ConfigError`) prints one line per error,
+  ``rdv <command>: error: <message>``, and exits with status 2, never a traceback; so
+  does a stdout that is closed before the command starts (``rdv sim >&-``), and a
+  memory request the machine cannot meet;
+* a stdout whose reader goes away (``rdv status --json | head``) ends the command
+  quietly with status 1, as CPython's documentation of SIGPIPE recommends (the
+  rest of the output goes to /dev/null, so no BrokenPipeError is raised at exit).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import io
+import logging
+import os
 import sys
+import warnings
 from collections.abc import Sequence
 
-from rdv.comms.config import ConfigError
+from rdv.comms.config import ConfigError, SettingsWarning
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("rdv.cli.sim", "whole-swarm simulator (one process, all agents)"),
-    "paper": ("rdv.paper.cli", "reproduce the paper's figures and tables into a report"),
+    "paper": ("rdv.cli.paper", "reproduce the paper's figures and tables into a report"),
+    "scenario": ("rdv.cli.scenario", "check a scenario file, or print its JSON Schema"),
     "uav-bridge": ("rdv.uav_bridge.cli", "fixed-wing vehicle (JSBSim or point mass) on MAVLink 2"),
     "agent": ("rdv.agent.cli", "agent process(es): beacons, neighbour table, guidance, command"),
     "world": ("rdv.world.cli", "world process: bodies, sim clock, odometry, metrics"),
     "up": ("rdv.deploy.up", "launch a scenario: world + one process per agent, until convergence"),
     "netem": ("rdv.deploy.netem", "change the swarm's network impairment at run time"),
     "status": ("rdv.deploy.status", "list a running swarm's alive agents and their tables"),
-    "monitor": ("rdv.monitor.node", "watch a swarm in Rerun (live viewer, or a .rrd recording)"),
+    "monitor": ("rdv.monitor.node", "watch a swarm in Rerun (live viewer, web viewer, recording)"),
     "router": ("rdv.deploy.router", "run a Zenoh router (for agents on several hosts)"),
     "pki": ("rdv.deploy.pki", "certificates for a swarm on several hosts (CA, one per process)"),
 }
+
+LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+DEFAULT_LEVEL = "WARNING"
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -42,16 +69,86 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def add_output_arguments(p: argparse.ArgumentParser, default_level: str, *,
+                         nested: bool = False) -> None:
+    """-v, -q and --log-level. ``nested``: on a sub-subcommand (``rdv pki init``), where
+    a flag not given must not reset what the command's own parser already read."""
+    keep = argparse.SUPPRESS if nested else None
+    g = p.add_argument_group("output")
+    g.add_argument("-v", "--verbose", action="count", default=keep if nested else 0,
+                   help="more log output (repeat for more: -vv is DEBUG)")
+    g.add_argument("-q", "--quiet", action="count", default=keep if nested else 0,
+                   help="less output: errors only, no progress")
+    g.add_argument("--log-level", type=str.upper, choices=LEVELS, default=keep,
+                   help=f"log level (default {default_level}; -v and -q move it)")
+
+
+def resolve_level(default: str, verbose: int, quiet: int, given: str | None) -> str:
+    """The log level: ``given``, else ``default`` moved by ``quiet − verbose`` steps."""
+    if given is not None:
+        return given
+    k = LEVELS.index(default) + quiet - verbose
+    return LEVELS[min(max(k, 0), len(LEVELS) - 1)]
+
+
+def configure_logging(level: str) -> None:
+    """One-line log records on stderr, at ``level``."""
+    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level),
+                        format="%(levelname)s %(name)s: %(message)s", force=True)
+
+
 def build_parser(selected: str | None) -> argparse.ArgumentParser:
+    from rdv import __version__
+
     parser = OneLineParser(prog="rdv", description="nn-rendezvous: nearest-neighbour "
                            "priority rendezvous for sparsely connected mobile agents")
+    parser.add_argument("--version", action="version", version=f"rdv {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
     for name, (module, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         if name == selected:
-            importlib.import_module(module).add_arguments(p)
+            mod = importlib.import_module(module)
+            mod.add_arguments(p)
+            level = getattr(mod, "LOG_LEVEL", DEFAULT_LEVEL)
+            add_output_arguments(p, level)
+            for action in p._actions:                 # sub-subcommands (rdv pki init)
+                if isinstance(action, argparse._SubParsersAction):
+                    for nested in action.choices.values():
+                        add_output_arguments(nested, level, nested=True)
+            p.set_defaults(_default_level=level)
     return parser
+
+
+def _stdout_is_open() -> bool:
+    if sys.stdout is None:                  # Python's view of a closed fd 1 at start-up
+        return False
+    try:
+        os.fstat(sys.stdout.fileno())
+    except io.UnsupportedOperation:         # a stream without a file (a test's capture)
+        return True
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _show_settings_warnings(command: str, level: str) -> None:
+    """Print each :class:`SettingsWarning` as one line (none below WARNING: ``-q``); other
+    warnings as Python prints them."""
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if not issubclass(category, SettingsWarning):
+            shown(message, category, filename, lineno, file, line)
+        elif logging.WARNING >= getattr(logging, level):
+            print(f"rdv {command}: warning: {message}", file=sys.stderr)
+
+    warnings.showwarning = show
+
+
+def _print_errors(command: str, err: ConfigError) -> None:
+    for line in str(err).splitlines():
+        print(f"rdv {command}: error: {line}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -59,14 +156,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     selected = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(selected if selected in COMMANDS else None)
     args = parser.parse_args(argv)
-    module = importlib.import_module(COMMANDS[args.command][0])
-    try:
-        return int(module.main(args) or 0)
-    except ConfigError as err:
-        print(f"rdv {args.command}: error: {err}", file=sys.stderr)
+    command = args.command
+    if not _stdout_is_open():
+        print(f"rdv {command}: error: stdout is closed: nowhere to write the results",
+              file=sys.stderr)
         return 2
+    args.log_level = resolve_level(args._default_level, args.verbose, args.quiet,
+                                   args.log_level)
+    configure_logging(args.log_level)
+    _show_settings_warnings(command, args.log_level)
+    module = importlib.import_module(COMMANDS[command][0])
+    try:
+        status = int(module.main(args) or 0)
+        sys.stdout.flush()                  # inside the try: a closed pipe shows here
+        return status
+    except ConfigError as err:
+        _print_errors(command, err)
+        return 2
+    except MemoryError:
+        print(f"rdv {command}: error: out of memory (the run needs more than this machine "
+              "has: fewer agents, or a smaller recording)", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        # The reader of stdout went away (| head). Python flushes the standard streams at
+        # exit: point stdout at /dev/null first, so that raises nothing.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except KeyboardInterrupt:
-        print(f"rdv {args.command}: interrupted", file=sys.stderr)
+        print(f"rdv {command}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -1,31 +1,34 @@
-"""``rdv sim``: the shell around :func:`rdv.sim.core.run` (parse, build config, run, report)."""
+"""``rdv sim``: the shell around :func:`rdv.api.simulate` and :func:`rdv.api.simulate_scenario`
+(parse, check where the results go, build the config, run, report)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import sys
 import time
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from rdv import api
 from rdv.comms.config import ConfigError
-from rdv.scenario import load_scenario
+from rdv.comms.output import check_output_path, viewer_command, write_json
+from rdv.scenario import Scenario, load_scenario
+from rdv.sim.checks import check_memory
 from rdv.sim.core import (
     DYNAMICS,
     LEADER_PATHS,
     SimConfig,
-    SimResult,
     initial_positions,
     load_array,
     resolve_graph,
-    run,
 )
 from rdv.sim.scenario import config_from_scenario
+from rdv.sim.trajectory import save_trajectory
 
 # Each flag sets the SimConfig field it names; only the flags given reach the config (their
 # defaults are SimConfig's). The first ones are what a scenario decides (rdv sim --scenario).
@@ -128,32 +131,35 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(args: argparse.Namespace) -> SimConfig:
-    return _config_and_left_out(args)[0]
+    return _config_and_scenario(args)[0]
 
 
-def _config_and_left_out(args: argparse.Namespace) -> tuple[SimConfig, list[str]]:
-    """The run's config, and what of the scenario (if any) the simulator leaves out."""
-    given = {flag: value for flag, value in vars(args).items() if flag in _FIELDS}
-    left_out: list[str] = []
+def _config_and_scenario(args: argparse.Namespace
+                         ) -> tuple[SimConfig, Scenario | None, dict[str, Any]]:
+    """The run's config, and with --scenario the scenario and the SimConfig fields the
+    flags give on top of it."""
+    given = {_FIELDS[f]: value for f, value in vars(args).items() if f in _FIELDS}
+    scn = None
     if args.scenario is not None:
-        clash = [flag for flag in _SCENARIO_FLAGS if flag in given]
+        clash = [flag for flag in _SCENARIO_FLAGS if _FIELDS[flag] in given]
         if clash:
             raise ConfigError(f"--{clash[0]}".replace("_", "-"), "the scenario sets it "
                               "(--scenario): leave the flag out, or change the scenario")
-        config, left_out = config_from_scenario(
-            load_scenario(args.scenario), **{_FIELDS[f]: v for f, v in given.items()})
+        scn = load_scenario(args.scenario)
+        config = config_from_scenario(scn, **given)[0]
     else:
         with _flag_errors():
             if "drift" in given:
                 given["drift"] = tuple(tuple(float(x) for x in row)
                                        for row in load_array(given["drift"], "drift"))
-            config = SimConfig(**{_FIELDS[f]: v for f, v in given.items()})
+            config = SimConfig(**given)
     record = args.record_every
     if record is None:
         record = (1 if args.rrd else max(1, config.max_steps // 500) if args.save_trajectory
                   else 0)
+    given["record_every"] = record
     with _flag_errors():
-        return replace(config, record_every=record), left_out
+        return replace(config, record_every=record), scn, given
 
 
 @contextlib.contextmanager
@@ -166,50 +172,37 @@ def _flag_errors() -> Iterator[None]:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.rrd is not None and args.rrd.suffix != ".rrd":
-        raise ConfigError("--rrd", f"the recording file must end in .rrd, got {args.rrd}")
-    config, left_out = _config_and_left_out(args)
-    for what in left_out:
-        print(f"rdv sim: warning: {args.scenario} is not simulated in full: {what}",
-              file=sys.stderr)
+    # Where the results go is checked first: a run never ends in an error about them.
+    json_path = (check_output_path(args.json, "--json", stdout_ok=True)
+                 if args.json is not None else None)
+    if args.rrd is not None:
+        check_output_path(args.rrd, "--rrd", suffix=".rrd")
+    if args.save_trajectory is not None:
+        check_output_path(args.save_trajectory, "--save-trajectory", suffix=".npz")
+    config, scenario, given = _config_and_scenario(args)
     with _flag_errors():
         initial = initial_positions(config)  # validates --init before anything runs
         resolve_graph(config.graph, initial.shape[0])  # and --graph
-    bar = None
-    on_step = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.max_steps, desc="rdv sim", unit="step", file=sys.stderr,
-                   disable=None, mininterval=0.5, leave=False)
-
-        def on_step(info) -> None:
-            bar.update(1)
-            if info.step % 50 == 0:
-                bar.set_postfix(diameter=f"{info.diameter_m:.3g}", dxm=f"{info.dxm_m:.3g}")
-
-    try:
-        result = run(config, initial, on_step=on_step)
-    finally:
-        if bar is not None:
-            bar.close()
+        check_memory(config, initial.shape[0], initial.shape[1],
+                     "init" if config.init_path is not None else "agents")
+    progress = not (args.no_progress or args.quiet)
+    if scenario is not None:
+        result = api.simulate_scenario(scenario, progress=progress, **given)
+    else:
+        result = api.simulate(config, initial_m=initial, progress=progress)
     summary = result.summary()
     if args.save_trajectory:
         save_trajectory(result, args.save_trajectory)
     if args.rrd is not None:
-        from rdv.monitor.rerun_log import save_sim_rrd  # the one module that imports rerun
-
         t0 = time.perf_counter()
-        save_sim_rrd(result, args.rrd)
+        api.save_recording(result, args.rrd)
         print(f"recording: {args.rrd} ({time.perf_counter() - t0:.1f} s to write; open it "
-              f"with: rerun {args.rrd})", file=sys.stderr)
+              f"with: {viewer_command(args.rrd)})", file=sys.stderr)
     # With --json - the JSON alone goes to stdout and the human summary to stderr.
-    print(human_summary(summary), file=sys.stderr if args.json == "-" else sys.stdout)
-    if args.json == "-":
-        json.dump(summary, sys.stdout, indent=2)
-        sys.stdout.write("\n")
-    elif args.json:
-        Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
+    to_stdout = args.json is not None and json_path is None
+    print(human_summary(summary), file=sys.stderr if to_stdout else sys.stdout)
+    if args.json is not None:
+        write_json(summary, args.json)
     return 0
 
 
@@ -245,15 +238,3 @@ def human_summary(s: dict) -> str:
                          f"{s['tracking_error_final_m']:.3g} m")
     return "\n".join(lines)
 
-
-def save_trajectory(result: SimResult, path: Path) -> None:
-    extra = {}
-    if result.state_trajectory is not None:
-        extra = dict(states=result.state_trajectory, state_names=np.array(result.state_names),
-                     controls=result.control_trajectory,
-                     control_names=np.array(result.control_names),
-                     guidance=result.guidance_trajectory, effort=result.effort_m)
-    np.savez_compressed(path, steps=result.trajectory_steps, positions_m=result.trajectory_m,
-                        dt_s=result.config.dt_s, diameter_m=result.diameter_m,
-                        dxm_m=result.dxm_m, travelled_m=result.travelled_m,
-                        summary_json=json.dumps(result.summary()), **extra)

@@ -9,7 +9,8 @@ from typing import Any
 
 from rdv.math.geodesy import GeodeticPoint
 
-__all__ = ["ConfigError", "field_float", "field_int", "geodetic_origin", "parse_origin"]
+__all__ = ["ConfigError", "SettingsWarning", "field_float", "field_int", "geodetic_origin",
+           "parse_origin"]
 
 
 class ConfigError(ValueError):
@@ -20,6 +21,12 @@ class ConfigError(ValueError):
         self.source = source
         where = f"{source}: " if source else ""
         super().__init__(f"{where}{field}: {message}")
+
+
+class SettingsWarning(UserWarning):
+    """Settings that are accepted but make a run meaningless (L ≥ N, an unstable step), a
+    run that diverged, or what a tool leaves out of a scenario: one sentence each. ``rdv``
+    prints each as one line, ``rdv <command>: warning: <message>``."""
 
 
 def field_float(value: Any, field: str, *, source: str | None = None,

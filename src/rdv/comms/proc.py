@@ -3,7 +3,6 @@
 * :class:`CountLog`: count a recurring problem, log it at the 1st, 10th, 100th, ...;
 * :func:`parent_alive` / :func:`parent_pid_from_env`: children of ``rdv up`` exit when
   their launcher is gone (``RDV_PARENT_PID``), so a killed launcher leaves no orphans;
-* :func:`configure_logging`: one-line log records on stderr.
 
 A process's inbox, its stop signals and its parent check are :class:`rdv.comms.inbox.Inbox`.
 """
@@ -12,10 +11,8 @@ from __future__ import annotations
 
 import logging
 import os
-import sys
 
-__all__ = ["PARENT_ENV", "CountLog", "configure_logging", "parent_alive",
-           "parent_pid_from_env"]
+__all__ = ["PARENT_ENV", "CountLog", "parent_alive", "parent_pid_from_env"]
 
 PARENT_ENV = "RDV_PARENT_PID"
 
@@ -48,7 +45,3 @@ def parent_pid_from_env() -> int | None:
 def parent_alive(parent_pid: int | None) -> bool:
     return parent_pid is None or os.getppid() == parent_pid
 
-
-def configure_logging(level: str = "INFO") -> None:
-    logging.basicConfig(stream=sys.stderr, level=getattr(logging, level.upper(), logging.INFO),
-                        format="%(levelname)s %(name)s: %(message)s")

@@ -29,7 +29,7 @@ from rdv.comms import keys
 from rdv.comms.acl import access_control
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
-from rdv.comms.proc import configure_logging, parent_pid_from_env
+from rdv.comms.proc import parent_pid_from_env
 from rdv.comms.security import Security, resolve_security
 from rdv.comms.session import (
     Bus,
@@ -41,7 +41,9 @@ from rdv.comms.session import (
     tls_refusal,
 )
 
-__all__ = ["DEFAULT_LISTEN_HOST", "TlsRefusals", "add_arguments", "main"]
+__all__ = ["DEFAULT_LISTEN_HOST", "LOG_LEVEL", "TlsRefusals", "add_arguments", "main"]
+
+LOG_LEVEL = "INFO"
 
 DEFAULT_LISTEN_HOST = "0.0.0.0"
 DEFAULT_PORT = 7447
@@ -83,7 +85,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", nargs="+", action="extend", default=[], metavar="ENDPOINT",
                    help="other routers to connect to")
     p.add_argument("--no-multicast", action="store_true", help="disable multicast scouting")
-    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_security_arguments(p)
 
 
@@ -141,7 +142,6 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--listen", f"will not listen on {', '.join(opts.listen)} without "
                           "TLS: give credentials (--pki DIR), a loopback address, or "
                           "--insecure to accept anyone on the network")
-    configure_logging(args.log_level)
     # Zenoh's warnings (a refused TLS handshake: no certificate, another CA's, plain tcp);
     # at DEBUG also the common name of every certificate admitted (an audit trail).
     enable_zenoh_log("zenoh_link_tls::unicast=debug,warn" if args.log_level == "DEBUG"

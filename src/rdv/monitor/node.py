@@ -51,7 +51,7 @@ from rdv.comms import keys
 from rdv.comms.config import ConfigError, field_float
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Metrics, VehicleStatus
-from rdv.comms.proc import configure_logging, parent_pid_from_env
+from rdv.comms.proc import parent_pid_from_env
 from rdv.comms.receive import ClockFollower, future_bound_s, receive
 from rdv.comms.session import (
     Bus,
@@ -62,7 +62,9 @@ from rdv.comms.session import (
 )
 from rdv.monitor.swarm_view import SwarmState, Trails, impairment_ranges
 
-__all__ = ["MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
+__all__ = ["LOG_LEVEL", "MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
+
+LOG_LEVEL = "INFO"
 
 log = logging.getLogger("rdv.monitor")
 
@@ -134,8 +136,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="log each agent's beacon counters at most every S wall seconds")
     p.add_argument("--stats-json", type=Path, default=None, metavar="PATH",
                    help="write the run summary (frames, messages, CPU, lag) as JSON")
-    p.add_argument("--log-level", default="INFO",
-                   choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_session_arguments(p)
 
 
@@ -178,9 +178,7 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
 
 
 def main(args: argparse.Namespace) -> int:
-    config = config_from_args(args)
-    configure_logging(args.log_level)
-    return run(config)
+    return run(config_from_args(args))
 
 
 def _cpu_s() -> float:

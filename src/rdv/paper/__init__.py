@@ -8,7 +8,8 @@ toward the paper's numbers.
 :mod:`~rdv.paper.framework` holds what experiments share (:class:`Experiment`, the
 :class:`Context` each is given, tables, plots, the report writer); :mod:`~rdv.paper.sec2_3`
 and :mod:`~rdv.paper.sec5` the experiments of sections II-III and V;
-:mod:`~rdv.paper.registry` all of them in report order; :mod:`~rdv.paper.cli` the command.
+:mod:`~rdv.paper.registry` all of them in report order. The command, ``rdv paper``, is a
+shell (:mod:`rdv.cli.paper`) over :func:`rdv.api.reproduce_paper`.
 
 **Adding an experiment** is one function and one registry entry:
 

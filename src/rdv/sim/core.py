@@ -21,6 +21,7 @@ paper: bodies with a size (contacts are counted) and a separation the agents kee
 from __future__ import annotations
 
 import math
+import warnings
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ from rdv.math.separation import (
     keep_separation,
     swarm_clearances,
 )
+from rdv.sim import checks
 
 __all__ = [
     "DYNAMICS",
@@ -70,7 +72,7 @@ Graph = tuple[tuple[int, ...], ...]
 class SimConfig:
     """Parameters of one whole-swarm run. Lengths in metres, times in seconds.
 
-    n_agents, dim    N agents in M dimensions. N is ignored when ``init_path`` is given;
+    n_agents, dim    N ≥ 2 agents in M dimensions. N is ignored when ``init_path`` is given;
                      M defaults to 2 (3 for the aircraft), or to the file's M (and must
                      match it when given). Cars need M = 2, aircraft M = 3.
     box_m            side of the box [0, box]^M of the uniform random start.
@@ -186,7 +188,7 @@ class SimConfig:
     settle_s: float = 0.0
 
     def __post_init__(self) -> None:
-        field_int(self.n_agents, "agents", min_value=1)
+        field_int(self.n_agents, "agents", min_value=2)
         if self.dim is not None:
             field_int(self.dim, "dim", min_value=1)
         field_float(self.box_m, "box", min_value=0.0, min_exclusive=True)
@@ -258,8 +260,9 @@ class SimConfig:
             raise ConfigError("leader-path", f"is not supported for {dyn}")
         if kind.check_period is not None:
             kind.check_period(control, self.dt_s)
-        if self.start is not None and not self.start:
-            raise ConfigError("start", "needs at least one pose")
+        if self.start is not None and len(self.start) < 2:
+            raise ConfigError("start", f"has {len(self.start)} pose(s); a rendezvous needs at "
+                              "least 2 agents")
         if self.drift is not None:
             arr = np.asarray(self.drift, dtype=np.float64)
             if arr.ndim != 2 or not np.isfinite(arr).all():
@@ -387,6 +390,7 @@ class SimResult:
     enclosing_m: np.ndarray | None = field(default=None, repr=False)
     contact_events: tuple[tuple[int, int, int], ...] = ()
     gather_limit_m: float | None = None
+    warnings: tuple[str, ...] = ()     # what makes the run meaningless (rdv.sim.checks)
 
     @property
     def Tc_time_s(self) -> float | None:
@@ -436,6 +440,7 @@ class SimResult:
             "saturation": c.saturation,
             "drift": c.drift is not None,
             "leader_path": c.leader_path,
+            "warnings": list(self.warnings),
         }
         out.update(c.kind.describe(c.kind_params()[1]))
         if self.effort_m is not None and self.effort_m.size:
@@ -477,7 +482,9 @@ def load_array(path: Path, where: str) -> np.ndarray:
         if path.suffix.lower() == ".npy":
             arr = np.load(path, allow_pickle=False)
         elif path.suffix.lower() == ".csv":
-            arr = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+            with warnings.catch_warnings():     # an empty file: said below, in one line
+                warnings.simplefilter("ignore")
+                arr = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
         else:
             raise ConfigError(where, f"{path}: unsupported file type {path.suffix!r} "
                               "(use .npy or .csv)")
@@ -497,8 +504,9 @@ def load_positions(path: Path, dim: int | None = None) -> np.ndarray:
     arr = load_array(path, where)
     if dim is not None and arr.shape[1] != dim:
         raise ConfigError(where, f"{path}: has M = {arr.shape[1]} columns but --dim is {dim}")
-    if arr.shape[0] < 1:
-        raise ConfigError(where, f"{path}: holds no positions")
+    if arr.shape[0] < 2 or arr.size == 0:
+        held = "no positions" if arr.size == 0 else "1 position"
+        raise ConfigError(where, f"{path}: holds {held}; a rendezvous needs at least 2 agents")
     try:
         return check_positions(arr, str(path))
     except ValueError as err:
@@ -761,6 +769,9 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
     X = initial_positions(config) if initial_m is None else check_positions(initial_m)
     X = X.copy()
     n, m = X.shape
+    if n < 2:
+        raise ConfigError("initial", f"holds {n} position(s); a rendezvous needs at least 2 "
+                          "agents")
     dt, eps, L, gain = config.dt_s, config.eps_m, config.L, config.gain
     nbrs = resolve_graph(config.graph, n)
     if config.drift is not None:
@@ -906,7 +917,7 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
         else tc_step
     if sized:
         tc = tc_step
-    return SimResult(
+    result = SimResult(
         config=config,
         converged=bool(converged),
         stalled=bool(stalled),
@@ -934,3 +945,5 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
         contact_events=tuple(events),
         gather_limit_m=gather_limit,
     )
+    result.warnings = checks.settings_warnings(config, n) + checks.outcome_warnings(result)
+    return result

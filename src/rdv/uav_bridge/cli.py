@@ -21,7 +21,9 @@ from rdv.uav_bridge.pointmass_backend import RHO0_KGPM3, isa_density_kgpm3
 from rdv.uav_bridge.state import BackendError, InitialCondition
 from rdv.uav_bridge.vehicle import ParamError
 
-__all__ = ["add_arguments", "config_from_args", "main"]
+__all__ = ["LOG_LEVEL", "add_arguments", "config_from_args", "main"]
+
+LOG_LEVEL = "INFO"
 
 POINTMASS_AIRCRAFT = ("c172x", "c172p")      # the point mass's aero preset is a C172
 

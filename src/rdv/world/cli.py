@@ -13,7 +13,9 @@ from rdv.comms.config import ConfigError
 from rdv.comms.proc import parent_pid_from_env
 from rdv.comms.session import add_session_arguments, identity_of, options_from_args
 
-__all__ = ["add_arguments", "config_from_args", "main"]
+__all__ = ["LOG_LEVEL", "add_arguments", "config_from_args", "main"]
+
+LOG_LEVEL = "INFO"     # a process: it says when it is up, joined, stopping
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,7 +34,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="wall seconds to wait for that quorum (and for an agent due to join "
                         "later) before going on without it (default: the scenario's [world] "
                         "start_timeout, 60 s)")
-    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_session_arguments(p)
 
 
@@ -65,11 +66,9 @@ def config_from_args(args: argparse.Namespace):
 
 
 def main(args: argparse.Namespace) -> int:
-    from rdv.comms.proc import configure_logging
     from rdv.world.node import run
 
     config = config_from_args(args)
-    configure_logging(args.log_level)
     try:
         return run(config)
     except ConnectionError as err:

@@ -139,7 +139,7 @@ def test_importing_and_drawing_switch_no_global_backend(tmp_path):
     code = f"""
 import sys, matplotlib
 before = dict.__getitem__(matplotlib.rcParams, "backend")
-import rdv.paper.cli
+import rdv.cli.paper
 from rdv.paper.registry import EXPERIMENTS
 from rdv.paper.framework import Context
 ctx = Context.make(EXPERIMENTS["fig1"], {str(tmp_path)!r}, True, {{}}, None, print)

@@ -1,0 +1,125 @@
+"""Where a command's results go: output paths checked before anything runs, files written
+whole or not at all, and ``-`` for stdout.
+
+* :func:`check_output_path`: the file can be written (its directory is made if missing),
+  or a :class:`~rdv.comms.config.ConfigError` naming the flag, so that a run never ends in
+  an error about where its results go;
+* :func:`write_text_atomic`: the text goes to a temporary file beside the target, which
+  then replaces it, so a reader (or a crash) never sees half a file;
+* :func:`write_json`: a JSON document to a path, or to stdout for ``-``;
+* :func:`viewer_command`: the command that opens a recording, as it can be typed in any
+  shell (the ``rerun`` next to this interpreter, or ``python -m rerun``: the viewer ships
+  with the package, but its directory need not be on the PATH).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shlex
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from rdv.comms.config import ConfigError
+
+__all__ = ["STDOUT", "check_output_dir", "check_output_path", "temporary_beside",
+           "viewer_command", "write_json", "write_text_atomic"]
+
+STDOUT = "-"
+
+
+def check_output_path(path: str | Path, flag: str, *, suffix: str | None = None,
+                      stdout_ok: bool = False) -> Path | None:
+    """``path`` as a file this process can write (None for ``-`` when ``stdout_ok``).
+
+    Its parent directories are made if missing; ConfigError (naming ``flag``) when the
+    path is a directory, has the wrong ``suffix``, or its directory cannot be made or
+    written (checked by creating, then removing, a temporary file there)."""
+    if stdout_ok and str(path) == STDOUT:
+        return None
+    p = Path(path)
+    if suffix is not None and p.suffix != suffix:
+        raise ConfigError(flag, f"the file must end in {suffix}, got {p}")
+    if p.is_dir():
+        raise ConfigError(flag, f"{p} is a directory; give a file name")
+    parent = p.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ConfigError(flag, f"cannot write {p}: {_first_file(parent)} is not a "
+                          "directory") from None
+    except OSError as err:
+        raise ConfigError(flag, f"cannot make the directory {parent} "
+                          f"({err.strerror or err})") from None
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ConfigError(flag, f"cannot write {p} (permission denied)")
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=f".{p.name}.", suffix=".probe")
+    except OSError as err:
+        raise ConfigError(flag, f"cannot write in {parent} ({err.strerror or err})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return p
+
+
+def check_output_dir(path: str | Path, flag: str) -> Path:
+    """``path`` as a directory this process can write in (made if missing), or ConfigError
+    naming ``flag``."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ConfigError(flag, f"cannot make the directory {p}: {_first_file(p)} is not a "
+                          "directory") from None
+    except OSError as err:
+        raise ConfigError(flag, f"cannot make the directory {p} ({err.strerror or err})") from None
+    check_output_path(p / "report", flag)
+    return p
+
+
+def viewer_command(recording: str | Path) -> str:
+    """A shell command that opens ``recording`` in the Rerun viewer, wherever it is typed."""
+    exe = Path(sys.executable).with_name("rerun")
+    program = [str(exe)] if exe.is_file() and os.access(exe, os.X_OK) else \
+        [sys.executable, "-m", "rerun"]
+    return shlex.join([*program, str(recording)])
+
+
+def _first_file(path: Path) -> Path:
+    """The first ancestor of ``path`` (itself included) that exists and is not a directory."""
+    for p in reversed((path, *path.parents)):
+        if p.exists() and not p.is_dir():
+            return p
+    return path
+
+
+def temporary_beside(path: Path) -> Path:
+    """A fresh name in ``path``'s directory for writing it before :func:`os.replace`."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    os.close(fd)
+    return Path(tmp)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all (a temporary file, then a rename)."""
+    tmp = temporary_beside(path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def write_json(doc: Any, target: str | Path) -> None:
+    """``doc`` as indented JSON to the file ``target``, or to stdout for ``-``."""
+    text = json.dumps(doc, indent=2) + "\n"
+    if str(target) == STDOUT:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    else:
+        write_text_atomic(Path(target), text)
