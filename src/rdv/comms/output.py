@@ -7,6 +7,9 @@ whole or not at all, and ``-`` for stdout.
 * :func:`write_text_atomic`: the text goes to a temporary file beside the target, which
   then replaces it, so a reader (or a crash) never sees half a file;
 * :func:`write_json`: a JSON document to a path, or to stdout for ``-``;
+* :func:`default_recording`: where ``rdv up`` and ``rdv monitor`` record a swarm when not
+  told (``$XDG_DATA_HOME/rdv/recordings/<swarm>.rrd``, ``~/.local/share/...`` by default;
+  never the current directory);
 * :func:`viewer_command`: the command that opens a recording, as it can be typed in any
   shell (the ``rerun`` next to this interpreter, or ``python -m rerun``: the viewer ships
   with the package, but its directory need not be on the PATH).
@@ -25,8 +28,9 @@ from typing import Any
 
 from rdv.comms.config import ConfigError
 
-__all__ = ["STDOUT", "check_output_dir", "check_output_path", "temporary_beside",
-           "viewer_command", "write_json", "write_text_atomic"]
+__all__ = ["STDOUT", "check_output_dir", "check_output_path", "default_recording",
+           "recordings_dir", "rerun_program", "temporary_beside", "viewer_command", "write_json",
+           "write_text_atomic"]
 
 STDOUT = "-"
 
@@ -80,12 +84,31 @@ def check_output_dir(path: str | Path, flag: str) -> Path:
     return p
 
 
-def viewer_command(recording: str | Path) -> str:
-    """A shell command that opens ``recording`` in the Rerun viewer, wherever it is typed."""
+def recordings_dir() -> Path:
+    """The one place recordings go unless a command is given a file:
+    ``$XDG_DATA_HOME/rdv/recordings`` (``~/.local/share/rdv/recordings`` when unset)."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "rdv" / "recordings"
+
+
+def default_recording(swarm: str) -> Path:
+    """A swarm's recording in :func:`recordings_dir` (``<swarm>.rrd``)."""
+    return recordings_dir() / f"{swarm}.rrd"
+
+
+def rerun_program() -> list[str]:
+    """The Rerun viewer's command: the ``rerun`` script the package installed next to this
+    interpreter, else this interpreter's ``-m rerun`` (both absolute)."""
     exe = Path(sys.executable).with_name("rerun")
-    program = [str(exe)] if exe.is_file() and os.access(exe, os.X_OK) else \
-        [sys.executable, "-m", "rerun"]
-    return shlex.join([*program, str(recording)])
+    if exe.is_file() and os.access(exe, os.X_OK):
+        return [str(exe)]
+    return [sys.executable, "-m", "rerun"]
+
+
+def viewer_command(recording: str | Path) -> str:
+    """A shell command that opens ``recording`` (a file or a viewer URL) in the Rerun
+    viewer, wherever it is typed."""
+    return shlex.join([*rerun_program(), str(recording)])
 
 
 def _first_file(path: Path) -> Path:

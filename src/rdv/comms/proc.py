@@ -3,6 +3,7 @@
 * :class:`CountLog`: count a recurring problem, log it at the 1st, 10th, 100th, ...;
 * :func:`parent_alive` / :func:`parent_pid_from_env`: children of ``rdv up`` exit when
   their launcher is gone (``RDV_PARENT_PID``), so a killed launcher leaves no orphans;
+* :func:`has_display`: whether a viewer window can open here;
 
 A process's inbox, its stop signals and its parent check are :class:`rdv.comms.inbox.Inbox`.
 """
@@ -11,8 +12,9 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 
-__all__ = ["PARENT_ENV", "CountLog", "parent_alive", "parent_pid_from_env"]
+__all__ = ["PARENT_ENV", "CountLog", "has_display", "parent_alive", "parent_pid_from_env"]
 
 PARENT_ENV = "RDV_PARENT_PID"
 
@@ -45,3 +47,10 @@ def parent_pid_from_env() -> int | None:
 def parent_alive(parent_pid: int | None) -> bool:
     return parent_pid is None or os.getppid() == parent_pid
 
+
+
+def has_display() -> bool:
+    """Whether a local viewer window can open (X11/Wayland on Linux; macOS, Windows)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))

@@ -218,9 +218,9 @@ def human(s: dict[str, Any]) -> str:
     air = s.get("aircraft")
     aircraft_only = air is not None and air["flying"] == s["alive"]
     delta_text = "" if s.get("gathered") else f" (δ = {s['delta_m']:g})"
+    why = "" if s["converged"] else f" ({s['reason']})"      # converged says why itself
     lines = [
-        f"rdv up: {verdict} ({s['reason']}) at "
-        f"t = {s['time_s']:.2f} s sim{tc}, {s['wall_s']:.1f} s wall",
+        f"rdv up: {verdict}{why} at t = {s['time_s']:.2f} s sim{tc}, {s['wall_s']:.1f} s wall",
         *[f"  degraded: {why}" for why in degraded],
         *([] if aircraft_only else [
             f"  {s['alive']} agents, diameter {'-' if dm is None else f'{dm:.4f}'} m"

@@ -3,9 +3,11 @@
 :class:`Supervisor` starts each child in a process group of its own (so a signal to the
 group reaches whatever the child starts in turn, and one child can be stopped alone),
 with ``RDV_PARENT_PID`` set so that it exits by itself if the launcher dies. A child's
-output (stdout and stderr) is forwarded line by line, each line prefixed with the
-child's name, to ``on_line`` (a reader thread per child), or written to
-``<log_dir>/<name>.log``. :meth:`Supervisor.teardown` sends SIGTERM to every group,
+output is forwarded line by line, each line prefixed with the child's name, to
+``on_line`` (a reader thread per stream), or written to ``<log_dir>/<name>.log``. With
+``on_stdout`` the two streams stay apart: a child's logs (stderr) go to ``on_line``, its
+results (stdout) to ``on_stdout``, so a launcher can show the one and keep the other for
+``-v``; without it they are one stream. :meth:`Supervisor.teardown` sends SIGTERM to every group,
 waits (calling ``wait_hook`` meanwhile, if given, else polling), sends SIGKILL to what is
 left and reaps them all, so that nothing outlives the launcher. The wait is ``term_s``
 wall seconds, or TERM_PER_CHILD_S per running child if that is longer: the children stop
@@ -26,7 +28,7 @@ import subprocess
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -46,7 +48,7 @@ class Child:
     ids: tuple[int, ...]
     proc: subprocess.Popen
     log_path: Path | None = None
-    reader: threading.Thread | None = None
+    readers: list[threading.Thread] = field(default_factory=list)
 
     @property
     def pgid(self) -> int:
@@ -61,9 +63,11 @@ class Supervisor:
     """A launcher's children (see the module docstring)."""
 
     def __init__(self, on_line: Callable[[str], None] | None = None, *,
+                 on_stdout: Callable[[str], None] | None = None,
                  log_dir: Path | None = None, cwd: Path | None = None,
                  term_s: float = TEARDOWN_TERM_S) -> None:
         self.on_line = on_line
+        self.on_stdout = on_stdout
         self.log_dir = log_dir
         self.cwd = cwd
         self.term_s = term_s
@@ -80,22 +84,31 @@ class Supervisor:
             with log_path.open("w") as f:
                 proc = subprocess.Popen(list(argv), stdout=f, **kwargs)
         else:
+            if self.on_stdout is not None:
+                kwargs["stderr"] = subprocess.PIPE
             proc = subprocess.Popen(list(argv), stdout=subprocess.PIPE, text=True, bufsize=1,
                                     errors="replace", **kwargs)
         child = Child(name, tuple(ids), proc, log_path)
         if self.log_dir is None:
-            child.reader = threading.Thread(target=self._forward, args=(child,), daemon=True)
-            child.reader.start()
+            streams = [(proc.stdout, self.on_stdout or self.on_line)]
+            if self.on_stdout is not None:
+                streams.append((proc.stderr, self.on_line))
+            for stream, sink in streams:
+                reader = threading.Thread(target=self._forward, args=(child, stream, sink),
+                                          daemon=True)
+                reader.start()
+                child.readers.append(reader)
         self.children.append(child)
         return child
 
-    def _forward(self, child: Child) -> None:
-        stream: TextIO | None = child.proc.stdout
+    @staticmethod
+    def _forward(child: Child, stream: TextIO | None,
+                 sink: Callable[[str], None] | None) -> None:
         if stream is None:
             return
         for line in stream:
-            if self.on_line is not None:
-                self.on_line(f"[{child.name}] {line.rstrip()}")
+            if sink is not None:
+                sink(f"[{child.name}] {line.rstrip()}")
 
     # ------------------------------------------------------------------ looking
     def child(self, name: str) -> Child:
@@ -166,6 +179,6 @@ class Supervisor:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 c.proc.wait(timeout=2.0)
         for c in self.children:
-            if c.reader is not None:
-                c.reader.join(timeout=1.0)
+            for reader in c.readers:
+                reader.join(timeout=1.0)
         return self.exit_codes()

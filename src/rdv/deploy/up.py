@@ -75,6 +75,8 @@ from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.identity import Identity
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics, VehicleStatus
+from rdv.comms.output import check_output_path, default_recording, viewer_command, write_json
+from rdv.comms.proc import has_display
 from rdv.comms.receive import ClockFollower
 from rdv.comms.security import Security, resolve_security
 from rdv.comms.session import (
@@ -107,6 +109,7 @@ _CLOCK_STALL_WALL_S = 60.0
 _START_WALL_S_PER_PROCESS = 6.0
 _FINAL_STATUS_WAIT_S = 1.0      # wall s the teardown waits for stopped agents' last status
 _RDV = [sys.executable, "-m", "rdv"]
+_RECORDINGS_HELP = "$XDG_DATA_HOME/rdv/recordings"
 
 
 @dataclass(frozen=True)
@@ -115,7 +118,7 @@ class UpConfig:
     swarm: str
     timeout_s: float
     speed: float
-    json_path: Path | None = None
+    json_path: Path | str | None = None   # the summary's file, or "-" for stdout
     local_ids: tuple[int, ...] = ()
     per_process: int = 1
     mode: str = "peer"            # the launcher's Zenoh mode: peer (it starts the hub) or
@@ -124,10 +127,11 @@ class UpConfig:
     multicast: bool = True
     insecure: bool = False        # no TLS, no access control (say so first)
     pki_dir: Path | None = None   # every process's credentials (None: a fresh CA per run)
-    log_level: str = "INFO"
+    log_level: str = "WARNING"    # the launcher's, and so its children's (rdv -v: INFO)
+    progress: bool = True         # the progress line on stderr (off with -q)
     progress_every_wall_s: float = 2.0
     monitor: bool = True          # start `rdv monitor` (viewer with a display, else a file)
-    rrd: Path | None = None       # the monitor's recording file (default rdv-<swarm>.rrd)
+    rrd: Path | None = None       # the monitor's recording (default: output.default_recording)
     topology: str = "star"        # peer mode: a router child as hub, or a mesh of peers
     mavlink_signing: bool = True  # sign every aircraft's MAVLink link (a fresh key per run)
     degraded: DegradationThresholds = field(default_factory=DegradationThresholds)
@@ -170,14 +174,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="give up after S sim seconds (default: the scenario's)")
     p.add_argument("--speed", type=float, default=None, metavar="K",
                    help="sim seconds per wall second; 0: lockstep (default: the scenario's)")
-    p.add_argument("--json", type=Path, default=None, metavar="PATH",
-                   help="write the summary as JSON")
+    p.add_argument("--json", default=None, metavar="PATH|-",
+                   help="write the summary as JSON to PATH, or to stdout with '-' (the "
+                        "human summary then goes to stderr)")
     p.add_argument("--no-monitor", action="store_true",
                    help="do not start the Rerun monitor (by default it spawns a viewer when "
                         "there is a display, else records to a file)")
     p.add_argument("--rrd", type=Path, default=None, metavar="FILE.rrd",
                    help="the monitor records to FILE.rrd (default without a display: "
-                        "rdv-<swarm>.rrd)")
+                        f"{_RECORDINGS_HELP}/<swarm>.rrd)")
     p.add_argument("--agents", default=None, metavar="IDS",
                    help="start only these scenario agents here (e.g. 0-4; others run "
                         "elsewhere with `rdv agent`)")
@@ -189,12 +194,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-mavlink-signing", action="store_true",
                    help="aircraft: run the MAVLink links unsigned (by default each run signs "
                         "them with a fresh key)")
-    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"],
-                   help="log level of the children")
     add_session_arguments(p)
 
 
 def config_from_args(args: argparse.Namespace) -> UpConfig:
+    # Where the results go is checked before anything starts.
+    if args.json is not None:
+        check_output_path(args.json, "--json", stdout_ok=True)
+    if args.rrd is not None:
+        check_output_path(args.rrd, "--rrd", suffix=".rrd")
     scn = load_scenario(args.scenario)
     try:
         local = keys.parse_ids(args.agents) if args.agents else scn.ids
@@ -212,7 +220,7 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
                     mode=args.mode or "peer", connect=tuple(args.connect),
                     listen=tuple(args.listen), multicast=not args.no_multicast,
                     insecure=args.insecure, pki_dir=args.pki,
-                    log_level=args.log_level,
+                    log_level=args.log_level, progress=not args.quiet,
                     monitor=not args.no_monitor, rrd=args.rrd, topology=args.topology,
                     mavlink_signing=not args.no_mavlink_signing)
 
@@ -385,9 +393,10 @@ def _credentials(config: UpConfig, groups: list[tuple[int, ...]]) -> Iterator[_C
 
 def run(config: UpConfig) -> int:
     log_q: queue.SimpleQueue = queue.SimpleQueue()
-    monitor = Supervisor(log_q.put)      # the monitor: stopped after the others, it records
-    refusals = TlsRefusals(log_q.put)    # read off the hub router's log
-    hub_router = Supervisor(refusals)    # the star's router: stopped last, it carries the others
+    monitor = _supervisor(log_q)         # the monitor: stopped after the others, it records
+    refusals = TlsRefusals(lambda line: log_q.put((False, line)))   # off the hub's log
+    hub_router = Supervisor(refusals,    # the star's router: stopped last, it carries the others
+                            on_stdout=lambda line: log_q.put((True, line)))
     plan = agent_process_groups(config.scenario, config.local_ids, config.per_process)
     with _credentials(config, [ids for _, ids in plan]) as creds:
         try:
@@ -505,13 +514,13 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
          hub_router: Supervisor, refusals: TlsRefusals,
          plan: list[tuple[float, tuple[int, ...]]], creds: _Credentials) -> int:
     scn = config.scenario
-    out = sys.stdout
-    tty = out.isatty()
+    con = _Console(log_q, verbose=config.log_level in ("DEBUG", "INFO"),
+                   progress=config.progress)
     security = creds.security
     if security is None:
-        _say(out, tty, "rdv up: INSECURE (--insecure): no TLS, no authentication, no access "
+        con.say("rdv up: INSECURE (--insecure): no TLS, no authentication, no access "
              "control; anyone who reaches the network can join or steer this swarm")
-    children = Supervisor(log_q.put)
+    children = _supervisor(log_q)
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     inbox = Inbox(logger=None, what="rdv up refused")
     ev = _Events(scn, inbox)
@@ -528,20 +537,20 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
         ev.subscribe(bus, config.swarm)
         if creds.local is not None and hub_eps:
             creds.local.record_hub(hub_eps)       # local tools find the run by its name
-        _say(out, tty, f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
+        con.say(f"rdv up: scenario {scn.name!r} ({len(scn.agents)} agents, "
              f"{len(config.local_ids)} here), swarm {config.swarm!r}, speed "
              f"{'lockstep' if config.speed == 0 else f'{config.speed:g}x'}, timeout "
              f"{config.timeout_s:g} s"
              + (f", hub {hub_eps[0]} ({config.topology})" if hub_eps else "")
              + (", mutual TLS and access control" if security is not None else ""))
         for warning in scn.warnings:
-            _say(out, tty, f"rdv up: warning: {warning}")
-        rrd = _start_monitor(config, monitor, log_q, out, tty, swarm.zargs)
+            con.say(f"rdv up: warning: {warning}")
+        rrd = _start_monitor(config, monitor, con, swarm.zargs)
         world = swarm.spawn_world()
         deadline = time.monotonic() + swarm.start_wall_s
         while not st.world_up and not inbox.stopped:
             ev.pump(0.1)
-            _print_logs(log_q, out, tty)
+            con.forward()
             if world.proc.poll() is not None:
                 raise RuntimeError(f"the world exited with status {world.proc.returncode}")
             if gone := hub_router.exited():
@@ -554,7 +563,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
         reason = "timeout"
         while not inbox.stopped:
             ev.pump(0.1)
-            _print_logs(log_q, out, tty)
+            con.forward()
             now = time.monotonic()
             swarm.spawn_due(st.t)
             if world.proc.poll() is not None:
@@ -568,11 +577,11 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
             if verdict is not None:
                 reason = verdict
                 break
-            if now - last_progress >= (0.25 if tty else config.progress_every_wall_s):
+            if now - last_progress >= (0.25 if con.tty else config.progress_every_wall_s):
                 last_progress = now
                 ground = view.expected - scn.vehicle_ids
-                _progress(out, tty, st, judge, len(ground),
-                          aircraft_only=not ground and bool(scn.vehicle_ids))
+                con.progress(_progress_line(st, judge, len(ground),
+                                            aircraft_only=not ground and bool(scn.vehicle_ids)))
         if inbox.stopped:
             reason = f"interrupted ({inbox.stop_reason})"
     except RuntimeError as err:
@@ -582,7 +591,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
         st.stopped_wall = time.monotonic()
         monitor.signal_all(signal.SIGTERM)   # it records the others' ends, then exits
         _stop_swarm(children, hub_router, ev if bus is not None else None)
-        _print_logs(log_q, out, tty)
+        con.forward()
         if bus is not None:
             bus.close()
         for s, h in old.items():
@@ -597,16 +606,17 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
                          config.degraded,
                          refusals.counts() if security is not None and hub_router.children
                          else None)
-        _say(out, tty, human(result))
     finally:
         monitor.teardown()          # it has been closing its file meanwhile
         hub_router.teardown()
-        _print_logs(log_q, out, tty)
-    if rrd is not None:
-        _say(out, tty, f"rdv up: the monitor's recording is {rrd}; open it with: rerun {rrd}")
+        con.forward()
+    result["recording"] = str(rrd) if rrd is not None else None
     if config.json_path is not None:
-        config.json_path.parent.mkdir(parents=True, exist_ok=True)
-        config.json_path.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(result, config.json_path)
+    text = human(result)
+    if rrd is not None:
+        text += f"\n  recording {rrd}; open it with: {viewer_command(rrd)}"
+    con.result(text, stdout=str(config.json_path) != "-")
     if reason.startswith("interrupted"):
         return 130
     return 0 if result["converged"] else 1
@@ -680,17 +690,12 @@ def _open_via_router(opts: SessionOptions, router: Child, inbox: Inbox,
                                    f"within {timeout_s:g} s") from None
 
 
-def has_display() -> bool:
-    """Whether a local viewer window can open (X11/Wayland on Linux; macOS, Windows)."""
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def _start_monitor(config: UpConfig, children: Supervisor, log_q: queue.SimpleQueue,
-                   out: TextIO, tty: bool, zargs: list[str]) -> Path | None:
+def _start_monitor(config: UpConfig, children: Supervisor, con: _Console,
+                   zargs: list[str]) -> Path | None:
     """Spawn `rdv monitor` (before the world, so it sees the run from t = 0) and wait for
-    its subscriptions (its "watching swarm" line, 30 s at most). Returns its file.
+    its subscriptions (its "watching swarm" line on stdout, 30 s at most). Returns its
+    file: ``--rrd``, else without a display the swarm's file in the recordings directory
+    (:func:`rdv.comms.output.default_recording`).
 
     ``children`` holds the monitor alone, in its own process group: it is signalled with
     the others and waits (1.5 s at most) for the world and the agents to go, so it records
@@ -700,7 +705,7 @@ def _start_monitor(config: UpConfig, children: Supervisor, log_q: queue.SimpleQu
     rrd = config.rrd
     sink = ["--spawn"] if has_display() else []      # and the file too, if --rrd
     if rrd is None and not sink:
-        rrd = Path(f"rdv-{config.swarm}.rrd")
+        rrd = check_output_path(default_recording(config.swarm), "--rrd")
     if rrd is not None:
         sink += ["--rrd", str(rrd)]
     mon = children.spawn("monitor", [*_RDV, "monitor", "--swarm", config.swarm, "--scenario",
@@ -708,16 +713,12 @@ def _start_monitor(config: UpConfig, children: Supervisor, log_q: queue.SimpleQu
                                      "--log-level", config.log_level, *zargs])
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline and mon.proc.poll() is None:
-        try:
-            line = log_q.get(timeout=0.1)
-        except queue.Empty:
-            continue
-        _say(out, tty, line)
-        if line.startswith("[monitor]") and "watching swarm" in line:
+        line = con.forward(timeout_s=0.1)
+        if line is not None and line.startswith("[monitor]") and "watching swarm" in line:
             break
     else:
-        _say(out, tty, "rdv up: the monitor is not ready (or exited); going on without "
-             "waiting for it")
+        con.say("rdv up: the monitor is not ready (or exited); going on without waiting "
+                "for it")
     return rrd
 
 
@@ -774,45 +775,99 @@ def _bridge_stats(run_dir: Path) -> dict[int, dict[str, Any]]:
     return out
 
 
-def _say(out: TextIO, tty: bool, text: str) -> None:
-    if tty:
-        out.write("\r\033[K")
-    out.write(text + "\n")
-    out.flush()
+def _supervisor(log_q: queue.SimpleQueue) -> Supervisor:
+    """Children whose logs (stderr) and results (stdout) reach ``log_q`` apart."""
+    return Supervisor(lambda line: log_q.put((False, line)),
+                      on_stdout=lambda line: log_q.put((True, line)))
 
 
-def _print_logs(log_q: queue.SimpleQueue, out: TextIO, tty: bool) -> None:
-    lines = []
-    while True:
+class _Console:
+    """What the launcher shows: its notices, its children's logs and its progress line on
+    stderr (the line rewritten in place on a terminal, printed every few seconds
+    otherwise), and its summary on stdout. A child's own results (its stdout: "router
+    ready", the monitor's and the bridges' lines) are shown only when ``verbose``: its
+    logs come at the launcher's level anyway (it runs at it)."""
+
+    def __init__(self, log_q: queue.SimpleQueue, *, verbose: bool, progress: bool,
+                 err: TextIO | None = None, out: TextIO | None = None) -> None:
+        self.log_q = log_q
+        self.verbose = verbose
+        self.show_progress = progress
+        self.err = err or sys.stderr
+        self.out = out or sys.stdout
+        self.tty = self.err.isatty()
+        self._line = ""                 # the progress line, on a terminal
+        self._waiting = False           # "waiting for metrics..." already said
+
+    def _clear(self) -> None:
+        if self.tty and self._line:
+            self.err.write("\r\033[K")
+            self._line = ""
+
+    def say(self, text: str) -> None:
+        self._clear()
+        self.err.write(text + "\n")
+        self.err.flush()
+
+    def forward(self, timeout_s: float = 0.0) -> str | None:
+        """Show what the children logged meanwhile (waiting up to ``timeout_s`` for the
+        first line); returns the last line of their stdout, if any came."""
+        lines, last_out = [], None
         try:
-            lines.append(log_q.get_nowait())
+            item = self.log_q.get(timeout=timeout_s) if timeout_s > 0 else \
+                self.log_q.get_nowait()
+            while True:
+                is_out, line = item
+                if is_out:
+                    last_out = line
+                if self.verbose or not is_out:
+                    lines.append(line)
+                item = self.log_q.get_nowait()
         except queue.Empty:
-            break
-    if lines:
-        _say(out, tty, "\n".join(lines))
+            pass
+        if lines:
+            self.say("\n".join(lines))
+        return last_out
+
+    def progress(self, line: str | None) -> None:
+        """The progress line (None: nothing to show yet, said once)."""
+        if not self.show_progress:
+            return
+        if line is None:
+            if self._waiting:
+                return
+            self._waiting = True
+            line = "  waiting for the world's first metrics..."
+        if self.tty:
+            self.err.write("\r\033[K" + line)
+            self._line = line
+        else:
+            self.err.write(line + "\n")
+        self.err.flush()
+
+    def result(self, text: str, stdout: bool = True) -> None:
+        """The summary: on stdout (on stderr when stdout carries the JSON)."""
+        self._clear()
+        self.err.flush()
+        stream = self.out if stdout else self.err
+        stream.write(text + "\n")
+        stream.flush()
 
 
-def _progress(out: TextIO, tty: bool, st: RunState, judge: Judge, expected: int, *,
-              aircraft_only: bool = False) -> None:
+def _progress_line(st: RunState, judge: Judge, expected: int, *,
+                   aircraft_only: bool = False) -> str | None:
     m = st.metrics
     tot = totals(st.statuses)
     lossp = 100.0 * tot["dropped"] / tot["received"] if tot["received"] else 0.0
     rate = f"{st.clock.rate:.1f}x" if st.clock is not None else "-"
     if aircraft_only and st.aircraft is not None:
-        line = (f"  t = {st.t:7.2f} s ({rate})  {st.aircraft.progress(judge.orbit)}  beacons "
+        return (f"  t = {st.t:7.2f} s ({rate})  {st.aircraft.progress(judge.orbit)}  beacons "
                 f"rx {tot['received']} dropped {tot['dropped']} ({lossp:.0f} %)")
-    elif m is None:
-        line = f"  t = {st.clock.t if st.clock else 0.0:7.2f} s  waiting for metrics..."
-    else:
-        line = (f"  t = {m.t:7.2f} s ({rate})  alive {m.alive}/{expected}  diameter "
-                f"{m.diameter:8.3f} m  d_xm {m.dxm:7.3f} m  beacons rx {tot['received']} "
-                f"dropped {tot['dropped']} ({lossp:.0f} %)")
-        if m.gap is not None:
-            line += f"  gap {m.gap:6.3f} m  contacts {m.contacts}"
-    if tty:
-        out.write("\r\033[K" + line)
-    else:
-        out.write(line + "\n")
-    out.flush()
-
-
+    if m is None:
+        return None
+    line = (f"  t = {m.t:7.2f} s ({rate})  alive {m.alive}/{expected}  diameter "
+            f"{m.diameter:8.3f} m  d_xm {m.dxm:7.3f} m  beacons rx {tot['received']} "
+            f"dropped {tot['dropped']} ({lossp:.0f} %)")
+    if m.gap is not None:
+        line += f"  gap {m.gap:6.3f} m  contacts {m.contacts}"
+    return line

@@ -37,7 +37,14 @@ agent per frame: a per-agent ``log`` costs ~0.2 ms, a 200-agent batch ~0.4 ms.
 from __future__ import annotations
 
 import math
+import os
+import queue
+import re
+import subprocess
 import sys
+import threading
+import time
+import urllib.parse
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +56,8 @@ import rerun.blueprint as rrb
 
 from rdv.monitor.swarm_view import Frame, Trails, kind_color
 
-__all__ = ["APP_ID", "TIMELINE", "MonitorLog", "SinkSpec", "blueprint", "close_recording",
+__all__ = ["APP_ID", "TIMELINE", "MonitorLog", "SinkSpec", "WebViewer", "blueprint",
+           "close_recording",
            "log_sim_run", "open_recording", "read_recording", "save_sim_rrd"]
 
 APP_ID = "rdv"
@@ -60,16 +68,95 @@ _CIRCLE = 24          # segments of an ε circle
 @dataclass(frozen=True)
 class SinkSpec:
     """Where a recording goes: any of a file, a spawned viewer, a viewer at a URL, or a
-    gRPC server of our own (``serve``; its URL is printed)."""
+    web viewer of our own (``serve``: Rerun's web viewer and the gRPC proxy it reads,
+    both bound to ``bind``, ports ``web_port`` and ``grpc_port``, 0 for free ones)."""
 
     rrd: Path | None = None
     spawn: bool = False
     connect: str | None = None
     serve: bool = False
+    bind: str = "127.0.0.1"
+    web_port: int = 0
+    grpc_port: int = 0
 
     @property
     def empty(self) -> bool:
         return self.rrd is None and not self.spawn and self.connect is None and not self.serve
+
+
+class WebViewer:
+    """Rerun's web viewer, served over HTTP, with the gRPC proxy it reads from: the
+    ``rerun --serve-web`` of the installed package, as a child process (in this process's
+    group, so a signal to the group stops it too), both servers bound to ``bind``.
+
+    ``url`` is the page to open (it names the proxy: ``?url=rerun+http://.../proxy``);
+    ``grpc_url`` the proxy, where a recording streams to (and where a native viewer can
+    connect: ``rerun <grpc_url>``). The page keeps what it received after the server
+    stops.
+    """
+
+    READY_S = 30.0
+
+    def __init__(self, bind: str = "127.0.0.1", web_port: int = 0, grpc_port: int = 0) -> None:
+        from rdv.comms.output import rerun_program
+
+        self.bind = bind
+        self.proc = subprocess.Popen(
+            [*rerun_program(), "--serve-web", "--bind", bind, "--web-viewer-port",
+             str(web_port), "--port", str(grpc_port)], stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace",
+            env={**os.environ, "NO_COLOR": "1", "RUST_LOG": "info"})
+        web, grpc, said = self._ports()
+        # A wildcard bind is reached on loopback from here; a browser elsewhere uses the
+        # host's address in place of 127.0.0.1.
+        host = "127.0.0.1" if bind in ("0.0.0.0", "::", "") else bind
+        host = f"[{host}]" if ":" in host else host
+        if web is None or grpc is None:
+            self.close()
+            raise ConnectionError(f"the web viewer did not start on {bind} within "
+                                  f"{self.READY_S:g} s: {said[-1] if said else 'no output'}")
+        self.grpc_url = f"rerun+http://{host}:{grpc}/proxy"
+        self.url = f"http://{host}:{web}/?url={urllib.parse.quote(self.grpc_url, safe='')}"
+        self._drain = threading.Thread(target=self._discard, daemon=True)
+        self._drain.start()
+
+    def _ports(self) -> tuple[int | None, int | None, list[str]]:
+        """The ports it says it listens on (its log lines), waiting READY_S at most."""
+        web = grpc = None
+        said: list[str] = []
+        lines: queue.SimpleQueue = queue.SimpleQueue()
+        stream = self.proc.stdout
+        assert stream is not None
+        threading.Thread(target=lambda: [lines.put(x) for x in stream] + [lines.put(None)],
+                         daemon=True).start()
+        self._lines = lines
+        deadline = time.monotonic() + self.READY_S
+        while (web is None or grpc is None) and time.monotonic() < deadline:
+            try:
+                line = lines.get(timeout=max(0.01, deadline - time.monotonic()))
+            except queue.Empty:
+                break
+            if line is None:
+                break
+            said.append(line.strip())
+            if m := re.search(r"Listening for gRPC connections on \S*:(\d+)", line):
+                grpc = int(m.group(1))
+            if m := re.search(r"Hosting a web-viewer at https?://\S*:(\d+)", line):
+                web = int(m.group(1))
+        return web, grpc, said
+
+    def _discard(self) -> None:
+        while self._lines.get() is not None:
+            pass
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=timeout_s)
 
 
 def blueprint(air: bool = True) -> rrb.Blueprint:
@@ -94,17 +181,16 @@ def blueprint(air: bool = True) -> rrb.Blueprint:
 
 
 def open_recording(spec: SinkSpec, *, air: bool = True, recording_id: str | None = None,
-                   name: str | None = None) -> tuple[rr.RecordingStream, str | None]:
-    """A recording stream writing to every sink of ``spec``; returns it and the URL of its
-    own gRPC server (``serve``), else None."""
+                   name: str | None = None) -> tuple[rr.RecordingStream, WebViewer | None]:
+    """A recording stream writing to every sink of ``spec``; returns it and its web
+    viewer (``serve``: stop it after :func:`close_recording`), else None."""
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
     bp = blueprint(air)
-    url = None
+    web = None
     sinks: list = []
     if spec.serve:
-        server = rr.GrpcServerSink()
-        url = server.uri
-        sinks.append(server)
+        web = WebViewer(spec.bind, spec.web_port, spec.grpc_port)
+        sinks.append(rr.GrpcSink(web.grpc_url))
     if spec.spawn:
         exe = Path(sys.executable).with_name("rerun")     # the venv's viewer, if PATH lacks it
         rr.spawn(connect=False, executable_path=str(exe) if exe.exists() else None)
@@ -117,7 +203,7 @@ def open_recording(spec: SinkSpec, *, air: bool = True, recording_id: str | None
     rec.set_sinks(*sinks, default_blueprint=bp)
     if name:
         rec.send_recording_name(name)
-    return rec, url
+    return rec, web
 
 
 def close_recording(rec: rr.RecordingStream, timeout_s: float = 30.0) -> None:

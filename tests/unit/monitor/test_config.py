@@ -64,7 +64,9 @@ def test_up_starts_the_monitor_unless_told_not_to(monkeypatch):
     assert up_cfg("--rrd", "run.rrd").rrd == Path("run.rrd")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(up.sys, "platform", "linux")
-    assert up.has_display() is False
+    from rdv.comms import proc
+
+    monkeypatch.setattr(proc.sys, "platform", "linux")
+    assert proc.has_display() is False
     monkeypatch.setenv("DISPLAY", ":0")
-    assert up.has_display() is True
+    assert proc.has_display() is True
