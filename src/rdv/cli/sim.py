@@ -7,6 +7,7 @@ import argparse
 import contextlib
 import sys
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -15,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from rdv import api
-from rdv.comms.config import ConfigError
+from rdv.comms.config import ConfigError, SettingsWarning
 from rdv.comms.output import check_output_path, viewer_command, write_json
 from rdv.scenario import Scenario, load_scenario
-from rdv.sim.checks import check_memory
+from rdv.sim.checks import check_memory, settings_warnings
 from rdv.sim.core import (
     DYNAMICS,
     LEADER_PATHS,
@@ -186,10 +187,16 @@ def main(args: argparse.Namespace) -> int:
         check_memory(config, initial.shape[0], initial.shape[1],
                      "init" if config.init_path is not None else "agents")
     progress = not (args.no_progress or args.quiet)
-    if scenario is not None:
-        result = api.simulate_scenario(scenario, progress=progress, **given)
-    else:
-        result = api.simulate(config, initial_m=initial, progress=progress)
+    # The settings' warnings now, on stderr; every warning (these, what a scenario loses in
+    # the simulator, the outcome's) then ends the summary, so the API's are not repeated.
+    for text in settings_warnings(config, initial.shape[0]):
+        warnings.warn(text, SettingsWarning, stacklevel=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SettingsWarning)
+        if scenario is not None:
+            result = api.simulate_scenario(scenario, progress=progress, **given)
+        else:
+            result = api.simulate(config, initial_m=initial, progress=progress)
     summary = result.summary()
     if args.save_trajectory:
         save_trajectory(result, args.save_trajectory)
@@ -213,8 +220,9 @@ def human_summary(s: dict) -> str:
     lines = [
         f"{s['n_agents']} agents in {s['dim']}-D, ε = {s['eps']:g} m, L = {s['L']}, "
         f"a = {s['gain']:g}, dt = {s['dt_s']:g} s, {s['integrator']}: {outcome}",
-        f"  steps {s['steps']}  Tc = {s['Tc_steps']} steps"
-        + (f" ({s['Tc_time']:.3g} s)" if s["Tc_time"] is not None else ""),
+        f"  steps {s['steps']}  "
+        + (f"Tc = {s['Tc_steps']} steps ({s['Tc_time']:.3g} s)" if s["Tc_steps"] is not None
+           else "Tc: none (the diameter never stayed ≤ δ)"),
         f"  d_xm initial {s['dxm_initial']:.3g} m, max {s['dxm_max']:.3g} m;  diameter "
         f"{s['diameter_initial']:.3g} → {s['diameter_final']:.3g} m (δ = {s['delta']:g})",
         f"  dL {s['dL']:.3g} m, Δ {s['Delta']:.3g} m;  meeting point "
@@ -236,5 +244,6 @@ def human_summary(s: dict) -> str:
                          f"{s['tracking_error_max_m']:.3g} m, late "
                          f"{s['tracking_error_late_max_m']:.3g} m, final "
                          f"{s['tracking_error_final_m']:.3g} m")
+    lines += [f"  warning: {text}" for text in s.get("warnings", ())]
     return "\n".join(lines)
 

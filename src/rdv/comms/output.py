@@ -36,12 +36,13 @@ STDOUT = "-"
 
 
 def check_output_path(path: str | Path, flag: str, *, suffix: str | None = None,
-                      stdout_ok: bool = False) -> Path | None:
+                      stdout_ok: bool = False, make_parents: bool = False) -> Path | None:
     """``path`` as a file this process can write (None for ``-`` when ``stdout_ok``).
 
-    Its parent directories are made if missing; ConfigError (naming ``flag``) when the
-    path is a directory, has the wrong ``suffix``, or its directory cannot be made or
-    written (checked by creating, then removing, a temporary file there)."""
+    ConfigError (naming ``flag``) when the path is a directory, has the wrong ``suffix``,
+    or its directory is missing (made instead with ``make_parents``) or cannot be written
+    (checked by creating, then removing, a temporary file there). Nothing is left behind:
+    a typo in a directory name is an error, not a new directory."""
     if stdout_ok and str(path) == STDOUT:
         return None
     p = Path(path)
@@ -50,6 +51,11 @@ def check_output_path(path: str | Path, flag: str, *, suffix: str | None = None,
     if p.is_dir():
         raise ConfigError(flag, f"{p} is a directory; give a file name")
     parent = p.parent
+    if not parent.is_dir() and (parent.exists() or not make_parents):
+        first = _first_file(parent)
+        raise ConfigError(flag, f"cannot write {p}: " + (
+            f"{first} is not a directory" if first.exists() else
+            f"no such directory: {parent}"))
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
@@ -140,7 +146,7 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def write_json(doc: Any, target: str | Path) -> None:
     """``doc`` as indented JSON to the file ``target``, or to stdout for ``-``."""
-    text = json.dumps(doc, indent=2) + "\n"
+    text = json.dumps(doc, indent=2, ensure_ascii=False) + "\n"
     if str(target) == STDOUT:
         sys.stdout.write(text)
         sys.stdout.flush()

@@ -148,6 +148,10 @@ def main(args: argparse.Namespace) -> int:
         if not targets:
             print(f"rdv netem: no alive agent to change (alive: {sorted(alive)})")
             return 1
+        # Each target's status before the change (its delay then: how much the change
+        # raises it is what its stale time must carry), within the same deadline.
+        while not targets <= set(before) and time.monotonic() < deadline:
+            inbox.drain(timeout_s=0.2)
         inbox.drain()    # the freshest clock before sending (sent_t ≤ the true send time)
         sent_t = clocks[0].t
         msg = Netem(src=TOOL_ID, seq=0, t=sent_t, nonce=nonce, target=args.agent,

@@ -705,7 +705,8 @@ def _start_monitor(config: UpConfig, children: Supervisor, con: _Console,
     rrd = config.rrd
     sink = ["--spawn"] if has_display() else []      # and the file too, if --rrd
     if rrd is None and not sink:
-        rrd = check_output_path(default_recording(config.swarm), "--rrd")
+        rrd = check_output_path(default_recording(config.swarm), "--rrd",
+                                make_parents=True)
     if rrd is not None:
         sink += ["--rrd", str(rrd)]
     mon = children.spawn("monitor", [*_RDV, "monitor", "--swarm", config.swarm, "--scenario",

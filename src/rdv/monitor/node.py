@@ -18,7 +18,8 @@ forged stamp pin one or the timeline. Per-agent beacon counters are logged at mo
 beacons, missed odometry, isolation, failsafe, restarts) go to each agent's text log as
 they happen.
 
-Sinks (any combination; default ``--rrd rdv-<swarm>.rrd`` when none is given):
+Sinks (any combination; default ``--rrd`` ``<recordings>/<swarm>.rrd`` when none is
+given, in :func:`rdv.comms.output.recordings_dir`):
 ``--rrd FILE`` writes a recording, ``--spawn`` starts a local viewer, ``--connect URL``
 (or ``--viewer URL``) streams to a viewer (``rerun+http://HOST:9876/proxy``; Zenoh
 endpoints such as ``tcp/HOST:PORT`` given to ``--connect`` still go to Zenoh), ``--serve``
@@ -36,7 +37,6 @@ and prints a one-line summary (``--stats-json`` also writes it).
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
 import resource
@@ -51,7 +51,8 @@ from rdv.comms import keys
 from rdv.comms.config import ConfigError, field_float
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Metrics, VehicleStatus
-from rdv.comms.proc import parent_pid_from_env
+from rdv.comms.output import check_output_path, default_recording, viewer_command, write_json
+from rdv.comms.proc import has_display, parent_pid_from_env
 from rdv.comms.receive import ClockFollower, future_bound_s, receive
 from rdv.comms.session import (
     Bus,
@@ -119,7 +120,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     s = p.add_argument_group("where the recording goes (any combination)")
     s.add_argument("--rrd", type=Path, default=None, metavar="FILE.rrd",
                    help="write a recording file (default when no other sink is given: "
-                        "rdv-<swarm>.rrd)")
+                        "$XDG_DATA_HOME/rdv/recordings/<swarm>.rrd)")
     s.add_argument("--spawn", action="store_true", help="spawn a local Rerun viewer")
     s.add_argument("--viewer", dest="viewer_url", default=None, metavar="URL",
                    help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy "
@@ -162,9 +163,18 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
         if len(urls) > 1 or viewer is not None:
             raise ConfigError("--connect", "give one viewer URL")
         viewer = urls[0]
+    if args.spawn and not has_display():
+        raise ConfigError("--spawn", "no display here (DISPLAY and WAYLAND_DISPLAY are "
+                          "unset): record with --rrd FILE.rrd, or serve a web viewer with "
+                          "--serve")
+    # Where the results go is checked before anything starts.
     rrd = args.rrd
-    if rrd is None and not (args.spawn or viewer or args.serve):
-        rrd = Path(f"rdv-{args.swarm}.rrd")
+    if rrd is not None:
+        check_output_path(rrd, "--rrd", suffix=".rrd")
+    elif not (args.spawn or viewer or args.serve):
+        rrd = check_output_path(default_recording(args.swarm), "--rrd", make_parents=True)
+    if args.stats_json is not None:
+        check_output_path(args.stats_json, "--stats-json")
     return MonitorConfig(swarm=args.swarm, rrd=rrd, spawn=args.spawn,
                          connect_url=viewer, serve=args.serve,
                          session=options_from_args(args, identity_of("monitor", args.swarm),
@@ -200,8 +210,8 @@ def run(config: MonitorConfig) -> int:
         print(f"rdv monitor: serving the recording at {url}  (open it with: rerun {here}, "
               "or from another host with its address)", flush=True)
     if config.rrd is not None:
-        print(f"rdv monitor: recording swarm {sw!r} to {config.rrd}  (open it with: rerun "
-              f"{config.rrd})", flush=True)
+        print(f"rdv monitor: recording swarm {sw!r} to {config.rrd}  (open it with: "
+              f"{viewer_command(config.rrd)})", flush=True)
     inbox = Inbox(config.parent_pid, logger=log)
     st = SwarmState(default_eps_m=config.eps_m, eps_by_id=dict(config.eps_by_id))
     trails = Trails(every_s=config.trail_every_s)
@@ -411,10 +421,10 @@ def run(config: MonitorConfig) -> int:
     lag = "-" if stats["lag_ms_p50"] is None else f"{stats['lag_ms_p50']:.1f} ms"
     print(f"rdv monitor: stopped ({stop}): {frames} frames, {n_msgs} messages "
           f"({bad.total} bad), {len(st.agents)} agents, CPU {100 * stats['cpu_fraction']:.0f} "
-          f"%, beacon lag median {lag}" + (f"; open it with: rerun {config.rrd}"
+          f"%, beacon lag median {lag}" + (f"; open it with: {viewer_command(config.rrd)}"
                                            if config.rrd else ""), flush=True)
     if config.stats_json is not None:
-        config.stats_json.write_text(json.dumps(stats, indent=2) + "\n")
+        write_json(stats, config.stats_json)
     return 0
 
 

@@ -1,9 +1,13 @@
 """Scenario files (TOML): the swarm, the world's rules, impairment, convergence.
 
 ``load_scenario(path)`` returns a validated, frozen :class:`Scenario`, or raises
-ConfigError naming the file and the field (``ten.toml: agents[3].eps: must be ≥ 0``).
-Unknown keys are errors too, so a typo never passes silently. Shipped scenarios live in
-``rdv/scenario/scenarios/`` and can be named without the path: ``rdv up ten``.
+ConfigError naming the file and the field (``ten.toml: agents[3].eps: must be ≥ 0``);
+with several errors, :class:`ConfigErrors`, every one of them, one line each (``rdv
+scenario check FILE`` prints them). Unknown keys are errors too, so a typo never passes
+silently. The format is also a JSON Schema, :func:`scenario_schema`, rendered from the
+tables the loader reads with (``rdv scenario schema``; docs/scenario.schema.json).
+Shipped scenarios live in ``rdv/scenario/scenarios/`` and can be named without the path:
+``rdv up ten``.
 
 Format (every key optional except the agents; units: m, s, Hz)::
 
@@ -121,9 +125,9 @@ from rdv.math.geodesy import GeodeticPoint
 from rdv.math.separation import keep_distance_m
 from rdv.scenario.agent import AgentParams
 
-__all__ = ["SCENARIO_DIR", "AgentSpec", "Convergence", "Scenario", "SeparationSettings",
-           "VehicleSpec", "WorldSettings", "find_scenario", "load_scenario", "parse_scenario",
-           "shipped_scenarios"]
+__all__ = ["SCENARIO_DIR", "AgentSpec", "ConfigErrors", "Convergence", "Scenario",
+           "SeparationSettings", "VehicleSpec", "WorldSettings", "find_scenario",
+           "load_scenario", "parse_scenario", "scenario_schema", "shipped_scenarios"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 # Kinds whose body is a MAVLink vehicle (rdv up starts a bridge for each), not the world's.
@@ -283,31 +287,70 @@ def load_scenario(path: str | Path) -> Scenario:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError("toml", f"not valid TOML ({err})", src) from None
+    except UnicodeDecodeError as err:
+        raise ConfigError("toml", f"not a TOML file: byte {err.start} is not UTF-8 text",
+                          src) from None
     except OSError as err:
         raise ConfigError("scenario", f"cannot read ({err.strerror})", src) from None
     return parse_scenario(data, src, default_name=p.stem)
 
 
-class _Ctx:
-    """Reads one TOML table, naming the file and dotted field in every error."""
+class _Errors:
+    """Every error found in one file, so that all are reported at once."""
 
-    def __init__(self, data: Any, where: str, source: str) -> None:
-        self.where = where
+    def __init__(self, source: str) -> None:
         self.source = source
-        if not isinstance(data, dict):
-            raise ConfigError(where or "scenario", "must be a table", source)
-        self.data = data
+        self.found: list[ConfigError] = []
+
+    def add(self, field_: str, message: str) -> None:
+        self.found.append(ConfigError(field_, message, self.source))
+
+    def add_error(self, err: ConfigError, prefix: str = "") -> None:
+        """Record ``err`` (raised by a check, without the file), its field under ``prefix``."""
+        field_ = f"{prefix}.{err.field}" if prefix else err.field
+        self.add(field_, str(err).split(": ", 1)[-1] if err.source is None else
+                 str(err).split(f"{err.field}: ", 1)[-1])
+
+    def raise_if_any(self) -> None:
+        if len(self.found) == 1:
+            raise self.found[0]
+        if self.found:
+            raise ConfigErrors(self.found)
+
+
+class _Ctx:
+    """Reads one TOML table, naming the file and dotted field in every error (collected in
+    ``errors``; a bad value reads as its default, so the rest is still checked)."""
+
+    def __init__(self, data: Any, where: str, errors: _Errors) -> None:
+        self.where = where
+        self.errors = errors
+        self.ok = isinstance(data, dict)
+        if not self.ok:
+            errors.add(where or "scenario", "must be a table")
+        self.data = data if self.ok else {}
+
+    @property
+    def source(self) -> str:
+        return self.errors.source
 
     def path(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
 
-    def error(self, key: str, message: str) -> ConfigError:
-        return ConfigError(self.path(key), message, self.source)
+    def error(self, key: str, message: str) -> None:
+        self.errors.add(self.path(key), message)
 
-    def only(self, allowed: tuple[str, ...]) -> None:
+    def only(self, allowed: Mapping[str, Any] | tuple[str, ...]) -> None:
+        names = tuple(allowed)
         for k in self.data:
-            if k not in allowed:
-                raise self.error(k, f"unknown key (allowed: {', '.join(allowed)})")
+            if k not in names:
+                self.error(k, f"unknown key (allowed: {', '.join(names)})")
+
+    def require(self, *keys: str) -> bool:
+        missing = [k for k in keys if k not in self.data]
+        for k in missing:
+            self.error(k, "required")
+        return not missing
 
     def has(self, key: str) -> bool:
         return key in self.data
@@ -318,70 +361,275 @@ class _Ctx:
         try:
             return check(self.data[key], self.path(key))
         except ConfigError as err:
-            raise ConfigError(err.field, str(err).split(": ", 1)[-1], self.source) from None
+            self.errors.add_error(err)
+            return default
+
+    def read(self, table: Mapping[str, _Field]) -> dict[str, Any]:
+        """The keys of ``table`` present here (and valid), by their attribute names."""
+        out: dict[str, Any] = {}
+        for key, f in table.items():
+            if f.check is not None and key in self.data:
+                value = self.get(key, f.check, _BAD)
+                if value is not _BAD:
+                    out[f.attr] = value
+        return out
 
     def sub(self, key: str) -> _Ctx | None:
         if key not in self.data:
             return None
-        return _Ctx(self.data[key], self.path(key), self.source)
+        return _Ctx(self.data[key], self.path(key), self.errors)
 
 
-def _num(lo: float | None = None, hi: float | None = None, lo_excl: bool = False
-         ) -> Callable[[Any, str], float]:
-    return lambda v, f: field_float(v, f, min_value=lo, max_value=hi, min_exclusive=lo_excl)
+_BAD = object()
 
 
-def _integer(lo: int | None = None, hi: int | None = None) -> Callable[[Any, str], int]:
-    return lambda v, f: field_int(v, f, min_value=lo, max_value=hi)
+class ConfigErrors(ConfigError):
+    """Several :class:`ConfigError` of one file: ``str()`` is one line per error,
+    ``errors`` the list; ``field`` is the first one's."""
+
+    def __init__(self, errors: list[ConfigError]) -> None:
+        self.errors = tuple(errors)
+        first = errors[0]
+        super().__init__(first.field, "", first.source)
+        self.args = ("\n".join(str(e) for e in errors),)
+
+    def __str__(self) -> str:
+        return self.args[0]
 
 
-def _string(v: Any, f: str) -> str:
+# --------------------------------------------------------------------------- the format
+# Each key of each table: the attribute it sets, its check (which also gives its JSON
+# Schema) and what it means. The loader reads the file with these tables, and
+# :func:`scenario_schema` renders them, so the schema cannot drift from what is accepted.
+
+
+@dataclass(frozen=True)
+class _Check:
+    """A value check ``fn(value, field) -> value`` and the JSON Schema of what it accepts."""
+
+    fn: Callable[[Any, str], Any]
+    schema: dict[str, Any]
+
+    def __call__(self, value: Any, field_: str) -> Any:
+        return self.fn(value, field_)
+
+
+@dataclass(frozen=True)
+class _Field:
+    attr: str
+    check: _Check | None          # None: read by the loader itself (a table, a vector)
+    doc: str
+    schema: dict[str, Any] | None = None   # for check None
+
+
+_NUMBER = {"type": "number"}
+
+
+def _num(lo: float | None = None, hi: float | None = None, lo_excl: bool = False) -> _Check:
+    schema: dict[str, Any] = dict(_NUMBER)
+    if lo is not None:
+        schema["exclusiveMinimum" if lo_excl else "minimum"] = lo
+    if hi is not None:
+        schema["maximum"] = hi
+    return _Check(lambda v, f: field_float(v, f, min_value=lo, max_value=hi,
+                                           min_exclusive=lo_excl), schema)
+
+
+def _integer(lo: int | None = None, hi: int | None = None) -> _Check:
+    schema: dict[str, Any] = {"type": "integer"}
+    if lo is not None:
+        schema["minimum"] = lo
+    if hi is not None:
+        schema["maximum"] = hi
+    return _Check(lambda v, f: field_int(v, f, min_value=lo, max_value=hi), schema)
+
+
+def _choice(values: tuple[str, ...], what: str = "one of") -> _Check:
+    def check(v: Any, f: str) -> str:
+        if v not in values:
+            raise ConfigError(f, f"must be {what} {', '.join(values)}, got {v!r}")
+        return v
+    return _Check(check, {"enum": list(values)})
+
+
+def _string_fn(v: Any, f: str) -> str:
     if not isinstance(v, str):
         raise ConfigError(f, f"must be a string, got {v!r}")
     return v
 
 
-def _kind(v: Any, f: str) -> str:
+_string = _Check(_string_fn, {"type": "string"})
+
+
+def _kind_fn(v: Any, f: str) -> str:
     if v not in KINDS:
         raise ConfigError(f, f"unknown kind {v!r}; known: {', '.join(sorted(KINDS))}")
     return v
 
 
-def _vector(dim: int) -> Callable[[Any, str], tuple[float, ...]]:
+_kind = _Check(_kind_fn, {"enum": sorted(KINDS)})
+
+
+def _vector(dim: int) -> _Check:
     def check(v: Any, f: str) -> tuple[float, ...]:
         if not isinstance(v, list) or len(v) != dim:
             raise ConfigError(f, f"must be a list of {dim} numbers (dim = {dim}), got {v!r}")
         return tuple(field_float(x, f, min_value=-MAX_ABS_POSITION_M,
                                  max_value=MAX_ABS_POSITION_M) for x in v)
-    return check
+    return _Check(check, {"type": "array", "minItems": 1, "maxItems": 3, "items": {
+        "type": "number", "minimum": -MAX_ABS_POSITION_M, "maximum": MAX_ABS_POSITION_M}})
 
 
-def _gains(v: Any, f: str) -> tuple[float, ...]:
+def _gains_fn(v: Any, f: str) -> tuple[float, ...]:
     vals = v if isinstance(v, list) else [v]
     if not vals:
         raise ConfigError(f, "must be a number or a non-empty list")
     return tuple(field_float(x, f, min_value=0.0, min_exclusive=True) for x in vals)
 
 
-_AGENT_KEYS = ("kind", "eps", "L", "gains", "rate", "control_rate", "stale", "control",
-               "radius")
-_VEHICLE_KEYS = ("aircraft", "airspeed", "backend")
+_POSITIVE = {"type": "number", "exclusiveMinimum": 0}
+_gains = _Check(_gains_fn, {"oneOf": [_POSITIVE, {"type": "array", "minItems": 1,
+                                                  "items": _POSITIVE}]})
+
+
+def _box_fn(v: Any, f: str) -> tuple[float, float]:
+    if isinstance(v, list):
+        if len(v) != 2:
+            raise ConfigError(f, f"must be a size or [lo, hi], got {v!r}")
+        lo, hi = (field_float(x, f) for x in v)
+    else:
+        lo, hi = 0.0, field_float(v, f, min_value=0.0, min_exclusive=True)
+    if not hi > lo:
+        raise ConfigError(f, f"needs hi > lo, got {v!r}")
+    return lo, hi
+
+
+_box = _Check(_box_fn, {"oneOf": [_POSITIVE, {"type": "array", "minItems": 2, "maxItems": 2,
+                                              "items": _NUMBER}]})
+_origin = _Check(geodetic_origin, {"type": "array", "minItems": 2, "maxItems": 3,
+                                   "items": _NUMBER})
+_TABLE = {"type": "object"}
+_RATE = _num(0.0, 10_000.0, lo_excl=True)
+_PROB = _num(0.0, 1.0)
+_SEED = _integer(0, 2**63 - 1)
+_ID = _integer(0, 2**31 - 1)
+_RADIUS = _num(0.0, 1e4)
+
+_TOP = {
+    "name": _Field("name", _string, "the scenario's name (default: the file's stem)"),
+    "description": _Field("description", _string, "one line on what it shows"),
+    "dim": _Field("dim", _integer(1, 3), "M, the dimension of the space (default 2)"),
+    "geodetic_origin": _Field("geodetic_origin", _origin,
+                              "[lat°, lon°(, alt m)]: the swarm's one local ENU frame "
+                              "(required with fixed_wing agents)"),
+    "world": _Field("world", None, "the world process's rules", _TABLE),
+    "convergence": _Field("convergence", None, "when the swarm has met", _TABLE),
+    "agent_defaults": _Field("agent_defaults", None, "every agent's keys unless it says "
+                             "otherwise", _TABLE),
+    "impairment": _Field("impairment", None, "every agent's receive path", _TABLE),
+    "separation": _Field("separation", None, "the agents keep their bodies apart "
+                         "(rdv.math.separation)", _TABLE),
+    "agents": _Field("agents", None, "explicit agents ([[agents]])", {"type": "array"}),
+    "random_agents": _Field("random_agents", None, "generated agents, after the explicit "
+                            "ones", _TABLE),
+}
+_WORLD = {
+    "dt": _Field("dt_s", _num(0.0, 10.0, lo_excl=True), "integration step, sim s"),
+    "speed": _Field("speed", _num(0.0, 1e6), "sim s per wall s for rdv up (0: lockstep, "
+                    "as fast as the agents answer)"),
+    "odom_rate": _Field("odom_rate_hz", _RATE, "odometry per sim second, Hz (more when "
+                        "agents ask)"),
+    "metrics_rate": _Field("metrics_rate_hz", _RATE, "metrics per sim second, Hz"),
+    "clock_rate": _Field("clock_rate_hz", _RATE, "sim clock messages per sim second, Hz"),
+    "command_timeout": _Field("command_timeout_s", _num(0.0, lo_excl=True),
+                              "failsafe: a body's command is zero when its latest is older, "
+                              "sim s"),
+    "lockstep_deadline": _Field("lockstep_deadline_wall_s", _num(0.0, lo_excl=True),
+                                "lockstep: wall s to wait for one agent's command"),
+    "start_timeout": _Field("start_timeout_wall_s", _num(0.0),
+                            "wall s to wait for the agents to join"),
+    "bodies": _Field("body_params", None, "per-kind body parameters, [world.bodies.<kind>]",
+                     {"type": "object", "propertyNames": {"enum": sorted(KINDS)},
+                      "additionalProperties": _TABLE}),
+    "radius": _Field("radius", None, "body radius per kind, m (none: the paper's point "
+                     "model), [world.radius]",
+                     {"type": "object", "propertyNames": {"enum": sorted(KINDS)},
+                      "additionalProperties": _RADIUS.schema}),
+}
+_CONVERGENCE = {
+    "delta": _Field("delta_m", _num(0.0, lo_excl=True), "δ: converged when the swarm's "
+                    "diameter is ≤ δ, m ..."),
+    "hold": _Field("hold_s", _num(0.0), "... for this long, sim s"),
+    "timeout": _Field("timeout_s", _num(0.0, lo_excl=True), "give up after this, sim s "
+                      "(rdv up --timeout overrides)"),
+    "eps": _Field("eps_m", _num(0.0), "ε for d_xm, m (default: the agents' ε if shared, "
+                  "else the smallest)"),
+    "gather_radius": _Field("gather_radius_m", _num(0.0, lo_excl=True), "R_g, for bodies "
+                            "with a size: gathered when every body is within R_g of one "
+                            "centre, m (default: rdv.math.metrics.gathering_radius_m)"),
+}
+_SEPARATION = {
+    "gap": _Field("gap_m", _RADIUS, "s, the gap between bodies, m: each agent keeps "
+                  "D = 2·(largest radius) + s to every agent it hears"),
+    "rate": _Field("rate_per_s", _num(0.0, 1e3, lo_excl=True), "γ, the barrier rate, 1/s "
+                   "(γ / control_rate < 1)"),
+}
+_GILBERT_ELLIOTT = {
+    "p_gb": _Field("p_gb", _PROB, "P(good → bad) per beacon (required)"),
+    "p_bg": _Field("p_bg", _PROB, "P(bad → good) per beacon (required)"),
+    "loss_good": _Field("loss_good", _PROB, "loss probability in the good state"),
+    "loss_bad": _Field("loss_bad", _PROB, "loss probability in the bad state"),
+}
+_IMPAIRMENT = {
+    "loss": _Field("loss", _PROB, "probability that a beacon is lost"),
+    "delay": _Field("delay_s", _num(0.0, 1e6), "added delay, sim s"),
+    "jitter": _Field("jitter_s", _num(0.0, 1e6), "uniform jitter on the delay, sim s"),
+    "range": _Field("range_m", _num(0.0, lo_excl=True), "beacons reach this far, m "
+                    "(omit for unlimited)"),
+    "seed": _Field("seed", _SEED, "the loss draws' seed"),
+    "gilbert_elliott": _Field("ge", None, "bursty loss (a two-state Markov chain)", _TABLE),
+}
+_AGENT = {
+    "kind": _Field("kind", _kind, "the agent's kind (rdv/kinds/)"),
+    "eps": _Field("eps_m", _num(0.0), "ε, the priority zone's radius, m (eq. 3)"),
+    "L": _Field("L", _integer(1, 10_000), "L, the number of priority neighbours"),
+    "gains": _Field("gains", _gains, "a_ij of eq. 4, 1/s: one, or one per rank 1..L"),
+    "rate": _Field("rate_hz", _num(0.0, 1000.0, lo_excl=True), "beacon rate, Hz"),
+    "control_rate": _Field("control_rate_hz", _num(0.0, 1000.0, lo_excl=True),
+                           "guidance and command rate, Hz (≥ rate; default: rate)"),
+    "stale": _Field("stale_s", _num(0.0, lo_excl=True), "a neighbour is dropped when its "
+                    "beacon is older than this, sim s"),
+    "control": _Field("control", None, "the kind's controller parameters", _TABLE),
+    "radius": _Field("radius", _RADIUS, "the body's radius, m (overrides [world.radius])"),
+}
+_VEHICLE = {
+    "aircraft": _Field("aircraft", _string, "fixed_wing: the JSBSim model (default c172x)"),
+    "airspeed": _Field("airspeed_mps", _num(10.0, 150.0), "fixed_wing: start true airspeed, "
+                       "m/s (default: the control's cruise_mps)"),
+    "backend": _Field("backend", _choice(VEHICLE_BACKENDS), "fixed_wing: the flight model"),
+}
+_ENTRY = {                        # an [[agents]] entry's own keys (and _AGENT's, _VEHICLE's)
+    "id": _Field("id", _ID, "the agent's id (required; fixed_wing: its MAVLink system id, "
+                 "1..254)"),
+    "position": _Field("position", None, "start position, m: M numbers (fixed_wing: z is "
+                       "the altitude above the origin; required)", _vector(3).schema),
+    "heading": _Field("heading", _num(-2 * math.pi, 2 * math.pi), "start heading, rad "
+                      "(ENU: counter-clockwise from east)"),
+    "velocity": _Field("velocity", None, "start velocity, m/s: M numbers",
+                       _vector(3).schema),
+    "join_at": _Field("join_at_s", _num(0.0), "sim s; rdv up starts it then (a late join)"),
+}
+_AGENT_ENTRY = {**_ENTRY, **_AGENT, **_VEHICLE}
+_RANDOM_AGENTS = {
+    "count": _Field("count", _integer(1, 100_000), "how many (required)"),
+    "box": _Field("box", _box, "uniform in [0, box]^M, or [lo, hi]^M, m (default 30)"),
+    "seed": _Field("seed", _SEED, "their positions' seed"),
+    "first_id": _Field("first_id", _ID, "the first one's id, then consecutive"),
+}
 
 
 def _vehicle_fields(ctx: _Ctx) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    if ctx.has("aircraft"):
-        out["aircraft"] = ctx.get("aircraft", _string)
-    if ctx.has("airspeed"):
-        out["airspeed_mps"] = ctx.get("airspeed", _num(10.0, 150.0))
-    if ctx.has("backend"):
-        def backend(v: Any, f: str) -> str:
-            if v not in VEHICLE_BACKENDS:
-                raise ConfigError(f, f"must be one of {', '.join(VEHICLE_BACKENDS)}, "
-                                  f"got {v!r}")
-            return v
-        out["backend"] = ctx.get("backend", backend)
-    return out
+    return ctx.read(_VEHICLE)
 
 
 def _loiter_radius(params: AgentParams) -> float:
@@ -389,229 +637,260 @@ def _loiter_radius(params: AgentParams) -> float:
 
 
 def _agent_fields(ctx: _Ctx) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    if ctx.has("kind"):
-        out["kind"] = ctx.get("kind", _kind)
-    if ctx.has("eps"):
-        out["eps_m"] = ctx.get("eps", _num(0.0))
-    if ctx.has("L"):
-        out["L"] = ctx.get("L", _integer(1, 10_000))
-    if ctx.has("gains"):
-        out["gains"] = ctx.get("gains", _gains)
-    if ctx.has("rate"):
-        out["rate_hz"] = ctx.get("rate", _num(0.0, 1000.0, lo_excl=True))
-    if ctx.has("control_rate"):
-        out["control_rate_hz"] = ctx.get("control_rate", _num(0.0, 1000.0, lo_excl=True))
-    if ctx.has("stale"):
-        out["stale_s"] = ctx.get("stale", _num(0.0, lo_excl=True))
+    out = ctx.read(_AGENT)
     control = ctx.sub("control")
-    if control is not None:
+    if control is not None and control.ok:
         out["control"] = tuple(sorted(control.data.items()))
     return out
-
-
-def _radius_field(ctx: _Ctx) -> dict[str, float]:
-    return {"radius": ctx.get("radius", _num(0.0, 1e4))} if ctx.has("radius") else {}
 
 
 def _impairment(ctx: _Ctx | None) -> ImpairmentConfig:
     if ctx is None:
         return ImpairmentConfig()
-    ctx.only(("loss", "delay", "jitter", "range", "seed", "gilbert_elliott"))
+    ctx.only(_IMPAIRMENT)
     ge = None
     gctx = ctx.sub("gilbert_elliott")
     if gctx is not None:
-        gctx.only(("p_gb", "p_bg", "loss_good", "loss_bad"))
-        for k in ("p_gb", "p_bg"):
-            if not gctx.has(k):
-                raise gctx.error(k, "required")
-        prob = _num(0.0, 1.0)
-        try:
-            ge = GilbertElliott(p_gb=gctx.get("p_gb", prob), p_bg=gctx.get("p_bg", prob),
-                                loss_good=gctx.get("loss_good", prob, 0.0),
-                                loss_bad=gctx.get("loss_bad", prob, 1.0))
-        except ConfigError as err:
-            raise gctx.error(err.field, str(err).split(": ", 1)[-1]) from None
-    return ImpairmentConfig(loss=ctx.get("loss", _num(0.0, 1.0), 0.0), ge=ge,
-                            delay_s=ctx.get("delay", _num(0.0, 1e6), 0.0),
-                            jitter_s=ctx.get("jitter", _num(0.0, 1e6), 0.0),
-                            range_m=ctx.get("range", _num(0.0, lo_excl=True), math.inf),
-                            seed=ctx.get("seed", _integer(0, 2**63 - 1), 0))
+        gctx.only(_GILBERT_ELLIOTT)
+        ge_fields = gctx.read(_GILBERT_ELLIOTT)
+        if gctx.require("p_gb", "p_bg") and {"p_gb", "p_bg"} <= set(ge_fields):
+            try:
+                ge = GilbertElliott(**ge_fields)
+            except ConfigError as err:
+                gctx.errors.add_error(err, gctx.where)
+    try:
+        return ImpairmentConfig(**ctx.read(_IMPAIRMENT), ge=ge)
+    except ConfigError as err:
+        ctx.errors.add_error(err, ctx.where)
+        return ImpairmentConfig()
+
+
+def _world(wctx: _Ctx | None) -> WorldSettings:
+    if wctx is None:
+        return WorldSettings()
+    wctx.only(_WORLD)
+    body_params: list[tuple[str, tuple[tuple[str, Any], ...]]] = []
+    bctx = wctx.sub("bodies")
+    if bctx is not None:
+        for kind, table in bctx.data.items():
+            if bctx.get(kind, lambda _v, f, k=kind: _kind_fn(k, f), _BAD) is _BAD:
+                continue
+            kctx = _Ctx(table, bctx.path(kind), bctx.errors)
+            if not kctx.ok:
+                continue
+            try:
+                if KINDS[kind].body is None:
+                    raise ConfigError(kind, "flies a MAVLink vehicle: the world has no "
+                                      "body of this kind")
+                KINDS[kind].body.params(dict(kctx.data))
+            except ConfigError as err:
+                kctx.errors.add_error(err, kctx.where)
+                continue
+            body_params.append((kind, tuple(sorted(kctx.data.items()))))
+    return WorldSettings(**wctx.read(_WORLD), body_params=tuple(body_params))
 
 
 def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "scenario"
                    ) -> Scenario:
-    """Validate a parsed TOML document (see the module docstring for the format)."""
-    top = _Ctx(dict(data), "", source)
-    top.only(("name", "description", "dim", "world", "convergence", "agent_defaults",
-              "impairment", "agents", "random_agents", "geodetic_origin", "separation"))
-    origin = top.get("geodetic_origin", geodetic_origin, None)
-    name = top.get("name", _string, default_name)
-    dim = top.get("dim", _integer(1, 3), 2)
-
-    world = WorldSettings()
+    """Validate a parsed TOML document (see the module docstring for the format). Every
+    error is reported: :class:`ConfigErrors`, one line each, when there are several."""
+    errors = _Errors(source)
+    top = _Ctx(dict(data), "", errors)
+    top.only(_TOP)
+    head = top.read(_TOP)
+    origin = head.get("geodetic_origin")
+    name = head.get("name", default_name)
+    dim = head.get("dim", 2)
     wctx = top.sub("world")
-    if wctx is not None:
-        wctx.only(("dt", "speed", "odom_rate", "metrics_rate", "clock_rate", "command_timeout",
-                   "lockstep_deadline", "start_timeout", "bodies", "radius"))
-        rate = _num(0.0, 10_000.0, lo_excl=True)
-        body_params: list[tuple[str, tuple[tuple[str, Any], ...]]] = []
-        bctx = wctx.sub("bodies")
-        if bctx is not None:
-            for kind, table in bctx.data.items():
-                _kind(kind, bctx.path(kind))
-                kctx = _Ctx(table, bctx.path(kind), source)
-                try:
-                    if KINDS[kind].body is None:
-                        raise ConfigError(kind, "flies a MAVLink vehicle: the world has no "
-                                          "body of this kind")
-                    KINDS[kind].body.params(dict(kctx.data))
-                except ConfigError as err:
-                    raise kctx.error(err.field, str(err).split(": ", 1)[-1]) from None
-                body_params.append((kind, tuple(sorted(kctx.data.items()))))
-        world = WorldSettings(
-            dt_s=wctx.get("dt", _num(0.0, 10.0, lo_excl=True), 0.01),
-            speed=wctx.get("speed", _num(0.0, 1e6), 0.0),
-            odom_rate_hz=wctx.get("odom_rate", rate, 10.0),
-            metrics_rate_hz=wctx.get("metrics_rate", rate, 4.0),
-            clock_rate_hz=wctx.get("clock_rate", rate, 10.0),
-            command_timeout_s=wctx.get("command_timeout", _num(0.0, lo_excl=True), 0.5),
-            lockstep_deadline_wall_s=wctx.get("lockstep_deadline", _num(0.0, lo_excl=True), 2.0),
-            start_timeout_wall_s=wctx.get("start_timeout", _num(0.0), 60.0),
-            body_params=tuple(body_params))
-
+    world = _world(wctx)
     kind_radius: dict[str, float] = {}
     rctx_w = wctx.sub("radius") if wctx is not None else None
     if rctx_w is not None:
         for kind in rctx_w.data:
-            _kind(kind, rctx_w.path(kind))
-            kind_radius[kind] = rctx_w.get(kind, _num(0.0, 1e4))
+            if rctx_w.get(kind, lambda _v, f, k=kind: _kind_fn(k, f), _BAD) is _BAD:
+                continue
+            if (r := rctx_w.get(kind, _RADIUS, _BAD)) is not _BAD:
+                kind_radius[kind] = r
 
     conv = Convergence()
     cctx = top.sub("convergence")
     if cctx is not None:
-        cctx.only(("delta", "hold", "timeout", "eps", "gather_radius"))
-        conv = Convergence(delta_m=cctx.get("delta", _num(0.0, lo_excl=True), 0.1),
-                           hold_s=cctx.get("hold", _num(0.0), 1.0),
-                           timeout_s=cctx.get("timeout", _num(0.0, lo_excl=True), 300.0),
-                           eps_m=cctx.get("eps", _num(0.0), None),
-                           gather_radius_m=cctx.get("gather_radius", _num(0.0, lo_excl=True),
-                                                    None))
+        cctx.only(_CONVERGENCE)
+        conv = Convergence(**cctx.read(_CONVERGENCE))
 
     separation = None
     sctx = top.sub("separation")
-    if sctx is not None:
-        sctx.only(("gap", "rate"))
-        separation = SeparationSettings(gap_m=sctx.get("gap", _num(0.0, 1e4), 0.0),
-                                        rate_per_s=sctx.get("rate", _num(0.0, 1e3, lo_excl=True),
-                                                            2.0))
+    if sctx is not None and sctx.ok:
+        sctx.only(_SEPARATION)
+        separation = SeparationSettings(**{"gap_m": 0.0, **sctx.read(_SEPARATION)})
 
     impairment = _impairment(top.sub("impairment"))
     defaults: dict[str, Any] = {}
     vehicle_defaults: dict[str, Any] = {}
     dctx = top.sub("agent_defaults")
+    before = len(errors.found)
     if dctx is not None:
-        dctx.only((*_AGENT_KEYS, *_VEHICLE_KEYS))
-        defaults = {**_agent_fields(dctx), **_radius_field(dctx)}
+        dctx.only({**_AGENT, **_VEHICLE})
+        defaults = _agent_fields(dctx)
         vehicle_defaults = _vehicle_fields(dctx)
+    # An agent with a bad key is not built (its other checks would only echo the error).
+    defaults_ok = len(errors.found) == before
 
     raw: list[tuple[str, dict[str, Any], InitialPose, float]] = []
     vehicle_fields: dict[str, dict[str, Any]] = {}
     agents_data = data.get("agents", [])
     if not isinstance(agents_data, list):
-        raise ConfigError("agents", "must be an array of tables ([[agents]])", source)
+        errors.add("agents", "must be an array of tables ([[agents]])")
+        agents_data = []
     seen: dict[int, str] = {}
     for n, entry in enumerate(agents_data):
-        actx = _Ctx(entry, f"agents[{n}]", source)
-        actx.only(("id", "position", "heading", "velocity", "join_at", *_AGENT_KEYS,
-                   *_VEHICLE_KEYS))
+        before = len(errors.found)
+        actx = _Ctx(entry, f"agents[{n}]", errors)
+        if not actx.ok:
+            continue
+        actx.only(_AGENT_ENTRY)
         vehicle_fields[actx.where] = {**vehicle_defaults, **_vehicle_fields(actx)}
-        for k in ("id", "position"):
-            if not actx.has(k):
-                raise actx.error(k, "required")
-        agent_id = actx.get("id", _integer(0, 2**31 - 1))
-        if agent_id in seen:
-            raise actx.error("id", f"{agent_id} is already used by {seen[agent_id]}")
+        complete = actx.require("id", "position")
+        vals = actx.read(_ENTRY)
+        agent_id = vals.get("id")
+        if agent_id is not None and agent_id in seen:
+            actx.error("id", f"{agent_id} is already used by {seen[agent_id]}")
+            agent_id = None
+        position = actx.get("position", _vector(dim))
+        velocity = actx.get("velocity", _vector(dim))
+        fields_ = {**defaults, **_agent_fields(actx), "agent_id": agent_id}
+        if agent_id is None or position is None or not complete:
+            continue
         seen[agent_id] = actx.where
-        pose = InitialPose(position=actx.get("position", _vector(dim)),
-                           heading=actx.get("heading", _num(-2 * math.pi, 2 * math.pi)),
-                           velocity=actx.get("velocity", _vector(dim)))
-        fields_ = {**defaults, **_agent_fields(actx), **_radius_field(actx),
-                   "agent_id": agent_id}
-        raw.append((actx.where, fields_, pose, actx.get("join_at", _num(0.0), 0.0)))
+        pose = InitialPose(position=position, heading=vals.get("heading"), velocity=velocity)
+        if defaults_ok and len(errors.found) == before:
+            raw.append((actx.where, fields_, pose, vals.get("join_at_s", 0.0)))
 
     rctx = top.sub("random_agents")
-    if rctx is not None:
-        rctx.only(("count", "box", "seed", "first_id"))
-        if not rctx.has("count"):
-            raise rctx.error("count", "required")
-        count = rctx.get("count", _integer(1, 100_000))
-        box = rctx.get("box", _box, (0.0, 30.0))
-        seed = rctx.get("seed", _integer(0, 2**63 - 1), 0)
-        first = rctx.get("first_id", _integer(0, 2**31 - 1), 0)
-        rng = np.random.default_rng(seed)
-        r_gen = _radius_of(defaults, kind_radius)
-        if separation is None and r_gen == 0.0 and not any(
-                _radius_of(f, kind_radius) for _, f, _, _ in raw):
-            pos = rng.uniform(box[0], box[1], size=(count, dim))
-        else:
-            apart = keep_distance_m([r_gen, *(_radius_of(f, kind_radius) for _, f, _, _ in raw)],
-                                    separation.gap_m if separation is not None else 0.0)
-            placed = [np.asarray(p.position) for _, _, p, _ in raw]
-            pos = _spread(rng, count, dim, box, apart, placed, rctx)
-        for k in range(count):
-            agent_id = first + k
-            if agent_id in seen:
-                raise rctx.error("first_id", f"generated id {agent_id} is already used by "
-                                 f"{seen[agent_id]}")
-            seen[agent_id] = f"random_agents[{k}]"
-            raw.append((f"random_agents[{k}]", {**defaults, "agent_id": agent_id},
-                        InitialPose(position=tuple(pos[k].tolist())), 0.0))
-    if not raw:
-        raise ConfigError("agents", "the scenario has no agents ([[agents]] or "
-                          "[random_agents])", source)
+    if rctx is not None and rctx.ok:
+        rctx.only(_RANDOM_AGENTS)
+        vals = rctx.read(_RANDOM_AGENTS)
+        if rctx.require("count") and "count" in vals:
+            box = vals.get("box", (0.0, 30.0))
+            first = vals.get("first_id", 0)
+            count = vals["count"]
+            rng = np.random.default_rng(vals.get("seed", 0))
+            r_gen = _radius_of(defaults, kind_radius)
+            if separation is None and r_gen == 0.0 and not any(
+                    _radius_of(f, kind_radius) for _, f, _, _ in raw):
+                pos = rng.uniform(box[0], box[1], size=(count, dim))
+            else:
+                apart = keep_distance_m(
+                    [r_gen, *(_radius_of(f, kind_radius) for _, f, _, _ in raw)],
+                    separation.gap_m if separation is not None else 0.0)
+                placed = [np.asarray(p.position) for _, _, p, _ in raw]
+                pos = _spread(rng, count, dim, box, apart, placed, rctx)
+            for k in range(count if pos is not None else 0):
+                agent_id = first + k
+                if agent_id in seen:
+                    rctx.error("first_id", f"generated id {agent_id} is already used by "
+                               f"{seen[agent_id]}")
+                    break
+                seen[agent_id] = f"random_agents[{k}]"
+                if defaults_ok:
+                        raw.append((f"random_agents[{k}]", {**defaults, "agent_id": agent_id},
+                                InitialPose(position=tuple(pos[k].tolist())), 0.0))
+    if not raw and not errors.found:
+        errors.add("agents", "the scenario has no agents ([[agents]] or [random_agents])")
 
     radius = {where: _radius_of(f, kind_radius) for where, f, _, _ in raw}
     keep = None
-    if separation is not None:
+    if separation is not None and radius:
         keep = keep_distance_m(list(radius.values()), separation.gap_m)
         if keep <= 0.0:
-            raise ConfigError("separation.gap", "with no body radius the gap must be > 0",
-                              source)
+            errors.add("separation.gap", "with no body radius the gap must be > 0")
+            keep = None
     agents = []
+    reported: set[str] = set()        # said once for all random agents, not per agent
     for where, fields_, pose, join_at in raw:
         fields_ = {k: v for k, v in fields_.items() if k != "radius"}
-        if keep is not None:
+        if keep is not None and separation is not None:
             fields_.update(keep_m=keep, keep_rate_per_s=separation.rate_per_s)
         try:
             params = AgentParams(**fields_, impairment=impairment)
             params = dataclasses.replace(params, max_future_s=future_bound_s(
                 params.control_period_s, 1.0 / world.clock_rate_hz))
         except ConfigError as err:
-            raise ConfigError(f"{where}.{err.field}", str(err).split(": ", 1)[-1],
-                              source) from None
+            key = err.field if where.startswith("random_agents") else f"{where}.{err.field}"
+            if key not in reported:
+                errors.add_error(err, where)
+                reported.add(key)
+            continue
         vehicle = None
         if params.kind in VEHICLE_KINDS:
-            vehicle = _vehicle_spec(where, params, pose, dim, origin,
-                                    vehicle_fields.get(where, vehicle_defaults), source)
+            try:
+                vehicle = _vehicle_spec(where, params, pose, dim, origin,
+                                        vehicle_fields.get(where, vehicle_defaults), source)
+            except ConfigError as err:
+                if err.field not in reported:
+                    errors.add_error(err)
+                    reported.add(err.field)
+                continue
         agents.append(AgentSpec(params=params, pose=pose, join_at_s=join_at, vehicle=vehicle,
                                 radius_m=radius[where]))
-    if keep is not None or any(radius.values()):
-        _check_sized(agents, dim, source)
-    if not any(a.join_at_s == 0.0 for a in agents):
-        raise ConfigError("agents", "at least one agent must start at join_at = 0", source)
+    if agents and (keep is not None or any(radius.values())):
+        try:
+            _check_sized(agents, dim, source)
+        except ConfigError as err:
+            errors.add_error(err)
+    if agents and not any(a.join_at_s == 0.0 for a in agents):
+        errors.add("agents", "at least one agent must start at join_at = 0")
     radii = {a.agent_id: _loiter_radius(a.params) for a in agents
              if a.params.kind in VEHICLE_KINDS}
     if len({round(r, 6) for r in radii.values()}) > 1:
-        raise ConfigError("agent_defaults.control.loiter_radius_m", "every fixed_wing agent "
-                          "must share one loiter radius (their neighbours' orbit centres are "
-                          f"computed with it); got {radii}", source)
+        errors.add("agent_defaults.control.loiter_radius_m", "every fixed_wing agent must "
+                   "share one loiter radius (their neighbours' orbit centres are computed "
+                   f"with it); got {radii}")
+    errors.raise_if_any()
     return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
                     convergence=conv, impairment=impairment,
-                    description=top.get("description", _string, ""), geodetic_origin=origin,
+                    description=head.get("description", ""), geodetic_origin=origin,
                     warnings=(*_stale_warnings(agents, source),
                               *_gather_warnings(agents, keep, conv, source)),
                     separation=separation)
+
+
+def scenario_schema() -> dict[str, Any]:
+    """The scenario format as a JSON Schema (draft 2020-12), rendered from the tables the
+    loader reads with: keys, types, bounds and what each means. What a schema cannot say
+    (a vector's length is ``dim``, ids are unique, a kind's ``control`` keys) the loader
+    still checks."""
+    def obj(table: Mapping[str, _Field], required: tuple[str, ...] = (),
+            sub: Mapping[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+        props = {}
+        for key, f in table.items():
+            schema = dict((sub or {}).get(key) or (f.check.schema if f.check is not None
+                                                    else f.schema or {}))
+            props[key] = {"description": f.doc, **schema}
+        out: dict[str, Any] = {"type": "object", "additionalProperties": False,
+                               "properties": props}
+        if required:
+            out["required"] = list(required)
+        return out
+
+    agent = obj(_AGENT_ENTRY, ("id", "position"))
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": "https://github.com/nn-rendezvous/rdv/docs/scenario.schema.json",
+        "title": "rdv scenario",
+        "description": "A swarm for rdv up and rdv sim --scenario (TOML; rdv scenario check "
+                       "FILE validates one). Units: m, s, Hz, rad.",
+        **obj(_TOP, sub={
+            "world": obj(_WORLD),
+            "convergence": obj(_CONVERGENCE),
+            "agent_defaults": obj({**_AGENT, **_VEHICLE}),
+            "impairment": obj(_IMPAIRMENT, sub={
+                "gilbert_elliott": obj(_GILBERT_ELLIOTT, ("p_gb", "p_bg"))}),
+            "agents": {"type": "array", "items": agent},
+            "random_agents": obj(_RANDOM_AGENTS, ("count",)),
+            "separation": obj(_SEPARATION),
+        }),
+    }
 
 
 def _stale_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
@@ -654,7 +933,7 @@ def _radius_of(fields_: Mapping[str, Any], kind_radius: Mapping[str, float]) -> 
 
 
 def _spread(rng: np.random.Generator, count: int, dim: int, box: tuple[float, float],
-            apart_m: float, placed: list[np.ndarray], ctx: _Ctx) -> np.ndarray:
+            apart_m: float, placed: list[np.ndarray], ctx: _Ctx) -> np.ndarray | None:
     """``count`` uniform positions in the box, each drawn again until it is at least
     ``apart_m`` from every position before it (deterministic for the seed)."""
     out: list[np.ndarray] = []
@@ -666,8 +945,9 @@ def _spread(rng: np.random.Generator, count: int, dim: int, box: tuple[float, fl
                 out.append(p)
                 break
         else:
-            raise ctx.error("box", f"cannot place agent {k} of {count} at least {apart_m:g} m "
-                            "from the others (the bodies' size and gap): enlarge the box")
+            ctx.error("box", f"cannot place agent {k} of {count} at least {apart_m:g} m "
+                      "from the others (the bodies' size and gap): enlarge the box")
+            return None
     return np.asarray(out).reshape(count, dim)
 
 
@@ -708,15 +988,3 @@ def _vehicle_spec(where: str, params: AgentParams, pose: InitialPose, dim: int,
         return VehicleSpec(**{"airspeed_mps": cruise, **fields_})
     except ConfigError as err:
         raise ConfigError(f"{where}.{err.field}", str(err).split(": ", 1)[-1], source) from None
-
-
-def _box(v: Any, f: str) -> tuple[float, float]:
-    if isinstance(v, list):
-        if len(v) != 2:
-            raise ConfigError(f, f"must be a size or [lo, hi], got {v!r}")
-        lo, hi = (field_float(x, f) for x in v)
-    else:
-        lo, hi = 0.0, field_float(v, f, min_value=0.0, min_exclusive=True)
-    if not hi > lo:
-        raise ConfigError(f, f"needs hi > lo, got {v!r}")
-    return lo, hi

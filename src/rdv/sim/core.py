@@ -115,7 +115,9 @@ class SimConfig:
     airspeed_mps     aircraft: initial airspeed v (level flight, trimmed).
     car              car geometry and limits (the same for body and controller model).
     aircraft, aircraft_gains   point-mass aircraft body and gradient-law gains/limits.
-    diverge_factor   stop, diverged, when the diameter exceeds this × its initial value.
+    diverge_factor   stop, diverged, when the diameter exceeds this × its initial value
+                     (or when, over a stall window, it grew and ended above its initial
+                     value: the swarm spreads out).
     dxm_every_s      with a fixed graph or a delay the guidance does not yield d_xm for
                      free, so d_xm is evaluated every this many seconds of sim time and
                      held in between (0: every step).
@@ -889,9 +891,12 @@ def run(config: SimConfig, initial_m: np.ndarray | None = None,
         if not math.isfinite(diam[-1]) or diam[-1] > config.diverge_factor * max(
                 diam[0], config.delta_m):
             diverged = True
-        if stall_steps and step >= stall_steps and not converged:
+        if stall_steps and step >= stall_steps and not converged and not diverged:
             before = diam[-1 - stall_steps]
-            stalled = before - diam[-1] <= 1e-9 * before
+            if diam[-1] > before and diam[-1] > diam[0]:
+                diverged = True         # not a stall: the swarm has spread out for a window
+            else:
+                stalled = before - diam[-1] <= 1e-9 * before
         settled = converged and step - converged_at >= settle_steps
         done = settled or diverged or stalled or step >= config.max_steps or n < 2
         if step == 0 or done or (config.record_every and step % config.record_every == 0):

@@ -68,8 +68,9 @@ def test_three_jsbsim_aircraft_rendezvous_and_orbit_faster_than_real_time(tmp_pa
     swarm = f"fw-{secrets.token_hex(4)}"
     seen: dict[int, object] = {}
     with log.open("w") as f:
+        # -v: the children's INFO lines (their joins, modes and stops) are checked below.
         p = subprocess.Popen([*RDV, "up", str(scn), "--swarm", swarm, "--no-multicast",
-                              "--no-monitor", "--json", str(out)], cwd=REPO, stdout=f,
+                              "--no-monitor", "-v", "--json", str(out)], cwd=REPO, stdout=f,
                              stderr=subprocess.STDOUT, start_new_session=True)
         try:
             while True:                       # bounded waits, recording every descendant

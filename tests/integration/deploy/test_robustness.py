@@ -50,7 +50,8 @@ class Up:
         self.log = tmp / "up.log"
         with self.log.open("w") as f:
             self.proc = subprocess.Popen(
-                [*RDV, "up", str(scenario), "--swarm", self.swarm, "--no-multicast",
+                # -v: the tests read the children's INFO lines (their stops, refusals).
+                [*RDV, "up", str(scenario), "--swarm", self.swarm, "--no-multicast", "-v",
                  *transport, "--json", str(self.json), *args], cwd=REPO,
                 stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
 

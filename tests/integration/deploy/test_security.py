@@ -76,7 +76,7 @@ def test_rogues_cannot_join_or_steer_a_secure_swarm(tmp_path):
     recorder = None
     with log.open("w") as f:
         up = subprocess.Popen([*RDV, "up", str(scn), "--swarm", swarm, "--no-multicast",
-                               "--no-monitor", "--json", str(out)], cwd=REPO, stdout=f,
+                               "--no-monitor", "-v", "--json", str(out)], cwd=REPO, stdout=f,
                               stderr=subprocess.STDOUT, start_new_session=True, env=env)
     try:
         hub = wait_hub(run_dir, up, 60)

@@ -28,11 +28,12 @@ pytestmark = pytest.mark.integration
 
 def up(tmp_path: Path, scenario: str | Path, *args: str, timeout_s: float = 150.0
        ) -> tuple[int, str, dict | None]:
-    """Run ``rdv up`` to completion (own session); return (status, output, summary)."""
+    """Run ``rdv up -v`` to completion (own session); return (status, output, summary).
+    With -v the children's INFO lines are in the output too."""
     out = tmp_path / "summary.json"
     log = tmp_path / "up.log"
     with log.open("w") as f:
-        p = subprocess.Popen([*RDV, "up", str(scenario), "--no-multicast", "--no-monitor",
+        p = subprocess.Popen([*RDV, "up", str(scenario), "--no-multicast", "--no-monitor", "-v",
                               "--json", str(out), *args], cwd=REPO, stdout=f,
                              stderr=subprocess.STDOUT, start_new_session=True)
         try:
@@ -115,7 +116,7 @@ def test_late_joiner_joins_at_its_time_and_the_swarm_converges_with_it(tmp_path)
 def test_sigint_tears_everything_down_within_5_s(tmp_path):
     log = tmp_path / "up.log"
     # With the monitor (the default), recording into tmp_path: it is torn down too.
-    p = subprocess.Popen([*RDV, "up", "ten", "--no-multicast", "--speed", "0.5",
+    p = subprocess.Popen([*RDV, "up", "ten", "--no-multicast", "-v", "--speed", "0.5",
                           "--timeout", "1000", "--rrd", str(tmp_path / "up.rrd")],
                          cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          start_new_session=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import shlex
 import signal
 import subprocess
 import sys
@@ -134,18 +135,22 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
 
 @pytest.mark.timeout(200)
 def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path):
-    """No display: `rdv up` records to rdv-<swarm>.rrd and prints the command that opens
-    it (--no-monitor is checked in tests/unit/test_monitor_config.py)."""
+    """No display: `rdv up` records to <recordings_dir>/<swarm>.rrd (never the current
+    directory) and prints the command that opens it, a command that works as typed
+    (--no-monitor is checked in tests/unit/monitor/test_config.py)."""
     from rdv.monitor.rerun_log import read_recording
 
     scn = tmp_path / "four.toml"
     scn.write_text(scenario_text(TEN[:4]))
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["XDG_DATA_HOME"] = str(tmp_path / "data")
     swarm = f"upmon-{secrets.token_hex(4)}"
     log = tmp_path / "up.log"
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
     with log.open("w") as f:
         p = subprocess.Popen([*RDV, "up", str(scn), "--swarm", swarm, "--no-multicast"],
-                             cwd=tmp_path, env=env, stdout=f, stderr=subprocess.STDOUT,
+                             cwd=cwd, env=env, stdout=f, stderr=subprocess.STDOUT,
                              start_new_session=True)
         try:
             p.wait(timeout=150)
@@ -155,9 +160,12 @@ def test_up_starts_the_monitor_headless_and_prints_how_to_open_the_file(tmp_path
                 p.wait(timeout=10)
     text = log.read_text()
     assert p.returncode == 0, text[-4000:]
-    rrd = tmp_path / f"rdv-{swarm}.rrd"
-    assert f"open it with: rerun {rrd.name}" in text, text[-2000:]
-    assert "[monitor]" in text and "CONVERGED" in text
+    rrd = tmp_path / "data" / "rdv" / "recordings" / f"{swarm}.rrd"
+    opener = text.split("open it with: ", 1)[1].splitlines()[0]
+    assert shlex.split(opener)[-1] == str(rrd), text[-2000:]
+    assert Path(shlex.split(opener)[0]).is_absolute()     # no activated venv needed
+    assert "CONVERGED" in text
+    assert list(cwd.iterdir()) == []
     verify(rrd)
     d = read_recording(rrd)
     assert {f"/agents/{i}/beacons" for i in range(4)} <= set(d)

@@ -17,20 +17,35 @@ def cfg(*argv: str):
     return config_from_args(build_parser("monitor").parse_args(["monitor", "--insecure", *argv]))
 
 
-def test_default_sink_is_a_file_named_after_the_swarm():
+def test_default_sink_is_a_file_named_after_the_swarm_in_the_recordings_dir(
+        tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
     c = cfg("--swarm", "s1")
-    assert c.rrd == Path("rdv-s1.rrd") and not c.spawn and c.connect_url is None
+    assert c.rrd == tmp_path / "rdv" / "recordings" / "s1.rrd"
+    assert not c.spawn and c.connect_url is None
     assert c.hz == 10.0 and c.session.connect == ()
 
 
-def test_connect_splits_viewer_urls_from_zenoh_endpoints():
+def test_connect_splits_viewer_urls_from_zenoh_endpoints(tmp_path, monkeypatch):
     c = cfg("--swarm", "s1", "--connect", "rerun+http://127.0.0.1:9876/proxy",
             "tcp/127.0.0.1:7447", "--no-multicast")
     assert c.connect_url == "rerun+http://127.0.0.1:9876/proxy"
     assert c.session.connect == ("tcp/127.0.0.1:7447",)
     assert c.rrd is None                      # a viewer was given: no default file
-    c = cfg("--swarm", "s1", "--spawn", "--rrd", "x.rrd")
-    assert c.spawn and c.rrd == Path("x.rrd")
+    monkeypatch.setenv("DISPLAY", ":0")
+    c = cfg("--swarm", "s1", "--spawn", "--rrd", str(tmp_path / "x.rrd"))
+    assert c.spawn and c.rrd == tmp_path / "x.rrd"
+
+
+def test_spawn_without_a_display_is_a_config_error(monkeypatch):
+    from rdv.comms import proc
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(proc.sys, "platform", "linux")
+    with pytest.raises(ConfigError) as e:
+        cfg("--swarm", "s1", "--spawn")
+    assert e.value.field == "--spawn" and "--serve" in str(e.value)
 
 
 def test_scenario_gives_eps_per_agent_and_the_failsafe_timeout():
