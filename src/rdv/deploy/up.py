@@ -56,7 +56,6 @@ import argparse
 import contextlib
 import json
 import math
-import os
 import queue
 import secrets
 import shutil
