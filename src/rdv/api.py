@@ -224,8 +224,8 @@ def reproduce_paper(names: Sequence[str] = (), out_dir: str | Path = "out/paper"
     if unknown:
         raise ConfigError("NAME", f"unknown experiment(s) {', '.join(unknown)}; choose "
                           f"from {', '.join(EXPERIMENTS)}")
-    out = check_output_dir(out_dir, "--out")
     rrd_path = None if rrd is None else check_output_path(rrd, "--rrd", suffix=".rrd")
+    out = check_output_dir(out_dir, "--out")      # made last: nothing is made on an error
     chosen = [EXPERIMENTS[n] for n in (names or EXPERIMENTS)]
     return write_report(chosen, out, quick, preamble=PREAMBLE, progress=progress,
                         rrd=rrd_path)

@@ -137,7 +137,12 @@ def credentials_in(directory: Path, identity: Identity) -> Credentials:
 def private_dir(path: Path) -> Path:
     """Create ``path`` (and parents) if needed, mode 0700; refuse a directory that another
     user owns or that others can read or write (someone could have planted it)."""
-    path.mkdir(parents=True, exist_ok=True, mode=0o700)
+    try:
+        path.mkdir(parents=True, exist_ok=True, mode=0o700)
+    except (FileExistsError, NotADirectoryError):
+        raise PkiError(path, "is not a directory (or a parent of it is a file)") from None
+    except OSError as err:
+        raise PkiError(path, f"cannot be made ({err.strerror or err})") from None
     st = path.lstat()
     if not stat.S_ISDIR(st.st_mode):
         raise PkiError(path, "is not a directory")

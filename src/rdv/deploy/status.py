@@ -1,4 +1,4 @@
-"""``rdv status --swarm NAME [--wait S] [--json]``: who is alive, and their tables.
+"""``rdv status --swarm NAME [--wait S] [--json [PATH|-]]``: who is alive, and their tables.
 
 It asks Zenoh for the swarm's liveliness tokens (the world's and each agent's), then
 listens to the agents' status messages until it has one from every alive agent (or
@@ -9,13 +9,13 @@ heard), the neighbours used, and the beacon counters. Exit 0 if the swarm was fo
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import AgentStatus, Clock, Metrics
+from rdv.comms.output import check_output_path, write_json
 from rdv.comms.receive import ClockFollower, Rejections, future_bound_s
 from rdv.comms.session import Bus, add_session_arguments, identity_of, options_from_args
 
@@ -30,7 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wait", type=float, default=5.0, metavar="S",
                    help="wall seconds to wait, once the swarm is heard, for every alive agent's "
                         f"status (default 5; the swarm itself is waited for up to {FIND_S:g} s)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH|-",
+                   help="the JSON document instead of the table: on stdout (--json, or "
+                        "--json -), or to PATH")
     add_session_arguments(p)
 
 
@@ -150,13 +152,15 @@ def main(args: argparse.Namespace) -> int:
         keys.check_swarm(args.swarm)
     except ValueError as err:
         raise ConfigError("--swarm", str(err)) from None
+    if args.json is not None:
+        check_output_path(args.json, "--json", stdout_ok=True)
     opts = options_from_args(args, identity_of("monitor", args.swarm), reader=True)
     with Bus(opts) as bus:
         info = collect(bus, args.swarm, args.wait)
     alive, statuses, clock = info["alive"], info["statuses"], info["clock"]
     metrics, own = info["metrics"], info["rejected"]
-    if args.json:
-        print(json.dumps({
+    if args.json is not None:
+        write_json({
             "swarm": args.swarm, "world": info["world"], "t": clock.t if clock else None,
             "alive": alive,
             "agents": {str(i): None if i not in statuses else {
@@ -174,7 +178,7 @@ def main(args: argparse.Namespace) -> int:
                 "by_reason": metrics.rejected.reasons(),
                 "by_source": metrics.rejected.sources()},
             "status_rejected": {"by_reason": own.by_reason, "by_source": own.by_source}},
-            indent=2))
+            args.json)
         return 0 if alive or info["world"] else 1
     if not alive and not info["world"]:
         print(f"rdv status: no swarm {args.swarm!r} found (no world, no agents)")

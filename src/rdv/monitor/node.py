@@ -42,7 +42,7 @@ import math
 import resource
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -171,11 +171,10 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
     rrd = args.rrd
     if rrd is not None:
         check_output_path(rrd, "--rrd", suffix=".rrd")
-    elif not (args.spawn or viewer or args.serve):
-        rrd = check_output_path(default_recording(args.swarm), "--rrd", make_parents=True)
     if args.stats_json is not None:
         check_output_path(args.stats_json, "--stats-json")
-    return MonitorConfig(swarm=args.swarm, rrd=rrd, spawn=args.spawn,
+    default = rrd is None and not (args.spawn or viewer or args.serve)
+    config = MonitorConfig(swarm=args.swarm, rrd=rrd, spawn=args.spawn,
                          connect_url=viewer, serve=args.serve,
                          session=options_from_args(args, identity_of("monitor", args.swarm),
                                                    reader=True),
@@ -185,6 +184,10 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
                          stats_json=args.stats_json, parent_pid=parent_pid_from_env(),
                          air=air, future_s=future, loiter_radius_m=radius,
                          body_radii=radii)
+    if default:               # the recordings directory is made once the rest is valid
+        rrd = check_output_path(default_recording(args.swarm), "--rrd", make_parents=True)
+        config = replace(config, rrd=rrd)
+    return config
 
 
 def main(args: argparse.Namespace) -> int:

@@ -18,7 +18,6 @@ measured in it.
 
 from __future__ import annotations
 
-import json
 import math
 import signal
 import sys
@@ -27,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rdv.comms.output import write_json
 from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
@@ -218,4 +218,4 @@ def _report(cfg: BridgeConfig, stats: BridgeStats, endpoint: MavEndpoint, vehicl
         "final": {"armed": vehicle.armed, "mode": getattr(vehicle, "mode", None),
                   "failsafe": vehicle.failsafe},
     }
-    cfg.stats_path.write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(doc, cfg.stats_path)

@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 from rdv.comms.config import ConfigError, field_float, field_int, parse_origin
+from rdv.comms.output import check_output_path
 from rdv.comms.session import add_session_arguments, identity_of, options_from_args
 from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import parse_url, signing_key_option
@@ -135,6 +136,8 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
     if args.duration is not None:
         duration = field_float(args.duration, "--duration", min_value=0.0, min_exclusive=True)
     params = _params(args.param)
+    if args.stats_json is not None:                 # checked before the flight, not after
+        check_output_path(args.stats_json, "--stats-json")
     session = (options_from_args(args, identity_of("monitor", args.swarm), reader=True)
                if args.clock == "world" else None)
     initial = InitialCondition(lat_rad=math.radians(lat), lon_rad=math.radians(lon),
