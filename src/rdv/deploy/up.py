@@ -713,8 +713,8 @@ def _start_monitor(config: UpConfig, children: Supervisor, con: _Console,
                                      "--log-level", config.log_level, *zargs])
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline and mon.proc.poll() is None:
-        line = con.forward(timeout_s=0.1)
-        if line is not None and line.startswith("[monitor]") and "watching swarm" in line:
+        said = con.forward(timeout_s=0.1)
+        if any(line.startswith("[monitor]") and "watching swarm" in line for line in said):
             break
     else:
         con.say("rdv up: the monitor is not ready (or exited); going on without waiting "
@@ -809,17 +809,18 @@ class _Console:
         self.err.write(text + "\n")
         self.err.flush()
 
-    def forward(self, timeout_s: float = 0.0) -> str | None:
+    def forward(self, timeout_s: float = 0.0) -> list[str]:
         """Show what the children logged meanwhile (waiting up to ``timeout_s`` for the
-        first line); returns the last line of their stdout, if any came."""
-        lines, last_out = [], None
+        first line); returns the lines of their stdout that came."""
+        lines: list[str] = []
+        out: list[str] = []
         try:
             item = self.log_q.get(timeout=timeout_s) if timeout_s > 0 else \
                 self.log_q.get_nowait()
             while True:
                 is_out, line = item
                 if is_out:
-                    last_out = line
+                    out.append(line)
                 if self.verbose or not is_out:
                     lines.append(line)
                 item = self.log_q.get_nowait()
@@ -827,7 +828,7 @@ class _Console:
             pass
         if lines:
             self.say("\n".join(lines))
-        return last_out
+        return out
 
     def progress(self, line: str | None) -> None:
         """The progress line (None: nothing to show yet, said once)."""

@@ -281,7 +281,9 @@ def run(config: MonitorConfig) -> int:
         bus.subscribe(keys.metrics(sw), inbox.messages(Metrics, on_metrics, reject))
         bus.subscribe_liveliness(keys.alive_all(sw), inbox.raw(on_alive))
         bus.subscribe_liveliness(keys.world_alive(sw), inbox.raw(on_world))
-        log.info("watching swarm %r (%s, %g Hz frames)", sw, config.session.mode, config.hz)
+        # On stdout, at any log level: rdv up waits for this line before starting the world.
+        print(f"rdv monitor: watching swarm {sw!r} ({config.session.mode}, {config.hz:g} Hz "
+              "frames)", flush=True)
         imp_logged: dict[str, tuple[float, float]] = {}
         imp_due = 0.0
         counters_due: dict[int, float] = {}
