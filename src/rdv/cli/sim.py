@@ -83,7 +83,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="write the summary as JSON to PATH, or to stdout with '-'")
     p.add_argument("--save-trajectory", type=Path, default=None, metavar="FILE.npz")
     p.add_argument("--rrd", type=Path, default=None, metavar="FILE.rrd",
-                   help="write a Rerun recording of the run (open it with `rerun FILE.rrd`)")
+                   help="write a Rerun recording of the run (the command that opens it is "
+                        "printed)")
     p.add_argument("--record-every", type=int, default=None, metavar="K",
                    help="keep every K-th step in the saved trajectory or recording (default: "
                         "~500 frames for --save-trajectory, every step for --rrd)")
