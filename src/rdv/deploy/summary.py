@@ -176,6 +176,7 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
         "agents": agents,
         "aircraft": air,
         "degraded": air["degraded"] if air is not None else [],
+        "warnings": list(scn.warnings),      # what the scenario may not carry, said at start
         "totals": {**tot, "loss_fraction": (tot["dropped"] / tot["received"]
                                             if tot["received"] else 0.0)},
         "rejected_messages": _refusals(refused),
@@ -291,4 +292,5 @@ def human(s: dict[str, Any]) -> str:
     if travelled:
         lines.append(f"  distance travelled: mean {np.mean(travelled):.2f} m, min "
                      f"{min(travelled):.2f}, max {max(travelled):.2f}")
+    lines += [f"  warning: {text}" for text in s.get("warnings", ())]
     return "\n".join(lines)

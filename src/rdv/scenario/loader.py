@@ -850,7 +850,7 @@ def parse_scenario(data: Mapping[str, Any], source: str, default_name: str = "sc
     return Scenario(name=name, source=source, dim=dim, agents=tuple(agents), world=world,
                     convergence=conv, impairment=impairment,
                     description=head.get("description", ""), geodetic_origin=origin,
-                    warnings=(*_stale_warnings(agents, source),
+                    warnings=(*_stale_warnings(agents, source), *_L_warnings(agents, source),
                               *_gather_warnings(agents, keep, conv, source)),
                     separation=separation)
 
@@ -902,6 +902,16 @@ def _stale_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
         if text is not None:
             by_text.setdefault(text, []).append(a.agent_id)
     return tuple(f"{source}: agents {_id_ranges(ids)}: {text}" for text, ids in by_text.items())
+
+
+def _L_warnings(agents: list[AgentSpec], source: str) -> tuple[str, ...]:
+    """Agents whose L ≥ N: each then follows all N − 1 others (eq. 2, all-to-all)."""
+    n = len(agents)
+    many = [a.agent_id for a in agents if a.params.L >= n]
+    if not many:
+        return ()
+    return (f"{source}: agents {_id_ranges(many)}: L ≥ N = {n}: each follows all the "
+            f"{n - 1} others (the conventional all-to-all protocol); L is in effect {n - 1}",)
 
 
 def _gather_warnings(agents: list[AgentSpec], keep_m: float | None, conv: Convergence,

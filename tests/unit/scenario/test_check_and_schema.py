@@ -96,3 +96,11 @@ def test_the_schema_accepts_the_shipped_scenarios_and_refuses_what_the_loader_re
     # A vector's length is dim (the loader's check); the rest the schema says too.
     assert {"dim", "world", "world/dt", "convergence/delta", "agents/0",
             "agents/1/position/1", "agents/1/eps"} <= found, found
+
+
+def test_L_at_least_N_in_a_scenario_is_a_warning(tmp_path):
+    p = tmp_path / "l.toml"
+    p.write_text("[agent_defaults]\nL = 5\n[random_agents]\ncount = 4\n")
+    scn = load_scenario(p)
+    assert any("L ≥ N = 4" in w and "in effect 3" in w for w in scn.warnings), scn.warnings
+    assert not any("L ≥" in w for w in load_scenario("ten").warnings)
