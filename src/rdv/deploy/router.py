@@ -63,10 +63,14 @@ class TlsRefusals:
         self._counts: Counter[str] = Counter()
 
     def __call__(self, line: str) -> None:
+        self.count(line)
+        self._sink(line)
+
+    def count(self, line: str) -> None:
+        """Count ``line`` if it says a handshake was refused (without forwarding it)."""
         if (reason := tls_refusal(line)) is not None:
             with self._lock:
                 self._counts[reason] += 1
-        self._sink(line)
 
     def counts(self) -> dict[str, int]:
         with self._lock:

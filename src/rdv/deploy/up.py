@@ -57,6 +57,7 @@ import contextlib
 import json
 import math
 import queue
+import re
 import secrets
 import shutil
 import signal
@@ -394,8 +395,8 @@ def run(config: UpConfig) -> int:
     log_q: queue.SimpleQueue = queue.SimpleQueue()
     monitor = _supervisor(log_q)         # the monitor: stopped after the others, it records
     refusals = TlsRefusals(lambda line: log_q.put((False, line)))   # off the hub's log
-    hub_router = Supervisor(refusals,    # the star's router: stopped last, it carries the others
-                            on_stdout=lambda line: log_q.put((True, line)))
+    hub_router = Supervisor(             # the star's router: stopped last, it carries the others
+        refusals, on_stdout=lambda line: (refusals.count(line), log_q.put((True, line))))
     plan = agent_process_groups(config.scenario, config.local_ids, config.per_process)
     with _credentials(config, [ids for _, ids in plan]) as creds:
         try:
@@ -775,6 +776,10 @@ def _bridge_stats(run_dir: Path) -> dict[int, dict[str, Any]]:
     return out
 
 
+# A warning or an error that a child's library logs on its stdout (Zenoh's log goes there).
+_LOG_WARNING = re.compile(r"\b(WARN|WARNING|ERROR)\b")
+
+
 def _supervisor(log_q: queue.SimpleQueue) -> Supervisor:
     """Children whose logs (stderr) and results (stdout) reach ``log_q`` apart."""
     return Supervisor(lambda line: log_q.put((False, line)),
@@ -785,8 +790,9 @@ class _Console:
     """What the launcher shows: its notices, its children's logs and its progress line on
     stderr (the line rewritten in place on a terminal, printed every few seconds
     otherwise), and its summary on stdout. A child's own results (its stdout: "router
-    ready", the monitor's and the bridges' lines) are shown only when ``verbose``: its
-    logs come at the launcher's level anyway (it runs at it)."""
+    ready", the monitor's and the bridges' lines) are shown only when ``verbose``, but
+    for the warnings and errors a library logs there (Zenoh's); its logs on stderr come
+    at the launcher's level anyway (it runs at it)."""
 
     def __init__(self, log_q: queue.SimpleQueue, *, verbose: bool, progress: bool,
                  err: TextIO | None = None, out: TextIO | None = None) -> None:
@@ -821,7 +827,7 @@ class _Console:
                 is_out, line = item
                 if is_out:
                     out.append(line)
-                if self.verbose or not is_out:
+                if self.verbose or not is_out or _LOG_WARNING.search(line):
                     lines.append(line)
                 item = self.log_q.get_nowait()
         except queue.Empty:
