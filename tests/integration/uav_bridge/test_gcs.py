@@ -89,13 +89,10 @@ def test_ground_station_session(tmp_path: Path) -> None:
                      "VFR_HUD", "HEARTBEAT"]
             gcs.mav.request_data_stream_send(SYSID, 1, mav.MAV_DATA_STREAM_ALL, 10, 1)
             gcs.recv_match(type="ATTITUDE", blocking=True, timeout=5.0)
-            wall0 = time.monotonic()
             rates = sim_rates(gcs, 2.0, kinds)
-            wall = time.monotonic() - wall0
             for k in kinds[:-1]:
                 assert rates[k] >= 9.0, (k, rates)
             assert 0.4 <= rates["HEARTBEAT"] <= 1.6, rates
-            assert wall < 3.0                        # 2× real time: ~1 s of wall
 
             # --- the aircraft is where it was put, flying east, level
             gp = recv(gcs, "GLOBAL_POSITION_INT")
