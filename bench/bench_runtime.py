@@ -712,18 +712,37 @@ def all_verdicts(ladder: list[RunResult], big: list[RunResult]) -> list[str]:
                        + ", ".join(_ratios(star[-1], mesh[-1])))
         sec = [r for r in at if r.topology == "star" and r.security == "secure"]
         if sec and star:
-            cpu = (sec[-1].cpu_med / star[-1].cpu_med if sec[-1].cpu_med and star[-1].cpu_med
-                   else None)
-            met = cpu is not None and cpu <= TARGET_SECURITY_CPU
-            verdict = ("" if cpu is None else
-                       f"; target 4, security costs ≤ {100 * (TARGET_SECURITY_CPU - 1):.0f} "
-                       f"% CPU per agent process: {'MET' if met else 'NOT MET'}"
-                       f" ({100 * (cpu - 1):+.0f} %)")
-            out.append(f"N = {n}, secure / insecure, star (same run of the bench): "
-                       + ", ".join(_ratios(star[-1], sec[-1])) + f"; real time held: secure "
-                       f"{'yes' if sec[-1].realtime else 'NO'}, insecure "
-                       f"{'yes' if star[-1].realtime else 'NO'}" + verdict)
+            out.append(_security_line(n, sec, star))
     return out
+
+
+def _median(values: list[float | None]) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def _security_line(n: int, sec: list[RunResult], star: list[RunResult]) -> str:
+    """Secure against insecure at one N: the ratios of the last pair, and the CPU ratio
+    of the medians over every pair (``--again`` runs a second pair in the other order);
+    flagged when the machine's other load differed between the two sides, since a
+    starved process uses less CPU and the ratio then measures the load, not TLS."""
+    cs, ci = _median([r.cpu_med for r in sec]), _median([r.cpu_med for r in star])
+    cpu = cs / ci if cs and ci else None
+    met = cpu is not None and cpu <= TARGET_SECURITY_CPU
+    verdict = ("" if cpu is None else
+               f"; target 4, security costs ≤ {100 * (TARGET_SECURITY_CPU - 1):.0f} "
+               f"% CPU per agent process: {'MET' if met else 'NOT MET'}"
+               f" ({100 * (cpu - 1):+.0f} %, medians of {len(sec)} secure and {len(star)} "
+               f"insecure runs)")
+    os_, oi = _median([r.other_busy_pct for r in sec]), _median([r.other_busy_pct for r in star])
+    noisy = ""
+    if os_ is not None and oi is not None and abs(os_ - oi) > 10.0:
+        noisy = (f"; NOT RELIABLE: the machine's other load was {os_:.0f} % (secure) "
+                 f"against {oi:.0f} % (insecure)")
+    return (f"N = {n}, secure / insecure, star (same run of the bench): "
+            + ", ".join(_ratios(star[-1], sec[-1])) + f"; real time held: secure "
+            f"{'yes' if sec[-1].realtime else 'NO'}, insecure "
+            f"{'yes' if star[-1].realtime else 'NO'}" + verdict + noisy)
 
 
 # --------------------------------------------------------------------------- main
@@ -802,8 +821,10 @@ def main() -> int:
     try:
         if not args.skip_ladder:
             for n in ladder_ns:
-                for _ in range(2 if n in again else 1):
-                    for topo, sec in layouts:
+                for k in range(2 if n in again else 1):
+                    # the second time in the other order, so a drift in the machine's
+                    # load does not fall on one side of each pair
+                    for topo, sec in (layouts if k % 2 == 0 else layouts[::-1]):
                         r = run_one(n, 1, 1.0, timeout_s=args.timeout, hold_s=args.hold,
                                     wall_budget_s=120.0 + 1.5 * n + 3.0 * args.timeout,
                                     topology=topo, security=sec, **common)
