@@ -1,4 +1,4 @@
-"""``rdv monitor --swarm NAME [--spawn | --connect URL | --rrd FILE.rrd | --serve]``
+"""``rdv monitor --swarm NAME [--spawn | --connect URL | --rrd FILE.rrd | --serve [--bind ADDR]]``
 
 The swarm in Rerun. The monitor is an observer like any other: it subscribes to the
 swarm's keys (beacons, links, commands, statuses, metrics, clock, liveliness) and has no
@@ -18,12 +18,14 @@ forged stamp pin one or the timeline. Per-agent beacon counters are logged at mo
 beacons, missed odometry, isolation, failsafe, restarts) go to each agent's text log as
 they happen.
 
-Sinks (any combination; default ``--rrd`` ``<recordings>/<swarm>.rrd`` when none is
-given, in :func:`rdv.comms.output.recordings_dir`):
+Sinks (any combination; when none is given, ``--rrd`` the swarm's file in the recordings
+directory, :func:`rdv.comms.output.default_recording`):
 ``--rrd FILE`` writes a recording, ``--spawn`` starts a local viewer, ``--connect URL``
 (or ``--viewer URL``) streams to a viewer (``rerun+http://HOST:9876/proxy``; Zenoh
 endpoints such as ``tcp/HOST:PORT`` given to ``--connect`` still go to Zenoh), ``--serve``
-runs a gRPC server in this process and prints its URL (open it with ``rerun URL``).
+serves Rerun's web viewer (:class:`rdv.monitor.rerun_log.WebViewer`: HTTP and the gRPC
+proxy it reads, bound to loopback unless ``--bind`` says otherwise) and prints the URL to
+open in a browser, and the proxy's for a native viewer (``rerun URL``).
 
 Refused samples are counted by reason and source key (in the summary) and logged once per
 key; they never stop the monitor.
@@ -37,6 +39,7 @@ and prints a one-line summary (``--stats-json`` also writes it).
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import logging
 import math
 import resource
@@ -80,6 +83,8 @@ class MonitorConfig:
     spawn: bool = False
     connect_url: str | None = None
     serve: bool = False
+    bind: str = "127.0.0.1"       # --serve: the address the web viewer listens on
+    web_port: int = 0             # --serve: its HTTP port (0: a free one)
     session: SessionOptions = field(default_factory=SessionOptions)
     hz: float = 10.0
     duration_s: float | None = None
@@ -106,6 +111,13 @@ class MonitorConfig:
         if self.duration_s is not None:
             field_float(self.duration_s, "--duration", min_value=0.0, min_exclusive=True)
         field_float(self.counters_every_s, "--counters-every", min_value=0.0)
+        try:
+            ipaddress.ip_address(self.bind)
+        except ValueError:
+            raise ConfigError("--bind", "an IP address to listen on, e.g. 127.0.0.1 or "
+                              f"0.0.0.0, got {self.bind!r}") from None
+        if not 0 <= self.web_port <= 65535:
+            raise ConfigError("--web-port", f"a TCP port (0: a free one), got {self.web_port}")
         if self.rrd is not None and self.rrd.suffix != ".rrd":
             raise ConfigError("--rrd", f"the recording file must end in .rrd, got {self.rrd}")
         if self.connect_url is not None and "://" not in self.connect_url:
@@ -127,7 +139,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(--connect URL does the same: an address with :// is a viewer's, "
                         "one like tcp/HOST:PORT a Zenoh endpoint)")
     s.add_argument("--serve", action="store_true",
-                   help="serve the recording over gRPC from this process (URL printed)")
+                   help="serve Rerun's web viewer and print the URL to open in a browser")
+    s.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="--serve: the address it listens on (default 127.0.0.1, this "
+                        "machine only; 0.0.0.0 for every interface)")
+    s.add_argument("--web-port", type=int, default=0, metavar="PORT",
+                   help="--serve: its HTTP port (default: a free one)")
     p.add_argument("--hz", type=float, default=10.0, help="frames per wall second (default 10)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S wall seconds")
@@ -175,7 +192,8 @@ def config_from_args(args: argparse.Namespace) -> MonitorConfig:
         check_output_path(args.stats_json, "--stats-json")
     default = rrd is None and not (args.spawn or viewer or args.serve)
     config = MonitorConfig(swarm=args.swarm, rrd=rrd, spawn=args.spawn,
-                         connect_url=viewer, serve=args.serve,
+                         connect_url=viewer, serve=args.serve, bind=args.bind,
+                         web_port=args.web_port,
                          session=options_from_args(args, identity_of("monitor", args.swarm),
                                                    reader=True),
                          hz=args.hz, duration_s=args.duration,
@@ -205,13 +223,25 @@ def run(config: MonitorConfig) -> int:
 
     sw = config.swarm
     spec = rerun_log.SinkSpec(rrd=config.rrd, spawn=config.spawn, connect=config.connect_url,
-                              serve=config.serve)
-    rec, url = rerun_log.open_recording(spec, air=config.air, name=f"rdv swarm {sw}")
+                              serve=config.serve, bind=config.bind, web_port=config.web_port)
+    rec, web = rerun_log.open_recording(spec, air=config.air, name=f"rdv swarm {sw}")
+    try:
+        return _watch(config, rec, web)
+    finally:
+        if web is not None:
+            web.close()
+
+
+def _watch(config: MonitorConfig, rec, web) -> int:
+    from rdv.monitor import rerun_log
+
+    sw = config.swarm
     out = rerun_log.MonitorLog(rec, air=config.air, body_radii_m=dict(config.body_radii))
-    if url:
-        here = url.replace("0.0.0.0", "127.0.0.1")   # it listens on every interface
-        print(f"rdv monitor: serving the recording at {url}  (open it with: rerun {here}, "
-              "or from another host with its address)", flush=True)
+    if web is not None:
+        wild = config.bind in ("0.0.0.0", "::", "")
+        print(f"rdv monitor: web viewer at {web.url}  (open it in a browser"
+              + (", from another host with this host's address" if wild else "")
+              + f"; a native viewer: {viewer_command(web.grpc_url)})", flush=True)
     if config.rrd is not None:
         print(f"rdv monitor: recording swarm {sw!r} to {config.rrd}  (open it with: "
               f"{viewer_command(config.rrd)})", flush=True)

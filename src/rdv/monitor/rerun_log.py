@@ -84,10 +84,19 @@ class SinkSpec:
         return self.rrd is None and not self.spawn and self.connect is None and not self.serve
 
 
+# Run before the viewer (which it becomes): SIGTERM when the parent dies (prctl
+# PR_SET_PDEATHSIG, kept across exec), unless the parent died already.
+_DIE_WITH_PARENT = (
+    "import ctypes, os, signal, sys\n"
+    "ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)\n"
+    "if os.getppid() != int(sys.argv[1]): sys.exit(1)\n"
+    "os.execv(sys.argv[2], sys.argv[2:])\n")
+
+
 class WebViewer:
     """Rerun's web viewer, served over HTTP, with the gRPC proxy it reads from: the
-    ``rerun --serve-web`` of the installed package, as a child process (in this process's
-    group, so a signal to the group stops it too), both servers bound to ``bind``.
+    ``rerun --serve-web`` of the installed package, as a child process, both servers bound
+    to ``bind`` (loopback by default).
 
     ``url`` is the page to open (it names the proxy: ``?url=rerun+http://.../proxy``);
     ``grpc_url`` the proxy, where a recording streams to (and where a native viewer can
@@ -98,13 +107,17 @@ class WebViewer:
     READY_S = 30.0
 
     def __init__(self, bind: str = "127.0.0.1", web_port: int = 0, grpc_port: int = 0) -> None:
-        from rdv.comms.output import rerun_program
-
         self.bind = bind
+        argv = [*_viewer_binary(), "--serve-web", "--bind", bind, "--web-viewer-port",
+                str(web_port), "--port", str(grpc_port)]
+        if sys.platform == "linux":
+            argv = [sys.executable, "-c", _DIE_WITH_PARENT, str(os.getpid()), *argv]
+        # A session of its own: a signal to this process's group (rdv up stops the monitor
+        # so) leaves it serving until the recording is closed, then :meth:`close` stops it;
+        # on Linux it also gets SIGTERM if this process dies first.
         self.proc = subprocess.Popen(
-            [*rerun_program(), "--serve-web", "--bind", bind, "--web-viewer-port",
-             str(web_port), "--port", str(grpc_port)], stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace",
+            argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            text=True, errors="replace", start_new_session=True,
             env={**os.environ, "NO_COLOR": "1", "RUST_LOG": "info"})
         web, grpc, said = self._ports()
         # A wildcard bind is reached on loopback from here; a browser elsewhere uses the
@@ -159,9 +172,28 @@ class WebViewer:
                 self.proc.wait(timeout=timeout_s)
 
 
+def _viewer_binary() -> list[str]:
+    """The viewer's own executable (the ``rerun`` script runs it as a child of its own,
+    which a signal to the script would leave behind), else the script."""
+    from rdv.comms.output import rerun_program
+
+    try:
+        import rerun_cli
+
+        exe = Path(rerun_cli.__file__).with_name("rerun")
+    except ImportError:
+        return rerun_program()
+    return [str(exe)] if exe.is_file() and os.access(exe, os.X_OK) else rerun_program()
+
+
 def blueprint(air: bool = True) -> rrb.Blueprint:
     """The layout at launch: map (and 3-D view) left, plots and logs right."""
-    left: list = [rrb.Spatial2DView(origin="/map", name="Map (ground agents)")]
+    # The map's entities are in ENU metres (x east, y north); a 2-D view draws +y down,
+    # as in an image, and ignores ViewCoordinates (Rerun issue 1387). So the view's origin
+    # is the root, and ``map`` carries a mirror in y (:func:`map_north_up`), which a 2-D
+    # view applies to its descendants: north is up, east right.
+    left: list = [rrb.Spatial2DView(origin="/", contents=["+ /map/**"],
+                                    name="Map (ground agents, north up)")]
     if air:
         left.append(rrb.Spatial3DView(origin="/world3d", name="3-D (aircraft, attitude)"))
     right = [
@@ -178,6 +210,13 @@ def blueprint(air: bool = True) -> rrb.Blueprint:
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
     )
+
+
+def map_north_up(rec: rr.RecordingStream) -> None:
+    """The map (and 3-D) view's axes: ``map`` mirrored in y for the 2-D view (see
+    :func:`blueprint`), ``world3d`` right-handed with z up (ENU)."""
+    rec.log("map", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+    rec.log("world3d", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
 
 def open_recording(spec: SinkSpec, *, air: bool = True, recording_id: str | None = None,
@@ -201,6 +240,7 @@ def open_recording(spec: SinkSpec, *, air: bool = True, recording_id: str | None
         spec.rrd.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(spec.rrd)))
     rec.set_sinks(*sinks, default_blueprint=bp)
+    map_north_up(rec)
     if name:
         rec.send_recording_name(name)
     return rec, web

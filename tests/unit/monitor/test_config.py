@@ -24,6 +24,14 @@ def test_default_sink_is_a_file_named_after_the_swarm_in_the_recordings_dir(
     assert c.rrd == tmp_path / "rdv" / "recordings" / "s1.rrd"
     assert not c.spawn and c.connect_url is None
     assert c.hz == 10.0 and c.session.connect == ()
+    assert c.rrd.parent.is_dir()                  # checked (and made) before the run
+
+
+def test_serve_binds_to_loopback_unless_told():
+    c = cfg("--swarm", "s1", "--serve")
+    assert c.serve and c.bind == "127.0.0.1" and c.web_port == 0 and c.rrd is None
+    c = cfg("--swarm", "s1", "--serve", "--bind", "0.0.0.0", "--web-port", "9090")
+    assert c.bind == "0.0.0.0" and c.web_port == 9090
 
 
 def test_connect_splits_viewer_urls_from_zenoh_endpoints(tmp_path, monkeypatch):
@@ -58,6 +66,9 @@ def test_scenario_gives_eps_per_agent_and_the_failsafe_timeout():
     (("--swarm", "a/b"), "--swarm"),
     (("--swarm", "s", "--rrd", "x.txt"), "--rrd"),
     (("--swarm", "s", "--hz", "0"), "--hz"),
+    (("--swarm", "s", "--serve", "--bind", "localhost"), "--bind"),
+    (("--swarm", "s", "--serve", "--web-port", "70000"), "--web-port"),
+    (("--swarm", "s", "--rrd", "/proc/x.rrd"), "--rrd"),
     (("--swarm", "s", "--viewer", "localhost:9876"), "--viewer"),
     (("--swarm", "s", "--connect", "rerun+http://a:1/proxy", "rerun+http://b:1/proxy"),
      "--connect"),
