@@ -471,6 +471,21 @@ class Bus:
         except AttributeError:      # a zenoh-python without the (unstable) transports()
             return self.peer_count()
 
+    def subscribe_sessions(self, callback: Callable[[str, bool], None]) -> Any:
+        """Call ``callback(zid, opened)`` as transports to other sessions (clients, peers,
+        routers) open and close; those open now are reported first. Zenoh's transport
+        events (``info.declare_transport_events_listener``)."""
+        cb = _safe(callback, "transport events")
+        put = self._zenoh.SampleKind.PUT
+
+        def on_event(ev: Any) -> None:
+            cb(str(ev.transport.zid), ev.kind == put)
+
+        listener = self.session.info.declare_transport_events_listener(
+            self._handler(on_event), history=True)
+        self._declared.append(listener)
+        return listener
+
     def zid(self) -> str:
         return str(self.session.info.zid())
 

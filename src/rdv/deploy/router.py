@@ -14,6 +14,10 @@ adds the common name of every certificate admitted. Messages the access control 
 are dropped before any process sees them; Zenoh reports them only at TRACE
 (``RUST_LOG=zenoh::net::routing::interceptor::access_control=trace``, one line per
 message).
+It logs how many sessions (clients, peers, other routers) are connected whenever that
+changes, from Zenoh's transport events, one line per burst (``--log-level DEBUG``: each
+session's zid as it opens and closes).
+
 It runs until Ctrl-C / SIGTERM (or the death of the ``rdv up`` that started it).
 """
 
@@ -140,6 +144,31 @@ def options_from_args(args: argparse.Namespace) -> SessionOptions:
                           multicast=not args.no_multicast, security=sec)
 
 
+def _count_sessions(bus: Bus, inbox: Inbox, quiet_s: float = 0.5) -> None:
+    """Until stopped: log how many sessions are connected each time that changes (Zenoh's
+    transport events, through the inbox), once per burst of events (a swarm joining at
+    once is one line, after ``quiet_s`` without another), each session at DEBUG."""
+    sessions: set[str] = set()
+    last = -1
+
+    def on_session(zid: str, opened: bool) -> None:
+        if opened:
+            sessions.add(zid)
+        else:
+            sessions.discard(zid)
+        log.debug("session %s %s (%d connected)", zid, "opened" if opened else "closed",
+                  len(sessions))
+
+    bus.subscribe_sessions(inbox.raw(on_session))
+    while not inbox.stopped:
+        # idle, the drain still wakes every few seconds to see if the launcher is gone
+        if inbox.drain(timeout_s=quiet_s if len(sessions) != last else 5.0):
+            continue                 # more may follow: wait for a quiet moment
+        if len(sessions) != last:
+            last = len(sessions)
+            log.info("%d session%s connected", last, "" if last == 1 else "s")
+
+
 def main(args: argparse.Namespace) -> int:
     opts = options_from_args(args)
     if opts.security is None and not endpoints_are_loopback(opts.listen):
@@ -164,13 +193,7 @@ def main(args: argparse.Namespace) -> int:
                  ", ".join(opts.listen),
                  f", connected to {', '.join(opts.connect)}" if opts.connect else "")
         print("router ready", flush=True)
-        last = -1
-        while not inbox.stopped:
-            inbox.drain(timeout_s=5.0)
-            n = bus.session_count()
-            if n != last:
-                log.info("%d sessions connected", n)
-                last = n
+        _count_sessions(bus, inbox)
     finally:
         bus.close()
     log.info("router stopped")
