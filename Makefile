@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	$(BIN)/python -m pip install --quiet --no-deps $(MAVPROXY_LEAN)
+	$(BIN)/python -m rdv.math.kernels    # numba compiles the guidance kernels once, here
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "DENSE_MAX_AGENTS",
     "SwarmGuidance",
     "check_gains",
     "check_positions",
@@ -52,6 +53,12 @@ __all__ = [
     "select_priority_neighbours",
     "swarm_guidance",
 ]
+
+# Up to this many agents swarm_guidance ranks every pair in numpy, which costs about what
+# the compiled search does (measured on a loaded 2-core machine, L = 1: 0.16 ms a step
+# both at N = 50; 0.35 against 0.13 ms at N = 100), and spares the process the second it
+# pays to load the compiled kernels.
+DENSE_MAX_AGENTS = 64
 
 # Candidate pairs handled together when the whole-swarm form ranks far candidates:
 # bounds that path's temporary memory to about this many (row, candidate) pairs.
@@ -276,7 +283,10 @@ def swarm_guidance(positions: np.ndarray, eps_m: float, L: int,
     ``guidance_and_neighbours(positions[i], positions without row i, eps_m, L, gains)``
     with the neighbour indices mapped back to swarm indices.
 
-    Nothing O(N²) is held in memory, and in the common case nothing O(N²) is computed:
+    Up to ``DENSE_MAX_AGENTS`` agents, every pair is ranked in numpy (N × N: cheaper than
+    loading the compiled kernels, which costs a process about a second, and their first
+    compilation several). Beyond that, nothing O(N²) is held in memory, and in the common
+    case nothing O(N²) is computed:
 
     1. A compiled k-d tree search finds each agent's L nearest agents outside β, skipping
        tree nodes that lie wholly inside β (none of them can be chosen) or wholly beyond
@@ -292,13 +302,40 @@ def swarm_guidance(positions: np.ndarray, eps_m: float, L: int,
     X = check_positions(positions)
     eps, L = check_protocol_params(eps_m, L)
     g = check_gains(gains, L)
+    if X.shape[0] <= DENSE_MAX_AGENTS:
+        return _dense_swarm_guidance(X, eps, L, g)
+    return _tree_swarm_guidance(X, eps, L, g)
+
+
+def _dense_swarm_guidance(X: np.ndarray, eps: float, L: int, g: np.ndarray) -> SwarmGuidance:
+    """:func:`swarm_guidance` for a small swarm: every agent against every other (N × N),
+    by the one-agent form's helpers, in numpy only (no compiled kernel to load)."""
+    n, m = X.shape
+    Lp = min(L, n - 1)
+    if n < 2:
+        return SwarmGuidance(np.zeros((n, m)), np.zeros((n, 0), dtype=np.intp),
+                             np.zeros((n, 0)))
+    diff = [X[:, k][None, :] - X[:, k][:, None] for k in range(m)]
+    d = _distances(diff)
+    order = _rank(d, np.broadcast_to(np.arange(n), (n, n)), eps, Lp,
+                  is_self=np.eye(n, dtype=bool))
+    return SwarmGuidance(_weighted_sum(diff, order, g), order.astype(np.intp),
+                         np.take_along_axis(d, order, axis=1))
+
+
+def _tree_swarm_guidance(X: np.ndarray, eps: float, L: int, g: np.ndarray) -> SwarmGuidance:
+    """:func:`swarm_guidance` through the compiled k-d tree search (steps 1-3 there)."""
     n, m = X.shape
     Lp = min(L, n - 1)
     out = SwarmGuidance(np.zeros((n, m)), np.zeros((n, max(Lp, 0)), dtype=np.intp),
                         np.zeros((n, max(Lp, 0))))
     if n < 2:
         return out
-    from rdv.math import kernels  # numba compiles on first import: only when needed
+    from rdv.math import kernels  # numba loads (or compiles) them here: only when needed
+
+    # One memory layout for every caller (a simulator passes a view of its state): numba
+    # compiles, caches and loads a kernel once per layout of its arguments.
+    X = np.ascontiguousarray(X)
 
     cols = [np.ascontiguousarray(X[:, k]) for k in range(m)]
     tree = kernels.build_tree(X)

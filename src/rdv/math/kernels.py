@@ -19,6 +19,8 @@ Two searches:
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 from numba import njit, prange
 
@@ -110,14 +112,48 @@ class KdTree:
 
 
 @njit(cache=True, nogil=True)
+def _select(X: np.ndarray, perm: np.ndarray, s: int, e: int, k: int, dim: int) -> None:
+    """Reorder perm[s:e] in place so that perm[k] holds the point whose coordinate ``dim``
+    would be k-th in sorted order, with none greater before it and none smaller after it
+    (Hoare's selection, median-of-three pivot: O(e − s) expected, no sort)."""
+    lo, hi = s, e - 1
+    while lo < hi:
+        a, b, c = X[perm[lo], dim], X[perm[(lo + hi) // 2], dim], X[perm[hi], dim]
+        pivot = max(min(a, b), min(max(a, b), c))
+        i, j = lo, hi
+        while i <= j:
+            while X[perm[i], dim] < pivot:
+                i += 1
+            while X[perm[j], dim] > pivot:
+                j -= 1
+            if i <= j:
+                t = perm[i]
+                perm[i] = perm[j]
+                perm[j] = t
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@njit(cache=True, nogil=True)
 def _build(X: np.ndarray, leaf_size: int):
+    """The tree's arrays: each node split at the median of its widest axis. Scalar loops
+    only (a selection, no sort, no fancy indexing): cheap to run and to compile. Any split
+    gives the same search results; the tree only decides what is skipped."""
     n, m = X.shape
     cap = 2 * n + 1  # a binary tree with nonempty leaves has at most 2N − 1 nodes
-    perm = np.arange(n)
+    perm = np.empty(n, dtype=np.int64)
+    for t in range(n):
+        perm[t] = t
     start = np.empty(cap, dtype=np.int64)
     end = np.empty(cap, dtype=np.int64)
-    left = np.full(cap, -1, dtype=np.int64)
-    right = np.full(cap, -1, dtype=np.int64)
+    left = np.empty(cap, dtype=np.int64)
+    right = np.empty(cap, dtype=np.int64)
     lo = np.empty((cap, m))
     hi = np.empty((cap, m))
     stack = np.empty(cap, dtype=np.int64)
@@ -128,6 +164,8 @@ def _build(X: np.ndarray, leaf_size: int):
         top -= 1
         q = stack[top]
         s, e = start[q], end[q]
+        left[q] = -1
+        right[q] = -1
         for k in range(m):
             lo[q, k] = np.inf
             hi[q, k] = -np.inf
@@ -145,13 +183,13 @@ def _build(X: np.ndarray, leaf_size: int):
                 dim = k
         if hi[q, dim] == lo[q, dim]:
             continue  # all points coincide: keep as one (large) leaf
-        seg = perm[s:e].copy()
-        perm[s:e] = seg[np.argsort(X[seg, dim], kind="mergesort")]
         mid = (s + e) // 2
-        for child, cs, ce in ((nodes, s, mid), (nodes + 1, mid, e)):
-            start[child], end[child] = cs, ce
-            stack[top] = child
-            top += 1
+        _select(X, perm, s, e, mid, dim)
+        start[nodes], end[nodes] = s, mid
+        start[nodes + 1], end[nodes + 1] = mid, e
+        stack[top] = nodes
+        stack[top + 1] = nodes + 1
+        top += 2
         left[q], right[q] = nodes, nodes + 1
         nodes += 2
     return perm, start[:nodes], end[:nodes], left[:nodes], right[:nodes], lo[:nodes], hi[:nodes]
@@ -225,10 +263,23 @@ def _nearest_outside(X: np.ndarray, perm: np.ndarray, start: np.ndarray, end: np
         found[i] = count
 
 
+def _threaded(fn):
+    """``fn`` compiled with threads (``prange`` in parallel). It is compiled from a copy
+    named ``<name>_threads``: numba's cache keys an entry by the function's qualified name,
+    its bytecode and the argument types, not by its options, so both variants of one
+    function would share one entry, and whichever was compiled first would be loaded for
+    both (the serial code for large swarms, or threads for small ones)."""
+    copy = types.FunctionType(fn.__code__, fn.__globals__, f"{fn.__name__}_threads",
+                              fn.__defaults__, fn.__closure__)
+    copy.__qualname__ = f"{fn.__qualname__}_threads"
+    copy.__doc__ = fn.__doc__
+    return njit(cache=True, nogil=True, parallel=True)(copy)
+
+
 _top_serial = njit(cache=True, nogil=True)(_top_priority_all)
-_top_parallel = njit(cache=True, nogil=True, parallel=True)(_top_priority_all)
+_top_parallel = _threaded(_top_priority_all)
 _nearest_serial = njit(cache=True, nogil=True)(_nearest_outside)
-_nearest_parallel = njit(cache=True, nogil=True, parallel=True)(_nearest_outside)
+_nearest_parallel = _threaded(_nearest_outside)
 
 
 def top_priority_all(X: np.ndarray, rows: np.ndarray, eps: float, L: int,
@@ -244,3 +295,42 @@ def nearest_outside(X: np.ndarray, tree: KdTree, eps: float, L: int, out_idx: np
     kernel = _nearest_parallel if X.shape[0] >= PARALLEL_MIN_AGENTS else _nearest_serial
     kernel(X, tree.perm, tree.start, tree.end, tree.left, tree.right, tree.lo, tree.hi,
            eps, L, out_idx, out_d, found)
+
+
+def compile_all(parallel: bool = True) -> dict[str, float]:
+    """Compile (or load from numba's cache) every kernel for the types the guidance passes,
+    on a tiny swarm; returns the seconds each took. Run once at set-up
+    (``python -m rdv.math.kernels``) so that no run pays the compilation: the cache lives
+    beside this file (or in ``NUMBA_CACHE_DIR``) and holds for this machine's CPU."""
+    import time
+
+    X = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 4.0], [5.0, 5.0]])
+    n, L = X.shape[0], 2
+    rows = np.arange(n, dtype=np.intp)
+    took: dict[str, float] = {}
+
+    def timed(name: str, fn, *args) -> None:
+        t0 = time.perf_counter()
+        fn(*args)
+        took[name] = time.perf_counter() - t0
+
+    timed("build_tree", build_tree, X)
+    tree = build_tree(X)
+    kernels = [("nearest_outside", _nearest_serial), ("top_priority_all", _top_serial)]
+    if parallel:
+        kernels += [("nearest_outside (threads)", _nearest_parallel),
+                    ("top_priority_all (threads)", _top_parallel)]
+    for name, kernel in kernels:
+        idx = np.empty((n, L), dtype=np.intp)
+        d = np.empty((n, L))
+        if name.startswith("nearest"):
+            timed(name, kernel, X, tree.perm, tree.start, tree.end, tree.left, tree.right,
+                  tree.lo, tree.hi, 1.0, L, idx, d, np.zeros(n, dtype=np.intp))
+        else:
+            timed(name, kernel, X, rows, 1.0, L, idx, d)
+    return took
+
+
+if __name__ == "__main__":
+    for _name, _s in compile_all().items():
+        print(f"{_name}: {_s:.2f} s")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rdv.math import guidance as G
 from rdv.math import kernels
 from rdv.math.guidance import (
     guidance,
@@ -157,7 +158,18 @@ def test_eps_zero_matches_an_independent_eq2():
 
 
 def _assert_forms_agree(X: np.ndarray, eps: float, L: int, gains, rows=None) -> None:
+    """The one-agent form, the swarm form, and both of the swarm form's ways (all pairs
+    in numpy for small swarms, the compiled tree search) agree bit for bit."""
     sg = swarm_guidance(X, eps, L, gains)
+    g = G.check_gains(gains, L)
+    ways = [sg, G._tree_swarm_guidance(X, eps, L, g)]
+    if len(X) <= 2000:
+        ways.append(G._dense_swarm_guidance(X, eps, L, g))
+    for other in ways[1:]:
+        assert np.array_equal(other.uc, sg.uc) and np.array_equal(other.distances,
+                                                                  sg.distances)
+        assert np.array_equal(other.neighbours, sg.neighbours)
+        assert other.neighbours.dtype == sg.neighbours.dtype
     for i in range(len(X)) if rows is None else rows:
         u, used = guidance_and_neighbours(X[i], np.delete(X, i, 0), eps, L, gains)
         as_swarm = np.where(used >= i, used + 1, used)
@@ -223,3 +235,36 @@ def test_swarm_form_at_scale_returns_finite_guidance():
     sg = swarm_guidance(X, 1.0, 1)
     assert np.isfinite(sg.uc).all()
     assert (sg.distances[:, 0] > 1.0).all()  # the nearest agent outside β, for every agent
+
+
+def test_small_swarms_never_load_the_compiled_kernels():
+    """Up to DENSE_MAX_AGENTS the swarm form runs in numpy: a fresh interpreter that
+    computes it never imports numba (which costs a process about a second)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; from rdv.math.guidance import swarm_guidance, "
+            "DENSE_MAX_AGENTS as n; swarm_guidance(np.random.default_rng(0).uniform(0, 9, "
+            "(n, 2)), 1.0, 2); print('numba' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=120, check=True)
+    assert r.stdout.strip() == "False", r.stdout + r.stderr
+
+
+def test_compile_all_covers_what_the_guidance_passes():
+    """After kernels.compile_all(), the swarm form on a view (as a simulator passes its
+    state) and in 2-D and 3-D compiles nothing more; the threaded variants are separate
+    functions, so numba's cache (keyed by name and bytecode, not options) keeps both."""
+    took = kernels.compile_all()
+    assert set(took) == {"build_tree", "nearest_outside", "top_priority_all",
+                         "nearest_outside (threads)", "top_priority_all (threads)"}
+    dispatchers = (kernels._build, kernels._nearest_serial, kernels._top_serial)
+    before = [len(k.signatures) for k in dispatchers]
+    rng = np.random.default_rng(2)
+    for dim in (2, 3):
+        state = rng.uniform(0, 5, (300, 2 * dim))
+        G._tree_swarm_guidance(state[:, :dim], 100.0, 3, np.ones(3))   # a view
+    assert [len(k.signatures) for k in dispatchers] == before
+    assert kernels._nearest_parallel.py_func.__qualname__ != \
+        kernels._nearest_serial.py_func.__qualname__
+    assert kernels._top_parallel.py_func.__qualname__ != kernels._top_serial.py_func.__qualname__
