@@ -13,8 +13,10 @@ which only enqueue on the monitor's typed inbox (:class:`rdv.comms.inbox.Inbox`)
 each key it keeps the newest *valid* sample (it decodes newest first until one is valid),
 from the key's owner and not stamped more than ``future_s`` after the world clock it
 follows (:class:`rdv.comms.receive.ClockFollower`), so junk cannot hide an agent nor a
-forged stamp pin one or the timeline. Per-agent beacon counters are logged at most once per
-``--counters-every`` wall seconds per agent; warnings (stale neighbours, rejected
+forged stamp pin one or the timeline. Per-agent beacon counters, with the fraction of
+beacons each dropped since and the size of its neighbour table, are logged at most once per
+``--counters-every`` wall seconds per agent, and the swarm's fraction dropped as often; the
+number of isolated agents (empty tables) on each change; warnings (stale neighbours, rejected
 beacons, missed odometry, isolation, failsafe, restarts) go to each agent's text log as
 they happen.
 
@@ -64,7 +66,13 @@ from rdv.comms.session import (
     identity_of,
     options_from_args,
 )
-from rdv.monitor.swarm_view import SwarmState, Trails, impairment_ranges
+from rdv.monitor.swarm_view import (
+    LossWindow,
+    SwarmState,
+    Trails,
+    impairment_ranges,
+    isolated_count,
+)
 
 __all__ = ["LOG_LEVEL", "MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
 
@@ -316,8 +324,11 @@ def _watch(config: MonitorConfig, rec, web) -> int:
               "frames)", flush=True)
         imp_logged: dict[str, tuple[float, float]] = {}
         imp_due = 0.0
+        isolated_logged = -1
         counters_due: dict[int, float] = {}
         counters_seq: dict[int, int] = {}
+        losses = LossWindow()
+        swarm_loss_due = 0.0
         world_gone_at: float | None = None
         signalled: tuple[str, float] | None = None
         alive_logged = -1
@@ -403,7 +414,16 @@ def _watch(config: MonitorConfig, rec, web) -> int:
                 out.impairment(st.t, ranges)       # on a change, and once a second
                 imp_logged = ranges
                 imp_due = now + 1.0
-            _counters(st, out, counters_due, counters_seq, now, config.counters_every_s)
+            n_isolated = isolated_count(statuses)
+            if statuses and n_isolated != isolated_logged:
+                out.isolated(st.t, n_isolated)
+                isolated_logged = n_isolated
+            _counters(st, out, counters_due, counters_seq, now, config.counters_every_s,
+                      losses)
+            if now >= swarm_loss_due:
+                swarm_loss_due = now + config.counters_every_s
+                if (loss := losses.swarm()) is not None:
+                    out.swarm_loss(st.t, loss)
             if lags_ms:
                 lag_p50.append(float(np.median(lags_ms)))
                 lag_p99.append(float(np.percentile(lags_ms, 99)))
@@ -430,7 +450,9 @@ def _watch(config: MonitorConfig, rec, web) -> int:
             if inbox.stop_reason == "parent exited":
                 stop = "launcher gone"
         # the latest counters of every agent, whatever the throttle
-        _counters(st, out, counters_due, counters_seq, math.inf, 0.0)
+        _counters(st, out, counters_due, counters_seq, math.inf, 0.0, losses)
+        if (loss := losses.swarm()) is not None:
+            out.swarm_loss(st.t, loss)
     finally:
         bus.close()
         out.close()          # flush, and close the file with its footer
@@ -468,16 +490,19 @@ def _med(values) -> float | None:
 
 
 def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int], now: float,
-              every_s: float) -> None:
-    """Log each agent's beacon counters: a new status, at most every ``every_s`` wall
-    seconds per agent (its final status at once)."""
+              every_s: float, losses: LossWindow) -> None:
+    """Log each agent's beacon counters, the fraction it dropped since and its neighbour
+    count: a new status, at most every ``every_s`` wall seconds per agent (its final
+    status at once)."""
     for a in st.agents.values():
         s = a.status
         if s is None or seq.get(a.agent_id) == s.seq:
             continue
         if now < due.get(a.agent_id, 0.0) and not s.final:
             continue
-        out.beacons(s.t, a.agent_id, s.received, s.dropped)
+        out.beacons(s.t, a.agent_id, s.received, s.dropped,
+                    losses.agent(a.agent_id, s.received, s.dropped),
+                    None if s.final else len(s.table))
         due[a.agent_id] = now + every_s
         seq[a.agent_id] = s.seq
 

@@ -18,7 +18,13 @@ Entity layout (timeline ``sim_time``, a duration in sim seconds):
                                 between two bodies (m) and the contact episodes so far
 ``monitor/alive_tokens``        Scalars, agents whose liveliness token the monitor sees
 ``impairment/<setting>``        Scalars (min, max over agents) of loss, delay, jitter, range
-``agents/<id>/beacons``         Scalars (received, dropped), one entity per agent
+                                in force (what ``rdv netem`` set), drawn as steps
+``beacon_loss/swarm``           Scalars, the fraction of beacons dropped (loss and range)
+                                over the swarm since the previous point
+``beacon_loss/agent/<id>``      Scalars, the same for each agent
+``neighbours/agent/<id>``       Scalars, the size of each agent's neighbour table
+``neighbours/isolated``         Scalars, how many alive agents hear no one
+``agents/<id>/beacons``         Scalars (received, dropped), each agent's counters
 ``map/aircraft``, ``map/orbit_centres``  Points2D, aircraft scenarios: each aircraft's
                                 horizontal position and its orbit centre; ``map/orbit`` the
                                 circle of radius R about their mean centre
@@ -187,7 +193,12 @@ def _viewer_binary() -> list[str]:
 
 
 def blueprint(air: bool = True) -> rrb.Blueprint:
-    """The layout at launch: map (and 3-D view) left, plots and logs right."""
+    """The layout at launch: map (and 3-D view) left; right, what an operator asks of a
+    run: is the swarm closing (d_xm, diameter, alive), who is losing beacons (the swarm's
+    fraction dropped, thick, over each agent's), who is isolated (each agent's neighbour
+    count, and how many hear no one, thick), and what impairment is set, against the loss
+    measured; then the logs. The per-agent plots hide their legends (one entry per agent
+    would cover the plot): hovering a line names its agent."""
     # The map's entities are in ENU metres (x east, y north); a 2-D view draws +y down,
     # as in an image, and ignores ViewCoordinates (Rerun issue 1387). So the view's origin
     # is the root, and ``map`` carries a mirror in y (:func:`map_north_up`), which a 2-D
@@ -196,16 +207,24 @@ def blueprint(air: bool = True) -> rrb.Blueprint:
                                     name="Map (ground agents, north up)")]
     if air:
         left.append(rrb.Spatial3DView(origin="/world3d", name="3-D (aircraft, attitude)"))
+    hidden = rrb.PlotLegend(visible=False)
     right = [
-        rrb.TimeSeriesView(origin="/metrics", name="d_xm, diameter, alive",
+        rrb.TimeSeriesView(origin="/metrics", name="Closing? d_xm, diameter (m), alive",
                            contents=["+ /metrics/**", "+ /monitor/alive_tokens"]),
-        rrb.TimeSeriesView(origin="/agents", name="Beacons per agent (received, dropped)"),
-        rrb.TimeSeriesView(origin="/impairment", name="Impairment (min, max over agents)"),
+        rrb.TimeSeriesView(origin="/beacon_loss", name="Beacons dropped: swarm (thick), "
+                           "each agent (hover: its id)", plot_legend=hidden,
+                           axis_y=rrb.ScalarAxis(range=(0.0, 1.0))),
+        rrb.TimeSeriesView(origin="/neighbours", name="Neighbours per agent; isolated "
+                           "agents (thick, red)", plot_legend=hidden),
+        rrb.TimeSeriesView(origin="/", name="Impairment set (rdv netem) vs dropped",
+                           contents=["+ /impairment/loss", "+ /impairment/delay_s",
+                                     "+ /impairment/jitter_s", "+ /beacon_loss/swarm"]),
         rrb.TextLogView(origin="/", name="Logs", contents=["+ /agents/**", "+ /monitor/log"]),
     ]
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2] if air else None),
-                       rrb.Vertical(*right, row_shares=[2, 2, 1, 2]), column_shares=[3, 2]),
+                       rrb.Vertical(*right, row_shares=[2, 2, 2, 2, 1]),
+                       column_shares=[3, 2]),
         rrb.TimePanel(state="collapsed"),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
@@ -300,9 +319,16 @@ class MonitorLog:
             r.log(f"metrics/{name}", rr.SeriesLines(colors=[color], names=[name]), static=True)
         r.log("monitor/alive_tokens", rr.SeriesLines(colors=[(150, 150, 150)],
                                                      names=["alive tokens"]), static=True)
-        for name in ("loss", "delay_s", "jitter_s", "range_m"):
-            r.log(f"impairment/{name}", rr.SeriesLines(names=[f"{name} min", f"{name} max"]),
-                  static=True)
+        step = rr.components.InterpolationMode.StepAfter     # a setting holds until changed
+        for name, color in (("loss", (245, 154, 35)), ("delay_s", (66, 135, 245)),
+                            ("jitter_s", (168, 85, 247)), ("range_m", (150, 150, 150))):
+            r.log(f"impairment/{name}", rr.SeriesLines(
+                names=[f"{name} set (min)", f"{name} set (max)"], colors=[color, color],
+                interpolation_mode=step), static=True)
+        r.log("beacon_loss/swarm", rr.SeriesLines(names=["dropped (swarm)"], widths=[3.0],
+                                                  colors=[(230, 230, 230)]), static=True)
+        r.log("neighbours/isolated", rr.SeriesLines(names=["isolated agents"], widths=[3.0],
+                                                    colors=[(230, 57, 70)]), static=True)
         self._static_done = True
 
     def time(self, t: float) -> None:
@@ -440,14 +466,36 @@ class MonitorLog:
         for name, (lo, hi) in ranges.items():
             self.rec.log(f"impairment/{name}", rr.Scalars([lo, hi]))
 
-    def beacons(self, t: float, agent_id: int, received: int, dropped: int) -> None:
+    def beacons(self, t: float, agent_id: int, received: int, dropped: int,
+                loss: float | None = None, neighbours: int | None = None) -> None:
+        """One agent's counters; the fraction it dropped since its previous point, and the
+        size of its neighbour table, when given."""
+        self._static()
         self.time(t)
         path = f"agents/{agent_id}/beacons"
         if agent_id not in self._series:
             self._series.add(agent_id)
             self.rec.log(path, rr.SeriesLines(names=[f"{agent_id} received",
                                                      f"{agent_id} dropped"]), static=True)
+            for series in ("beacon_loss", "neighbours"):
+                self.rec.log(f"{series}/agent/{agent_id}",
+                             rr.SeriesLines(names=[f"agent {agent_id}"], widths=[1.0]),
+                             static=True)
         self.rec.log(path, rr.Scalars([float(received), float(dropped)]))
+        if loss is not None:
+            self.rec.log(f"beacon_loss/agent/{agent_id}", rr.Scalars(float(loss)))
+        if neighbours is not None:
+            self.rec.log(f"neighbours/agent/{agent_id}", rr.Scalars(float(neighbours)))
+
+    def swarm_loss(self, t: float, loss: float) -> None:
+        self._static()
+        self.time(t)
+        self.rec.log("beacon_loss/swarm", rr.Scalars(float(loss)))
+
+    def isolated(self, t: float, n: int) -> None:
+        self._static()
+        self.time(t)
+        self.rec.log("neighbours/isolated", rr.Scalars(float(n)))
 
     def agent_text(self, t: float, agent_id: int, level: str, text: str) -> None:
         self.time(t)

@@ -28,6 +28,7 @@ from rdv.comms.messages import AgentStatus, Beacon, Command, Links
 __all__ = [
     "KIND_COLORS",
     "AgentView",
+    "LossWindow",
     "Frame",
     "SwarmState",
     "Trails",
@@ -36,6 +37,7 @@ __all__ = [
     "decimate",
     "edge_rows",
     "impairment_ranges",
+    "isolated_count",
     "kind_color",
     "pad_positions",
     "pitch_from_velocity",
@@ -137,6 +139,43 @@ def decimate(n: int, max_count: int) -> np.ndarray:
     if max_count <= 1:
         return np.array([n - 1], dtype=np.int64)
     return np.unique(np.round(np.linspace(0, n - 1, max_count)).astype(np.int64))
+
+
+class LossWindow:
+    """Beacon loss over windows of time, from each agent's cumulative counters (its
+    status's ``received`` and ``dropped``: the beacons that reached its receive path, and
+    those of them its impairment dropped, loss or range).
+
+    :meth:`agent` takes one agent's counters and returns the fraction dropped since its
+    previous reading (None when nothing arrived meanwhile); :meth:`swarm` the fraction
+    over every agent's readings since the previous call. A counter that went back (the
+    agent restarted) starts that agent's window again from zero.
+    """
+
+    def __init__(self) -> None:
+        self._last: dict[int, tuple[int, int]] = {}
+        self._received = 0
+        self._dropped = 0
+
+    def agent(self, agent_id: int, received: int, dropped: int) -> float | None:
+        r0, d0 = self._last.get(agent_id, (0, 0))
+        if received < r0 or dropped < d0:
+            r0 = d0 = 0
+        self._last[agent_id] = (received, dropped)
+        dr, dd = received - r0, dropped - d0
+        self._received += dr
+        self._dropped += dd
+        return dd / dr if dr > 0 else None
+
+    def swarm(self) -> float | None:
+        r, d = self._received, self._dropped
+        self._received = self._dropped = 0
+        return d / r if r > 0 else None
+
+
+def isolated_count(statuses: Iterable[AgentStatus]) -> int:
+    """How many of these agents have an empty neighbour table (hear no one)."""
+    return sum(1 for s in statuses if not s.table)
 
 
 def impairment_ranges(configs: Iterable[ImpairmentConfig]) -> dict[str, tuple[float, float]]:

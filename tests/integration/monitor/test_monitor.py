@@ -131,6 +131,13 @@ def test_monitor_recording_of_a_multi_process_run(recorded_run):
     assert alive[converged_at] == N and alive.max() == N, alive[-5:]
     loss = d["/impairment/loss"]["Scalars:scalars"][-1]
     assert loss == pytest.approx([0.1, 0.1])
+    # what was dropped, against what was set: about the 10 % (the windows are short)
+    swarm_lost = np.array([v[0] for v in d["/beacon_loss/swarm"]["Scalars:scalars"]])
+    assert ((swarm_lost >= 0) & (swarm_lost <= 1)).all()
+    assert np.median(swarm_lost) == pytest.approx(0.1, abs=0.07), swarm_lost
+    for i in range(N):      # everyone heard others (no one isolated at the end)
+        nb = [v[0] for v in d[f"/neighbours/agent/{i}"]["Scalars:scalars"]]
+        assert 1 <= nb[-1] <= N - 1, nb
 
 
 @pytest.mark.timeout(200)
@@ -231,3 +238,71 @@ def test_bad_messages_are_counted_logged_once_per_source_and_never_crash(tmp_pat
 
     texts = [t[0] for t in read_recording(tmp_path / "b.rrd")["/monitor/log"]["TextLog:text"]]
     assert sum(t.startswith("bad message from") for t in texts) == 3, texts
+
+
+@pytest.mark.timeout(240)
+def test_the_recording_shows_who_is_isolated_and_losing_beacons_and_what_netem_set(tmp_path):
+    """Four agents; `rdv netem` makes agent 2 deaf (loss 1) mid-run. Read back, the
+    recording's impairment series steps to the loss set, agent 2's fraction dropped goes
+    to 1 and its neighbour count to 0 while agent 0's stay as they were, the isolated
+    count rises, and the swarm's fraction dropped with it."""
+    from swarm_support import Observer, make_pki
+
+    from rdv.monitor.rerun_log import read_recording
+
+    swarm = f"monnet-{secrets.token_hex(4)}"
+    scn = tmp_path / "four.toml"
+    scn.write_text(scenario_text(TEN[:4]).replace("timeout = 200.0", "timeout = 2000.0"))
+    rrd = tmp_path / "netem.rrd"
+    procs = Procs(tmp_path)
+    groups = ((0, 1, 2, 3),)                           # one agent process, one certificate
+    obs = Observer(swarm, make_pki(tmp_path / "pki", swarm, groups), agent_groups=groups)
+    z = obs.child_args()
+    try:
+        procs.start("monitor", ["monitor", "--swarm", swarm, "--scenario", str(scn), "--rrd",
+                                str(rrd), "--counters-every", "0.2", *z])
+        wait_for_text(procs, "monitor", "watching swarm", 60)
+        procs.start("world", ["world", "--swarm", swarm, "--scenario", str(scn), "--speed",
+                              "2", *z])
+        procs.start("agents", ["agent", "--swarm", swarm, "--scenario", str(scn), "--ids",
+                               "0,1,2,3", *z])
+        obs.wait_for(lambda: all(obs.statuses.get(i) and len(obs.statuses[i][-1].table) == 3
+                                 for i in range(4)), 90, "full tables", procs)
+        ne = subprocess.run([*RDV, "netem", "--swarm", swarm, "--agent", "2", "--loss", "1",
+                             *z], capture_output=True, text=True, timeout=60)
+        assert ne.returncode == 0, ne.stdout + ne.stderr
+        t_change = obs.t
+        obs.wait_for(lambda: (s := obs.statuses[2][-1]).t > t_change + 3.0 and not s.table,
+                     90, "agent 2's table to empty", procs)
+        os.killpg(procs.procs["monitor"].pid, signal.SIGTERM)
+        procs.procs["monitor"].wait(timeout=30)
+        procs.expected_dead.add("monitor")
+        assert procs.procs["monitor"].returncode == 0, procs.tail()
+    finally:
+        procs.stop_all()
+        obs.close()
+        procs.assert_none_left()
+    verify(rrd)
+    d = read_recording(rrd)
+
+    def series(entity: str) -> tuple[np.ndarray, np.ndarray]:
+        e = d[entity]
+        return np.array(e["sim_time"]), np.array([v[0] if len(v) == 1 else v
+                                                  for v in e["Scalars:scalars"]])
+
+    t, loss_set = series("/impairment/loss")          # (min, max) over agents
+    assert loss_set[0].tolist() == [0.0, 0.0] and loss_set[-1].tolist() == [0.0, 1.0]
+    after = t_change + 0.5                             # the change has reached the agents
+    t2, lost2 = series("/beacon_loss/agent/2")
+    assert lost2[t2 < t_change].max() < 0.05 and lost2[t2 > after].min() == 1.0, (t2, lost2)
+    t0, lost0 = series("/beacon_loss/agent/0")
+    assert lost0.max() < 0.05
+    tn, nb2 = series("/neighbours/agent/2")
+    assert nb2.max() == 3 and nb2[-1] == 0
+    assert series("/neighbours/agent/0")[1][-1] == 3
+    ti, isolated = series("/neighbours/isolated")
+    assert isolated[ti <= t_change][-1] == 0 and isolated[-1] == 1, (ti, isolated)
+    ts, swarm_lost = series("/beacon_loss/swarm")
+    assert swarm_lost[ts < t_change].max() < 0.05
+    # one of four hears nothing (each point is a window of readings: the median of them)
+    assert np.median(swarm_lost[ts > after + 1.0]) == pytest.approx(0.25, abs=0.06), swarm_lost

@@ -44,7 +44,11 @@ def test_ground_on_the_map_aircraft_in_3d_with_attitude(tmp_path):
         st.on_clock(t)
         out.frame(st.frame(), trails)
     out.metrics([0.0, 0.4], [1.0, 0.5], [10.0, 5.0], [3.0, 3.0])
-    out.beacons(0.4, 1, 40, 2)
+    out.beacons(0.4, 1, 40, 2, loss=0.05, neighbours=2)
+    out.beacons(0.4, 2, 40, 0, loss=None, neighbours=0)
+    out.swarm_loss(0.4, 0.025)
+    out.isolated(0.4, 1)
+    out.impairment(0.4, {"loss": (0.0, 0.3), "delay_s": (0.0, 0.5)})
     out.agent_text(0.4, 7, "WARN", "stale neighbour")
     out.close()
     r = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)],
@@ -65,6 +69,15 @@ def test_ground_on_the_map_aircraft_in_3d_with_attitude(tmp_path):
     assert len(d["/map/trails"]["LineStrips2D:strips"][-1][0]) == 5
     assert d["/metrics/diameter"]["sim_time"] == [0.0, 0.4]
     assert d["/agents/1/beacons"]["Scalars:scalars"] == [[40.0, 2.0]]
+    assert d["/beacon_loss/agent/1"]["Scalars:scalars"] == [[0.05]]
+    assert "Scalars:scalars" not in d["/beacon_loss/agent/2"]           # no window yet
+    assert d["/neighbours/agent/2"]["Scalars:scalars"] == [[0.0]]
+    assert d["/beacon_loss/swarm"]["Scalars:scalars"] == [[0.025]]
+    assert d["/neighbours/isolated"]["Scalars:scalars"] == [[1.0]]
+    assert d["/impairment/loss"]["Scalars:scalars"] == [[0.0, 0.3]]
+    # the map's axes: mirrored in y for the 2-D view (north up), z up in 3-D
+    assert d["/map"]["static:Transform3D:scale"] == [[[1.0, -1.0, 1.0]]]
+    assert "static:ViewCoordinates:xyz" in d["/world3d"]
     assert d["/agents/7/log"]["TextLog:level"] == [["WARN"]]
     # the guidance arrows: agent 1's (0, 1) from its position; the car has no links
     assert d["/map/guidance"]["Arrows2D:vectors"][-1] == [[0.0, 1.0]]

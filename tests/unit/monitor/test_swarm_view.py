@@ -107,6 +107,25 @@ def test_impairment_ranges():
     assert sv.impairment_ranges([]) == {}
 
 
+def test_loss_window_per_agent_and_over_the_swarm():
+    w = sv.LossWindow()
+    assert w.swarm() is None                               # nothing heard yet
+    assert w.agent(1, received=100, dropped=10) == pytest.approx(0.1)
+    assert w.agent(2, received=50, dropped=0) == 0.0
+    assert w.swarm() == pytest.approx(10 / 150)
+    assert w.agent(1, received=100, dropped=10) is None     # nothing new since
+    assert w.agent(1, received=200, dropped=60) == pytest.approx(0.5)   # this window only
+    assert w.agent(2, received=40, dropped=4) == pytest.approx(0.1)     # restarted: anew
+    assert w.swarm() == pytest.approx(54 / 140)
+    assert w.swarm() is None
+
+
+def test_isolated_count():
+    assert sv.isolated_count([status(1, table=()), status(2, table=(1,)),
+                              status(3, table=())]) == 2
+    assert sv.isolated_count([]) == 0
+
+
 def test_status_events():
     first = status(3, expired=0)
     assert sv.status_events(None, first) == []
