@@ -28,8 +28,8 @@ from rdv.comms.messages import AgentStatus, Beacon, Command, Links
 __all__ = [
     "KIND_COLORS",
     "AgentView",
-    "LossWindow",
     "Frame",
+    "LossWindow",
     "SwarmState",
     "Trails",
     "attitude_quaternions",

@@ -290,14 +290,14 @@ def test_the_recording_shows_who_is_isolated_and_losing_beacons_and_what_netem_s
         return np.array(e["sim_time"]), np.array([v[0] if len(v) == 1 else v
                                                   for v in e["Scalars:scalars"]])
 
-    t, loss_set = series("/impairment/loss")          # (min, max) over agents
+    _, loss_set = series("/impairment/loss")          # (min, max) over agents
     assert loss_set[0].tolist() == [0.0, 0.0] and loss_set[-1].tolist() == [0.0, 1.0]
     after = t_change + 0.5                             # the change has reached the agents
     t2, lost2 = series("/beacon_loss/agent/2")
     assert lost2[t2 < t_change].max() < 0.05 and lost2[t2 > after].min() == 1.0, (t2, lost2)
-    t0, lost0 = series("/beacon_loss/agent/0")
+    _, lost0 = series("/beacon_loss/agent/0")
     assert lost0.max() < 0.05
-    tn, nb2 = series("/neighbours/agent/2")
+    _, nb2 = series("/neighbours/agent/2")
     assert nb2.max() == 3 and nb2[-1] == 0
     assert series("/neighbours/agent/0")[1][-1] == 3
     ti, isolated = series("/neighbours/isolated")
