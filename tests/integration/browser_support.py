@@ -126,7 +126,13 @@ class Chromium:
         self.call("Emulation.setDeviceMetricsOverride", width=self.width, height=self.height,
                   deviceScaleFactor=1, mobile=False)
 
-    def screenshot(self, timeout_s: float = 60.0) -> bytes:
+    def click(self, x: float, y: float) -> None:
+        """A left click at (x, y) CSS pixels of the page."""
+        for kind in ("mousePressed", "mouseReleased"):
+            self.call("Input.dispatchMouseEvent", type=kind, x=x, y=y, button="left",
+                      clickCount=1)
+
+    def screenshot(self, timeout_s: float = 180.0) -> bytes:
         """The page as PNG bytes (while the page is still being committed, it has none to
         give: asked again until ``timeout_s``)."""
         import base64

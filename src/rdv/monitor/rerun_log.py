@@ -18,7 +18,8 @@ Entity layout (timeline ``sim_time``, a duration in sim seconds):
                                 between two bodies (m) and the contact episodes so far
 ``monitor/alive_tokens``        Scalars, agents whose liveliness token the monitor sees
 ``impairment/<setting>``        Scalars (min, max over agents) of loss, delay, jitter, range
-                                in force (what ``rdv netem`` set), drawn as steps
+                                in force (what ``rdv netem`` set), drawn as steps (the
+                                plot shows loss and delay; jitter and range are recorded)
 ``beacon_loss/swarm``           Scalars, the fraction of beacons dropped (loss and range)
                                 over the swarm since the previous point
 ``beacon_loss/agent/<id>``      Scalars, the same for each agent
@@ -112,10 +113,13 @@ class WebViewer:
 
     READY_S = 30.0
 
-    def __init__(self, bind: str = "127.0.0.1", web_port: int = 0, grpc_port: int = 0) -> None:
+    def __init__(self, bind: str = "127.0.0.1", web_port: int = 0, grpc_port: int = 0,
+                 recording: Path | None = None) -> None:
         self.bind = bind
         argv = [*_viewer_binary(), "--serve-web", "--bind", bind, "--web-viewer-port",
                 str(web_port), "--port", str(grpc_port)]
+        if recording is not None:            # serve that file (not a proxy for streams)
+            argv.append(str(recording))
         if sys.platform == "linux":
             argv = [sys.executable, "-c", _DIE_WITH_PARENT, str(os.getpid()), *argv]
         # A session of its own: a signal to this process's group (rdv up stops the monitor
@@ -213,12 +217,12 @@ def blueprint(air: bool = True) -> rrb.Blueprint:
                            contents=["+ /metrics/**", "+ /monitor/alive_tokens"]),
         rrb.TimeSeriesView(origin="/beacon_loss", name="Beacons dropped: swarm (thick), "
                            "each agent (hover: its id)", plot_legend=hidden,
-                           axis_y=rrb.ScalarAxis(range=(0.0, 1.0))),
+                           axis_y=rrb.ScalarAxis(range=(-0.05, 1.05))),
         rrb.TimeSeriesView(origin="/neighbours", name="Neighbours per agent; isolated "
                            "agents (thick, red)", plot_legend=hidden),
         rrb.TimeSeriesView(origin="/", name="Impairment set (rdv netem) vs dropped",
                            contents=["+ /impairment/loss", "+ /impairment/delay_s",
-                                     "+ /impairment/jitter_s", "+ /beacon_loss/swarm"]),
+                                     "+ /beacon_loss/swarm"]),
         rrb.TextLogView(origin="/", name="Logs", contents=["+ /agents/**", "+ /monitor/log"]),
     ]
     return rrb.Blueprint(
@@ -317,9 +321,10 @@ class MonitorLog:
                             ("alive", (46, 184, 92)), ("gap", (120, 60, 200)),
                             ("contacts", (200, 30, 30))):
             r.log(f"metrics/{name}", rr.SeriesLines(colors=[color], names=[name]), static=True)
+        step = rr.components.InterpolationMode.StepAfter   # logged on a change: it holds
         r.log("monitor/alive_tokens", rr.SeriesLines(colors=[(150, 150, 150)],
-                                                     names=["alive tokens"]), static=True)
-        step = rr.components.InterpolationMode.StepAfter     # a setting holds until changed
+                                                     names=["alive tokens"],
+                                                     interpolation_mode=step), static=True)
         for name, color in (("loss", (245, 154, 35)), ("delay_s", (66, 135, 245)),
                             ("jitter_s", (168, 85, 247)), ("range_m", (150, 150, 150))):
             r.log(f"impairment/{name}", rr.SeriesLines(
@@ -328,7 +333,8 @@ class MonitorLog:
         r.log("beacon_loss/swarm", rr.SeriesLines(names=["dropped (swarm)"], widths=[3.0],
                                                   colors=[(230, 230, 230)]), static=True)
         r.log("neighbours/isolated", rr.SeriesLines(names=["isolated agents"], widths=[3.0],
-                                                    colors=[(230, 57, 70)]), static=True)
+                                                    colors=[(230, 57, 70)],
+                                                    interpolation_mode=step), static=True)
         self._static_done = True
 
     def time(self, t: float) -> None:
