@@ -232,7 +232,10 @@ def run(config: MonitorConfig) -> int:
     sw = config.swarm
     spec = rerun_log.SinkSpec(rrd=config.rrd, spawn=config.spawn, connect=config.connect_url,
                               serve=config.serve, bind=config.bind, web_port=config.web_port)
-    rec, web = rerun_log.open_recording(spec, air=config.air, name=f"rdv swarm {sw}")
+    try:
+        rec, web = rerun_log.open_recording(spec, air=config.air, name=f"rdv swarm {sw}")
+    except ConnectionError as err:                 # the web viewer could not listen
+        raise ConfigError("--serve", str(err)) from None
     try:
         return _watch(config, rec, web)
     finally:

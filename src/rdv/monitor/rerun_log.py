@@ -136,8 +136,8 @@ class WebViewer:
         host = f"[{host}]" if ":" in host else host
         if web is None or grpc is None:
             self.close()
-            raise ConnectionError(f"the web viewer did not start on {bind} within "
-                                  f"{self.READY_S:g} s: {said[-1] if said else 'no output'}")
+            why = said[-1] if said else f"no word from it within {self.READY_S:g} s"
+            raise ConnectionError(f"Rerun's web viewer did not start on {bind}: {why}")
         self.grpc_url = f"rerun+http://{host}:{grpc}/proxy"
         self.url = f"http://{host}:{web}/?url={urllib.parse.quote(self.grpc_url, safe='')}"
         self._drain = threading.Thread(target=self._discard, daemon=True)

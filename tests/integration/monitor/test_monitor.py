@@ -306,3 +306,20 @@ def test_the_recording_shows_who_is_isolated_and_losing_beacons_and_what_netem_s
     assert swarm_lost[ts < t_change].max() < 0.05
     # one of four hears nothing (each point is a window of readings: the median of them)
     assert np.median(swarm_lost[ts > after + 1.0]) == pytest.approx(0.25, abs=0.06), swarm_lost
+
+
+@pytest.mark.timeout(120)
+def test_serve_on_a_port_in_use_is_one_line_naming_serve(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        r = subprocess.run([*RDV, "monitor", "--swarm", "busy", "--serve", "--web-port",
+                            str(port), "--insecure", "--no-multicast", "--duration", "5"],
+                           capture_output=True, text=True, timeout=90, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rdv monitor: error: --serve: "), lines
+    assert "Address already in use" in lines[0] and "Traceback" not in r.stderr
