@@ -14,11 +14,13 @@ Rerun's SDK installs).
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -149,13 +151,17 @@ class Chromium:
             time.sleep(0.2)   # the page is being committed; bounded by the deadline
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
+        """Stop the browser and every process it started (its own process group)."""
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, sig)
             try:
                 self.proc.wait(timeout=10)
+                break
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
+                continue
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGKILL)      # its helpers, if any outlived it
         os.close(self._to_browser)
         self._reader.join(timeout=5)
         shutil.rmtree(self.profile, ignore_errors=True)
