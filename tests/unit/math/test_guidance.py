@@ -251,6 +251,7 @@ def test_small_swarms_never_load_the_compiled_kernels():
     assert r.stdout.strip() == "False", r.stdout + r.stderr
 
 
+@pytest.mark.slow          # on a cold numba cache it compiles all five kernels (~7 s CPU)
 def test_compile_all_covers_what_the_guidance_passes():
     """After kernels.compile_all(), the swarm form on a view (as a simulator passes its
     state) and in 2-D and 3-D compiles nothing more; the threaded variants are separate
