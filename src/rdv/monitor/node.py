@@ -49,6 +49,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -73,6 +74,9 @@ from rdv.monitor.swarm_view import (
     impairment_ranges,
     isolated_count,
 )
+
+if TYPE_CHECKING:
+    from rdv.monitor.rerun_log import WebViewer
 
 __all__ = ["LOG_LEVEL", "MonitorConfig", "add_arguments", "config_from_args", "main", "run"]
 
@@ -243,7 +247,8 @@ def run(config: MonitorConfig) -> int:
             web.close()
 
 
-def _watch(config: MonitorConfig, rec, web) -> int:
+def _watch(config: MonitorConfig, rec: Any, web: WebViewer | None) -> int:
+    """The monitor's loop, drawing into ``rec`` (a Rerun recording stream)."""
     from rdv.monitor import rerun_log
 
     sw = config.swarm
