@@ -268,10 +268,12 @@ def test_the_recording_shows_who_is_isolated_and_losing_beacons_and_what_netem_s
                                "0,1,2,3", *z])
         obs.wait_for(lambda: all(obs.statuses.get(i) and len(obs.statuses[i][-1].table) == 3
                                  for i in range(4)), 90, "full tables", procs)
+        obs.wait_for(lambda: obs.t >= 2.0, 90, "2 s of sim time before the change", procs)
+        t_before = obs.t              # nothing stamped before this can have seen the change
         ne = subprocess.run([*RDV, "netem", "--swarm", swarm, "--agent", "2", "--loss", "1",
                              *z], capture_output=True, text=True, timeout=60)
         assert ne.returncode == 0, ne.stdout + ne.stderr
-        t_change = obs.t
+        t_change = obs.t              # applied (acknowledged) by now
         obs.wait_for(lambda: (s := obs.statuses[2][-1]).t > t_change + 3.0 and not s.table,
                      90, "agent 2's table to empty", procs)
         os.killpg(procs.procs["monitor"].pid, signal.SIGTERM)
@@ -292,18 +294,23 @@ def test_the_recording_shows_who_is_isolated_and_losing_beacons_and_what_netem_s
 
     _, loss_set = series("/impairment/loss")          # (min, max) over agents
     assert loss_set[0].tolist() == [0.0, 0.0] and loss_set[-1].tolist() == [0.0, 1.0]
-    after = t_change + 0.5                             # the change has reached the agents
+    after = t_change + 0.5            # the change was in force (with the observer's lag)
     t2, lost2 = series("/beacon_loss/agent/2")
-    assert lost2[t2 < t_change].max() < 0.05 and lost2[t2 > after].min() == 1.0, (t2, lost2)
+    # each point is the window since the agent's previous point
+    assert (t2 < t_before).sum() >= 2 and lost2[t2 < t_before].max() < 0.05, \
+        (t_before, t2, lost2)
+    assert lost2[1:][t2[:-1] > after].min() == 1.0, (after, t2, lost2)
     _, lost0 = series("/beacon_loss/agent/0")
     assert lost0.max() < 0.05
     _, nb2 = series("/neighbours/agent/2")
     assert nb2.max() == 3 and nb2[-1] == 0
     assert series("/neighbours/agent/0")[1][-1] == 3
-    ti, isolated = series("/neighbours/isolated")
-    assert isolated[ti <= t_change][-1] == 0 and isolated[-1] == 1, (ti, isolated)
+    ti, isolated = series("/neighbours/isolated")        # stamped with the monitor's clock
+    # logged on each change: once the tables filled no one was isolated, then agent 2 was
+    assert isolated[-1] == 1 and 0 in isolated, (ti, isolated)
+    assert np.flatnonzero(isolated == 0)[0] < np.flatnonzero(isolated == 1)[-1]
     ts, swarm_lost = series("/beacon_loss/swarm")
-    assert swarm_lost[ts < t_change].max() < 0.05
+    assert swarm_lost[ts < t_before].max() < 0.05
     # one of four hears nothing (each point is a window of readings: the median of them)
     assert np.median(swarm_lost[ts > after + 1.0]) == pytest.approx(0.25, abs=0.06), swarm_lost
 
