@@ -183,6 +183,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 1
+    except ConnectionError as err:          # after BrokenPipeError, one of its kind
+        # No session could be opened (a router that is not up, or gone): one line,
+        # without the Rust source location Zenoh appends ("  at /root/.cargo/...").
+        text = (str(err).splitlines() or [type(err).__name__])[0].split("  at /")[0]
+        print(f"rdv {command}: error: {text}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"rdv {command}: interrupted", file=sys.stderr)
         return 130

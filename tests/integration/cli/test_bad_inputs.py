@@ -89,6 +89,9 @@ CASES: list[tuple[list[str], str]] = [
     # the tools
     (["netem", "--swarm", "s", "--loss", "2", "--insecure"], "--loss"),
     (["netem", "--swarm", "s", "--insecure"], "nothing to change"),
+    # a router that is not there (the client retries for 30 s, then says so in one line)
+    (["netem", "--swarm", "s", "--loss", "0.1", "--insecure", "--mode", "client",
+      "--no-multicast", "--connect", "tcp/127.0.0.1:9"], "cannot open a Zenoh session"),
     (["status", "--swarm", "bad/name", "--insecure"], "--swarm"),
     (["status", "--swarm", "s", "--json", "missing/x.json", "--insecure"], "--json"),
     (["status", "--swarm", "s", "--wait", "x", "--insecure"], "--wait"),
