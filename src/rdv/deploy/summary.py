@@ -213,7 +213,10 @@ def human(s: dict[str, Any]) -> str:
     tot = s["totals"]
     dm = s["diameter_m"]
     degraded = s.get("degraded") or []
-    verdict = "CONVERGED" if s["converged"] else "NOT CONVERGED"
+    # Bodies with a size gather (every one within R_g of one centre, no contact); points
+    # and aircraft converge.
+    met = "GATHERED" if s.get("gathered") else "CONVERGED"
+    verdict = met if s["converged"] else f"NOT {met}"
     if degraded:
         verdict += " but DEGRADED"
     air = s.get("aircraft")

@@ -87,6 +87,7 @@ def test_twenty_cars_with_a_steering_stop_gather_with_no_contact(tmp_path):
     assert g["radius_m"] <= g["limit_m"] == pytest.approx(scn.gather_radius_m)
     assert g["contacts"] == 0 and g["contact_events"] == [] and g["min_gap_m"] > 0.0, g
     assert "contact between" not in log
+    assert "rdv up: GATHERED at" in log, log[-2000:]              # not "converged" to a point
 
 
 @pytest.mark.timeout(240)
