@@ -335,6 +335,7 @@ def _watch(config: MonitorConfig, rec: Any, web: WebViewer | None) -> int:
         isolated_logged = -1
         counters_due: dict[int, float] = {}
         counters_seq: dict[int, int] = {}
+        counters_nbrs: dict[int, int] = {}
         losses = LossWindow()
         swarm_loss_due = 0.0
         world_gone_at: float | None = None
@@ -426,7 +427,8 @@ def _watch(config: MonitorConfig, rec: Any, web: WebViewer | None) -> int:
             if statuses and n_isolated != isolated_logged:
                 out.isolated(st.t, n_isolated)
                 isolated_logged = n_isolated
-            _counters(st, out, counters_due, counters_seq, now, config.counters_every_s,
+            _counters(st, out, counters_due, counters_seq, counters_nbrs, now,
+                      config.counters_every_s,
                       losses)
             if now >= swarm_loss_due:
                 swarm_loss_due = now + config.counters_every_s
@@ -458,7 +460,7 @@ def _watch(config: MonitorConfig, rec: Any, web: WebViewer | None) -> int:
             if inbox.stop_reason == "parent exited":
                 stop = "launcher gone"
         # the latest counters of every agent, whatever the throttle
-        _counters(st, out, counters_due, counters_seq, math.inf, 0.0, losses)
+        _counters(st, out, counters_due, counters_seq, counters_nbrs, math.inf, 0.0, losses)
         if (loss := losses.swarm()) is not None:
             out.swarm_loss(st.t, loss)
     finally:
@@ -497,22 +499,26 @@ def _med(values) -> float | None:
     return float(np.median(list(values))) if len(values) else None
 
 
-def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int], now: float,
-              every_s: float, losses: LossWindow) -> None:
+def _counters(st: SwarmState, out, due: dict[int, float], seq: dict[int, int],
+              neighbours: dict[int, int], now: float, every_s: float,
+              losses: LossWindow) -> None:
     """Log each agent's beacon counters, the fraction it dropped since and its neighbour
-    count: a new status, at most every ``every_s`` wall seconds per agent (its final
-    status at once)."""
+    count: a new status, at most every ``every_s`` wall seconds per agent, but at once
+    when its neighbour count changed (who is isolated must not wait for the next sample:
+    a short run may have none) and for its final status."""
     for a in st.agents.values():
         s = a.status
         if s is None or seq.get(a.agent_id) == s.seq:
             continue
-        if now < due.get(a.agent_id, 0.0) and not s.final:
+        n = None if s.final else len(s.table)
+        if now < due.get(a.agent_id, 0.0) and not s.final and n == neighbours.get(a.agent_id):
             continue
         out.beacons(s.t, a.agent_id, s.received, s.dropped,
-                    losses.agent(a.agent_id, s.received, s.dropped),
-                    None if s.final else len(s.table))
+                    losses.agent(a.agent_id, s.received, s.dropped), n)
         due[a.agent_id] = now + every_s
         seq[a.agent_id] = s.seq
+        if n is not None:
+            neighbours[a.agent_id] = n
 
 
 def _newest_valid(key: str, cls: type, payloads: list[bytes], reject, clock: ClockFollower):
