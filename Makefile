@@ -21,6 +21,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
+	mkdir -p out
 	$(BIN)/rdv up mixed --rrd out/demo-mixed.rrd --json out/demo-mixed.json
 	$(BIN)/rdv up aircraft --rrd out/demo-aircraft.rrd --json out/demo-aircraft.json
 
