@@ -445,6 +445,10 @@ class _Swarm:
         self.common = ["--swarm", config.swarm, "--scenario",
                        str(Path(self.scn.source).resolve())]
         self.pending = list(plan)           # (join time, the ids of one process), to start
+        # How long the world (and rdv up) wait for the next agent to join before the clock
+        # starts (see _START_WALL_S_PER_PROCESS).
+        self.start_wall_s = max(self.scn.world.start_timeout_wall_s,
+                                _START_WALL_S_PER_PROCESS * len(plan))
         self.remote = set(self.scn.ids) - set(config.local_ids)
         if self.scn.vehicle_ids:
             self.run_dir = Path(tempfile.mkdtemp(prefix=f"rdv-{config.swarm}-"))  # 0700, ours
@@ -467,13 +471,6 @@ class _Swarm:
     def _argv(self, command: str, *args: str) -> list[str]:
         return [*_RDV, command, *self.common, *args, "--log-level", self.config.log_level,
                 *self.zargs]
-
-    @property
-    def start_wall_s(self) -> float:
-        """How long the world (and rdv up) wait for the next agent to join before the
-        clock starts (see _START_WALL_S_PER_PROCESS)."""
-        return max(self.scn.world.start_timeout_wall_s,
-                   _START_WALL_S_PER_PROCESS * len(self.pending))
 
     def spawn_world(self) -> Child:
         return self.children.spawn("world", self._argv(
