@@ -26,6 +26,7 @@ control, for at most that long.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 from rdv.comms import codec, keys
@@ -145,3 +146,13 @@ class ClockFollower:
         """Whether stamp ``t`` (of another stream) is too far ahead of this clock; never,
         before the clock has a time."""
         return self.t is not None and t > self.t + self.bound_s
+
+    def refuse_ahead(self, key: str, what: str, t: float,
+                     reject: Callable[[str, str, str], None]) -> bool:
+        """:meth:`ahead`, and if so ``reject(key, "future", why)`` naming ``what`` and both
+        times; True when refused."""
+        if not self.ahead(t):
+            return False
+        reject(key, "future", f"{what} stamped t = {t:g} s, the world clock is at "
+                              f"{self.t:g} s")
+        return True

@@ -111,15 +111,8 @@ class _View:
         self.metrics: Metrics | None = None
         self.settled_at = time.monotonic() + SETTLE_S
 
-    def _ahead(self, key: str, what: str, t: float) -> bool:
-        if self.world_clock.ahead(t):
-            self.reject(key, "future", f"{what} stamped t = {t:g} s, the world clock is at "
-                                       f"{self.world_clock.t:g} s")
-            return True
-        return False
-
     def on_status(self, key: str, s: AgentStatus) -> None:
-        if not self._ahead(key, "status", s.t):
+        if not self.world_clock.refuse_ahead(key, "status", s.t, self.reject):
             self.statuses[s.src] = s
             self.heard = True
 
@@ -132,7 +125,7 @@ class _View:
         self.heard = True
 
     def on_metrics(self, key: str, m: Metrics) -> None:
-        if not self._ahead(key, "metrics", m.t):
+        if not self.world_clock.refuse_ahead(key, "metrics", m.t, self.reject):
             self.metrics = m
             self.heard = True
 

@@ -284,13 +284,6 @@ class _Events:
         neither the progress loop nor the teardown's deadline waits on it)."""
         self.inbox.drain(timeout_s=timeout_s, budget_s=budget_s)
 
-    def _ahead(self, key: str, what: str, t: float) -> bool:
-        if self.clock.ahead(t):
-            self.reject(key, "future", f"{what} stamped t = {t:g} s, the world clock is at "
-                                       f"{self.clock.t:g} s")
-            return True
-        return False
-
     def on_clock(self, key: str, c: Clock) -> None:
         st = self.st
         if st.frozen:
@@ -307,7 +300,7 @@ class _Events:
 
     def on_metrics(self, key: str, m: Metrics) -> None:
         st = self.st
-        if st.frozen or self._ahead(key, "metrics", m.t):
+        if st.frozen or self.clock.refuse_ahead(key, "metrics", m.t, self.reject):
             return
         st.contact_events.extend((m.t, i, j) for i, j in m.contact_pairs)
         if st.metrics is None or m.t >= st.metrics.t:
@@ -317,7 +310,7 @@ class _Events:
                 st.positions[i] = pos
 
     def on_status(self, key: str, s: AgentStatus) -> None:
-        if self._ahead(key, "status", s.t):
+        if self.clock.refuse_ahead(key, "status", s.t, self.reject):
             return
         held = self.st.statuses.get(s.src)
         if held is None or (s.t, s.seq) >= (held.t, held.seq) or s.final:
@@ -347,7 +340,7 @@ class _Events:
             self.reject(key, "sender", f"agent {b.src} is not one of the scenario's aircraft")
         elif len(b.position) != scn.dim:
             self.reject(key, "dimension", f"a {len(b.position)}-D beacon in a {scn.dim}-D swarm")
-        elif not self._ahead(key, "beacon", b.t):
+        elif not self.clock.refuse_ahead(key, "beacon", b.t, self.reject):
             if (held := st.beacons.get(b.src)) is None or b.t >= held.t:
                 st.beacons[b.src] = b
             if st.aircraft is not None:
@@ -355,7 +348,7 @@ class _Events:
 
     def on_vehicle(self, key: str, v: VehicleStatus) -> None:
         """How an aircraft flies its vehicle (its measures for the summary)."""
-        if self._ahead(key, "vehicle status", v.t):
+        if self.clock.refuse_ahead(key, "vehicle status", v.t, self.reject):
             return
         if self.st.aircraft is not None:
             self.st.aircraft.on_status(v)
