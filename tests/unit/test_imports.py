@@ -59,3 +59,17 @@ def test_an_upward_import_breaks_the_layers(tmp_path: Path) -> None:
     layers = next(c for c in CONTRACTS if c["id"] == "layers")
     assert _verdict(out, layers["name"]) == "BROKEN"
     assert "rdv.math.metrics -> rdv.deploy.status" in out
+
+
+def test_the_rdv_command_imports_every_subcommand_visibly() -> None:
+    """``rdv.cli`` loads each subcommand lazily, but by an import statement of its own,
+    so the import graph (what lint-imports checks) holds an edge to each."""
+    import grimp
+
+    from rdv.cli import COMMANDS
+
+    graph = grimp.build_graph("rdv")
+    seen = graph.find_modules_directly_imported_by("rdv.cli")
+    for name, (load, _) in COMMANDS.items():
+        module = load().__name__
+        assert module in seen, f"rdv {name}: {module} is not imported by rdv.cli"

@@ -8,8 +8,11 @@ Each subcommand lives in its own module with two functions:
 and, optionally, ``LOG_LEVEL``: its default log level (``"WARNING"`` if absent; the
 long-running processes say ``"INFO"``).
 
-Only the selected subcommand's module is imported, so ``rdv sim`` never pays for
-importing Zenoh or Rerun. What every command shares is set here, once:
+Each subcommand is imported by an ``import`` statement of its own, inside the function
+that loads it (:data:`COMMANDS`), so only the selected one is imported (``rdv sim`` never
+pays for importing Zenoh or Rerun) while the wiring stays visible: to a reader, and to
+the import rules (``lint-imports``), which place ``rdv.cli`` above every package it
+dispatches to. What every command shares is set here, once:
 
 * ``rdv --version``;
 * ``-v/--verbose``, ``-q/--quiet`` and ``--log-level`` on every command: the level is
@@ -32,30 +35,91 @@ importing Zenoh or Rerun. What every command shares is set here, once:
 from __future__ import annotations
 
 import argparse
-import importlib
 import io
 import logging
 import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from types import ModuleType
 
 from rdv.comms.config import ConfigError, SettingsWarning
 
-# name -> (module, one-line help)
-COMMANDS: dict[str, tuple[str, str]] = {
-    "sim": ("rdv.cli.sim", "whole-swarm simulator (one process, all agents)"),
-    "paper": ("rdv.cli.paper", "reproduce the paper's figures and tables into a report"),
-    "scenario": ("rdv.cli.scenario", "check a scenario file, or print its JSON Schema"),
-    "uav-bridge": ("rdv.uav_bridge.cli", "fixed-wing vehicle (JSBSim or point mass) on MAVLink 2"),
-    "agent": ("rdv.agent.cli", "agent process(es): beacons, neighbour table, guidance, command"),
-    "world": ("rdv.world.cli", "world process: bodies, sim clock, odometry, metrics"),
-    "up": ("rdv.deploy.up", "launch a scenario: world + one process per agent, until convergence"),
-    "netem": ("rdv.deploy.netem", "change the swarm's network impairment at run time"),
-    "status": ("rdv.deploy.status", "list a running swarm's alive agents and their tables"),
-    "monitor": ("rdv.monitor.node", "watch a swarm in Rerun (live viewer, web viewer, recording)"),
-    "router": ("rdv.deploy.router", "run a Zenoh router (for agents on several hosts)"),
-    "pki": ("rdv.deploy.pki", "certificates for a swarm on several hosts (CA, one per process)"),
+
+def _sim() -> ModuleType:
+    from rdv.cli import sim
+    return sim
+
+
+def _paper() -> ModuleType:
+    from rdv.cli import paper
+    return paper
+
+
+def _scenario() -> ModuleType:
+    from rdv.cli import scenario
+    return scenario
+
+
+def _uav_bridge() -> ModuleType:
+    from rdv.uav_bridge import cli
+    return cli
+
+
+def _agent() -> ModuleType:
+    from rdv.agent import cli
+    return cli
+
+
+def _world() -> ModuleType:
+    from rdv.world import cli
+    return cli
+
+
+def _up() -> ModuleType:
+    from rdv.deploy import up
+    return up
+
+
+def _netem() -> ModuleType:
+    from rdv.deploy import netem
+    return netem
+
+
+def _status() -> ModuleType:
+    from rdv.deploy import status
+    return status
+
+
+def _monitor() -> ModuleType:
+    from rdv.monitor import node
+    return node
+
+
+def _router() -> ModuleType:
+    from rdv.deploy import router
+    return router
+
+
+def _pki() -> ModuleType:
+    from rdv.deploy import pki
+    return pki
+
+
+# name -> (the function that imports its module, one-line help)
+COMMANDS: dict[str, tuple[Callable[[], ModuleType], str]] = {
+    "sim": (_sim, "whole-swarm simulator (one process, all agents)"),
+    "paper": (_paper, "reproduce the paper's figures and tables into a report"),
+    "scenario": (_scenario, "check a scenario file, or print its JSON Schema"),
+    "uav-bridge": (_uav_bridge, "fixed-wing vehicle (JSBSim or point mass) on MAVLink 2"),
+    "agent": (_agent, "agent process(es): beacons, neighbour table, guidance, command"),
+    "world": (_world, "world process: bodies, sim clock, odometry, metrics"),
+    "up": (_up, "launch a scenario: world + one process per agent, until convergence"),
+    "netem": (_netem, "change the swarm's network impairment at run time"),
+    "status": (_status, "list a running swarm's alive agents and their tables"),
+    "monitor": (_monitor, "watch a swarm in Rerun (live viewer, web viewer, recording)"),
+    "router": (_router, "run a Zenoh router (for agents on several hosts)"),
+    "pki": (_pki, "certificates for a swarm on several hosts (CA, one per process)"),
 }
 
 LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
@@ -105,10 +169,10 @@ def build_parser(selected: str | None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rdv {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     sub.required = True
-    for name, (module, help_text) in COMMANDS.items():
+    for name, (load, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         if name == selected:
-            mod = importlib.import_module(module)
+            mod = load()
             mod.add_arguments(p)
             level = getattr(mod, "LOG_LEVEL", DEFAULT_LEVEL)
             add_output_arguments(p, level)
@@ -165,7 +229,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                    args.log_level)
     configure_logging(args.log_level)
     _show_settings_warnings(command, args.log_level)
-    module = importlib.import_module(COMMANDS[command][0])
+    module = COMMANDS[command][0]()
     try:
         status = int(module.main(args) or 0)
         sys.stdout.flush()                  # inside the try: a closed pipe shows here

@@ -20,9 +20,9 @@ same ones the world integrates, so the controller's model and the simulated body
 one copy of each equation (a deliberate model mismatch is made by passing different
 parameter objects).
 
-Errata (DESIGN.md), each checked here and explained where it is applied:
-eq. 35's Heaviside sign (:func:`nadf_damping`), eq. 48's ω and φ (:func:`car_inverse`),
-eq. 61's J_u (:func:`flight_jacobian_u`).
+Errata (the README's "Errata in the equations"), each checked here and explained where
+it is applied: eq. 35's Heaviside sign (:func:`nadf_damping`), eq. 48's ω and φ
+(:func:`car_inverse`), eq. 61's J_u (:func:`flight_jacobian_u`).
 """
 
 from __future__ import annotations

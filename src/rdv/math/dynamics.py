@@ -12,9 +12,10 @@ Bodies (paper section IV), N agents at once:
   U (N, M) m/s.
 * **Double integrator** Ẍ = U (eq. 33), unit mass: X (N, M) m, Ẋ (N, M) m/s, U (N, M)
   m/s² (a force per unit mass; "force" and "acceleration" are the same number here).
-* **Car-like UGV** (eqs. 47-48, with erratum 3 of DESIGN.md): pose P = (x, y, θ) (N, 3)
-  in m, m, rad; inputs the rear-wheel angular speed ω_h (N,) rad/s and the front-wheel
-  steering angle φ (N,) rad. Kinematic bicycle: v = r·ω_h, ω = θ̇ = v·tan φ / Ln.
+* **Car-like UGV** (eqs. 47-48, with erratum 3 of the README's "Errata in the
+  equations"): pose P = (x, y, θ) (N, 3) in m, m, rad; inputs the rear-wheel angular
+  speed ω_h (N,) rad/s and the front-wheel steering angle φ (N,) rad. Kinematic bicycle:
+  v = r·ω_h, ω = θ̇ = v·tan φ / Ln.
 * **Point-mass aircraft** (eq. 58): state (x, y, z, v, γ, ψ) (N, 6) in m, m, m, m/s,
   rad, rad; input U = (F_T, F_N, η) (N, 3) in N, N, rad.
 

@@ -12,8 +12,9 @@ Symbols, as in the paper:
 * ``Xp_ij``         the others in priority order (eq. 3).
 * ``Uc_i`` (M,)     the guidance velocity, m/s (eq. 4):  Uc_i = Σ_{j≤L} a_ij (Xp_ij − X_i).
 
-Priority order (eq. 3, with erratum 1 of DESIGN.md): the others *outside* β_i come
-first, nearest first; the others *inside* β_i follow, farthest first.
+Priority order (eq. 3, with erratum 1 of the README's "Errata in the equations"): the
+others *outside* β_i come first, nearest first; the others *inside* β_i follow, farthest
+first.
 
 ε = 0 means no priority zone, and eq. 4 is then exactly the conventional L-nearest
 protocol of eq. 2, as section V states. (Read literally, the closed ball of eq. 1 with

@@ -1,5 +1,5 @@
 """A secure swarm against rogues: real processes, real mutual TLS, the router's access
-control. ``rdv up`` makes its own CA; rogues (tests/integration/rogue.py, each its own
+control. ``rdv up`` makes its own CA; rogues (tests/integration/deploy/rogue.py, each its own
 process) try to join without a certificate, with another CA's, and with the run's own
 monitor and agent-3 certificates (as if stolen) to forge what those may not write."""
 
