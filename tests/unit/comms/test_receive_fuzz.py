@@ -53,7 +53,7 @@ from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint
 from rdv.mavlink.io import mavlink as mv
 from rdv.mavlink.link import VehicleLink
-from rdv.monitor.node import _newest_valid
+from rdv.monitor.watch import newest_valid as _newest_valid
 from rdv.scenario import AgentParams, load_scenario
 from rdv.uav_bridge.arduplane import ArduPlane
 from rdv.uav_bridge.pointmass_backend import PointMassBackend
