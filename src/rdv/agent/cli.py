@@ -52,8 +52,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="wall s between drains of the beacon buffer: at most the latency "
                         f"it adds, at fewer wake-ups (default {RX_PERIOD_S:g})")
     p.add_argument("--mavlink", default=None, metavar="URL",
-                   help="fixed_wing: the vehicle's MAVLink URL (udpout:HOST:PORT to reach a "
-                        "vehicle listening there, udpin:HOST:PORT to listen)")
+                   help="fixed_wing: the vehicle's MAVLink connection: udpout:HOST:PORT "
+                        "(reach a vehicle listening there), udpin:HOST:PORT (listen), "
+                        "tcp:HOST:PORT (connect, as to SITL's 5760; reconnects), "
+                        "tcpin:HOST:PORT (listen for it), or the flight controller's "
+                        "serial port: /dev/ttyAMA0 (57600 baud), /dev/ttyAMA0,921600 or "
+                        "serial:/dev/ttyAMA0:921600")
     p.add_argument("--origin", default=None, metavar="LAT,LON[,ALT_M]",
                    help="fixed_wing: the swarm's geodetic origin (default: the scenario's)")
     p.add_argument("--signing-key", default=None, metavar="HEX",

@@ -137,9 +137,12 @@ def run(config: FixedWingConfig) -> int:
     ctl = core.control_params
     failed_steps = CountLog(log, "agent %d: control step failed (%d so far): %s", i)
     bad_telemetry = 0
-    link = VehicleLink(config.mavlink, origin=config.origin,
-                       setpoint_rate_hz=config.setpoint_rate_hz,
-                       signing_key=config.signing_key)
+    try:
+        link = VehicleLink(config.mavlink, origin=config.origin,
+                           setpoint_rate_hz=config.setpoint_rate_hz,
+                           signing_key=config.signing_key)
+    except OSError as err:      # a port taken, a serial device missing, busy, not allowed
+        raise ConfigError("--mavlink", f"{config.mavlink}: {err.strerror or err}") from None
     bus = None
     stop_reason: str | None = None
     try:

@@ -3,16 +3,19 @@
 pymavlink's ``mavutil`` keeps import-time global state (the dialect and MAVLink version
 chosen from environment variables, a global signing link id). This adapter avoids it: it
 imports the generated MAVLink 2 ``ardupilotmega`` dialect (a superset of ``common``)
-directly and runs its own UDP socket, so what it does never depends on what else was
-imported first.
+directly and runs its own sockets and serial ports (:mod:`rdv.mavlink.transports`), so
+what it does never depends on what else was imported first.
 
-* :func:`parse_url` reads pymavlink's URL forms: ``udpout:HOST:PORT`` (send to a peer
-  listening there, as SITL does), ``udpin:HOST:PORT`` (listen there and answer whoever
-  spoke last) and ``udp:HOST:PORT`` (pymavlink's alias of ``udpin``).
-* :class:`MavEndpoint` is one MAVLink 2 UDP endpoint: it decodes each datagram on its own
-  (a malformed datagram cannot swallow the next one), never raises on bad input, counts
-  what it drops (:class:`LinkCounters`), and optionally signs outgoing packets and rejects
-  unsigned or wrongly signed ones (MAVLink 2 signing, 32-byte key).
+* :func:`parse_url` (from :mod:`rdv.mavlink.transports`) reads the connection strings
+  pymavlink and MAVProxy users type: ``udpin:``, ``udpout:``, ``udp:``, ``tcp:``,
+  ``tcpin:`` ``HOST:PORT``, and a serial device (``/dev/ttyAMA0``, ``/dev/ttyAMA0,921600``,
+  ``serial:/dev/ttyAMA0:921600``).
+* :class:`MavEndpoint` is one MAVLink 2 endpoint on any of them: it decodes each datagram
+  on its own (a malformed datagram cannot swallow the next one) and each packet cut from a
+  byte stream (:mod:`rdv.mavlink.framing`: split packets carry over, garbage
+  resynchronises), never raises on bad input, counts what it drops
+  (:class:`LinkCounters`), and optionally signs outgoing packets and rejects unsigned or
+  wrongly signed ones (MAVLink 2 signing, 32-byte key).
 * ``mavlink`` (re-exported) is the dialect module, for constants and message classes.
 
 Signed input is checked as ArduPilot checks it (``mavlink_helpers.h:
@@ -25,30 +28,31 @@ genuine stream's ids) changes nothing and cannot lock the genuine sender out. Th
 greater than its last one (no replay); a new stream's must not be more than 60 s behind
 the endpoint's own time stamp; at most 16 streams are kept; an accepted time stamp ahead
 of the endpoint's own moves its own forward. (pymavlink's check stores the time stamp
-first and verifies the signature after, which is the lock-out.)
+first and verifies the signature after, which is the lock-out.) On a byte stream the
+framer only cuts packets out; the signature is checked on each whole packet, as on UDP.
 
 The peer of a ``udpin`` endpoint is learned only from packets that decode *and* pass the
-signature check, so garbage or an unsigned sender cannot redirect the telemetry. Each
-accepted message remembers the address it came from (:meth:`MavEndpoint.reply_address`),
-so that a reply (COMMAND_ACK, a requested message) goes to whoever asked, even when
-several senders' datagrams were read in one batch.
+signature check, so garbage or an unsigned sender cannot redirect the telemetry (and on
+``tcpin`` only such packets keep a client's claim on the one slot). Each accepted message
+remembers the address it came from (:meth:`MavEndpoint.reply_address`), so that a reply
+(COMMAND_ACK, a requested message) goes to whoever asked, even when several senders'
+datagrams were read in one batch.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import hmac
 import os
-import select
-import socket
 import time
-from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rdv.comms.config import ConfigError
+from rdv.mavlink.framing import StreamFramer
+from rdv.mavlink.streams import SerialPort, TcpClient, TcpServer
+from rdv.mavlink.transports import LinkCounters, MavlinkUrl, Transport, UdpTransport, parse_url
 
 __all__ = [
     "LinkCounters",
@@ -56,6 +60,8 @@ __all__ = [
     "MavlinkUrl",
     "check_signature",
     "mavlink",
+    "message_info",
+    "open_transport",
     "parse_signing_key",
     "parse_url",
     "signing_key_option",
@@ -103,39 +109,6 @@ class _MAVLink(mavlink.MAVLink):
         return check_signature(self.signing, msgbuf, srcSystem, srcComponent)
 
 
-@dataclass(frozen=True, slots=True)
-class MavlinkUrl:
-    mode: str          # "udpin" or "udpout"
-    host: str
-    port: int
-
-    def __str__(self) -> str:
-        return f"{self.mode}:{self.host}:{self.port}"
-
-
-def parse_url(url: str) -> MavlinkUrl:
-    """``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` / ``udp:HOST:PORT`` → MavlinkUrl.
-
-    Raises ValueError with a one-line message for anything else (serial, TCP, ...).
-    """
-    parts = url.split(":")
-    if len(parts) != 3:
-        raise ValueError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
-    mode, host, port_s = parts
-    mode = {"udp": "udpin"}.get(mode, mode)
-    if mode not in ("udpin", "udpout"):
-        raise ValueError(f"only UDP is supported (udpin:, udpout:, udp:), got {url!r}")
-    if not host:
-        raise ValueError(f"missing host in {url!r}")
-    try:
-        port = int(port_s)
-    except ValueError:
-        raise ValueError(f"port must be an integer in {url!r}") from None
-    if not 0 < port < 65536 and not (mode == "udpin" and port == 0):
-        raise ValueError(f"port must be in 1..65535 in {url!r}")
-    return MavlinkUrl(mode, host, port)
-
-
 def parse_signing_key(text: str) -> bytes:
     """A MAVLink 2 signing key given as 64 hex digits → 32 bytes (ValueError otherwise)."""
     t = text.strip().lower()
@@ -181,37 +154,42 @@ def write_signing_key_file(path: str | os.PathLike[str], key: bytes) -> None:
         f.write(key.hex() + "\n")
 
 
-@dataclass(slots=True)
-class LinkCounters:
-    """What the endpoint received and dropped (never raised)."""
-
-    datagrams: int = 0          # UDP datagrams received
-    messages: int = 0           # MAVLink messages accepted
-    bad_data: int = 0           # undecodable runs: bad prefix, bad CRC, bad length, ...
-    truncated: int = 0          # bytes left over at the end of a datagram (partial packet)
-    unsigned_rejected: int = 0  # unsigned packets refused because signing is on
-    bad_signature: int = 0      # signed packets whose signature or timestamp failed
-    unknown_messages: int = 0   # well-formed packets of a message id the dialect lacks
-    send_errors: int = 0
-
-    @property
-    def dropped(self) -> int:
-        return (self.bad_data + self.truncated + self.unsigned_rejected + self.bad_signature
-                + self.unknown_messages)
-
-
 class _NullFile:
     def write(self, data: bytes) -> None:  # pymavlink wants a file; we send ourselves
         pass
 
 
+def message_info(msgid: int) -> tuple[int, int] | None:
+    """What the stream framer checks a packet against: the message's CRC extra and full
+    payload length, or None for an id the dialect lacks."""
+    cls = mavlink.mavlink_map.get(msgid)
+    if cls is None:
+        return None
+    return cls.crc_extra, cls.unpacker.size
+
+
+def open_transport(url: MavlinkUrl, counters: LinkCounters) -> Transport:
+    """The transport of ``url``; OSError if it cannot be opened (a port taken, a host that
+    does not resolve, a serial device missing, busy or not permitted)."""
+    if url.mode in ("udpin", "udpout"):
+        return UdpTransport(url, counters)
+    framer = StreamFramer(message_info, counters)
+    if url.mode == "tcp":
+        return TcpClient(url, counters, framer)
+    if url.mode == "tcpin":
+        return TcpServer(url, counters, framer)
+    return SerialPort(url, counters, framer)
+
+
 class MavEndpoint:
-    """One MAVLink 2 endpoint on a UDP socket.
+    """One MAVLink 2 endpoint on a UDP socket, a TCP connection or a serial port.
 
     ``recv(timeout_s)`` waits up to ``timeout_s`` for traffic, then drains everything
     queued, and returns the accepted messages (pymavlink message objects). ``send(msg)``
     packs (and signs) a message and sends it to the peer; with ``udpin`` there is no peer
-    until someone has spoken, and ``send`` returns False.
+    until someone has spoken, with ``tcp``, ``tcpin`` or a serial port none while the
+    connection is down, and ``send`` then returns False. Opening it raises OSError if the
+    transport cannot be opened (see :func:`rdv.mavlink.transports.open_transport`).
     """
 
     def __init__(self, url: MavlinkUrl | str, *, source_system: int, source_component: int,
@@ -230,55 +208,45 @@ class MavEndpoint:
             s.allow_unsigned_callback = None        # unsigned → rejected
             s.link_id = 0
             s.timestamp = int(max(time.time() - MAVLINK_EPOCH_UNIX_S, 0.0) * 100_000)
-        family = socket.AF_INET6 if ":" in self.url.host else socket.AF_INET
-        self.sock = socket.socket(family, socket.SOCK_DGRAM)
-        self.sock.setblocking(False)
-        self.peer: Any = None
-        if self.url.mode == "udpin":
-            self.sock.bind((self.url.host, self.url.port))
-        else:
-            self.peer = socket.getaddrinfo(self.url.host, self.url.port, family,
-                                           socket.SOCK_DGRAM)[0][4]
-            # Bind now so that replies to our ephemeral port are accepted.
-            self.sock.bind(("::" if family == socket.AF_INET6 else "0.0.0.0", 0))
+        self.transport = open_transport(self.url, self.counters)
+
+    @property
+    def peer(self) -> Any:
+        """Where a send goes by default: the udpout or udpin peer, the TCP peer, the serial
+        device; None while there is none."""
+        return self.transport.peer
 
     @property
     def local_address(self) -> tuple[str, int]:
-        return self.sock.getsockname()[:2]
+        return self.transport.local_address
+
+    def describe(self) -> str:
+        """The transport as it is: ``tcpin:127.0.0.1:5760`` with the port it bound."""
+        return self.transport.describe()
 
     def fileno(self) -> int:
-        return self.sock.fileno()
+        return self.transport.fileno()
 
     # ------------------------------------------------------------------ receive
 
     def recv(self, timeout_s: float = 0.0) -> list[Any]:
         """Accepted messages from everything queued (waiting up to ``timeout_s`` first)."""
-        if timeout_s > 0.0:
-            ready, _, _ = select.select([self.sock], [], [], timeout_s)
-            if not ready:
-                return []
         out: list[Any] = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return out
-            except OSError:
-                # e.g. ICMP port unreachable reported on a later recv: not our input.
-                return out
-            self.counters.datagrams += 1
-            if self._decode_datagram(data, out, addr):
-                if self.url.mode == "udpin":
-                    self.peer = addr
+        for data, source in self.transport.receive(timeout_s):
+            if not self.url.stream:
+                self.counters.datagrams += 1
+            if self._decode_datagram(data, out, source):
+                self.transport.accepted(source)
+        return out
 
     def reply_address(self, msg: Any) -> Any:
-        """Where a reply to ``msg`` goes: its sender (udpin), or the fixed peer (udpout)."""
-        if self.url.mode == "udpin":
-            return getattr(msg, "_rdv_source", None) or self.peer
-        return self.peer
+        """Where a reply to ``msg`` goes: its sender (udpin), the fixed peer (udpout), the
+        live connection (streams: None)."""
+        return self.transport.reply_address(getattr(msg, "_rdv_source", None))
 
     def _decode_datagram(self, data: bytes, out: list[Any], addr: Any = None) -> bool:
-        """Decode one datagram into ``out``; True if it held at least one good message."""
+        """Decode one datagram (or one packet cut from a stream) into ``out``; True if it
+        held at least one good message."""
         good = False
         try:
             msgs = self.mav.parse_buffer(data) or []
@@ -317,32 +285,19 @@ class MavEndpoint:
     # ------------------------------------------------------------------ send
 
     def send(self, msg: Any, to: Any = None) -> bool:
-        """Pack, sign (if enabled) and send ``msg`` to ``to`` (default: the peer).
+        """Pack, sign (if enabled) and send ``msg`` to ``to`` (default: the peer; a stream
+        has one peer, the live connection).
 
         Returns False if there is nowhere to send yet, or the send failed."""
-        dest = self.peer if to is None else to
-        if dest is None:
+        if (self.peer if to is None or self.url.stream else to) is None:
             return False
-        try:
-            buf = msg.pack(self.mav)
-            self.mav.seq = (self.mav.seq + 1) % 256
-            self.sock.sendto(buf, dest)
-            return True
-        except OSError:
-            self.counters.send_errors += 1
-            return False
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return self.transport.send(buf, to)
 
     def send_raw(self, data: bytes) -> bool:
         """Send raw bytes to the peer (for tests that need malformed input)."""
-        if self.peer is None:
-            return False
-        try:
-            self.sock.sendto(data, self.peer)
-            return True
-        except OSError:
-            self.counters.send_errors += 1
-            return False
+        return self.transport.send(data)
 
     def close(self) -> None:
-        with contextlib.suppress(OSError):
-            self.sock.close()
+        self.transport.close()

@@ -124,11 +124,8 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     t0 = 0.0 if start is None else start
     t = t0
     k = 0
-    host, port = endpoint.local_address
     print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
-          f"{cfg.aircraft}) on "
-          f"{cfg.mavlink.mode}:{host}:{port}"
-          f"{' → ' + str(endpoint.peer) if cfg.mavlink.mode == 'udpout' else ''}"
+          f"{cfg.aircraft}) on {endpoint.describe()}"
           f"{', signed' if cfg.signing_key else ''}; "
           f"{_clock_text(cfg)}; sim time starts at {t0:g} s", file=log, flush=True)
     wall0 = time.perf_counter()
@@ -172,6 +169,13 @@ def _ignored_text(vc: Any) -> str:
     return " (" + ", ".join(f"{k} {n}" for k, n in sorted(vc.ignored.items())) + ")"
 
 
+def _connections_text(cfg: BridgeConfig, lc: Any) -> str:
+    if not cfg.mavlink.stream:
+        return ""
+    refused = f", {lc.clients_refused} clients refused" if lc.clients_refused else ""
+    return f"; {lc.connections} connections, {lc.connection_losses} lost{refused}"
+
+
 def _clock_text(cfg: BridgeConfig) -> str:
     if cfg.clock == "world":
         return f"following the world clock of swarm {cfg.swarm!r}"
@@ -197,7 +201,8 @@ def _report(cfg: BridgeConfig, stats: BridgeStats, endpoint: MavEndpoint, vehicl
           f"{stats.wall_time_s:.2f} s wall ({stats.real_time_factor:.1f}x); "
           f"{lc.messages} messages in, {lc.dropped} dropped "
           f"({lc.bad_data} garbage, {lc.truncated} truncated, {lc.unsigned_rejected} unsigned, "
-          f"{lc.bad_signature} bad signature); {vc.failsafe_entries} failsafe entries; "
+          f"{lc.bad_signature} bad signature){_connections_text(cfg, lc)}; "
+          f"{vc.failsafe_entries} failsafe entries; "
           f"{vc.ignored_total} ignored{_ignored_text(vc)}", file=log, flush=True)
     if cfg.stats_path is None:
         return

@@ -36,8 +36,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--aircraft", default="c172x", metavar="MODEL",
                    help="JSBSim aircraft (tuned: c172x, c172p; default c172x)")
     p.add_argument("--mavlink", required=True, metavar="URL",
-                   help="udpout:HOST:PORT (send to a GCS/companion there, as SITL) or "
-                        "udpin:HOST:PORT (listen, answer whoever spoke last)")
+                   help="where the vehicle speaks MAVLink: udpout:HOST:PORT (send to a "
+                        "GCS/companion there, as SITL), udpin:HOST:PORT (listen, answer "
+                        "whoever spoke last), tcpin:HOST:PORT (listen for one TCP client "
+                        "at a time, as SITL's SERIALn ports), tcp:HOST:PORT (connect, "
+                        "reconnecting), or a serial device, as a flight controller's "
+                        "TELEM port: /dev/ttyUSB0 (57600 baud), /dev/ttyUSB0,921600 or "
+                        "serial:/dev/ttyUSB0:921600")
     p.add_argument("--lat", type=float, default=0.0, metavar="DEG", help="start latitude")
     p.add_argument("--lon", type=float, default=0.0, metavar="DEG", help="start longitude")
     p.add_argument("--alt-m", type=float, default=1000.0, metavar="M",
@@ -159,5 +164,5 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--param", str(err)) from None
     except BackendError as err:     # e.g. JSBSim cannot trim at this airspeed and altitude
         raise ConfigError(err.field, str(err)) from None
-    except OSError as err:          # e.g. the udpin port is taken
+    except OSError as err:          # e.g. the port is taken, the serial device missing
         raise ConfigError("--mavlink", f"{cfg.mavlink}: {err.strerror or err}") from None

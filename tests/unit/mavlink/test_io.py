@@ -23,10 +23,33 @@ def test_parse_url_forms() -> None:
     assert (u.mode, u.host, u.port) == ("udpout", "127.0.0.1", 14550)
     assert parse_url("udp:0.0.0.0:14540").mode == "udpin"      # pymavlink's alias
     assert str(parse_url("udpin:localhost:5")) == "udpin:localhost:5"
-    for bad in ("tcp:127.0.0.1:5760", "/dev/ttyUSB0", "udpout:127.0.0.1", "udpin::5",
-                "udpout:h:x", "udpout:h:70000", "udpout:h:0"):
-        with pytest.raises(ValueError):
-            parse_url(bad)
+    assert str(parse_url("tcp:127.0.0.1:5760")) == "tcp:127.0.0.1:5760"
+    assert str(parse_url("tcpin:0.0.0.0:5760")) == "tcpin:0.0.0.0:5760"
+    assert parse_url("tcpin:127.0.0.1:0").port == 0               # the kernel picks one
+    # Serial: pymavlink's device (default baud), MAVProxy's DEVICE,BAUD and DEVICE:BAUD,
+    # and serial:DEVICE:BAUD, which is how it prints.
+    for text, baud in (("/dev/ttyAMA0", 57600), ("/dev/ttyAMA0,921600", 921600),
+                       ("/dev/ttyAMA0:921600", 921600), ("serial:/dev/ttyAMA0:921600", 921600),
+                       ("serial:/dev/ttyAMA0", 57600), ("/dev/serial/by-id/usb-X_Y-if00", 57600)):
+        u = parse_url(text)
+        assert (u.mode, u.baud, u.stream) == ("serial", baud, True), text
+        assert parse_url(str(u)) == u
+    assert parse_url("/dev/ttyUSB0,115200").device == "/dev/ttyUSB0"
+    assert not parse_url("udpin:0.0.0.0:1").stream
+
+
+@pytest.mark.parametrize("bad, says", [
+    ("udpout:127.0.0.1", "udpout:HOST:PORT"), ("udpin::5", "missing host"),
+    ("udpout:h:x", "integer"), ("udpout:h:70000", "1..65535"), ("udpout:h:0", "1..65535"),
+    ("tcp:h:0", "1..65535"), ("udpbcast:1.2.3.4:5", "tcp:HOST:PORT"),
+    ("COM3", "serial device"), ("ttyUSB0,57600", "serial device"),
+    ("/dev/ttyUSB0,12345", "baud rate 12345 is not one of"),
+    ("serial:dev/ttyUSB0", "absolute path"), ("/", "absolute path"),
+    ("tcp:::1:5760", "tcp:HOST:PORT"), ("", "udpin:HOST:PORT")])
+def test_bad_urls_are_one_line_naming_the_form(bad: str, says: str) -> None:
+    with pytest.raises(ValueError) as err:
+        parse_url(bad)
+    assert says in str(err.value) and "\n" not in str(err.value)
 
 
 def test_parse_signing_key() -> None:
@@ -174,7 +197,7 @@ def test_a_badly_signed_packet_cannot_lock_out_the_genuine_peer(side: str) -> No
         victim, genuine = (server, client) if side == "listener" else (client, server)
         victim_addr = victim.local_address
         forged = _forged(genuine, heartbeat, 2**48 - 1, corrupt=True)
-        attacker.sock.sendto(forged, victim_addr)
+        attacker.transport.sock.sendto(forged, victim_addr)
         deadline = time.monotonic() + 1.0
         while victim.counters.bad_signature == 0 and time.monotonic() < deadline:
             victim.recv(0.05)

@@ -29,6 +29,8 @@ def test_defaults_and_si_conversion() -> None:
                "--airspeed-mps", "45", "--speed", "0", "--backend", "pointmass")
     assert c.agent_id == 3 and c.swarm == "s1" and c.aircraft == "c172x"
     assert c.mavlink.mode == "udpout" and c.mavlink.port == 14550
+    assert str(config("--mavlink", "/dev/ttyAMA0,921600").mavlink) == "serial:/dev/ttyAMA0:921600"
+    assert config("--mavlink", "tcpin:0.0.0.0:5760").mavlink.mode == "tcpin"
     assert c.initial.lat_rad == pytest.approx(math.radians(47.5))
     assert c.initial.heading_rad == pytest.approx(-math.pi / 2)
     assert c.initial.airspeed_mps == 45.0 and c.speed == 0.0 and c.backend == "pointmass"
@@ -40,7 +42,8 @@ def test_defaults_and_si_conversion() -> None:
 
 @pytest.mark.parametrize("extra, flag", [
     (["--id", "0"], "--id"), (["--id", "255"], "--id"),
-    (["--mavlink", "tcp:1.2.3.4:5"], "--mavlink"),
+    (["--mavlink", "tcp:1.2.3.4"], "--mavlink"), (["--mavlink", "COM3"], "--mavlink"),
+    (["--mavlink", "/dev/ttyS0,1234"], "--mavlink"),
     (["--lat", "95"], "--lat"), (["--alt-m", "5"], "--alt-m"),
     (["--airspeed-mps", "20"], "--airspeed-mps"), (["--airspeed-mps", "90"], "--airspeed-mps"),
     (["--speed", "-1"], "--speed"), (["--signing-key", "abc"], "--signing-key"),
