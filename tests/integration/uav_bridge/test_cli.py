@@ -18,13 +18,16 @@ def rdv(*args: str, timeout_s: float = 20.0, cwd: Path | None = None
         ) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "rdv", "uav-bridge", *args],
                           capture_output=True, text=True, timeout=timeout_s, cwd=cwd,
-                          env={**os.environ, "PYTHONPATH": str(REPO)},
+                          env={**os.environ, "PYTHONPATH": str(REPO / "src")},
                           start_new_session=True)
 
 
 @pytest.mark.parametrize("args, flag", [
     (["--id", "0", "--mavlink", "udpout:127.0.0.1:14550"], "--id"),
-    (["--id", "1", "--mavlink", "serial:/dev/ttyS0:57600"], "--mavlink"),
+    (["--id", "1", "--mavlink", "serial:/dev/ttyS0:12345"], "--mavlink"),
+    (["--id", "1", "--mavlink", "/dev/rdv-no-such-tty,921600"], "--mavlink"),
+    (["--id", "1", "--mavlink", "/dev/null"], "--mavlink"),
+    (["--id", "1", "--mavlink", "tcp:127.0.0.1"], "--mavlink"),
     (["--id", "1", "--mavlink", "udpout:127.0.0.1:14550", "--airspeed-mps", "5"],
      "--airspeed-mps"),
 ])
@@ -45,13 +48,18 @@ def test_untrimmable_start_is_a_config_error() -> None:
     assert len(lines) == 1 and "--airspeed-mps" in lines[0] and "trim" in lines[0]
 
 
-def test_busy_udpin_port_is_a_config_error() -> None:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+@pytest.mark.parametrize("mode, kind", [("udpin", socket.SOCK_DGRAM),
+                                        ("tcpin", socket.SOCK_STREAM)])
+def test_busy_listening_port_is_a_config_error(mode: str, kind: int) -> None:
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
+        if kind == socket.SOCK_STREAM:
+            s.listen()
         port = s.getsockname()[1]
-        r = rdv("--swarm", "t", "--id", "1", "--mavlink", f"udpin:127.0.0.1:{port}")
+        r = rdv("--swarm", "t", "--id", "1", "--mavlink", f"{mode}:127.0.0.1:{port}")
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "--mavlink" in r.stderr
+    assert "Address already in use" in r.stderr
 
 
 def test_runs_for_a_duration_and_reports(tmp_path: Path) -> None:
