@@ -189,7 +189,7 @@ class MavEndpoint:
     packs (and signs) a message and sends it to the peer; with ``udpin`` there is no peer
     until someone has spoken, with ``tcp``, ``tcpin`` or a serial port none while the
     connection is down, and ``send`` then returns False. Opening it raises OSError if the
-    transport cannot be opened (see :func:`rdv.mavlink.transports.open_transport`).
+    transport cannot be opened (see :func:`open_transport`).
     """
 
     def __init__(self, url: MavlinkUrl | str, *, source_system: int, source_component: int,
@@ -289,7 +289,7 @@ class MavEndpoint:
         has one peer, the live connection).
 
         Returns False if there is nowhere to send yet, or the send failed."""
-        if (self.peer if to is None or self.url.stream else to) is None:
+        if self.transport.destination(to) is None:
             return False
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256

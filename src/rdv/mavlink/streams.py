@@ -59,8 +59,9 @@ RECONNECT_MAX_S = 2.0
 CONNECT_TIMEOUT_S = 5.0
 STALE_CLIENT_S = 5.0
 SEND_BUFFER_BYTES = 16384
-_READ_BYTES = 65536
-_MAX_READS = 16                 # per receive: a flood cannot hold the caller's loop
+_READ_BYTES = 16384
+_MAX_READS = 4                  # per receive (64 KB, 0.7 s of 921600 baud): a flood of
+                                # bytes cannot hold the caller's loop
 
 
 class _Stream(Transport):
@@ -74,7 +75,8 @@ class _Stream(Transport):
         self._out = bytearray()
         self._backoff_s = RECONNECT_FIRST_S
         self._next_attempt = 0.0            # monotonic time of the next (re)connect
-        self._said_waiting = False
+        self._said_waiting = False          # this outage has been logged
+        self._working = False               # accepted packets came on this connection
 
     # ------------------------------------------------------------ what subclasses give
 
@@ -182,34 +184,48 @@ class _Stream(Transport):
             del self._out[:n]
         return True
 
+    def accepted(self, source: Any) -> None:
+        """A packet the endpoint accepted: the link works (said once per connection)."""
+        if not self._working:
+            self._working = True
+            self._backoff_s = RECONNECT_FIRST_S
+            self._said_waiting = False
+            peer = self.peer
+            if isinstance(peer, tuple):
+                peer = ":".join(map(str, peer[:2]))
+            log.info("MAVLink %s: link up (%s)", self.describe(), peer)
+
     def _lost(self, why: str) -> None:
-        """The connection is gone: forget its partial packet and unsent bytes, try again
-        after the first back-off."""
-        log.warning("MAVLink %s: %s; %s", self.describe(), why, self._AFTER_LOSS)
+        """The connection is gone: forget its partial packet and unsent bytes, and try
+        again after the back-off (the first one if it carried accepted packets). Said once
+        per outage: a link that keeps failing is not logged at every attempt."""
         self.counters.connection_losses += 1
         self._drop_connection()
         self.framer.reset()
         self._out.clear()
-        self._backoff_s = RECONNECT_FIRST_S
-        self._next_attempt = time.monotonic() + RECONNECT_FIRST_S
-        self._said_waiting = False
+        if self._working:
+            self._working = False
+            log.warning("MAVLink %s: %s; %s", self.describe(), why, self._AFTER_LOSS)
+            self._said_waiting = True
+        self._failed_attempt(why)
 
     def _failed_attempt(self, why: str) -> None:
         if not self._said_waiting:
-            log.info("MAVLink %s: %s; retrying every %g s at most", self.describe(), why,
-                     RECONNECT_MAX_S)
+            log.info("MAVLink %s: %s; %s, every %g s at most", self.describe(), why,
+                     self._AFTER_LOSS, RECONNECT_MAX_S)
             self._said_waiting = True
         self._next_attempt = time.monotonic() + self._backoff_s
         self._backoff_s = min(2.0 * self._backoff_s, RECONNECT_MAX_S)
 
     def _made(self, what: str) -> None:
-        log.info("MAVLink %s: %s", self.describe(), what)
+        log.debug("MAVLink %s: %s", self.describe(), what)
         self.counters.connections += 1
-        self._backoff_s = RECONNECT_FIRST_S
-        self._said_waiting = False
+
+    def destination(self, to: Any = None) -> Any:
+        return self.peer                 # one peer: the live connection, whichever it is
 
     def reply_address(self, source: Any) -> Any:
-        return None                      # the live connection, whichever it is
+        return None
 
     def close(self) -> None:
         self._drop_connection()
@@ -242,7 +258,8 @@ class TcpClient(_Stream):
 
     @property
     def peer(self) -> Any:                        # type: ignore[override]
-        return self._address if self._connecting_since is None and self.sock else None
+        return (self._address if self.sock is not None and self._connecting_since is None
+                else None)
 
     def _connected_fd(self) -> Any:
         return self.sock if self._connecting_since is None else None
@@ -358,14 +375,17 @@ class TcpServer(_Stream):
                 continue
             if self.client is not None and now - self._last_good < STALE_CLIENT_S:
                 self.counters.clients_refused += 1
-                log.info("MAVLink %s: refused %s (one client at a time)", self.describe(),
-                         addr)
+                n = self.counters.clients_refused
+                if n & (n - 1) == 0:                # 1, 2, 4, 8, ...: a flood is not logged
+                    log.info("MAVLink %s: refused %s while %s holds the link (%d so far)",
+                             self.describe(), addr, self.peer, n)
                 with contextlib.suppress(OSError):
                     sock.close()
                 continue
             if self.client is not None:
-                self._lost(f"{self.peer} sent nothing accepted for {STALE_CLIENT_S:g} s "
-                           f"and {addr} wants the link")
+                log.info("MAVLink %s: %s sent nothing accepted for %g s; %s replaces it",
+                         self.describe(), self.peer, STALE_CLIENT_S, addr)
+                self._lost("replaced")
             sock.setblocking(False)
             _tune(sock)
             self.client, self.peer, self._last_good = sock, addr, now
@@ -373,6 +393,10 @@ class TcpServer(_Stream):
 
     def accepted(self, source: Any) -> None:
         self._last_good = time.monotonic()
+        super().accepted(source)
+
+    def _failed_attempt(self, why: str) -> None:
+        """A listener retries nothing: it waits for the next client."""
 
     def _read(self, conn: Any) -> bytes:
         return conn.recv(_READ_BYTES)

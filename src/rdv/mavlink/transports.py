@@ -166,6 +166,10 @@ class Transport:
     def send(self, data: bytes, to: Any = None) -> bool:
         raise NotImplementedError
 
+    def destination(self, to: Any = None) -> Any:
+        """Where ``send(data, to)`` would go; None if nowhere (yet)."""
+        return self.peer if to is None else to
+
     def accepted(self, source: Any) -> None:
         """A chunk from ``source`` held a packet the endpoint accepted."""
 
@@ -238,7 +242,7 @@ class UdpTransport(Transport):
         return self.peer
 
     def send(self, data: bytes, to: Any = None) -> bool:
-        dest = self.peer if to is None else to
+        dest = self.destination(to)
         if dest is None:
             return False
         try:

@@ -124,7 +124,8 @@ def test_agent_flies_a_tcpin_bridge_over_tcp_and_reconnects_when_it_restarts(tmp
         s.procs.start("bridge", bridge_args(s.name, f"tcpin:127.0.0.1:{port}", str(stats2)))
         assert s.log_has("agent", "GUIDED, repositioning", 40, count=2), s.procs.tail()
         log = s.procs.log("agent")
-        assert "the vehicle is talking again" in log and "connected" in log
+        assert "the vehicle is talking again" in log
+        assert log.count(f"MAVLink tcp:127.0.0.1:{port}: link up") == 2, log
         s.wait(lambda: len(s.beacons) >= n_before + 10, 30, "beacons again")
 
         log = s.stop_agent()
