@@ -380,10 +380,26 @@ def test_agent_cli_builds_a_fixed_wing_config(tmp_path):
     assert math.degrees(cfg.origin.lon_rad) == pytest.approx(20.0) and cfg.origin.alt_m == 5
 
 
+@pytest.mark.parametrize("url", ["tcp:127.0.0.1:5760", "tcpin:0.0.0.0:5760",
+                                 "/dev/ttyAMA0", "/dev/ttyAMA0,921600",
+                                 "serial:/dev/ttyAMA0:921600", "udp:0.0.0.0:14550"])
+def test_agent_cli_takes_every_mavlink_transport(url):
+    """What rdv up (or a user) hands the agent reaches the link as given; the endpoint is
+    opened only when the agent runs (tests/integration/agent/test_fixed_wing_transports)."""
+    from rdv.agent.cli import config_from_args
+
+    cfg = config_from_args(cli_args(swarm="s", id=5, kind="fixed_wing", mavlink=url,
+                                    origin="10,20,5"))
+    assert cfg.mavlink == url
+
+
 @pytest.mark.parametrize("kw, field", [
     ({"id": 2, "kind": "fixed_wing", "origin": "1,2"}, "--mavlink"),
     ({"id": 2, "kind": "fixed_wing", "mavlink": "udpout:127.0.0.1:1"}, "--origin"),
     ({"id": 2, "kind": "fixed_wing", "mavlink": "tcp:x", "origin": "1,2"}, "--mavlink"),
+    ({"id": 2, "kind": "fixed_wing", "mavlink": "ttyUSB0", "origin": "1,2"}, "--mavlink"),
+    ({"id": 2, "kind": "fixed_wing", "mavlink": "/dev/ttyUSB0,5", "origin": "1,2"},
+     "--mavlink"),
     ({"ids": "1-2", "kind": "fixed_wing", "mavlink": "udpout:127.0.0.1:1", "origin": "1,2"},
      "--ids"),
     ({"id": 0, "kind": "fixed_wing", "mavlink": "udpout:127.0.0.1:1", "origin": "1,2"},

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import select
 import socket
 import time
 import tty
@@ -107,9 +108,9 @@ def test_bytes_split_across_writes_and_noise_on_tcp() -> None:
         stream = pkt + b"\xfd\x00garbage\xfe" + pkt + pkt
         got: list[Any] = []
         for k in range(0, len(stream), 7):
-            raw.sendall(stream[k:k + 7])
-            got += server.recv(0.0)
-            time.sleep(0.002)              # let the piece cross loopback on its own
+            raw.sendall(stream[k:k + 7])                   # read on its own before the next
+            assert until(lambda k=k: server.counters.bytes_received >= min(k + 7, len(stream)),
+                         lambda: got.extend(server.recv(0.01)))
         got += collect(server, 3 - len(got))
         assert [m.get_type() for m in got] == ["HEARTBEAT"] * 3
         assert server.counters.bad_data == 1
@@ -271,12 +272,9 @@ def pty() -> Iterator[tuple[int, str]]:
 
 
 def read_master(master: int, timeout_s: float = 5.0) -> bytes:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        with contextlib.suppress(BlockingIOError):
-            return os.read(master, 4096)
-        time.sleep(0.005)                  # polling the master fd, bounded by the deadline
-    return b""
+    """What the endpoint wrote to its end of the pseudo-terminal (b"" by the deadline)."""
+    readable, _, _ = select.select([master], [], [], timeout_s)
+    return os.read(master, 4096) if readable else b""
 
 
 def test_serial_port_over_a_pseudo_terminal(pty) -> None:
@@ -307,3 +305,45 @@ def test_serial_errors_at_start_are_oserrors_naming_the_cause(tmp_path) -> None:
     with pytest.raises(OSError) as not_tty:
         MavEndpoint("/dev/null", source_system=255, source_component=190)
     assert "not a serial port" in str(not_tty.value)
+
+
+def new_pty() -> tuple[int, int]:
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    return master, slave
+
+
+def test_a_serial_port_that_fails_is_reopened(tmp_path) -> None:
+    """The device is a symlink, as udev's /dev/serial/by-id/... is to a USB adapter: the
+    adapter goes (its pseudo-terminal closes: reads fail), the link counts the loss and
+    keeps trying to reopen the path; the adapter comes back (the link points to a new
+    pseudo-terminal) and the endpoint reopens it and talks again."""
+    link = tmp_path / "usb-ArduPilot-if00"
+    master, slave = new_pty()
+    os.symlink(os.ttyname(slave), link)
+    ep = MavEndpoint(f"{link},115200", source_system=255, source_component=190)
+    fds = [master, slave]
+    try:
+        os.write(master, raw_heartbeat(3))
+        assert collect(ep, 1)
+        os.close(master)                                     # unplugged
+        os.close(slave)
+        fds = []
+        assert until(lambda: ep.counters.connection_losses == 1, lambda: ep.recv(0.05))
+        assert ep.peer is None and not ep.send(heartbeat(ep))
+        assert ep.recv(0.5) == [] and ep.counters.connections == 1   # retrying, failing
+        master, slave = new_pty()                            # plugged in again
+        fds = [master, slave]
+        tmp = tmp_path / "new-link"
+        os.symlink(os.ttyname(slave), tmp)
+        os.replace(tmp, link)
+        assert until(lambda: ep.counters.connections == 2, lambda: ep.recv(0.05))
+        os.write(master, raw_heartbeat(4))
+        got = collect(ep, 1)
+        assert got and got[0].get_srcSystem() == 4
+        assert ep.send(heartbeat(ep)) and read_master(master)[:1] == b"\xfd"
+    finally:
+        ep.close()
+        for fd in fds:
+            os.close(fd)
