@@ -48,7 +48,7 @@ import time
 from typing import Any
 
 from rdv.mavlink.framing import StreamFramer
-from rdv.mavlink.transports import LinkCounters, MavlinkUrl, Transport, family_of
+from rdv.mavlink.transports import LinkCounters, MavlinkUrl, Transport
 
 __all__ = ["SEND_BUFFER_BYTES", "STALE_CLIENT_S", "SerialPort", "TcpClient", "TcpServer"]
 
@@ -246,14 +246,13 @@ class TcpClient(_Stream):
 
     def __init__(self, url: MavlinkUrl, counters: LinkCounters, framer: StreamFramer) -> None:
         super().__init__(url, counters, framer)
-        self._family = family_of(url.host)
         self._address = self._resolve()           # a name that does not resolve: OSError
         self.sock: socket.socket | None = None
         self._connecting_since: float | None = None
         self._maintain(time.monotonic())
 
     def _resolve(self) -> Any:
-        return socket.getaddrinfo(self.url.host, self.url.port, self._family,
+        return socket.getaddrinfo(self.url.host, self.url.port, socket.AF_INET,
                                   socket.SOCK_STREAM)[0][4]
 
     @property
@@ -275,7 +274,7 @@ class TcpClient(_Stream):
     def _start_connect(self, now: float) -> None:
         # The address resolved at start: a name looked up again here could block the
         # caller's loop for seconds on every attempt.
-        sock = socket.socket(self._family, socket.SOCK_STREAM)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         sock.setblocking(False)
         code = sock.connect_ex(self._address)
         if code not in (0, errno.EINPROGRESS, errno.EWOULDBLOCK, errno.EAGAIN):
@@ -344,7 +343,7 @@ class TcpServer(_Stream):
 
     def __init__(self, url: MavlinkUrl, counters: LinkCounters, framer: StreamFramer) -> None:
         super().__init__(url, counters, framer)
-        self.listener = socket.socket(family_of(url.host), socket.SOCK_STREAM)
+        self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         try:
             self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             self.listener.bind((url.host, url.port))

@@ -190,27 +190,22 @@ class Transport:
         raise NotImplementedError
 
 
-def family_of(host: str) -> socket.AddressFamily:
-    return socket.AF_INET6 if ":" in host else socket.AF_INET
-
-
 class UdpTransport(Transport):
     """``udpin`` (bound; the peer is whoever last sent a good packet) or ``udpout``."""
 
     def __init__(self, url: MavlinkUrl, counters: LinkCounters) -> None:
         self.url, self.counters = url, counters
-        family = family_of(url.host)
-        self.sock = socket.socket(family, socket.SOCK_DGRAM)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
         self.peer = None
         try:
             if url.mode == "udpin":
                 self.sock.bind((url.host, url.port))
             else:
-                self.peer = socket.getaddrinfo(url.host, url.port, family,
+                self.peer = socket.getaddrinfo(url.host, url.port, socket.AF_INET,
                                                socket.SOCK_DGRAM)[0][4]
                 # Bind now so that replies to our ephemeral port are accepted.
-                self.sock.bind(("::" if family == socket.AF_INET6 else "0.0.0.0", 0))
+                self.sock.bind(("0.0.0.0", 0))
         except OSError:
             self.sock.close()
             raise
