@@ -11,7 +11,7 @@ connection (or open port) at a time. A companion must ride out its autopilot's r
   The host is resolved once, at start (a name that does not resolve is an error then).
 * ``tcpin:`` (:class:`TcpServer`) serves one client at a time, as ArduPilot's SITL does
   (``libraries/AP_HAL_SITL/UARTDriver.cpp: _check_connection``, "we only want 1
-  connection at a time"; master 9155a030). A newcomer replaces the client when that one
+  connection at a time"; 4.6.2, 1ebd4d996e). A newcomer replaces the client when that one
   is gone (closed, reset, or dead by TCP keep-alive: 5 s idle, then 3 probes 1 s apart),
   or when it has sent no packet the endpoint accepted for :data:`STALE_CLIENT_S`: so a
   silent squatter, or one whose packets fail the signature check, cannot hold the one

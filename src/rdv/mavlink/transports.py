@@ -18,7 +18,8 @@ streams, TCP and serial, are :mod:`rdv.mavlink.streams`).
 
 A serial device is an absolute path; its baud rate one the kernel's termios names
 (:data:`SERIAL_BAUDS`). 57600 is ArduPilot's default for a MAVLink serial port
-(``AP_SerialManager.h: AP_SERIALMANAGER_MAVLINK_BAUD``) and MAVProxy's ``--baudrate``.
+(``libraries/AP_SerialManager/AP_SerialManager_config.h: AP_SERIALMANAGER_MAVLINK_BAUD``,
+4.6.2) and MAVProxy's ``--baudrate``.
 ``udpin`` and ``tcpin`` take port 0 (the kernel picks one; ``local_address`` says which).
 Hosts are names or IPv4 addresses (no colons).
 
