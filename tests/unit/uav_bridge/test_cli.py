@@ -21,7 +21,7 @@ def config(*extra: str):  # type: ignore[no-untyped-def]
 
 
 def test_registered() -> None:
-    assert COMMANDS["uav-bridge"][0] == "rdv.uav_bridge.cli"
+    assert COMMANDS["uav-bridge"][0]().__name__ == "rdv.uav_bridge.cli"
 
 
 def test_defaults_and_si_conversion() -> None:
