@@ -59,6 +59,15 @@ _LOCK_DIR = Path(os.environ.get("TMPDIR", "/tmp"))
 _INSTANCES = range(1, 200)          # ports 5770..7753 (SERIAL0..2) and 5511..7491 (RC in)
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the test run that started it dies (Linux's
+    PR_SET_PDEATHSIG), so a killed test run leaves no SITL behind."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+
+
 def _ports(instance: int) -> tuple[list[int], list[int]]:
     """(TCP, UDP) ports instance N binds."""
     base = 10 * instance
@@ -143,7 +152,7 @@ class Sitl:
         with open(self.workdir / "sitl.log", "wb") as out:
             self.proc = subprocess.Popen(argv, cwd=self.workdir, stdout=out,
                                          stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                         start_new_session=True)
+                                         start_new_session=True, preexec_fn=_die_with_parent)
         deadline = time.monotonic() + timeout_s
         while not self._listening():
             if self.proc.poll() is not None:

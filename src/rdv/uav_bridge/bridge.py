@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from rdv.comms.output import write_json
+from rdv.comms.proc import ParentWatch, parent_pid_from_env
 from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
@@ -108,6 +109,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
         stop["flag"] = True
 
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    launcher = ParentWatch(parent_pid_from_env())       # rdv up (or a test) gone: stop
     follower = None
     if clock is None and cfg.clock == "world":
         from rdv.uav_bridge.clock import WorldClockSubscriber
@@ -118,7 +120,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     # The first step starts at the clock's start (0 for the own pacer; the first tick
     # received for a followed clock).
     start = clock.start_s()
-    while start is None and not stop["flag"]:
+    while start is None and not stop["flag"] and launcher.alive():
         endpoint.recv(0.01)
         start = clock.start_s()
     t0 = 0.0 if start is None else start
@@ -133,7 +135,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     for m in vehicle.outgoing(t, state):
         endpoint.send(m)
     try:
-        while not stop["flag"]:
+        while not stop["flag"] and launcher.alive():
             t_next = t0 + (k + 1) * dt
             if end_t is not None and t_next > end_t + 1e-9:
                 break

@@ -169,3 +169,45 @@ def test_signing_rejects_unsigned_and_wrong_key(tmp_path: Path) -> None:
     assert stats["link"]["bad_signature"] >= 4           # the forged one too
     assert stats["vehicle"]["commands_accepted"] >= 2
     assert stats["final"]["mode"] == 12                   # LOITER: not locked out
+
+
+def test_a_bridge_stops_when_its_launcher_dies(tmp_path: Path) -> None:
+    """A bridge started by a launcher (``RDV_PARENT_PID``, as rdv up and the test suite
+    set it) exits by itself, with its report, once the launcher is killed: no orphaned
+    aircraft flying on."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    launcher = subprocess.Popen(
+        [sys.executable, "-c",
+         "import os, subprocess, sys, time\n"
+         "env = dict(os.environ, RDV_PARENT_PID=str(os.getpid()))\n"
+         "p = subprocess.Popen([sys.executable, '-m', 'rdv', 'uav-bridge', '--swarm', "
+         "'orphan', '--id', '5', '--mavlink', 'udpin:127.0.0.1:0', '--speed', '1', "
+         "'--backend', 'pointmass'], env=env, stderr=subprocess.PIPE, text=True)\n"
+         "print(p.pid, flush=True)\n"
+         "print(p.stderr.readline(), end='', flush=True)\n"
+         "time.sleep(300)\n"],
+        stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        pid = int(launcher.stdout.readline())
+        assert "rdv uav-bridge: system 5" in launcher.stdout.readline()   # it is up
+        launcher.kill()
+        launcher.wait(timeout=10)
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                break
+            assert time.monotonic() < deadline, "the bridge outlived its launcher"
+            time.sleep(0.1)   # polling for its exit, bounded by the deadline
+    finally:
+        launcher.kill()
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except (ProcessLookupError, UnboundLocalError):
+            pass

@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from rdv.comms.proc import PARENT_ENV, CountLog, parent_alive, parent_pid_from_env
+from rdv.comms.proc import PARENT_ENV, CountLog, ParentWatch, parent_alive, parent_pid_from_env
 
 pytestmark = pytest.mark.unit
 
@@ -38,3 +38,43 @@ def test_parent_from_the_environment(monkeypatch):
     monkeypatch.setenv(PARENT_ENV, "not a pid")
     assert parent_pid_from_env() is None and parent_alive(None)
     assert not parent_alive(os.getppid() + 1_000_000)
+
+
+def test_a_launcher_is_alive_while_it_is_an_ancestor(tmp_path):
+    """A grandchild (started through a shell) counts its launcher, this test's process,
+    alive; once the chain between them is broken (the shell gone, the grandchild
+    re-parented), it does not."""
+    import subprocess
+    import sys
+    import textwrap
+
+    go = tmp_path / "go"
+    probe = tmp_path / "probe.py"
+    probe.write_text(textwrap.dedent(f"""
+        import os, sys, time
+        sys.path[:0] = {sys.path!r}
+        from rdv.comms.proc import parent_alive
+        print(parent_alive({os.getpid()}), flush=True)
+        deadline = time.monotonic() + 30
+        while not os.path.exists({str(go)!r}) and time.monotonic() < deadline:
+            time.sleep(0.01)              # until the test says the shell is gone
+        print(parent_alive({os.getpid()}), flush=True)
+    """))
+    # sh starts the probe in the background, then waits for a line from us.
+    shell = subprocess.Popen(["sh", "-c", f"{sys.executable} {probe} & read line"],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert shell.stdout.readline().strip() == "True"      # a grandchild of ours
+        shell.stdin.write("\n")
+        shell.stdin.close()
+        shell.wait(timeout=30)                                 # the chain is broken
+        go.touch()
+        assert shell.stdout.readline().strip() == "False"     # re-parented: not ours
+    finally:
+        shell.kill()
+
+
+def test_parent_watch_checks_at_its_cadence():
+    w = ParentWatch(os.getpid() + 1_000_000, every_wall_s=3600.0)
+    assert not w.alive() and not w.alive()
+    assert ParentWatch(None).alive() and ParentWatch(os.getppid()).alive()
