@@ -3,7 +3,7 @@
     rdv agent --swarm NAME --id ID --kind KIND [--eps E --L L --gains A.. --rate HZ ...]
     rdv agent --swarm NAME --scenario FILE --ids 0-99     # several agents, one process
     rdv agent --swarm NAME --id 1 --kind fixed_wing --mavlink udpout:127.0.0.1:14561 \
-        --origin 47.4,8.5,0                               # flies a MAVLink vehicle
+        --origin 47.4,8.5,0 [--launch]                    # flies a MAVLink vehicle
 
 With ``--scenario`` each agent's parameters, kind and impairment come from the
 scenario; flags given explicitly override them for every agent of the process.
@@ -61,6 +61,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key-file", default=None, metavar="PATH",
                    help="MAVLink 2 signing key from a file (64 hex digits, mode 0600): "
                         "keeps the key out of the command line")
+    p.add_argument("--launch", action="store_true", default=None,
+                   help="fixed_wing: take the vehicle off first (mode TAKEOFF, arm, climb "
+                        "to --launch-alt), if it is not already flying; without it (and "
+                        "without launch = true in the scenario's control table) the agent "
+                        "never arms and only takes over a vehicle armed and airborne")
+    p.add_argument("--launch-alt", type=float, default=None, metavar="M",
+                   help="fixed_wing: the take-off altitude, m above home (TKOFF_ALT; "
+                        "default: the control table's launch_alt_m, 50)")
     add_session_arguments(p)
 
 
@@ -95,8 +103,10 @@ def config_from_args(args: argparse.Namespace):
             agents.append(_params({"agent_id": i, **overrides}, flag))
     if any(a.kind == "fixed_wing" for a in agents):
         return _fixed_wing_config(args, agents, scn if args.scenario else None)
-    if args.mavlink is not None:
-        raise ConfigError("--mavlink", "only a fixed_wing agent flies a MAVLink vehicle")
+    for flag, value in (("--mavlink", args.mavlink), ("--launch", args.launch),
+                        ("--launch-alt", args.launch_alt)):
+        if value is not None:
+            raise ConfigError(flag, "only a fixed_wing agent flies a MAVLink vehicle")
     session = options_from_args(args, identity_of("agent", args.swarm, ids))
     return AgentProcessConfig(swarm=args.swarm, agents=tuple(agents), session=session,
                               parent_pid=parent_pid_from_env(), rx_period_s=args.rx_period)
@@ -127,7 +137,8 @@ def _fixed_wing_config(args: argparse.Namespace, agents: list[AgentParams], scn)
                            origin=origin,
                            session=options_from_args(args, identity_of("agent", args.swarm,
                                                                        [agents[0].agent_id])),
-                           parent_pid=parent_pid_from_env(), signing_key=key)
+                           parent_pid=parent_pid_from_env(), signing_key=key,
+                           launch=args.launch, launch_alt_m=args.launch_alt)
 
 
 def _params_dict(p: AgentParams) -> dict:

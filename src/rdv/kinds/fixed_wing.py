@@ -25,7 +25,8 @@ world's: the kind has a controller and no :class:`rdv.kinds.base.Body`.
   ``v_min_mps``, ``v_max_mps``, ``loiter_bank_rad``, ``loiter_radius_m``,
   ``bank_max_rad``, ``heading_gain``, ``altitude_m``, ``altitude_gain``,
   ``climb_max_mps``, ``mass_kg``, ``gradient_time_s``, ``horizon_s``,
-  ``reposition_lead_s``, ``reposition_max_lead_m``, ``reposition_rate_hz``.
+  ``reposition_lead_s``, ``reposition_max_lead_m``, ``reposition_rate_hz``, ``launch``,
+  ``launch_alt_m``.
 * The simulated vehicle a scenario may ask ``rdv up`` to start for it
   (:class:`VehicleSpec`): ``backend`` (:data:`VEHICLE_BACKENDS`), ``aircraft``
   (:data:`SIMULATED_AIRCRAFT`), ``airspeed`` (start TAS).
@@ -110,6 +111,11 @@ class FixedWingControl:
     reposition_lead_s τ: the commanded orbit centre leads the aircraft's own by Uc·τ.
     reposition_max_lead_m  D: ... by at most this far.
     reposition_rate_hz     how often the agent re-sends it (sim time).
+    launch            whether the agent takes its vehicle off (mode TAKEOFF, arm; see
+                      :mod:`rdv.mavlink.launch`): false by default, when it only takes
+                      over a vehicle already armed and airborne; ``rdv agent --launch``
+                      sets it too.
+    launch_alt_m      the take-off altitude (TKOFF_ALT), m above home.
     """
 
     gains: AircraftGains
@@ -126,6 +132,8 @@ class FixedWingControl:
     reposition_lead_s: float = 6.0
     reposition_max_lead_m: float = 3000.0
     reposition_rate_hz: float = 1.0
+    launch: bool = False
+    launch_alt_m: float = 50.0
 
 
 _DEFAULTS: dict[str, Any] = {
@@ -134,7 +142,7 @@ _DEFAULTS: dict[str, Any] = {
     "loiter_bank_rad": math.radians(30.0), "loiter_radius_m": 0.0,
     "bank_max_rad": math.radians(40.0), "heading_gain": 0.3, "altitude_m": None,
     "altitude_gain": 0.1, "climb_max_mps": 3.0, "mass_kg": 1100.0,
-    "gradient_time_s": 0.5, "horizon_s": 2.0}
+    "gradient_time_s": 0.5, "horizon_s": 2.0, "launch": False, "launch_alt_m": 50.0}
 
 
 def command_layout(m: int) -> Layout:
@@ -145,7 +153,13 @@ def control_params(mapping: Mapping[str, Any]) -> FixedWingControl:
     w = "control."
     p = table(mapping, _DEFAULTS, w)
     vals = {k: number(p[k], k, w, min_value=0.0, min_exclusive=True)
-            for k in _DEFAULTS if k not in ("altitude_m", "loiter_radius_m", "interface")}
+            for k in _DEFAULTS
+            if k not in ("altitude_m", "loiter_radius_m", "interface", "launch")}
+    if not isinstance(p["launch"], bool):
+        raise ConfigError("control.launch", f"must be true or false, got {p['launch']!r}")
+    if not 5.0 <= vals["launch_alt_m"] <= 1000.0:
+        raise ConfigError("control.launch_alt_m", f"must be in [5, 1000] m above home, got "
+                          f"{vals['launch_alt_m']:g}")
     if p["interface"] not in INTERFACES:
         raise ConfigError("control.interface", f"must be one of {', '.join(INTERFACES)}, "
                           f"got {p['interface']!r}")
@@ -180,7 +194,8 @@ def control_params(mapping: Mapping[str, Any]) -> FixedWingControl:
         horizon_s=vals["horizon_s"], interface=p["interface"],
         reposition_lead_s=vals["reposition_lead_s"],
         reposition_max_lead_m=vals["reposition_max_lead_m"],
-        reposition_rate_hz=vals["reposition_rate_hz"]), "control")
+        reposition_rate_hz=vals["reposition_rate_hz"], launch=p["launch"],
+        launch_alt_m=vals["launch_alt_m"]), "control")
 
 
 def guidance_point(positions: np.ndarray, velocities: np.ndarray, params: FixedWingControl

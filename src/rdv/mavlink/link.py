@@ -14,10 +14,15 @@ same messages) the way a companion computer talks to its flight controller:
    :meth:`~VehicleLink.set_attitude` (re-sent by :meth:`~VehicleLink.tick` at
    ``setpoint_rate_hz``; ArduPlane drops an attitude 3 s old); call
    :meth:`~VehicleLink.tick` often: it also sends the companion's HEARTBEAT at 1 Hz;
-5. read :attr:`~VehicleLink.telemetry`, always in SI: geodetic position, the position in
-   a local NED/ENU frame at a geodetic ``origin`` (the swarm's), velocity, attitude,
-   airspeed, mode, armed and failsafe state (HEARTBEAT ``MAV_STATE_CRITICAL``), and the
-   autopilot and vehicle type its HEARTBEAT names.
+5. read :attr:`~VehicleLink.telemetry` (:class:`rdv.mavlink.telemetry.Telemetry`),
+   always in SI: geodetic position, the position in a local NED/ENU frame at a geodetic
+   ``origin`` (the swarm's), velocity, attitude, airspeed, mode, armed and failsafe state
+   (HEARTBEAT ``MAV_STATE_CRITICAL``), the autopilot and vehicle type its HEARTBEAT
+   names, the GPS fix, EKF flags, origin, home, landed state and parameters read;
+6. :meth:`~VehicleLink.sync_clock` now and then: TIMESYNC, whose answers map the
+   vehicle's time onto ours (:attr:`~VehicleLink.clock`,
+   :class:`rdv.mavlink.timesync.VehicleClock`); :meth:`~VehicleLink.request_param` and
+   :meth:`~VehicleLink.set_param` for the parameter protocol.
 
 Time base: by default the setpoint stream runs on the *vehicle's* clock (the
 ``time_boot_ms`` of its telemetry), so its rate holds in sim time whatever the bridge's
@@ -34,10 +39,10 @@ import collections
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
-from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned
+from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink import wire
 from rdv.mavlink.io import MavEndpoint
 from rdv.mavlink.io import mavlink as mv
@@ -45,12 +50,14 @@ from rdv.mavlink.protocol import (
     ATTITUDE_IGNORE,
     FLYING_COMMANDS,
     FORCE_DISARM_MAGIC,
-    MODE_NAMES,
     MODES,
     THROTTLE_IGNORE,
 )
+from rdv.mavlink.telemetry import Telemetry, digest
+from rdv.mavlink.timesync import VehicleClock
 
 __all__ = ["CommandTimeout", "Telemetry", "VehicleLink", "describe_vehicle", "flies_arduplane"]
+# Telemetry lives in rdv.mavlink.telemetry; it is re-exported here.
 
 # SET_ATTITUDE_TARGET type_mask as ArduPlane reads it (GCS_MAVLink_Plane.cpp:
 # handle_set_attitude_target): with ATTITUDE_IGNORE set, a clear body-rate bit selects
@@ -77,58 +84,6 @@ class CommandTimeout(TimeoutError):
     """No COMMAND_ACK arrived for a command after all retries."""
 
 
-@dataclass(slots=True)
-class Telemetry:
-    """The latest telemetry, SI. ``None`` until the message carrying it has arrived."""
-
-    vehicle_time_s: float | None = None   # time_boot_ms of the latest timed message
-    lat_rad: float | None = None
-    lon_rad: float | None = None
-    alt_m: float | None = None            # MSL (= WGS-84 here)
-    north_m: float | None = None          # relative to the link's origin
-    east_m: float | None = None
-    down_m: float | None = None
-    v_north_mps: float | None = None
-    v_east_mps: float | None = None
-    v_down_mps: float | None = None
-    roll_rad: float | None = None
-    pitch_rad: float | None = None
-    yaw_rad: float | None = None
-    roll_rate_rps: float | None = None
-    pitch_rate_rps: float | None = None
-    yaw_rate_rps: float | None = None
-    airspeed_mps: float | None = None     # VFR_HUD airspeed (equivalent/calibrated)
-    groundspeed_mps: float | None = None
-    climb_rate_mps: float | None = None
-    throttle: float | None = None         # 0..1
-    armed: bool | None = None
-    mode: int | None = None
-    system_status: int | None = None
-    failsafe: bool | None = None          # HEARTBEAT system_status MAV_STATE_CRITICAL
-    autopilot: int | None = None          # HEARTBEAT autopilot (MAV_AUTOPILOT_*)
-    vehicle_type: int | None = None       # HEARTBEAT type (MAV_TYPE_*)
-    position_time_s: float | None = None  # vehicle time of the last GLOBAL_POSITION_INT
-    attitude_time_s: float | None = None
-
-    @property
-    def position_enu_m(self) -> tuple[float, float, float] | None:
-        if self.north_m is None or self.east_m is None or self.down_m is None:
-            return None
-        return self.east_m, self.north_m, -self.down_m
-
-    @property
-    def velocity_enu_mps(self) -> tuple[float, float, float] | None:
-        if self.v_north_mps is None or self.v_east_mps is None or self.v_down_mps is None:
-            return None
-        return self.v_east_mps, self.v_north_mps, -self.v_down_mps
-
-    @property
-    def mode_name(self) -> str | None:
-        if self.mode is None:
-            return None
-        return MODE_NAMES.get(self.mode, f"MODE({self.mode})")
-
-
 class VehicleLink:
     """A companion computer's MAVLink client for one vehicle (see the module docstring)."""
 
@@ -148,6 +103,7 @@ class VehicleLink:
         self.target_component = 1
         self.telemetry = Telemetry()
         self.statustexts: collections.deque[tuple[int, str]] = collections.deque(maxlen=200)
+        self.statustexts_total = 0            # ever received (the deque keeps the last 200)
         self.autopilot_version: Any = None
         self.last_message: dict[str, Any] = {}
         self.message_counts: collections.Counter[str] = collections.Counter()
@@ -163,6 +119,7 @@ class VehicleLink:
         self._next_heartbeat_s = -math.inf
         self._last_tick_s: float | None = None
         self.setpoints_sent = 0
+        self.clock = VehicleClock()           # the vehicle's time ↔ our wall time
 
     # ------------------------------------------------------------------ receive
 
@@ -185,48 +142,24 @@ class VehicleLink:
                 self.target_system = src_sys
             if src_sys != self.target_system:
                 return
-            t = self.telemetry
-            t.armed = bool(m.base_mode & mv.MAV_MODE_FLAG_SAFETY_ARMED)
-            t.mode = int(m.custom_mode)
-            t.system_status = int(m.system_status)
-            t.failsafe = t.system_status == mv.MAV_STATE_CRITICAL
-            t.autopilot, t.vehicle_type = int(m.autopilot), int(m.type)
+        elif self.target_system is not None and src_sys != self.target_system:
             return
-        if self.target_system is not None and src_sys != self.target_system:
-            return
-        t = self.telemetry
-        if kind == "GLOBAL_POSITION_INT":
-            self._vehicle_time(m.time_boot_ms)
-            t.lat_rad, t.lon_rad = wire.from_deg_e7(m.lat), wire.from_deg_e7(m.lon)
-            t.alt_m = m.alt * 1e-3
-            t.v_north_mps, t.v_east_mps, t.v_down_mps = m.vx * 0.01, m.vy * 0.01, m.vz * 0.01
-            if self.origin is None:       # no origin given: the first fix, at 0 m
-                self.origin = GeodeticPoint(t.lat_rad, t.lon_rad, 0.0)
-            t.north_m, t.east_m, t.down_m = geodetic_to_ned(t.lat_rad, t.lon_rad, t.alt_m,
-                                                            self.origin)
-            t.position_time_s = m.time_boot_ms * 1e-3
-        elif kind == "ATTITUDE":
-            self._vehicle_time(m.time_boot_ms)
-            t.roll_rad, t.pitch_rad, t.yaw_rad = m.roll, m.pitch, m.yaw
-            t.roll_rate_rps, t.pitch_rate_rps, t.yaw_rate_rps = (m.rollspeed, m.pitchspeed,
-                                                                 m.yawspeed)
-            t.attitude_time_s = m.time_boot_ms * 1e-3
-        elif kind == "VFR_HUD":
-            t.airspeed_mps, t.groundspeed_mps = m.airspeed, m.groundspeed
-            t.climb_rate_mps, t.throttle = m.climb, m.throttle / 100.0
-        elif kind == "LOCAL_POSITION_NED":
-            self._vehicle_time(m.time_boot_ms)
-        elif kind == "STATUSTEXT":
+        if kind == "GLOBAL_POSITION_INT" and self.origin is None and (m.lat or m.lon):
+            # No origin given: the first fix (not the 0/0 sent before one), at 0 m.
+            self.origin = GeodeticPoint(wire.from_deg_e7(m.lat), wire.from_deg_e7(m.lon), 0.0)
+        if kind == "STATUSTEXT":
             text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else m.text
             self.statustexts.append((int(m.severity), str(text).rstrip("\x00")))
+            self.statustexts_total += 1
         elif kind == "COMMAND_ACK":
             self._acks[int(m.command)] = m
             self.ack_counts[(int(m.command), int(m.result))] += 1
         elif kind == "AUTOPILOT_VERSION":
             self.autopilot_version = m
-
-    def _vehicle_time(self, time_boot_ms: int) -> None:
-        self.telemetry.vehicle_time_s = time_boot_ms * 1e-3
+        elif kind == "TIMESYNC":
+            self.clock.on_timesync(int(m.tc1), int(m.ts1), self._wall())
+        else:
+            digest(self.telemetry, kind, m, self.origin)
 
     def snapshot(self) -> Telemetry:
         """A copy of the latest telemetry (the live object changes on every poll)."""
@@ -359,6 +292,42 @@ class VehicleLink:
             mv, f"MAVLINK_MSG_ID_{message.upper()}")
         interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
         return self.command(mv.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+
+    def sync_clock(self) -> bool:
+        """Send a TIMESYNC request if one is due (:class:`~rdv.mavlink.timesync.
+        VehicleClock`: a few at first, then every 2 s of wall time); True if sent."""
+        ts1 = self.clock.request(self._wall())
+        if ts1 is None or self.target_system is None:
+            return False
+        self.endpoint.send(self.mav.timesync_encode(0, ts1))
+        return True
+
+    def request_param(self, name: str) -> None:
+        """PARAM_REQUEST_READ by name, without waiting: its PARAM_VALUE lands in
+        ``telemetry.params``."""
+        sysid = self._require_target()
+        self.endpoint.send(self.mav.param_request_read_encode(
+            sysid, self.target_component, name.encode(), -1))
+
+    def set_param(self, name: str, value: float, *, timeout_s: float = 1.0,
+                  retries: int = 3) -> bool:
+        """PARAM_SET (as a float, MAV_PARAM_TYPE_REAL32, as ArduPilot reads any type) until
+        the vehicle's PARAM_VALUE echoes the value; False if it never does."""
+        sysid = self._require_target()
+        params = self.telemetry.params
+        for _ in range(retries):
+            params.pop(name, None)
+            self.endpoint.send(self.mav.param_set_encode(
+                sysid, self.target_component, name.encode(), float(value),
+                mv.MAV_PARAM_TYPE_REAL32))
+            deadline = self._wall() + timeout_s
+            while self._wall() < deadline:
+                self.poll(0.005)
+                self.tick()
+                got = params.get(name)
+                if got is not None:
+                    return math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-6)
+        return False
 
     def request_message(self, message: int | str) -> int:
         msg_id = message if isinstance(message, int) else getattr(

@@ -80,7 +80,10 @@ altitude above the origin (held throughout, so the scenario separates them); hea
 is ENU (counter-clockwise from east). Extra keys, also in [agent_defaults]:
 ``aircraft`` (JSBSim model, default "c172x"), ``airspeed`` (start TAS m/s, default the
 control's cruise_mps), ``backend`` ("jsbsim" or "pointmass"). Every fixed-wing agent
-must share one loiter radius. Convergence for them: every aircraft within R + δ of one
+must share one loiter radius. An agent takes over its vehicle only once it is armed and
+airborne; ``launch = true`` in its control table (or ``rdv agent --launch``) has it take
+the vehicle off first, to ``launch_alt_m`` above home (default 50; rdv.mavlink.launch).
+Convergence for them: every aircraft within R + δ of one
 common centre (rdv.math.metrics.orbit_convergence), held for ``hold``.
 
     [random_agents]               # ... and/or generated ones (after the explicit ones)
