@@ -222,11 +222,12 @@ class _Flight:
         self.pilot = Pilot(link, ctl, config.origin, i, AirborneWatch(
             extended_state=self.streams.get("EXTENDED_SYS_STATE") == 0))
         self.launch = None
-        self.swarm_clock = SwarmClock(time.monotonic())
+        self.swarm_clock = SwarmClock()
         self.bad_telemetry = self.silences = self.clock_jumps = 0
         self.last_fix_t: float | None = None
         self.last_stamp: float | None = None
         self.odom_seq = 0
+        self.takeovers_seen = 0
         self.next_vehicle_status_t = -math.inf
         self.said_position, self.said_clock = _Said(), _Said()
 
@@ -251,6 +252,8 @@ class _Flight:
         try:
             self.rx = _Receiver(core, self.inbox, self.swarm_clock)
             self.rx.subscribe(bus, swarm, odometry=False)   # its odometry is its vehicle's
+            bus.subscribe_liveliness(keys.world_alive(swarm), self.inbox.raw(self._on_world))
+            self.swarm_clock.listening(time.monotonic())
             self.pubs = {name: bus.publisher(key(swarm, i)) for name, key in (
                 ("beacon", keys.beacon), ("links", keys.links), ("status", keys.status),
                 ("vehicle", keys.vehicle))}
@@ -260,13 +263,16 @@ class _Flight:
             if self.launching:
                 self.launch = Launch(
                     link, self.launch_alt_m, say=lambda text: log.info("agent %d: %s", i, text),
-                    ekf_reported=self.streams.get("EKF_STATUS_REPORT") == 0,
+                    ask_streams=False, quiet_position=True, ekf_reported=self.streams.get("EKF_STATUS_REPORT") == 0,
                     extended_state=self.pilot.airborne.extended_state)
             self._loop()
             self._final()
             return 0
         finally:
             bus.close(linger_s=FINAL_LINGER_S)
+
+    def _on_world(self, key: str, alive: bool) -> None:
+        self.swarm_clock.world_alive = alive
 
     def _loop(self) -> None:
         link, pilot, inbox, rx = self.link, self.pilot, self.inbox, self.rx
@@ -304,6 +310,11 @@ class _Flight:
             self.launch.step()
         elif t_fix is not None:
             self.pilot.watch(t_fix)
+            if self.pilot.takeovers != self.takeovers_seen:
+                # The altitude to hold is the one at the take-over (or the control
+                # table's), not the runway's where the first fix may have been taken.
+                self.takeovers_seen = self.pilot.takeovers
+                self.core.control_state = None
         if t_fix is None or t_fix == self.last_fix_t:
             return
         last = self.last_fix_t
@@ -315,8 +326,9 @@ class _Flight:
         elif last is not None and t_fix - last < 1.0:
             self.pilot.flown(t_fix - last)
         self.last_fix_t = t_fix
+        usable = self._position_usable()
         stamp = self._stamp(t_fix, arrived_wall_s)
-        if stamp is None or not self._position_usable():
+        if stamp is None or not usable:
             return
         odom = odometry_from_telemetry(self.id, self.odom_seq, stamp, tel.position_enu_m,
                                        tel.velocity_enu_mps)
@@ -349,7 +361,7 @@ class _Flight:
             return None
         self.said_clock(source, "agent %d: stamping with %s", self.id,
                         "the world's clock" if source == "world" else
-                        "its own clock (no world clock heard; UTC since 2015-01-01)")
+                        "its own clock (no world; UTC since 2015-01-01)")
         stamp = clock.at(self.link.clock.wall_of(t_fix, arrived_wall_s))
         if stamp is None:
             return None

@@ -34,7 +34,7 @@ import math
 
 from rdv.comms.messages import VehicleStatus
 from rdv.math.geodesy import GeodeticPoint
-from rdv.mavlink.readiness import AirborneWatch
+from rdv.mavlink.readiness import MODE_TAKEOFF, AirborneWatch
 
 __all__ = ["Pilot"]
 
@@ -63,11 +63,13 @@ class Pilot:
         self.guided_span_s = 0.0
         self.failsafe_entries = 0
         self.hand_backs = 0              # GUIDED taken away by someone else
+        self.takeovers = 0               # flights taken over
         self._failsafe = False
         self._reposition_sent = 0
         self._status_seq = 0
         self._said: tuple[str, ...] | None = None
         self._takeover_mode: int | None = None
+        self._next_param_t = -math.inf
 
     @property
     def commands_sent(self) -> int:
@@ -137,6 +139,10 @@ class Pilot:
             self.state = "guided"
 
     def _wait_airborne(self, tel, t_s: float) -> None:
+        if (tel.mode == MODE_TAKEOFF and "TKOFF_ALT" not in tel.params
+                and t_s >= self._next_param_t):
+            self._next_param_t = t_s + _GUIDED_RETRY_S      # when its take-off ends
+            self.link.request_param("TKOFF_ALT")
         waits = self.airborne.update(tel, t_s)
         if waits:
             if waits != self._said:
@@ -147,6 +153,7 @@ class Pilot:
         self._said = None
         self._takeover_mode = tel.mode
         self.state = "taking over"
+        self.takeovers += 1
         self.next_try_t = -math.inf
         log.info("agent %d: the vehicle is armed and airborne (mode %s): taking over in "
                  "GUIDED", self.id, tel.mode_name)

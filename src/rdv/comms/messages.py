@@ -331,7 +331,7 @@ class Netem(_Message, tag="netem/2"):
 
 class VehicleStatus(_Message, tag="vehicle/2"):
     """How a fixed-wing agent flies its MAVLink vehicle (``agent/<id>/vehicle``), 1 Hz of
-    the vehicle's time; ``t`` is that time.
+    the swarm's time; ``t`` is that time (as its beacons').
 
     interface:        the autopilot interface it flies ("reposition", "attitude").
     mode:             the vehicle's mode name, from its HEARTBEAT, lower case ("guided").

@@ -103,7 +103,8 @@ class FixedWingControl:
     turn_rate_max_rps turn-rate limit g·tan(bank_max)/cruise of the ψ̇ demand.
     heading_gain      k_ψ of :func:`rdv.math.control.orbit_turn_rate`, 1/s.
     altitude_m        altitude to hold, m above the swarm origin; None: the altitude at
-                      the first telemetry (the scenario's start altitude).
+                      the first command (the agent's take-over of its vehicle; with
+                      ``rdv up``'s emulated vehicles, the scenario's start altitude).
     altitude_gain, climb_max_mps   ḣ = clip(k_h·Δh, ±climb_max).
     horizon_s         look-ahead T of :func:`rdv.math.control.aircraft_setpoints`.
     gains             of the gradient law: K_u = (m², (m v)², (v/g)²)/τ (τ the table's

@@ -7,6 +7,8 @@ control table), :class:`Launch` does what ArduPilot's autotest does in
 TAKEOFF mode (``ArduPlane/mode_takeoff.cpp``): mode TAKEOFF, TKOFF_ALT, wait until
 ready to arm, arm, wait until at TKOFF_ALT. Step by step, each said once in one line:
 
+0. On a link whose streams nobody set (a ground station's), ask for what the launch
+   reads (:data:`LAUNCH_STREAMS`); the agent's link has them already.
 1. **Anything to launch?** Once the vehicle's state is known (HEARTBEAT, VFR_HUD, and its
    landed state where it sends EXTENDED_SYS_STATE), a vehicle already armed and flying
    (:class:`~rdv.mavlink.readiness.AirborneWatch`, without its hold) has nothing to
@@ -15,7 +17,7 @@ ready to arm, arm, wait until at TKOFF_ALT. Step by step, each said once in one 
    (``ModeTakeoff::update``), so the step waits for
    :func:`~rdv.mavlink.readiness.position_waits` (fix, EKF, origin).
 3. **TKOFF_ALT** = the launch altitude (m above home; PARAM_SET until PARAM_VALUE echoes
-   it), and SYS_STATUS at 1 Hz for the pre-arm check.
+   it); on the agent's link, SYS_STATUS at 1 Hz while it waits to arm.
 4. **Mode TAKEOFF** (MAV_CMD_DO_SET_MODE), until the HEARTBEAT shows it.
 5. **Ready to arm**: SYS_STATUS's MAV_SYS_STATUS_PREARM_CHECK healthy (the autotest's
    ``wait_ready_to_arm``), where the vehicle reports that bit; ArduPilot's "PreArm:"
@@ -41,11 +43,11 @@ import time
 from collections.abc import Callable
 
 from rdv.mavlink.io import mavlink as mv
-from rdv.mavlink.link import VehicleLink
+from rdv.mavlink.link import CommandTimeout, VehicleLink
 from rdv.mavlink.protocol import MODES
 from rdv.mavlink.readiness import TAKEOFF_DONE_MARGIN_M, AirborneWatch, position_waits
 
-__all__ = ["DEFAULT_LAUNCH_ALT_M", "Launch", "launch"]
+__all__ = ["DEFAULT_LAUNCH_ALT_M", "LAUNCH_STREAMS", "Launch", "launch"]
 
 log = logging.getLogger("rdv.mavlink.launch")
 
@@ -53,21 +55,32 @@ DEFAULT_LAUNCH_ALT_M = 50.0       # TKOFF_ALT's own default (mode_takeoff.cpp: v
 _RETRY_WALL_S = 2.0               # between two requests for TAKEOFF
 _ARM_RETRY_WALL_S = 5.0           # between two arm commands
 MODE_TAKEOFF = MODES["TAKEOFF"]
+# What the launch reads (Hz), asked for on a link whose streams nobody set.
+LAUNCH_STREAMS = {"GLOBAL_POSITION_INT": 2.0, "VFR_HUD": 2.0, "SYS_STATUS": 1.0,
+                  "EXTENDED_SYS_STATE": 1.0, "GPS_RAW_INT": 1.0, "EKF_STATUS_REPORT": 1.0,
+                  "GPS_GLOBAL_ORIGIN": 0.2, "HOME_POSITION": 0.2}
 
 
 class Launch:
     """One launch of one vehicle (see the module docstring). ``say`` gets each progress
-    line; ``ekf_reported`` / ``extended_state``: whether the vehicle streams
-    EKF_STATUS_REPORT / EXTENDED_SYS_STATE (what :func:`rdv.mavlink.streams.
-    ask_for_streams` found)."""
+    line. ``ask_streams``: first ask the link for the messages the launch reads
+    (:data:`LAUNCH_STREAMS`; nothing is turned off), and learn from the answers whether
+    the vehicle streams EKF_STATUS_REPORT and EXTENDED_SYS_STATE. Without it (a caller
+    that set the link's streams itself, as the agent does: :mod:`rdv.mavlink.streams`)
+    ``ekf_reported`` and ``extended_state`` say so, and SYS_STATUS is asked for only while
+    the launch needs it. ``quiet_position``: the caller says what the position waits for
+    (the agent does), so the launch does not say it again."""
 
     def __init__(self, link: VehicleLink, alt_m: float = DEFAULT_LAUNCH_ALT_M, *,
-                 say: Callable[[str], None] = log.info, ekf_reported: bool = True,
+                 say: Callable[[str], None] = log.info, ask_streams: bool = True,
+                 quiet_position: bool = False, ekf_reported: bool = True,
                  extended_state: bool = True,
                  wall: Callable[[], float] = time.monotonic) -> None:
         if not 5.0 <= alt_m <= 1000.0:
             raise ValueError(f"launch altitude must be in [5, 1000] m, got {alt_m!r}")
         self.link, self.alt_m, self.say = link, float(alt_m), say
+        self.ask_streams = ask_streams
+        self.quiet_position = quiet_position
         self.ekf_reported = ekf_reported
         self.watch = AirborneWatch(hold_s=0.0, extended_state=extended_state)
         self._wall = wall
@@ -77,6 +90,7 @@ class Launch:
         self._next_try = -float("inf")
         self._texts_seen = link.statustexts_total
         self._texts_said: set[str] = set()
+        self._own_streams = not ask_streams    # the caller's link: SYS_STATUS on and off
 
     @property
     def done(self) -> bool:
@@ -108,6 +122,12 @@ class Launch:
     # ------------------------------------------------------------------ states
 
     def _check(self, t) -> None:
+        if self.ask_streams:
+            self.ask_streams = False
+            results = {m: self._ask(m, hz) for m, hz in LAUNCH_STREAMS.items()}
+            self.ekf_reported = results["EKF_STATUS_REPORT"] == mv.MAV_RESULT_ACCEPTED
+            self.watch.extended_state = (results["EXTENDED_SYS_STATE"]
+                                         == mv.MAV_RESULT_ACCEPTED)
         known = (t.mode is not None and t.airspeed_mps is not None
                  and (t.landed_state is not None or not self.watch.extended_state))
         if not known:
@@ -121,7 +141,7 @@ class Launch:
     def _position(self, t) -> None:
         waits = position_waits(t, ekf_reported=self.ekf_reported)
         if waits:
-            self._wait("; ".join(waits))
+            self._wait("the vehicle's position" if self.quiet_position else "; ".join(waits))
             return
         self.state = "setup"
 
@@ -129,7 +149,8 @@ class Launch:
         if not self.link.set_param("TKOFF_ALT", self.alt_m):
             self._wait("the vehicle to take TKOFF_ALT (no PARAM_VALUE echoed it)")
             return
-        self.link.set_message_interval("SYS_STATUS", 1.0)
+        if self._own_streams:
+            self._ask("SYS_STATUS", 1.0)
         self.say(f"launch: TKOFF_ALT {self.alt_m:g} m; asking for mode TAKEOFF")
         self.state = "mode"
 
@@ -174,10 +195,17 @@ class Launch:
         top = self.alt_m - TAKEOFF_DONE_MARGIN_M
         alt = t.relative_alt_m
         if alt is not None and alt >= top and not self.watch.waits(t):
-            self.link.set_message_interval("SYS_STATUS", 0.0)
+            if self._own_streams:
+                self._ask("SYS_STATUS", 0.0)
             self._finish(f"launched: flying at {alt:.0f} m above home")
             return
         self._wait(f"the climb to {self.alt_m:g} m above home")
+
+    def _ask(self, message: str, hz: float) -> int | None:
+        try:
+            return self.link.set_message_interval(message, hz)
+        except CommandTimeout:
+            return None
 
     def _relay_prearm_texts(self) -> None:
         link = self.link
@@ -190,17 +218,15 @@ class Launch:
 
 
 def launch(link: VehicleLink, alt_m: float = DEFAULT_LAUNCH_ALT_M, *, timeout_s: float,
-           say: Callable[[str], None] = log.info, ekf_reported: bool = True,
-           extended_state: bool = True) -> str:
-    """Run a :class:`Launch` through (polling the link, keeping its heartbeat and clock
-    sync going) until it is done or ``timeout_s`` of wall time pass (TimeoutError)."""
-    step = Launch(link, alt_m, say=say, ekf_reported=ekf_reported,
-                  extended_state=extended_state)
+           say: Callable[[str], None] = log.info) -> str:
+    """Run a :class:`Launch` through on a link whose streams nobody set (a ground
+    station's, ``rdv up``'s), polling it and keeping its heartbeat going, until it is
+    done (its outcome) or ``timeout_s`` of wall time pass (TimeoutError)."""
+    step = Launch(link, alt_m, say=say)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         link.poll(0.02)
         link.tick()
-        link.sync_clock()
         outcome = step.step()
         if outcome is not None:
             return outcome

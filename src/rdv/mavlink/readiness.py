@@ -115,8 +115,7 @@ class AirborneWatch:
             top = t.params.get("TKOFF_ALT")
             if (top is None or t.relative_alt_m is None
                     or t.relative_alt_m < top - TAKEOFF_DONE_MARGIN_M):
-                out.append(f"the end of its take-off (at {_num(t.relative_alt_m)} m of "
-                           f"TKOFF_ALT {_num(top)} m)")
+                out.append(f"the end of its take-off (TKOFF_ALT {_num(top)} m above home)")
         return tuple(out)
 
     def update(self, t: Telemetry, now_s: float) -> tuple[str, ...]:

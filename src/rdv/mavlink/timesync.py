@@ -82,9 +82,10 @@ class VehicleClock:
         """Take one received TIMESYNC; True if it answered a request of ours."""
         if tc1_ns <= 0:
             return False                       # a request of the vehicle's, or junk
-        sent = self._outstanding.pop(ts1, None)
+        sent = self._outstanding.get(ts1)
         if sent is None or not sent <= wall_s:
             return False
+        del self._outstanding[ts1]
         rtt = wall_s - sent
         if rtt > _MAX_RTT_S:
             return False
