@@ -241,8 +241,6 @@ class _Flight:
         return results
 
     def run(self) -> int:
-        from rdv.mavlink.launch import Launch
-
         config, link, core, i = self.config, self.link, self.core, self.id
         swarm = config.swarm
         log.info("agent %d: vehicle system %s on %s, mode %s, %s, interface %s", i,
@@ -261,15 +259,23 @@ class _Flight:
             log.info("agent %d (fixed_wing) up in swarm %r; loiter radius %.0f m", i, swarm,
                      self.ctl.loiter_radius_m)
             if self.launching:
-                self.launch = Launch(
-                    link, self.launch_alt_m, say=lambda text: log.info("agent %d: %s", i, text),
-                    ask_streams=False, quiet_position=True, ekf_reported=self.streams.get("EKF_STATUS_REPORT") == 0,
-                    extended_state=self.pilot.airborne.extended_state)
+                self.launch = self._launch()
             self._loop()
             self._final()
             return 0
         finally:
             bus.close(linger_s=FINAL_LINGER_S)
+
+    def _launch(self):
+        """The launch step, on the agent's own link (its streams set already)."""
+        from rdv.mavlink.launch import Launch
+
+        i = self.id
+        return Launch(self.link, self.launch_alt_m,
+                      say=lambda text: log.info("agent %d: %s", i, text), ask_streams=False,
+                      quiet_position=True,
+                      ekf_reported=self.streams.get("EKF_STATUS_REPORT") == 0,
+                      extended_state=self.pilot.airborne.extended_state)
 
     def _on_world(self, key: str, alive: bool) -> None:
         self.swarm_clock.world_alive = alive
