@@ -39,8 +39,10 @@ launcher stop it; the vehicle then keeps loitering what ArduPlane latched.
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
+import statistics
 import time
 from dataclasses import dataclass, field, replace
 
@@ -228,6 +230,8 @@ class _Flight:
         self.last_stamp: float | None = None
         self.odom_seq = 0
         self.takeovers_seen = 0
+        self.ages_s: collections.deque[float] = collections.deque(maxlen=1000)  # wall s
+        self.offsets_s: collections.deque[float] = collections.deque(maxlen=1000)
         self.next_vehicle_status_t = -math.inf
         self.said_position, self.said_clock = _Said(), _Said()
 
@@ -368,9 +372,12 @@ class _Flight:
         self.said_clock(source, "agent %d: stamping with %s", self.id,
                         "the world's clock" if source == "world" else
                         "its own clock (no world; UTC since 2015-01-01)")
-        stamp = clock.at(self.link.clock.wall_of(t_fix, arrived_wall_s))
+        taken = self.link.clock.wall_of(t_fix, arrived_wall_s)
+        stamp = clock.at(taken)
         if stamp is None:
             return None
+        self.ages_s.append(arrived_wall_s - taken)
+        self.offsets_s.append(stamp - t_fix)
         if self.last_stamp is not None and stamp <= self.last_stamp:
             if self.last_stamp - stamp > 1.0:      # a world that started over: follow it
                 self.last_stamp = stamp
@@ -404,6 +411,14 @@ class _Flight:
                  sent, pilot.command_name, span, sent / span if span > 0 else 0.0,
                  pilot.refused(), self.bad_telemetry, self.silences, self.clock_jumps,
                  pilot.failsafe_entries, pilot.hand_backs)
+        if self.ages_s:
+            vc = self.link.clock
+            log.info("agent %d: the last %d fixes: age %.1f ms median (%.1f ms at most); "
+                     "swarm time − vehicle time %.3f s median (%.3f..%.3f); the vehicle's "
+                     "clock at %.3f× wall time (%d TIMESYNC answers)", self.id,
+                     len(self.ages_s), 1e3 * statistics.median(self.ages_s),
+                     1e3 * max(self.ages_s), statistics.median(self.offsets_s),
+                     min(self.offsets_s), max(self.offsets_s), vc.rate, vc.answers)
         put_message(self.pubs["status"], core.status(final=True), core.faults)
         put_message(self.pubs["vehicle"], pilot.status(self.last_stamp or 0.0, self.silences,
                                                        final=True), core.faults)
