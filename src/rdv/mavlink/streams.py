@@ -1,9 +1,10 @@
 """Ask for what you use: the telemetry streams a companion sets on its own link.
 
 An ArduPilot link streams every message of its stream groups at the SRn_* rates (1 Hz
-each by default): on ArduPlane 4.6.2 SITL's SERIAL1, 31 message types in MANUAL (33 in
-flight, with NAV_CONTROLLER_OUTPUT and POSITION_TARGET_GLOBAL_INT), besides HEARTBEAT,
-STATUSTEXT and ArduPilot's own TIMESYNC requests. Every one costs decoding on a shared
+each by default): on ArduPlane 4.6.2 SITL's SERIAL1, 29 message types in MANUAL
+(NAV_CONTROLLER_OUTPUT and POSITION_TARGET_GLOBAL_INT join them in flight), besides
+HEARTBEAT, STATUSTEXT, ArduPilot's own TIMESYNC requests, and HOME_POSITION and
+GPS_GLOBAL_ORIGIN when they are set. Every one costs decoding on a shared
 CPU and bandwidth on a serial link, so the companion sets, with
 MAV_CMD_SET_MESSAGE_INTERVAL, the interval of each message it uses and turns off (−1)
 every other message of the groups (:data:`ARDUPILOT_STREAMS`: the STREAM_*_msgs tables,
