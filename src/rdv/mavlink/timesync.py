@@ -28,7 +28,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
-__all__ = ["SyncSample", "VehicleClock"]
+__all__ = ["MAX_AGE_S", "SyncSample", "VehicleClock"]
 
 _REQUEST_PERIOD_S = 2.0         # wall s between requests
 _FIRST_REQUESTS_S = 0.5         # ... while there are fewer than _MIN_SAMPLES
@@ -37,6 +37,7 @@ _WINDOW = 8                     # samples kept (≈ 16 wall s)
 _MIN_SPAN_S = 1.0               # wall span needed before a rate is estimated
 _MAX_RTT_S = 1.0                # a slower answer is too vague to use
 _MAX_OUTSTANDING = 16
+MAX_AGE_S = 1.0                 # a fix older than this (wall s) is taken as this old
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,12 +112,15 @@ class VehicleClock:
 
     def wall_of(self, vehicle_s: float, now_wall_s: float) -> float:
         """The wall time at which the vehicle's clock read ``vehicle_s`` (a telemetry
-        stamp received by ``now_wall_s``): never after ``now_wall_s``; ``now_wall_s``
-        itself before the first sample (the age is then taken as 0)."""
+        stamp received by ``now_wall_s``): never after ``now_wall_s`` nor more than
+        MAX_AGE_S before it (ArduPilot sends its telemetry as it is made: an older one
+        means a wrong map, e.g. answers forged on the link, and must not move the stamps
+        far); ``now_wall_s`` itself before the first sample (the age is then 0)."""
         if not self.samples:
             return now_wall_s
         anchor = self.samples[-1]
-        return min(now_wall_s, anchor.wall_s + (vehicle_s - anchor.vehicle_s) / self.rate)
+        at = anchor.wall_s + (vehicle_s - anchor.vehicle_s) / self.rate
+        return min(now_wall_s, max(now_wall_s - MAX_AGE_S, at))
 
     def vehicle_now(self, now_wall_s: float) -> float | None:
         """The vehicle's clock now, as far as the samples tell (None before one)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from rdv.mavlink.timesync import VehicleClock
+from rdv.mavlink.timesync import MAX_AGE_S, VehicleClock
 
 pytestmark = pytest.mark.unit
 
@@ -43,8 +43,10 @@ def test_a_fix_is_placed_at_the_wall_time_it_was_taken():
     # A fix stamped 105.0 s after boot was taken at wall 305.0, received at 305.3.
     assert c.wall_of(105.0, now_wall_s=305.3) == pytest.approx(305.0, abs=1e-6)
     assert c.vehicle_now(310.0) == pytest.approx(110.0, abs=1e-6)
-    # Never after it arrived (a stamp ahead of the map: the age is 0, not negative).
+    # Never after it arrived (a stamp ahead of the map: the age is 0, not negative), nor
+    # more than MAX_AGE_S before (a map gone wrong moves no stamp far).
     assert c.wall_of(200.0, now_wall_s=306.0) == 306.0
+    assert c.wall_of(10.0, now_wall_s=306.0) == 306.0 - MAX_AGE_S
 
 
 def test_a_sped_up_vehicle_clock_is_followed_at_its_rate():
