@@ -242,6 +242,7 @@ class _Flight:
 
         results = ask_for_streams(self.link, agent_streams(self.telemetry_hz))
         self.link.request_param("AIRSPEED_MIN")
+        self.set_up_wall_s = time.monotonic()
         return results
 
     def run(self) -> int:
@@ -296,7 +297,7 @@ class _Flight:
                     # it to fly before taking over again (harmless if it still does).
                     silent = False
                     log.info("agent %d: the vehicle is talking again", self.id)
-                    self._set_up()                    # a restarted one forgot it all
+                    self.streams = self._set_up()     # a restarted one forgot it all
                     pilot.reset()
                 self._vehicle_step(arrived)
             elif not silent and time.monotonic() - last_rx_wall > _SILENT_WALL_S:
@@ -329,17 +330,32 @@ class _Flight:
             return
         last = self.last_fix_t
         if last is not None and t_fix < last - 1.0:
+            # A restarted vehicle: it forgot its streams and GUIDED; wait for it to fly.
             self.clock_jumps += 1
             log.warning("agent %d: the vehicle's clock went back from %.2f to %.2f s (a "
-                        "restart?); older fixes are ignored until it catches up", self.id,
-                        last, t_fix)
+                        "restart?); setting it up again", self.id, last, t_fix)
+            if time.monotonic() - self.set_up_wall_s > _SILENT_WALL_S:
+                self.streams = self._set_up()
+            self.pilot.reset()
         elif last is not None and t_fix - last < 1.0:
             self.pilot.flown(t_fix - last)
         self.last_fix_t = t_fix
         usable = self._position_usable()
         stamp = self._stamp(t_fix, arrived_wall_s)
-        if stamp is None or not usable:
+        if stamp is None:
             return
+        if usable:
+            self._fly(stamp, t_fix)
+        if stamp >= self.next_vehicle_status_t:      # also while it waits for a position
+            self.next_vehicle_status_t = stamp + 1.0
+            put_message(self.pubs["vehicle"], self.pilot.status(stamp, self.silences),
+                        self.core.faults)
+        self.rx.log_faults()
+
+    def _fly(self, stamp: float, t_fix: float) -> None:
+        """The usable fix stamped ``stamp`` (swarm) / ``t_fix`` (vehicle) through the core;
+        its command to the pilot."""
+        tel = self.link.telemetry
         odom = odometry_from_telemetry(self.id, self.odom_seq, stamp, tel.position_enu_m,
                                        tel.velocity_enu_mps)
         if odom is None:
@@ -356,11 +372,6 @@ class _Flight:
         u = _act(self.core, odom, self.pubs, self.failed_steps)
         if u is not None:
             self.pilot.fly(u, t_fix)
-        if stamp >= self.next_vehicle_status_t:
-            self.next_vehicle_status_t = stamp + 1.0
-            put_message(self.pubs["vehicle"], self.pilot.status(stamp, self.silences),
-                        self.core.faults)
-        self.rx.log_faults()
 
     def _stamp(self, t_fix: float, arrived_wall_s: float) -> float | None:
         """The swarm's time at which the fix stamped ``t_fix`` by the vehicle was taken
