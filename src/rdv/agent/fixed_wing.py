@@ -318,7 +318,9 @@ class _Flight:
         tel = self.link.telemetry
         t_fix = tel.position_time_s
         if self.launch is not None and not self.launch.done:
-            self.launch.step()
+            outcome = self.launch.step()
+            if outcome is not None and outcome.startswith("abandoned"):
+                self.pilot.defer(f"the launch was {outcome}")
         elif t_fix is not None:
             self.pilot.watch(t_fix)
             if self.pilot.takeovers != self.takeovers_seen:

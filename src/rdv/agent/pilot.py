@@ -20,8 +20,9 @@ arms, never takes off and never switches a vehicle on the ground to GUIDED:
   SET_ATTITUDE_TARGET at the set-point rate.
 * **the operator's**: a mode change away from GUIDED (a ground station, an RC switch, a
   failsafe) stops every command at once (the attitude stream too), said so; the pilot
-  resumes only when the vehicle is given back in GUIDED, and says so. A vehicle that
-  disarms (landed) goes back to waiting for a new flight.
+  resumes only when the vehicle is given back in GUIDED, and says so. So does a launch
+  the operator broke off by a mode change (:meth:`Pilot.defer`). A vehicle that disarms
+  (landed) goes back to waiting for a new flight.
 
 When the agent stops, ArduPlane keeps what it latched: the last reposition's loiter, or,
 3 s after the last attitude set-point, its guided loiter.
@@ -157,6 +158,13 @@ class Pilot:
         self.next_try_t = -math.inf
         log.info("agent %d: the vehicle is armed and airborne (mode %s): taking over in "
                  "GUIDED", self.id, tel.mode_name)
+
+    def defer(self, why: str) -> None:
+        """The operator decided (e.g. changed the mode during the launch): no take-over
+        until the vehicle is given to GUIDED."""
+        log.warning("agent %d: %s: not taking over until the vehicle is put in GUIDED",
+                    self.id, why)
+        self._stop("operator")
 
     def _operator_took(self, tel) -> None:
         self.hand_backs += 1

@@ -4,5 +4,9 @@
 :mod:`rdv.mavlink.wire` the SI ↔ MAVLink field scalings; :mod:`rdv.mavlink.protocol` what
 both ends agree on beyond the common message set (ArduPlane's mode numbers, type masks,
 the force-disarm magic, the failsafe health bit); :mod:`rdv.mavlink.link` the
-companion-computer client an agent flies its vehicle with.
+companion-computer client an agent flies its vehicle with, reading
+:mod:`rdv.mavlink.telemetry`; :mod:`rdv.mavlink.timesync` the vehicle's clock (TIMESYNC);
+:mod:`rdv.mavlink.readiness` when its position is usable and when it flies;
+:mod:`rdv.mavlink.streams` the telemetry streams asked for; :mod:`rdv.mavlink.launch` the
+explicit launch step (mode TAKEOFF).
 """
