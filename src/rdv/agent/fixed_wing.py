@@ -350,7 +350,8 @@ class _Flight:
             self._fly(stamp, t_fix)
         if stamp >= self.next_vehicle_status_t:      # also while it waits for a position
             self.next_vehicle_status_t = stamp + 1.0
-            put_message(self.pubs["vehicle"], self.pilot.status(stamp, self.silences),
+            put_message(self.pubs["vehicle"],
+                        self.pilot.status(stamp, self.silences, vehicle_t_s=t_fix),
                         self.core.faults)
         self.rx.log_faults()
 
@@ -434,7 +435,9 @@ class _Flight:
                      min(self.offsets_s), max(self.offsets_s), vc.rate, vc.answers)
         put_message(self.pubs["status"], core.status(final=True), core.faults)
         put_message(self.pubs["vehicle"], pilot.status(self.last_stamp or 0.0, self.silences,
-                                                       final=True), core.faults)
+                                                       final=True,
+                                                       vehicle_t_s=self.last_fix_t),
+                    core.faults)
 
 
 def _act(core: AgentCore, odom: Odometry, pubs, failed_steps: CountLog):

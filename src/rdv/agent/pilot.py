@@ -85,7 +85,8 @@ class Pilot:
         """COMMAND_ACKs of the flying commands that were not ACCEPTED."""
         return self.link.refused()
 
-    def status(self, t_s: float, silences: int, final: bool = False) -> VehicleStatus:
+    def status(self, t_s: float, silences: int, final: bool = False,
+               vehicle_t_s: float | None = None) -> VehicleStatus:
         span, sent = self.guided_span_s, self.commands_sent
         self._status_seq += 1
         mode = self.link.telemetry.mode_name or "unknown"
@@ -96,7 +97,8 @@ class Pilot:
             expected_rate_hz=(self.ctl.reposition_rate_hz if self.reposition
                               else self.link.setpoint_rate_hz),
             refused=self.refused(), failsafe_entries=self.failsafe_entries,
-            silences=silences, final=final)
+            silences=silences, final=final,
+            vehicle_t=vehicle_t_s if vehicle_t_s is not None and vehicle_t_s >= 0 else None)
 
     def reset(self) -> None:
         """A reconnected (maybe restarted) vehicle: wait for it to fly again."""

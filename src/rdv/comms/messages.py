@@ -329,7 +329,7 @@ class Netem(_Message, tag="netem/2"):
     update: ImpairmentUpdate
 
 
-class VehicleStatus(_Message, tag="vehicle/2"):
+class VehicleStatus(_Message, tag="vehicle/3"):
     """How a fixed-wing agent flies its MAVLink vehicle (``agent/<id>/vehicle``), 1 Hz of
     the swarm's time; ``t`` is that time (as its beacons').
 
@@ -343,10 +343,14 @@ class VehicleStatus(_Message, tag="vehicle/2"):
     failsafe_entries: times the vehicle's HEARTBEAT turned to MAV_STATE_CRITICAL.
     silences:         times the vehicle fell silent for 3 s of wall time.
     final:            True for the last one, sent on shutdown.
+    vehicle_t:        the vehicle's own clock (its time since boot) at the fix the status
+                      was sent at, s; None when unknown. For a vehicle that follows the
+                      swarm's clock (``rdv uav-bridge --clock world``) t − vehicle_t is how
+                      far it fell behind; for an autopilot with its own clock it is not.
     """
 
     TYPE: ClassVar[str] = "vehicle"
-    VERSION: ClassVar[int] = 2
+    VERSION: ClassVar[int] = 3
     src: Src
     seq: Seq
     t: Time
@@ -359,6 +363,7 @@ class VehicleStatus(_Message, tag="vehicle/2"):
     failsafe_entries: Count
     silences: Count
     final: bool
+    vehicle_t: Time | None = None
 
 
 Message = (Beacon | Command | Odometry | Links | AgentStatus | Clock | Metrics | Netem

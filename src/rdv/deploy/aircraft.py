@@ -123,6 +123,9 @@ class AircraftTracker:
 
     ids: frozenset[int]
     per: dict[int, _One] = field(default_factory=dict)
+    # Aircraft whose vehicles keep a clock of their own (an autopilot, a SITL): their
+    # vehicle time says nothing of a lag behind the world's clock.
+    own_clocks: frozenset[int] = frozenset()
     bridge_stats: dict[int, dict[str, Any]] = field(default_factory=dict)
 
     def _one(self, i: int) -> _One:
@@ -136,17 +139,24 @@ class AircraftTracker:
         if prev is None or b.t >= prev.t:
             one.last_beacon = b
         if clock_t is not None:
-            self.on_clock_for(one, clock_t)
+            self.on_clock_for(one, clock_t, b.src not in self.own_clocks)
 
     def on_clock(self, clock_t: float) -> None:
-        for one in self.per.values():
-            self.on_clock_for(one, clock_t)
+        for i, one in self.per.items():
+            self.on_clock_for(one, clock_t, i not in self.own_clocks)
 
     @staticmethod
-    def on_clock_for(one: _One, clock_t: float) -> None:
+    def on_clock_for(one: _One, clock_t: float, follows_clock: bool = True) -> None:
+        """The lag of one aircraft at world clock ``clock_t``: since its last beacon (a
+        vehicle gone quiet), and, for a vehicle that follows the world's clock, how far
+        its own time is behind the swarm's (its agent stamps fixes with the world's
+        clock, and says the vehicle's time in its status)."""
         if one.last_beacon is None:
             return
         lag = max(0.0, clock_t - one.last_beacon.t)
+        s = one.status
+        if follows_clock and s is not None and s.vehicle_t is not None:
+            lag = max(lag, s.t - s.vehicle_t)
         one.lag_s = lag
         one.max_lag_s = lag if one.max_lag_s is None else max(one.max_lag_s, lag)
         if len(one.lags) < _MAX_LAG_SAMPLES:

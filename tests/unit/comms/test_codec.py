@@ -59,6 +59,9 @@ SAMPLES = [
     m.VehicleStatus(src=3, seq=7, t=12.5, interface="reposition", mode="guided",
                     commands_sent=11, command_rate_hz=1.0, expected_rate_hz=1.0, refused=0,
                     failsafe_entries=0, silences=0, final=False),
+    m.VehicleStatus(src=3, seq=8, t=13.5, interface="reposition", mode="guided",
+                    commands_sent=12, command_rate_hz=1.0, expected_rate_hz=1.0, refused=0,
+                    failsafe_entries=0, silences=0, final=False, vehicle_t=138.2),
 ]
 
 

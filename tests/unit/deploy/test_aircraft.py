@@ -78,3 +78,22 @@ def test_the_tracker_measures_lag_path_and_status() -> None:
     (m,) = tr.measures()
     assert m.max_bridge_lag_s == pytest.approx(4.0) and m.lag_p95_s < 0.5  # one hiccup
     assert tr.summary(DegradationThresholds())["degraded"] == []
+
+
+def test_a_bridge_behind_the_clock_is_seen_through_its_vehicle_time() -> None:
+    """The agent stamps its beacons with the world's clock, so a bridge that falls behind
+    it shows in the vehicle time its status carries (t − vehicle_t), not in its beacons;
+    an aircraft with a clock of its own (an autopilot) is not judged by it."""
+    tr = AircraftTracker(frozenset({1, 2}), own_clocks=frozenset({2}))
+    for i in (1, 2):
+        tr.on_beacon(Beacon(src=i, seq=0, t=100.0, kind="fixed_wing",
+                            position=(0.0, 0.0, 600.0), velocity=(50.0, 0.0, 0.0),
+                            heading=0.0, wall_ns=1), clock_t=100.0)
+        tr.on_status(VehicleStatus(src=i, seq=0, t=100.0, interface="reposition",
+                                   mode="guided", commands_sent=3, command_rate_hz=1.0,
+                                   expected_rate_hz=1.0, refused=0, failsafe_entries=0,
+                                   silences=0, final=False, vehicle_t=40.0))
+    tr.on_clock(100.1)
+    lag = {m.agent_id: m.max_bridge_lag_s for m in tr.measures()}
+    assert lag[1] == pytest.approx(60.0)                # 60 s behind the world's clock
+    assert lag[2] == pytest.approx(0.1)                 # booted 60 s before: no lag
