@@ -8,7 +8,7 @@ MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached th
 1. connect and wait for the autopilot's HEARTBEAT; refuse, with one line, a vehicle that
    is not an ArduPilot fixed wing (its HEARTBEAT's autopilot and type); ask for what it
    uses and turn off every other stream of ArduPilot's stream groups
-   (:func:`rdv.mavlink.streams.ask_for_streams`), read AIRSPEED_MIN; then join the swarm;
+   (:func:`rdv.mavlink.intervals.ask_for_streams`), read AIRSPEED_MIN; then join the swarm;
 2. with ``launch`` (``--launch``, or the control table's ``launch``), take the vehicle
    off (:class:`rdv.mavlink.launch.Launch`; nothing to do for one already flying);
    never otherwise: the agent neither arms, nor takes off, nor switches a vehicle on the
@@ -157,9 +157,12 @@ def run(config: FixedWingConfig) -> int:
     from rdv.mavlink.link import VehicleLink
 
     inbox = Inbox(config.parent_pid, logger=log)
-    link = VehicleLink(config.mavlink, origin=config.origin,
-                       setpoint_rate_hz=config.setpoint_rate_hz,
-                       signing_key=config.signing_key)
+    try:
+        link = VehicleLink(config.mavlink, origin=config.origin,
+                           setpoint_rate_hz=config.setpoint_rate_hz,
+                           signing_key=config.signing_key)
+    except OSError as err:      # a port taken, a serial device missing, busy, not allowed
+        raise ConfigError("--mavlink", f"{config.mavlink}: {err.strerror or err}") from None
     try:
         status = _connect(config, link, inbox)
         if status is not None:
@@ -238,7 +241,7 @@ class _Flight:
     def _set_up(self) -> dict[str, int | None]:
         """Ask for what the agent uses and nothing else (every message costs decoding on a
         shared CPU); read AIRSPEED_MIN (the airborne gate). Never arms."""
-        from rdv.mavlink.streams import agent_streams, ask_for_streams
+        from rdv.mavlink.intervals import agent_streams, ask_for_streams
 
         results = ask_for_streams(self.link, agent_streams(self.telemetry_hz))
         self.link.request_param("AIRSPEED_MIN")

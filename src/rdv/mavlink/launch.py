@@ -66,7 +66,7 @@ class Launch:
     line. ``ask_streams``: first ask the link for the messages the launch reads
     (:data:`LAUNCH_STREAMS`; nothing is turned off), and learn from the answers whether
     the vehicle streams EKF_STATUS_REPORT and EXTENDED_SYS_STATE. Without it (a caller
-    that set the link's streams itself, as the agent does: :mod:`rdv.mavlink.streams`)
+    that set the link's streams itself, as the agent does: :mod:`rdv.mavlink.intervals`)
     ``ekf_reported`` and ``extended_state`` say so, and SYS_STATUS is asked for only while
     the launch needs it. ``quiet_position``: the caller says what the position waits for
     (the agent does), so the launch does not say it again."""

@@ -37,7 +37,7 @@ from rdv.comms.messages import Beacon, VehicleStatus
 from rdv.mavlink.launch import launch
 from rdv.mavlink.link import VehicleLink
 from rdv.mavlink.protocol import MODES
-from rdv.mavlink.streams import (
+from rdv.mavlink.intervals import (
     ARDUPILOT_STREAMS,
     PROTOCOL_MESSAGES,
     agent_streams,
