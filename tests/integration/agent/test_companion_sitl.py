@@ -34,15 +34,15 @@ from uav_support import free_udp_port
 
 from rdv.comms import codec, keys
 from rdv.comms.messages import Beacon, VehicleStatus
-from rdv.mavlink.launch import launch
-from rdv.mavlink.link import VehicleLink
-from rdv.mavlink.protocol import MODES
 from rdv.mavlink.intervals import (
     ARDUPILOT_STREAMS,
     PROTOCOL_MESSAGES,
     agent_streams,
     ask_for_streams,
 )
+from rdv.mavlink.launch import launch
+from rdv.mavlink.link import VehicleLink
+from rdv.mavlink.protocol import MODES
 
 pytestmark = [pytest.mark.integration, requires_sitl]
 
