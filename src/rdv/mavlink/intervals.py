@@ -4,16 +4,17 @@ An ArduPilot link streams every message of its stream groups at the SRn_* rates 
 each by default): on ArduPlane 4.6.2 SITL's SERIAL1, 29 message types in MANUAL
 (NAV_CONTROLLER_OUTPUT and POSITION_TARGET_GLOBAL_INT join them in flight), besides
 HEARTBEAT, STATUSTEXT, ArduPilot's own TIMESYNC requests, and HOME_POSITION and
-GPS_GLOBAL_ORIGIN when they are set. Every one costs decoding on a shared
-CPU and bandwidth on a serial link, so the companion sets, with
-MAV_CMD_SET_MESSAGE_INTERVAL, the interval of each message it uses and turns off (−1)
-every other message of the groups (:data:`ARDUPILOT_STREAMS`: the STREAM_*_msgs tables,
-read in ``libraries/GCS_MAVLink/GCS_MAVLink_Parameters.cpp`` on master, where they moved
-from ``ArduPlane/GCS_MAVLink_Plane.cpp``; ``GCS_Common.cpp:
-handle_command_set_message_interval``). The setting is per link (channel): a ground
-station on another port keeps its own streams. After it, SITL sends this link only the
-messages asked for, HEARTBEAT, STATUSTEXT, PARAM_VALUE when a parameter changes, TIMESYNC
-and COMMAND_ACK (``tests/integration/agent/test_companion_sitl.py``).
+GPS_GLOBAL_ORIGIN when they are set. Every one costs decoding on a shared CPU and
+bandwidth on a serial link, so the companion sets, with MAV_CMD_SET_MESSAGE_INTERVAL,
+the interval of each message it uses and turns off (−1) every other message of the
+groups (:data:`ARDUPILOT_STREAMS`: the STREAM_*_msgs tables of
+``ArduPlane/GCS_Mavlink.cpp``, 4.6.2; on master they moved to
+``libraries/GCS_MAVLink/GCS_MAVLink_Parameters.cpp``. ``GCS_Common.cpp:
+set_message_interval``: −1 stops a message, an id without an ap_message is DENIED). The
+setting is per link (channel): a ground station on another port keeps its own streams.
+After it, SITL sends this link only the messages asked for, HEARTBEAT, STATUSTEXT,
+PARAM_VALUE when a parameter changes, TIMESYNC and COMMAND_ACK
+(``tests/integration/agent/test_companion_sitl.py``).
 
 A message a firmware does not have is refused (DENIED on SITL: MCU_STATUS,
 HYGROMETER_SENSOR); it is not sent either.
@@ -30,11 +31,15 @@ __all__ = ["ARDUPILOT_STREAMS", "PROTOCOL_MESSAGES", "agent_streams", "ask_for_s
 
 log = logging.getLogger("rdv.mavlink.intervals")
 
-# GCS_MAVLink_Parameters.cpp: STREAM_<group>_msgs, as MAVLink message names (MSG_LOCATION
-# is GLOBAL_POSITION_INT, MSG_CURRENT_WAYPOINT MISSION_CURRENT, MSG_LANDING DEEPSTALL,
-# MSG_ESC_TELEMETRY ESC_TELEMETRY_1_TO_4, ...). The PARAMS group is the parameter
-# protocol's own answer stream, and ADSB carries other aircraft only when an ADS-B
-# receiver is fitted; both are left as they are.
+# ArduPlane/GCS_Mavlink.cpp (4.6.2): STREAM_<group>_msgs, as MAVLink message names
+# (GCS_Common.cpp: mavlink_id_to_ap_message_id: MSG_LOCATION is GLOBAL_POSITION_INT,
+# MSG_CURRENT_WAYPOINT MISSION_CURRENT, MSG_LANDING DEEPSTALL, MSG_ESC_TELEMETRY
+# ESC_TELEMETRY_1_TO_4, MSG_SERVO_OUT RC_CHANNELS_SCALED, which Plane never sends:
+# try_send_message). The PARAMS group is the parameter protocol's own answer stream, and
+# ADSB carries other aircraft only when an ADS-B receiver is fitted; both are left as
+# they are. MCU_STATUS and HYGROMETER_SENSOR exist only in builds with MCU monitoring
+# or a hygrometer (HAL_WITH_MCU_MONITORING, AP_AIRSPEED_HYGROMETER_ENABLE): SITL refuses
+# them, DENIED.
 ARDUPILOT_STREAMS: dict[str, tuple[str, ...]] = {
     "RAW_SENSORS": ("RAW_IMU", "SCALED_IMU2", "SCALED_IMU3", "SCALED_PRESSURE",
                     "SCALED_PRESSURE2", "SCALED_PRESSURE3", "AIRSPEED"),
@@ -43,6 +48,7 @@ ARDUPILOT_STREAMS: dict[str, tuple[str, ...]] = {
                         "NAV_CONTROLLER_OUTPUT", "FENCE_STATUS",
                         "POSITION_TARGET_GLOBAL_INT"),
     "POSITION": ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
+    "RAW_CONTROLLER": ("RC_CHANNELS_SCALED",),
     "RC_CHANNELS": ("SERVO_OUTPUT_RAW", "RC_CHANNELS", "RC_CHANNELS_RAW"),
     "EXTRA1": ("ATTITUDE", "SIMSTATE", "AHRS2", "RPM", "AOA_SSA", "PID_TUNING", "DEEPSTALL",
                "ESC_TELEMETRY_1_TO_4", "EFI_STATUS", "HYGROMETER_SENSOR"),

@@ -3,9 +3,10 @@
 A companion never takes off on its own (:mod:`rdv.agent.fixed_wing`). When the operator
 asks for it (``rdv agent --launch``, or ``launch = true`` in the scenario's fixed-wing
 control table), :class:`Launch` does what ArduPilot's autotest does in
-``Tools/autotest/arduplane.py: takeoff_in_TAKEOFF`` (read on master), with ArduPlane's
-TAKEOFF mode (``ArduPlane/mode_takeoff.cpp``): mode TAKEOFF, TKOFF_ALT, wait until
-ready to arm, arm, wait until at TKOFF_ALT. Step by step, each said once in one line:
+``Tools/autotest/arduplane.py: takeoff_in_TAKEOFF`` (4.6.2), with ArduPlane's TAKEOFF
+mode (``ArduPlane/mode_takeoff.cpp``): mode TAKEOFF, TKOFF_ALT, wait until ready to arm
+(``vehicle_test_suite.py: wait_ready_to_arm``: the EKF, the GPS, home, the pre-arm bit),
+arm, wait until at TKOFF_ALT. Step by step, each said once in one line:
 
 0. On a link whose streams nobody set (a ground station's), ask for what the launch
    reads (:data:`LAUNCH_STREAMS`); the agent's link has them already.
@@ -20,8 +21,8 @@ ready to arm, arm, wait until at TKOFF_ALT. Step by step, each said once in one 
    it); on the agent's link, SYS_STATUS at 1 Hz while it waits to arm.
 4. **Mode TAKEOFF** (MAV_CMD_DO_SET_MODE), until the HEARTBEAT shows it.
 5. **Ready to arm**: SYS_STATUS's MAV_SYS_STATUS_PREARM_CHECK healthy (the autotest's
-   ``wait_ready_to_arm``), where the vehicle reports that bit; ArduPilot's "PreArm:"
-   texts are relayed once each.
+   ``wait_prearm_sys_status_healthy``), where the vehicle reports that bit; ArduPilot's
+   "PreArm:" texts are relayed once each.
 6. **Arm** (MAV_CMD_COMPONENT_ARM_DISARM), again every few seconds until the HEARTBEAT
    says armed. ARMING_CHECK is the vehicle's business (a SITL's parameter file may turn
    the checks off; this step never does). In TAKEOFF mode ArduPlane then runs its own

@@ -1,7 +1,8 @@
 """When a companion may use its vehicle's position, and when the vehicle is flying.
 
-Both are read from what ArduPlane reports, never assumed, and were checked on ArduPlane
-4.6.2 SITL (``../shared/sitl``).
+Both are read from what ArduPlane reports, never assumed; the sources cited are ArduPilot
+4.6.2's (1ebd4d996e), and the behaviour was checked on ArduPlane 4.6.2 SITL
+(``../shared/sitl``).
 
 **No fix, no position** (:func:`position_waits`). Before its EKF has a position,
 ArduPlane sends GLOBAL_POSITION_INT at lat 0, lon 0 (a companion that took it flew
@@ -20,19 +21,21 @@ towards the Gulf of Guinea: every DO_REPOSITION DENIED). A position is used only
 
 **Flying** (:class:`AirborneWatch`). ArduPlane's own "flying" is ``Plane::is_flying()``
 (``ArduPlane/is_flying.cpp: update_is_flying_5Hz``), which HEARTBEAT ``system_status``
-(ACTIVE, ``GCS_MAVLink_Plane.cpp: vehicle_system_status``) and EXTENDED_SYS_STATE
-``landed_state`` (IN_AIR, TAKEOFF, LANDING or ON_GROUND, ``GCS_MAVLink_Plane.cpp:
-landed_state``) report. But armed, it "assumes flying and needs overwhelming evidence
-that it is not" (``is_flying.cpp``): on SITL both said flying 0.3 s after arming on the
-runway in TAKEOFF mode, at 0 m and 0 m/s. So a vehicle counts as airborne only when, all
-together and held for ``hold_s`` of the vehicle's time,
+(ACTIVE, ``ArduPlane/GCS_Mavlink.cpp: vehicle_system_status``) and EXTENDED_SYS_STATE
+``landed_state`` (IN_AIR, else ON_GROUND, ``ArduPlane/GCS_Mavlink.cpp: landed_state``;
+master adds TAKEOFF and LANDING) report. But armed, it "assumes flying and needs
+overwhelming evidence that it is not" (``is_flying.cpp``): on SITL both said flying
+0.3 s after arming on the runway in TAKEOFF mode, at 0 m and 0 m/s. So a vehicle counts
+as airborne only when, all together and held for ``hold_s`` of the vehicle's time,
 
 * it is armed and not in a failsafe;
 * ArduPlane says it flies: landed_state IN_AIR (where EXTENDED_SYS_STATE is reported;
-  TAKEOFF and LANDING are not taken over), else system_status ACTIVE;
-* it moves as a flying aircraft does (``is_flying.cpp``'s own evidence, with its stall
-  margin dropped): VFR_HUD airspeed ≥ AIRSPEED_MIN (its default, 9 m/s, until the
-  parameter is read) and ground speed ≥ 5 m/s;
+  TAKEOFF and LANDING, from a later ArduPlane, are not taken over), else system_status
+  ACTIVE;
+* it moves as a flying aircraft does, by ``is_flying.cpp``'s own evidence made stricter:
+  VFR_HUD airspeed ≥ AIRSPEED_MIN (its default, 9 m/s, until the parameter is read;
+  is_flying takes 0.75·AIRSPEED_MIN) and ground speed ≥ 5 m/s (is_flying takes 1.5 m/s,
+  GPS_IS_FLYING_SPEED_CMS, which a taxiing plane exceeds);
 * and, in mode TAKEOFF, its take-off is done: altitude above home ≥ TKOFF_ALT − 2 m, the
   end of the climb stage (``ArduPlane/mode_takeoff.cpp: ModeTakeoff::update``).
 """
@@ -51,7 +54,7 @@ __all__ = ["EKF_POSITION_FLAGS", "AirborneWatch", "ekf_position_ok", "position_w
 EKF_POSITION_FLAGS = (mv.EKF_ATTITUDE | mv.EKF_VELOCITY_HORIZ | mv.EKF_POS_HORIZ_ABS
                       | mv.EKF_POS_VERT_ABS)
 _EKF_NOT_YET = mv.EKF_CONST_POS_MODE | mv.EKF_UNINITIALIZED
-MIN_GROUNDSPEED_MPS = 5.0          # is_flying.cpp: MIN_GNDSPD_CM 0 → 500 cm/s
+MIN_GROUNDSPEED_MPS = 5.0          # stricter than is_flying.cpp's 1.5 m/s (taxiing)
 DEFAULT_AIRSPEED_MIN_MPS = 9.0     # AIRSPEED_MIN default (ArduPlane/config.h: AIRSPEED_FBW_MIN)
 TAKEOFF_DONE_MARGIN_M = 2.0        # mode_takeoff.cpp: altitude ≥ TKOFF_ALT·100 − 200 cm
 MODE_TAKEOFF = MODES["TAKEOFF"]

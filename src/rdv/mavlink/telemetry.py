@@ -5,13 +5,13 @@ the message carrying it has arrived; :func:`digest` folds one received message o
 vehicle (already filtered to its system and autopilot component) into it:
 
 * HEARTBEAT: armed (base_mode SAFETY_ARMED), custom mode, system_status (ArduPlane:
-  ACTIVE while ``is_flying()``, CRITICAL in a failsafe; ``GCS_MAVLink_Plane.cpp:
-  vehicle_system_status``), autopilot and type;
+  ACTIVE while ``is_flying()``, CRITICAL in a failsafe; ``ArduPlane/GCS_Mavlink.cpp:
+  vehicle_system_status``, 4.6.2), autopilot and type;
 * GLOBAL_POSITION_INT: position (and in a local NED frame at ``origin``), velocity,
   altitude above home (``relative_alt``), and its ``time_boot_ms``; a fix at exactly
   lat 0, lon 0 is marked as no position (``position_valid``): it is what ArduPlane sends
   before its EKF has one (checked on ArduPlane 4.6.2 SITL: lat 0, lon 0, alt −0.05 m);
-* ATTITUDE, VFR_HUD (airspeed as ArduPlane reports it, EAS: ``GCS_MAVLink_Plane.cpp:
+* ATTITUDE, VFR_HUD (airspeed as ArduPlane reports it, EAS: ``ArduPlane/GCS_Mavlink.cpp:
   vfr_hud_airspeed``), LOCAL_POSITION_NED (its time);
 * GPS_RAW_INT (fix type, satellites), EKF_STATUS_REPORT (flags), GPS_GLOBAL_ORIGIN (the
   EKF origin), HOME_POSITION, EXTENDED_SYS_STATE (landed state), SYS_STATUS (sensor

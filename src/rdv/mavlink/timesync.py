@@ -8,12 +8,16 @@ fix's age is known and the agent can stamp it with the swarm's time of the momen
 taken (``swarm time = now − age``).
 
 The map comes from MAVLink's TIMESYNC exchange, as ArduPilot answers it
-(``libraries/GCS_MAVLink/GCS_Common.cpp: GCS_MAVLINK::handle_timesync``, read on
-master and checked on ArduPlane 4.6.2 SITL): the companion sends ``tc1 = 0`` and
-``ts1`` = a stamp of its own; the autopilot answers with ``tc1`` = its time since boot
-in ns (``AP_HAL::micros64() · 1000``, the clock of ``time_boot_ms``) and ``ts1`` echoed.
-The vehicle's time at the midpoint of the round trip is ``tc1``, within half the round
-trip. (ArduPilot also sends requests of its own, ``tc1 = 0``; they are not answers.)
+(``libraries/GCS_MAVLink/GCS_Common.cpp: GCS_MAVLINK::handle_timesync``, 4.6.2, and
+checked on ArduPlane 4.6.2 SITL): the companion sends ``tc1 = 0`` and ``ts1`` = a stamp
+of its own; the autopilot answers with ``tc1`` = its time since boot when the request
+arrived, in ns (``timesync_receive_timestamp_ns``: ``micros64() · 1000``, the clock of
+``time_boot_ms``) and ``ts1`` echoed. Taking ``tc1`` as the vehicle's time at the
+midpoint of the round trip errs by at most half of it (2-7 ms on SITL's loopback).
+ArduPilot also sends a request of its own every 10 s (``GCS_MAVLINK::update_send``:
+``send_timesync``, ``tc1 = 0``): not an answer. Its GLOBAL_POSITION_INT carries
+``millis()`` at the moment it is sent (``GCS_Common.cpp: send_global_position_int``), so
+a fix's age is its time on the link.
 
 :class:`VehicleClock` keeps the recent samples, takes the newest as the anchor and the
 slope over the window as the vehicle clock's rate (1 for a real autopilot; K for a SITL
