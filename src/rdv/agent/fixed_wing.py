@@ -8,7 +8,7 @@ MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached th
 1. connect and wait for the autopilot's HEARTBEAT; refuse, with one line, a vehicle that
    is not an ArduPilot fixed wing (its HEARTBEAT's autopilot and type); ask for what it
    uses and turn off every other stream of ArduPilot's stream groups
-   (:func:`rdv.mavlink.intervals.ask_for_streams`), read AIRSPEED_MIN; then join the swarm;
+   (:class:`rdv.mavlink.intervals.Streams`), read AIRSPEED_MIN; then join the swarm;
 2. with ``launch`` (``--launch``, or the control table's ``launch``), take the vehicle
    off (:class:`rdv.mavlink.launch.Launch`; nothing to do for one already flying);
    never otherwise: the agent neither arms, nor takes off, nor switches a vehicle on the
@@ -223,9 +223,12 @@ class _Flight:
         self.launch_alt_m = (config.launch_alt_m if config.launch_alt_m is not None
                              else ctl.launch_alt_m)
         self.failed_steps = CountLog(log, "agent %d: control step failed (%d so far): %s", i)
-        self.streams = self._set_up()
+        from rdv.mavlink.intervals import Streams, agent_streams
+
+        self.streams = Streams(link, agent_streams(self.telemetry_hz))
+        self._set_up()
         self.pilot = Pilot(link, ctl, config.origin, i, AirborneWatch(
-            extended_state=self.streams.get("EXTENDED_SYS_STATE") == 0))
+            extended_state=self.streams.accepted("EXTENDED_SYS_STATE")))
         self.launch = None
         self.swarm_clock = SwarmClock()
         self.bad_telemetry = self.silences = self.clock_jumps = 0
@@ -238,15 +241,12 @@ class _Flight:
         self.next_vehicle_status_t = -math.inf
         self.said_position, self.said_clock = _Said(), _Said()
 
-    def _set_up(self) -> dict[str, int | None]:
+    def _set_up(self) -> None:
         """Ask for what the agent uses and nothing else (every message costs decoding on a
         shared CPU); read AIRSPEED_MIN (the airborne gate). Never arms."""
-        from rdv.mavlink.intervals import agent_streams, ask_for_streams
-
-        results = ask_for_streams(self.link, agent_streams(self.telemetry_hz))
+        self.streams.set_up()
         self.link.request_param("AIRSPEED_MIN")
         self.set_up_wall_s = time.monotonic()
-        return results
 
     def run(self) -> int:
         config, link, core, i = self.config, self.link, self.core, self.id
@@ -282,7 +282,7 @@ class _Flight:
         return Launch(self.link, self.launch_alt_m,
                       say=lambda text: log.info("agent %d: %s", i, text), ask_streams=False,
                       quiet_position=True,
-                      ekf_reported=self.streams.get("EKF_STATUS_REPORT") == 0,
+                      ekf_reported=self.streams.accepted("EKF_STATUS_REPORT"),
                       extended_state=self.pilot.airborne.extended_state)
 
     def _on_world(self, key: str, alive: bool) -> None:
@@ -300,8 +300,9 @@ class _Flight:
                     # it to fly before taking over again (harmless if it still does).
                     silent = False
                     log.info("agent %d: the vehicle is talking again", self.id)
-                    self.streams = self._set_up()     # a restarted one forgot it all
+                    self._set_up()                    # a restarted one forgot it all
                     pilot.reset()
+                self.streams.watch()
                 self._vehicle_step(arrived)
             elif not silent and time.monotonic() - last_rx_wall > _SILENT_WALL_S:
                 silent = True
@@ -340,7 +341,7 @@ class _Flight:
             log.warning("agent %d: the vehicle's clock went back from %.2f to %.2f s (a "
                         "restart?); setting it up again", self.id, last, t_fix)
             if time.monotonic() - self.set_up_wall_s > _SILENT_WALL_S:
-                self.streams = self._set_up()
+                self._set_up()
             self.pilot.reset()
         elif last is not None and t_fix - last < 1.0:
             self.pilot.flown(t_fix - last)
@@ -408,7 +409,7 @@ class _Flight:
         from rdv.mavlink.readiness import position_waits
 
         waits = position_waits(self.link.telemetry,
-                               ekf_reported=self.streams.get("EKF_STATUS_REPORT") == 0)
+                               ekf_reported=self.streams.accepted("EKF_STATUS_REPORT"))
         if not waits:
             self.said_position((), "agent %d: the vehicle's position is usable", self.id)
             return True

@@ -59,7 +59,7 @@ MODE_TAKEOFF = MODES["TAKEOFF"]
 # What the launch reads (Hz), asked for on a link whose streams nobody set.
 LAUNCH_STREAMS = {"GLOBAL_POSITION_INT": 2.0, "VFR_HUD": 2.0, "SYS_STATUS": 1.0,
                   "EXTENDED_SYS_STATE": 1.0, "GPS_RAW_INT": 1.0, "EKF_STATUS_REPORT": 1.0,
-                  "GPS_GLOBAL_ORIGIN": 0.2, "HOME_POSITION": 0.2}
+                  "HOME_POSITION": 0.2}
 
 
 class Launch:
@@ -67,7 +67,8 @@ class Launch:
     line. ``ask_streams``: first ask the link for the messages the launch reads
     (:data:`LAUNCH_STREAMS`; nothing is turned off), and learn from the answers whether
     the vehicle streams EKF_STATUS_REPORT and EXTENDED_SYS_STATE. Without it (a caller
-    that set the link's streams itself, as the agent does: :mod:`rdv.mavlink.intervals`)
+    that set the link's streams itself, as the agent does: :class:`rdv.mavlink.intervals.
+    Streams`)
     ``ekf_reported`` and ``extended_state`` say so, and SYS_STATUS is asked for only while
     the launch needs it. ``quiet_position``: the caller says what the position waits for
     (the agent does), so the launch does not say it again."""

@@ -35,10 +35,11 @@ from uav_support import free_udp_port
 from rdv.comms import codec, keys
 from rdv.comms.messages import Beacon, VehicleStatus
 from rdv.mavlink.intervals import (
-    ARDUPILOT_STREAMS,
+    EVENT_MESSAGES,
     PROTOCOL_MESSAGES,
+    STREAM_MESSAGES,
+    Streams,
     agent_streams,
-    ask_for_streams,
 )
 from rdv.mavlink.launch import launch
 from rdv.mavlink.link import VehicleLink
@@ -131,12 +132,16 @@ def gcs(port: int) -> VehicleLink:
     return link
 
 
-def pump_until(link: VehicleLink, pred, timeout_s: float, what: str) -> None:  # type: ignore[no-untyped-def]
-    """Poll ``link`` (heartbeat and clock sync kept going) until ``pred()`` or fail."""
+def pump_until(link: VehicleLink, pred, timeout_s: float, what: str,  # type: ignore[no-untyped-def]
+               streams: Streams | None = None) -> None:
+    """Poll ``link`` (its heartbeat kept going, and ``streams`` watched) until ``pred()``
+    or fail."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         link.poll(0.02)
         link.tick()
+        if streams is not None:
+            streams.watch()
         if pred():
             return
     raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
@@ -298,26 +303,28 @@ def test_sitl_only_the_streams_the_agent_asked_for_arrive(tmp_path):
         try:
             link.wait_heartbeat(timeout_s=60.0)
 
+            asked = agent_streams(10.0)
+            streams = Streams(link, asked)
+
             def count(vehicle_s: float) -> tuple[collections.Counter[str], float]:
                 before = collections.Counter(link.message_counts)
                 t0 = vehicle_time(link)
                 pump_until(link, lambda: vehicle_time(link) > t0 + vehicle_s, 120,
-                           f"{vehicle_s:g} s of the vehicle's time")
+                           f"{vehicle_s:g} s of the vehicle's time", streams)
                 return (collections.Counter(link.message_counts) - before,
                         vehicle_time(link) - t0)
 
             default, _ = count(10.0)
-            # HOME_POSITION and GPS_GLOBAL_ORIGIN are also sent to every link when set.
-            streamed = set(default) - PROTOCOL_MESSAGES - {"HOME_POSITION",
-                                                             "GPS_GLOBAL_ORIGIN"}
+            streamed = set(default) - PROTOCOL_MESSAGES - EVENT_MESSAGES
             assert len(streamed) >= 25, sorted(default)          # ArduPlane's defaults
-            assert streamed <= {m for g in ARDUPILOT_STREAMS.values() for m in g}, streamed
-            asked = agent_streams(10.0)
-            results = ask_for_streams(link, asked)
+            assert streamed <= STREAM_MESSAGES, streamed - STREAM_MESSAGES
+            results = streams.set_up()
             assert all(results[m] == 0 for m in asked), results  # every one ACCEPTED
+            assert streams.turned_off >= streamed - set(asked)   # and every other one off
+            assert streams.turned_off <= STREAM_MESSAGES
             count(2.0)                                          # what was in flight
             after, span = count(30.0)
-            assert set(after) - PROTOCOL_MESSAGES <= set(asked), sorted(after)
+            assert set(after) - PROTOCOL_MESSAGES - EVENT_MESSAGES <= set(asked), sorted(after)
             assert after["GLOBAL_POSITION_INT"] / span == pytest.approx(10.0, rel=0.2)
             for m in ("VFR_HUD", "GPS_RAW_INT", "EKF_STATUS_REPORT", "EXTENDED_SYS_STATE"):
                 assert after[m] / span == pytest.approx(asked[m], rel=0.25), (m, after)
