@@ -7,7 +7,7 @@ MAVLink vehicle (the bridge, ``rdv uav-bridge``, or a real autopilot) reached th
 
 1. connect and wait for the autopilot's HEARTBEAT; refuse, with one line, a vehicle that
    is not an ArduPilot fixed wing (its HEARTBEAT's autopilot and type); ask for what it
-   uses and turn off every other stream of ArduPilot's stream groups
+   uses and turn off every other message of ArduPilot's stream groups that it sends
    (:class:`rdv.mavlink.intervals.Streams`), read AIRSPEED_MIN; then join the swarm;
 2. with ``launch`` (``--launch``, or the control table's ``launch``), take the vehicle
    off (:class:`rdv.mavlink.launch.Launch`; nothing to do for one already flying);

@@ -24,6 +24,7 @@ import collections
 import math
 import secrets
 import signal
+import socket
 import time
 from pathlib import Path
 
@@ -167,18 +168,34 @@ def swarm_env(tmp_path: Path):  # type: ignore[no-untyped-def]
 
 # ------------------------------------------------------------------ before the first fix
 
-@pytest.mark.timeout(420)
+def wait_bound(port: int, procs: Procs, timeout_s: float) -> None:
+    """Until a process listens on UDP ``port`` (binding it fails)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        procs.check_running()
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sk:
+            try:
+                sk.bind(("127.0.0.1", port))
+            except OSError:
+                return
+        time.sleep(0.05)     # polling for the agent's socket, bounded by the deadline
+    raise AssertionError(f"nothing listens on UDP {port} after {timeout_s:g} s")
+
+
+@pytest.mark.timeout(480)
 def test_sitl_agent_started_before_the_first_fix_launches_and_flies(tmp_path, swarm_env):
     swarm, scenario, obs, procs, rec = swarm_env
     port = free_udp_port()
-    with plane(tmp_path, "p1", speedup=5.0, serials={1: port}):
-        procs.start("agent", agent_args(swarm, 1, port, scenario, obs, "--launch",
-                                        "--launch-alt", "60"))
+    # The agent first, listening; then the autopilot boots (its first fix ~10 s later).
+    procs.start("agent", agent_args(swarm, 1, port, scenario, obs, "--launch",
+                                    "--launch-alt", "60"))
+    wait_bound(port, procs, 60)
+    with plane(tmp_path, "p1", speedup=1.0, serials={1: port}):
         obs.wait_for(lambda: "waiting for the vehicle's position" in procs.log("agent"),
                      120, "the agent to say it waits for a position", procs)
         log = procs.log("agent")
-        assert "a 3D GPS fix" in log or "the EKF's position" in log, log
-        obs.wait_for(lambda: "launch: launched" in procs.log("agent"), 240, "the launch",
+        assert "a 3D GPS fix (GPS_RAW_INT fix type" in log, log      # before its first fix
+        obs.wait_for(lambda: "launch: launched" in procs.log("agent"), 300, "the launch",
                      procs)
         obs.wait_for(lambda: "GUIDED, repositioning" in procs.log("agent"), 120,
                      "the take-over in GUIDED", procs)
