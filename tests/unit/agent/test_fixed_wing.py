@@ -385,7 +385,7 @@ def test_agent_cli_builds_a_fixed_wing_config(tmp_path):
                                  "serial:/dev/ttyAMA0:921600", "udp:0.0.0.0:14550"])
 def test_agent_cli_takes_every_mavlink_transport(url):
     """What rdv up (or a user) hands the agent reaches the link as given; the endpoint is
-    opened only when the agent runs (tests/integration/agent/test_fixed_wing_transports)."""
+    opened only when the agent runs (tests/integration/agent/test_fixed_wing_transports.py)."""
     from rdv.agent.cli import config_from_args
 
     cfg = config_from_args(cli_args(swarm="s", id=5, kind="fixed_wing", mavlink=url,
