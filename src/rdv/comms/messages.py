@@ -270,7 +270,7 @@ class Clock(_Message, tag="clock/2"):
     wall_ns: WallNs
 
 
-class Metrics(_Message, tag="metrics/3"):
+class Metrics(_Message, tag="metrics/4"):
     """Ground-truth swarm metrics from rdv/math/metrics.py (``world/metrics``).
 
     ids (N,), positions (N, M) m and travelled (N,) m (path length since the body
@@ -282,10 +282,14 @@ class Metrics(_Message, tag="metrics/3"):
     start, m (negative: in contact); ``contacts`` the contact episodes since the start
     (one per pair each time it comes into contact); ``new_contacts`` the pairs whose
     episode began since the previous metrics, as ids flattened (i0, j0, i1, j1, ...).
+
+    ``failed``: the bodies that left the world since the start (removed: not in ``ids``);
+    ``bounded``: the bodies whose commands the world's speed bound cut, since the start
+    (:mod:`rdv.world.core`); ``unsent``: the world's messages it could not publish.
     """
 
     TYPE: ClassVar[str] = "metrics"
-    VERSION: ClassVar[int] = 3
+    VERSION: ClassVar[int] = 4
     src: Src
     seq: Seq
     t: Time
@@ -302,6 +306,9 @@ class Metrics(_Message, tag="metrics/3"):
     min_gap: Gap = None
     contacts: Count = 0
     new_contacts: Ids = ()
+    failed: Ids = ()
+    bounded: Ids = ()
+    unsent: Count = 0
 
     @property
     def contact_pairs(self) -> tuple[tuple[int, int], ...]:

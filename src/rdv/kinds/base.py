@@ -126,6 +126,13 @@ class Body:
                                      simulator's control effort)
     lead(row, position, velocity, params)   the state row of a leader driven along a path
                                      (None: this kind cannot be driven)
+    govern(states, commands, dt_s, params, max_speed_mps)   what the body does of commands
+                                     it did not compute itself: the commands (n, C)
+                                     within the kind's actuator limits and keeping its
+                                     speed ≤ max_speed_mps (m/s) over a step of dt_s, and
+                                     (n,) bool, the rows the speed bound cut. The world
+                                     applies it to every agent's command; rows within
+                                     every limit come back bit for bit.
     """
 
     params: Callable[[Mapping[str, Any]], Any]
@@ -137,6 +144,7 @@ class Body:
     start: Callable[[Rows, np.ndarray | None, float, Any], Rows]
     actuated: Callable[[Rows, Any], Rows] = lambda commands, params: commands
     lead: Callable[[np.ndarray, np.ndarray, np.ndarray, Any], np.ndarray] | None = None
+    govern: Callable[[Rows, Rows, float, Any, float], tuple[Rows, np.ndarray]] | None = None
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,8 @@ section IV's law (eqs. 49-50) and a gathering law for a real steering stop.
   (:func:`rdv.math.separation.safe_speeds`).
 * Body parameters (``[world.bodies.car]``): ``wheel_radius_m``, ``wheelbase_m``,
   ``max_steer_rad``, ``max_wheel_speed_radps``. Odometry: position, velocity
-  v·(cos θ, sin θ[, 0]), heading θ. Failsafe: stop (ω_h = 0, φ = 0).
+  v·(cos θ, sin θ[, 0]), heading θ. Failsafe: stop (ω_h = 0, φ = 0). The world's
+  speed bound limits |ω_h| to v_max / r (with the steering stop and the wheel limit).
 """
 
 from __future__ import annotations
@@ -39,7 +40,15 @@ from rdv.math.control import (
     car_gather_command,
     car_wheel_command,
 )
-from rdv.math.dynamics import POSE_THETA, POSE_X, POSE_Y, CarParams, car_rates, car_step
+from rdv.math.dynamics import (
+    POSE_THETA,
+    POSE_X,
+    POSE_Y,
+    CarParams,
+    car_rates,
+    car_step,
+    saturate,
+)
 from rdv.math.separation import Clearance, safe_speeds
 
 __all__ = ["CONTROL_LAWS", "KIND", "CarControl"]
@@ -140,6 +149,20 @@ def start(positions: np.ndarray, rest: np.ndarray | None, heading_rad: float,
     return out
 
 
+def govern(states: np.ndarray, commands: np.ndarray, dt_s: float, params: CarParams,
+           max_speed_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(ω_h, φ) within the car's stops (|φ| ≤ φ_max, |ω_h| ≤ its wheel limit), and
+    |ω_h| ≤ max_speed_mps / r, so that |v| = r·|ω_h| ≤ max_speed_mps."""
+    wheel = commands[:, 0]
+    if params.max_wheel_speed_radps is not None:
+        wheel = saturate(wheel, params.max_wheel_speed_radps)
+    limit = max_speed_mps / params.wheel_radius_m
+    over = np.abs(wheel) > limit
+    out = np.stack([np.clip(wheel, -limit, limit),
+                    saturate(commands[:, 1], params.max_steer_rad)], axis=1)
+    return out, over
+
+
 def lead(row: np.ndarray, position: np.ndarray, velocity: np.ndarray, params: CarParams
          ) -> np.ndarray:
     """On the path at ``position``, heading along ``velocity`` (kept while it is 0)."""
@@ -235,6 +258,6 @@ KIND = Kind(
         "(eqs. 49-50), or the gathering law; state [x, y, θ, v(, z)]; failsafe stop",
     control_params=control_params, control=control, command_layout=command_layout,
     body=Body(params=body_params, state_layout=state_layout, init=init, step=step,
-              odometry=odometry, failsafe=failsafe, start=start, lead=lead),
+              odometry=odometry, failsafe=failsafe, start=start, lead=lead, govern=govern),
     dims=(2, 3), sim_params=sim_params, sim_knobs=("K1", "K2", "car"),
     describe=_describe, control_apart=control_apart)

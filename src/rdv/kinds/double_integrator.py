@@ -9,7 +9,9 @@
   (per-component |U_k| limit, none by default), ``drift_mps2`` (a force per unit mass
   added after the actuator: (M,) for every body of the kind; the simulator also takes
   one row per agent), ``failsafe_damping_per_s`` (a silent agent's body brakes with
-  U = −k·Ẋ; default 1). Odometry: position, velocity; no heading.
+  U = −k·Ẋ; default 1). Odometry: position, velocity; no heading. The world's speed
+  bound limits the commanded acceleration so that |Ẋ + dt·U| ≤ v_max (the drift, an
+  outside force, still adds to it).
 * With a separation to keep, the body tracks the projected guidance with a lag, so its
   command also brakes, at rate b + Kd, any part of its own velocity that closes on a
   neighbour faster than the barrier allows (:func:`rdv.math.separation.brake`).
@@ -28,7 +30,7 @@ from rdv.kinds import integrators
 from rdv.kinds.base import Body, Kind, Layout, OdomRows, axes, checked, number, table
 from rdv.kinds.integrators import Drift, drift_rows
 from rdv.math.control import DoubleIntegratorGains, double_integrator_control
-from rdv.math.dynamics import double_integrator_step, saturate
+from rdv.math.dynamics import double_integrator_step, limit_speed, saturate
 from rdv.math.separation import Clearance, brake
 
 __all__ = ["KIND", "DoubleIntegratorBody"]
@@ -76,6 +78,20 @@ def actuated(commands: np.ndarray, params: DoubleIntegratorBody) -> np.ndarray:
     return saturate(commands, params.saturation_mps2)
 
 
+def govern(states: np.ndarray, commands: np.ndarray, dt_s: float,
+           params: DoubleIntegratorBody, max_speed_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """sat(U), then, where Ẋ + dt·U would be faster than max_speed_mps, the acceleration
+    to Ẋ + dt·U scaled down to that speed (saturated again)."""
+    m = commands.shape[1]
+    a = actuated(commands, params)
+    v = states[:, m:]
+    v_next, over = limit_speed(v + dt_s * a, max_speed_mps)
+    if over.any():
+        a = a.copy()
+        a[over] = actuated((v_next[over] - v[over]) / dt_s, params)
+    return a, over
+
+
 def control_params(mapping: Mapping[str, Any]) -> DoubleIntegratorGains:
     p = table(mapping, {"b": 2.0, "Kd": 0.0}, "control.")
     b = number(p["b"], "b", "control.", min_value=0.0)
@@ -115,7 +131,7 @@ KIND = Kind(
     control_params=control_params, control=control, command_layout=command_layout,
     body=Body(params=body_params, state_layout=integrators.layout, init=integrators.init,
               step=step, odometry=integrators.odometry, failsafe=failsafe, start=start,
-              actuated=actuated, lead=integrators.lead),
+              actuated=actuated, lead=integrators.lead, govern=govern),
     sim_params=sim_params, sim_knobs=("b", "Kd", "saturation", "drift"),
     describe=lambda p: {"b": p.b, "Kd": p.Kd}, check_period=check_period,
     control_apart=control_apart)

@@ -9,7 +9,9 @@
 * Body parameters (``[world.bodies.pointmass_aircraft]``): ``mass_kg``, ``g_mps2``,
   ``initial_airspeed_mps``. Odometry: position, velocity F(λ), heading ψ, aux λ.
   Failsafe: wings-level trim (F_T = m g sin γ, F_N = m g cos γ, η = 0), i.e. hold the
-  present flight path.
+  present flight path. The world's speed bound caps the thrust at what reaches v_max in
+  one step, F_T ≤ m·((v_max − v)/dt + g sin γ) (γ moves within the RK4 step, so v can
+  pass v_max by about g·dt).
 """
 
 from __future__ import annotations
@@ -123,6 +125,20 @@ def failsafe(states: np.ndarray, params: AircraftBody) -> np.ndarray:
     return u
 
 
+def govern(states: np.ndarray, commands: np.ndarray, dt_s: float, params: AircraftBody,
+           max_speed_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """U with F_T ≤ m·((v_max − v)/dt + g sin γ): no faster than v_max after the step."""
+    model = params.model
+    ft_max = model.mass_kg * ((max_speed_mps - states[:, AC_V]) / dt_s
+                              + model.g_mps2 * np.sin(states[:, AC_GAMMA]))
+    over = commands[:, U_FT] > ft_max
+    if not over.any():
+        return commands, over
+    out = commands.copy()
+    out[over, U_FT] = ft_max[over]
+    return out, over
+
+
 def start(positions: np.ndarray, rest: np.ndarray | None, heading_rad: float,
           params: AircraftBody) -> np.ndarray:
     """[X, λ]: ``rest`` is λ = (v, γ, ψ) (N, 3) (None: level at the initial airspeed,
@@ -192,5 +208,5 @@ KIND = Kind(
         "(eqs. 61-64); state [x, y, z, v, γ, ψ]; failsafe trim",
     control_params=control_params, control=control, command_layout=command_layout,
     body=Body(params=body_params, state_layout=state_layout, init=init, step=step,
-              odometry=odometry, failsafe=failsafe, start=start),
+              odometry=odometry, failsafe=failsafe, start=start, govern=govern),
     dims=(3,), sim_params=sim_params, sim_knobs=("aircraft", "aircraft_gains", "airspeed_mps"))

@@ -6,7 +6,8 @@
 * Body parameters (``[world.bodies.single_integrator]``): ``saturation_mps``, a
   per-component actuator limit |U_k| ≤ this (none by default), and ``drift_mps``, an
   external velocity added after the actuator ((M,) for every body of the kind; the
-  simulator also takes one row per agent). Failsafe: U = 0.
+  simulator also takes one row per agent). Failsafe: U = 0. The world's speed bound
+  scales U down to |U| ≤ v_max (its direction kept), after the saturation.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 from rdv.kinds import integrators
 from rdv.kinds.base import Body, Kind, Layout, OdomRows, axes, table
 from rdv.kinds.integrators import Drift, drift_rows
-from rdv.math.dynamics import saturate, single_integrator_step
+from rdv.math.dynamics import limit_speed, saturate, single_integrator_step
 
 __all__ = ["KIND", "SingleIntegratorBody"]
 
@@ -64,6 +65,12 @@ def actuated(commands: np.ndarray, params: SingleIntegratorBody) -> np.ndarray:
     return saturate(commands, params.saturation_mps)
 
 
+def govern(states: np.ndarray, commands: np.ndarray, dt_s: float,
+           params: SingleIntegratorBody, max_speed_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """sat(U), then scaled to |U| ≤ max_speed_mps."""
+    return limit_speed(actuated(commands, params), max_speed_mps)
+
+
 def control_params(mapping: Mapping[str, Any]) -> None:
     table(mapping, {}, "control.")
     return None
@@ -84,5 +91,5 @@ KIND = Kind(
     control_params=control_params, control=control, command_layout=command_layout,
     body=Body(params=body_params, state_layout=integrators.layout, init=integrators.init,
               step=step, odometry=integrators.odometry, failsafe=failsafe, start=start,
-              actuated=actuated, lead=integrators.lead),
+              actuated=actuated, lead=integrators.lead, govern=govern),
     sim_params=sim_params, sim_knobs=("saturation", "drift"))

@@ -68,6 +68,7 @@ __all__ = [
     "euler_step",
     "flight_rates",
     "flight_velocity",
+    "limit_speed",
     "pointmass_aircraft_step",
     "rk4_step",
     "saturate",
@@ -113,6 +114,20 @@ def saturate(u: np.ndarray, limit: float | np.ndarray | None) -> np.ndarray:
     if (lim < 0.0).any():
         raise ValueError(f"saturation limits must be ≥ 0; got {lim}")
     return np.clip(u, -lim, lim)
+
+
+def limit_speed(velocity_mps: np.ndarray, limit_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (N, M) of velocities scaled down, direction kept, to |v| ≤ ``limit_mps``; and
+    the (N,) bool mask of the rows that were. Rows within the limit are returned bit for
+    bit (the same array when none is over)."""
+    v = np.asarray(velocity_mps, dtype=np.float64)
+    speed = np.sqrt((v * v).sum(axis=1))
+    over = speed > limit_mps
+    if not over.any():
+        return v, over
+    out = v.copy()
+    out[over] *= (limit_mps / speed[over])[:, None]
+    return out, over
 
 
 def _with_drift(u: np.ndarray, drift: np.ndarray | None) -> np.ndarray:

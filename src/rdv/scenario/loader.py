@@ -24,6 +24,8 @@ Format (every key optional except the agents; units: m, s, Hz)::
     command_timeout = 0.5         # failsafe: zero command when the latest is older
     lockstep_deadline = 2.0       # wall s to wait for one agent's command in lockstep
     start_timeout = 60.0          # wall s to wait for the agents to join
+    max_body_speed = 1e4          # m/s: no body moves faster on its agent's commands
+    extent = 1e6                  # m: a body beyond ±extent on an axis has failed
     [world.bodies.double_integrator]   # per-kind body parameters (the kinds: rdv/kinds/)
     [world.radius]                # body radius per kind, m (none: the paper's point model)
     car = 0.3
@@ -117,7 +119,7 @@ import numpy as np
 
 from rdv.comms.config import ConfigError, field_float, field_int, geodetic_origin
 from rdv.comms.impairment import GilbertElliott, ImpairmentConfig, stale_time_warning
-from rdv.comms.messages import MAX_ABS_POSITION_M
+from rdv.comms.messages import MAX_ABS_POSITION_M, MAX_ABS_VELOCITY_MPS
 from rdv.comms.receive import future_bound_s
 from rdv.kinds import KINDS, InitialPose
 from rdv.kinds.fixed_wing import VEHICLE_BACKENDS, VehicleSpec
@@ -145,6 +147,8 @@ class WorldSettings:
     lockstep_deadline_wall_s: float = 2.0
     start_timeout_wall_s: float = 60.0
     body_params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
+    max_body_speed_mps: float = MAX_ABS_VELOCITY_MPS
+    extent_m: float = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -548,6 +552,13 @@ _WORLD = {
                                 "lockstep: wall s to wait for one agent's command"),
     "start_timeout": _Field("start_timeout_wall_s", _num(0.0),
                             "wall s to wait for the agents to join"),
+    "max_body_speed": _Field("max_body_speed_mps", _num(0.0, MAX_ABS_VELOCITY_MPS, lo_excl=True),
+                             "no body moves faster than this on its agent's commands, m/s "
+                             "(after its kind's own actuator limits; default 1e4, the fastest "
+                             "a message carries, far above any honest command)"),
+    "extent": _Field("extent_m", _num(0.0, MAX_ABS_POSITION_M, lo_excl=True),
+                     "a body with a coordinate beyond ±extent has left the world and failed, "
+                     "m (default 1e6)"),
     "bodies": _Field("body_params", None, "per-kind body parameters, [world.bodies.<kind>]",
                      {"type": "object", "propertyNames": {"enum": sorted(KINDS)},
                       "additionalProperties": _TABLE}),

@@ -12,6 +12,18 @@ closer than the sum of their radii. A pair coming into contact starts an *episod
 (:meth:`WorldCore.take_contact_events` hands each one out once, for the process to log);
 the smallest gap and the episodes are part of :meth:`WorldCore.swarm_metrics`.
 
+Physics bounds every body. Before a step, every command goes through its kind's
+``govern`` (:class:`rdv.kinds.Body`): the kind's actuator limits (saturation, a car's
+steering stop), and the scenario's speed bound ``max_body_speed_mps``, which a kind
+without a limit of its own (the paper's single integrator) would otherwise lack. Its
+default, the fastest velocity a message can carry, is far above any honest command; a
+body whose command it cut is *bounded* (handed out once by :meth:`take_bounded`, and
+listed in the metrics). After a step, a body that left the world (a coordinate beyond
+``extent_m``, a value that is not finite, faster or farther travelled than a message can
+carry) is *failed*: removed, never given a new body, handed out once by
+:meth:`take_failures` and listed in the metrics, so no message about the others ever
+has to carry it. Nothing of it raises; the others carry on.
+
 A body's command is the latest its agent sent; if that is older than
 ``command_timeout_s`` of sim time (or there is none), the body gets its kind's failsafe
 (zero) command. Lockstep bookkeeping per body: ``next_due`` is the tick of its agent's
@@ -31,12 +43,18 @@ import numpy as np
 
 from rdv.comms.clock import due_tick
 from rdv.comms.config import ConfigError, field_float, field_int
-from rdv.comms.messages import Command
+from rdv.comms.messages import (
+    MAX_ABS_COMMAND,
+    MAX_ABS_POSITION_M,
+    MAX_ABS_VELOCITY_MPS,
+    Command,
+)
 from rdv.kinds import KINDS, Body, InitialPose, Kind, OdomRows
 from rdv.math import metrics
 from rdv.scenario import Scenario
 
-__all__ = ["BODIES", "BodyInit", "ContactEvent", "WorldCore", "WorldParams", "world_params"]
+__all__ = ["BODIES", "BodyFailure", "BodyInit", "ContactEvent", "WorldCore", "WorldParams",
+           "world_params"]
 
 # The kinds whose bodies the world integrates (the others fly MAVLink vehicles).
 BODIES: dict[str, Kind] = {name: kind for name, kind in KINDS.items() if kind.body is not None}
@@ -65,6 +83,19 @@ class ContactEvent:
 
 
 @dataclass(frozen=True)
+class BodyFailure:
+    """Body ``agent_id`` failed at sim time t: ``reason``, one line (it left the world)."""
+
+    t: float
+    agent_id: int
+    reason: str
+
+
+# What a metrics message can carry of a body's path length (m).
+_MAX_TRAVELLED_M = MAX_ABS_POSITION_M * 1e3
+
+
+@dataclass(frozen=True)
 class WorldParams:
     """The world's rules. Times in sim seconds unless marked wall; rates per sim second.
 
@@ -75,6 +106,10 @@ class WorldParams:
                         stepping without it.
     bodiless_ids        scenario agents that have no body here (aircraft flown over
                         MAVLink): their joining is expected, not an error.
+    max_body_speed_mps  no body moves faster than this on its commands (m/s; every kind's
+                        ``govern``); at most what a message carries.
+    extent_m            a body with a coordinate beyond ±extent_m has left the world and
+                        failed (m).
     """
 
     dim: int
@@ -92,6 +127,8 @@ class WorldParams:
     body_params: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()
     max_time_s: float | None = None
     bodiless_ids: frozenset[int] = frozenset()
+    max_body_speed_mps: float = MAX_ABS_VELOCITY_MPS
+    extent_m: float = 1.0e6
 
     def __post_init__(self) -> None:
         field_int(self.dim, "dim", min_value=1, max_value=3)
@@ -108,6 +145,10 @@ class WorldParams:
         field_float(self.metrics_eps_m, "metrics_eps", min_value=0.0)
         if self.max_time_s is not None:
             field_float(self.max_time_s, "max_time", min_value=0.0)
+        field_float(self.max_body_speed_mps, "max_body_speed", min_value=0.0,
+                    min_exclusive=True, max_value=MAX_ABS_VELOCITY_MPS)
+        field_float(self.extent_m, "extent", min_value=0.0, min_exclusive=True,
+                    max_value=MAX_ABS_POSITION_M)
         seen = set()
         for b in self.bodies:
             if b.kind not in BODIES:
@@ -149,7 +190,8 @@ def world_params(scn: Scenario, *, speed: float | None = None,
         metrics_rate_hz=w.metrics_rate_hz, command_timeout_s=w.command_timeout_s,
         lockstep_deadline_wall_s=w.lockstep_deadline_wall_s,
         start_timeout_wall_s=w.start_timeout_wall_s, metrics_eps_m=scn.metrics_eps_m,
-        body_params=w.body_params, max_time_s=max_time_s, bodiless_ids=scn.vehicle_ids)
+        body_params=w.body_params, max_time_s=max_time_s, bodiless_ids=scn.vehicle_ids,
+        max_body_speed_mps=w.max_body_speed_mps, extent_m=w.extent_m)
 
 
 @dataclass
@@ -203,6 +245,10 @@ class WorldCore:
         self.min_gap_m: float | None = None       # ... and since the start
         self._events: list[ContactEvent] = []     # not yet taken by the process
         self._unreported: list[tuple[int, int]] = []   # not yet in a metrics message
+        self.failed: dict[int, BodyFailure] = {}
+        self._failures: list[BodyFailure] = []    # not yet taken by the process
+        self.bounded: dict[int, float] = {}       # body -> sim s its command was first cut
+        self._bounded_new: list[int] = []
 
     # ------------------------------------------------------------------ time
     @property
@@ -219,6 +265,9 @@ class WorldCore:
         init = self.by_id.get(agent_id)
         if init is None:
             return f"agent {agent_id} is not in the scenario: it gets no body"
+        if (failure := self.failed.get(agent_id)) is not None:
+            return (f"agent {agent_id}'s body failed at t = {failure.t:.2f} s "
+                    f"({failure.reason}): it gets no new body")
         if agent_id in self.kind_of:
             return None
         g = self.groups[init.kind]
@@ -265,6 +314,8 @@ class WorldCore:
         genuine command look old and pin the body."""
         kind = self.kind_of.get(cmd.src)
         if kind is None:
+            if (failure := self.failed.get(cmd.src)) is not None:
+                return "failed", f"command for body {cmd.src}, failed at t = {failure.t:.2f} s"
             return "body", f"command from agent {cmd.src}, which has no body"
         if cmd.kind != kind:
             return "kind", f"command of kind {cmd.kind!r} for a {kind} body"
@@ -338,9 +389,11 @@ class WorldCore:
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
-        """Advance every body by one tick with its command (or its failsafe)."""
+        """Advance every body by one tick with its command (or its failsafe), within its
+        kind's limits and the speed bound; then fail the bodies that left the world."""
         dt = self.p.dt_s
         t = self.t
+        out: list[tuple[int, str]] = []
         for g in self.groups.values():
             if not g.ids:
                 continue
@@ -348,13 +401,61 @@ class WorldCore:
             u = g.commands
             if not fresh.all():
                 u = np.where(fresh[:, None], u, g.body.failsafe(g.states, g.params))
+            u, cut = g.body.govern(g.states, u, dt, g.params, self.p.max_body_speed_mps)
+            for r in np.flatnonzero(cut & fresh):
+                self._mark_bounded(g.ids[r])
             before = g.body.odometry(g.states, g.params).positions
             g.states = g.body.step(g.states, u, dt, g.params)
-            after = g.body.odometry(g.states, g.params).positions
-            g.travelled = g.travelled + np.sqrt(((after - before) ** 2).sum(axis=1))
+            after = g.body.odometry(g.states, g.params)
+            g.travelled = g.travelled + np.sqrt(((after.positions - before) ** 2).sum(axis=1))
+            out.extend((g.ids[r], why) for r, why in self._out_of_world(after, g.travelled))
         self.tick += 1
+        for agent_id, why in out:
+            self.remove_body(agent_id)
+            failure = BodyFailure(self.t, agent_id, why)
+            self.failed[agent_id] = failure
+            self._failures.append(failure)
         if self.sized:
             self._check_contacts()
+
+    def _mark_bounded(self, agent_id: int) -> None:
+        if agent_id not in self.bounded:
+            self.bounded[agent_id] = self.t
+            self._bounded_new.append(agent_id)
+
+    def _out_of_world(self, odo: OdomRows, travelled: np.ndarray) -> list[tuple[int, str]]:
+        """(row, why) of the bodies that left the world: a value not finite, a coordinate
+        beyond ±extent, or a velocity, aux value or path length no message can carry."""
+        ext = self.p.extent_m
+        pos, vel, aux = odo.positions, odo.velocities, odo.aux
+        bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
+                & np.isfinite(aux).all(axis=1) & np.isfinite(travelled))
+        bad |= (np.abs(pos) > ext).any(axis=1) | (np.abs(vel) > MAX_ABS_VELOCITY_MPS).any(axis=1)
+        bad |= (np.abs(aux) > MAX_ABS_COMMAND).any(axis=1) | (travelled > _MAX_TRAVELLED_M)
+        out = []
+        for r in np.flatnonzero(bad):
+            x, v = pos[r], vel[r]
+            if not (np.isfinite(x).all() and np.isfinite(v).all()):
+                why = "its state is not finite"
+            elif (np.abs(x) > ext).any():
+                why = (f"it left the world: |x| = {np.abs(x).max():.4g} m > extent "
+                       f"{ext:g} m")
+            elif (np.abs(v) > MAX_ABS_VELOCITY_MPS).any():
+                why = f"|v| = {np.abs(v).max():.4g} m/s: faster than odometry can carry"
+            else:
+                why = "its odometry or path length is beyond what a message can carry"
+            out.append((int(r), why))
+        return out
+
+    def take_failures(self) -> list[BodyFailure]:
+        """The bodies that failed since the last call, each handed out once."""
+        out, self._failures = self._failures, []
+        return out
+
+    def take_bounded(self) -> list[int]:
+        """The bodies whose command the speed bound first cut since the last call."""
+        out, self._bounded_new = self._bounded_new, []
+        return out
 
     def _check_contacts(self) -> None:
         ids, P, _ = self.snapshot()
@@ -402,7 +503,8 @@ class WorldCore:
 
     def swarm_metrics(self) -> Mapping[str, Any]:
         """Ids, positions, travelled, diameter and d_xm of the present bodies; with sizes
-        the gaps, the contact count and the episodes begun since the previous call."""
+        the gaps, the contact count and the episodes begun since the previous call; the
+        failed and the bounded bodies since the start."""
         ids, P, D = self.snapshot()
         n = len(ids)
         new, self._unreported = self._unreported, []
@@ -411,7 +513,8 @@ class WorldCore:
                 "dxm": metrics.dxm(P, self.p.metrics_eps_m) if n else 0.0,
                 "gap": _finite(self.gap_m), "min_gap": _finite(self.min_gap_m),
                 "contacts": self.contact_count,
-                "new_contacts": tuple(i for pair in new for i in pair)}
+                "new_contacts": tuple(i for pair in new for i in pair),
+                "failed": tuple(sorted(self.failed)), "bounded": tuple(sorted(self.bounded))}
 
 
 def _finite(x: float | None) -> float | None:

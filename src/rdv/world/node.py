@@ -19,6 +19,11 @@ Refused messages (undecodable, not from their key's owner, a command stamped ahe
 world's time, for a body it does not have, ...) are counted by reason and source key,
 logged once per key, never raised, and published in every Metrics message (``rejected``)
 for ``rdv up`` and ``rdv status`` to show.
+
+Nothing it publishes can raise either: every message goes through one
+:class:`rdv.comms.outbox.Outbox`, which counts and drops what cannot be sent (``unsent``
+in the metrics). A body whose command the speed bound cut, and a body that left the world
+(:mod:`rdv.world.core`), are each logged once, as a warning.
 """
 
 from __future__ import annotations
@@ -29,12 +34,13 @@ import os
 import time
 from dataclasses import dataclass, field
 
-from rdv.comms import codec, keys
+from rdv.comms import keys
 from rdv.comms.clock import Pacer
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentUpdate
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import WORLD_ID, Clock, Command, Metrics, Netem, Odometry
+from rdv.comms.outbox import Outbox
 from rdv.comms.session import CONTROL, Bus, SessionOptions
 from rdv.world.core import WorldCore, WorldParams
 
@@ -110,6 +116,7 @@ class _World:
         self.seq = {"clock": 0, "metrics": 0, "netem": 0}
         self.netem = NetemMemory()
         self.rejections = inbox.rejections
+        self.outbox = Outbox(lambda text: log.error("t=%.2f s: %s", self.core.t, text))
         self.once: set[str] = set()
         self.clock_samples: collections.deque[tuple[float, float]] = collections.deque()
 
@@ -162,10 +169,10 @@ class _World:
         replay = self.netem.replay_for(agent_id)
         if replay is not None:
             reset, update = replay
-            self.pub_netem.put(codec.encode(Netem(
+            self.outbox.send(self.pub_netem, Netem(
                 src=WORLD_ID, seq=self._next("netem"), t=self.core.t,
                 nonce=int.from_bytes(os.urandom(7), "big"), target=agent_id, reset=reset,
-                update=update)))
+                update=update))
 
     def log_once(self, key: str, text: str) -> None:
         if key not in self.once:
@@ -191,20 +198,17 @@ class _World:
                     continue
                 sent = self.odom_sent.get(i)
                 if sent is not None and sent[0] == core.tick:
-                    pub.put(sent[1])
+                    self.outbox.put(pub, sent[1], Odometry.TYPE)
                     continue
                 heading = None if odo.headings is None else float(odo.headings[r])
-                msg = Odometry(src=WORLD_ID, seq=self.odom_seq[i], t=t, body=i, kind=kind,
-                               position=tuple(odo.positions[r].tolist()),
-                               velocity=tuple(odo.velocities[r].tolist()), heading=heading,
-                               aux=tuple(odo.aux[r].tolist()))
-                try:
-                    payload = codec.encode(msg)
-                    pub.put(payload)
+                payload = self.outbox.send(pub, Odometry(
+                    src=WORLD_ID, seq=self.odom_seq[i], t=t, body=i, kind=kind,
+                    position=tuple(odo.positions[r].tolist()),
+                    velocity=tuple(odo.velocities[r].tolist()), heading=heading,
+                    aux=tuple(odo.aux[r].tolist())))
+                if payload is not None:
                     self.odom_seq[i] += 1
                     self.odom_sent[i] = (core.tick, payload)
-                except codec.EncodeError as err:
-                    self.log_once(f"odom:{i}", f"cannot publish odometry of body {i}: {err}")
             core.mark_odometry_sent(kind, rows)
 
     def _rows_of(self, agent_ids: set[int]) -> list[tuple[str, list[int]]]:
@@ -225,19 +229,31 @@ class _World:
             samples.popleft()
         w0, t0 = samples[0]
         rate = max(0.0, (t - t0) / (now - w0)) if now - w0 > 1e-3 else 0.0
-        self.pub_clock.put(codec.encode(Clock(
+        self.outbox.send(self.pub_clock, Clock(
             src=WORLD_ID, seq=self._next("clock"), t=t, tick=self.core.tick, dt=self.p.dt_s,
-            speed=self.p.speed, rate=min(rate, 1e9), wall_ns=time.time_ns())))
+            speed=self.p.speed, rate=min(rate, 1e9), wall_ns=time.time_ns()))
 
     def publish_metrics(self) -> None:
         mt = self.core.swarm_metrics()
-        self.pub_metrics.put(codec.encode(Metrics(
+        self.outbox.send(self.pub_metrics, Metrics(
             src=WORLD_ID, seq=self._next("metrics"), t=self.core.t, alive=len(mt["ids"]),
             ids=tuple(mt["ids"]), positions=tuple(map(tuple, mt["positions"].tolist())),
             travelled=tuple(mt["travelled"].tolist()), diameter=float(mt["diameter"]),
             dxm=float(mt["dxm"]), eps=self.p.metrics_eps_m,
             rejected=self.rejections.counts(), gap=mt["gap"], min_gap=mt["min_gap"],
-            contacts=mt["contacts"], new_contacts=mt["new_contacts"])))
+            contacts=mt["contacts"], new_contacts=mt["new_contacts"], failed=mt["failed"],
+            bounded=mt["bounded"], unsent=self.outbox.total_unsent))
+
+    def log_bounds(self) -> None:
+        """Say, once each, which bodies the speed bound cut and which failed."""
+        core, v = self.core, self.p.max_body_speed_mps
+        for i in core.take_bounded():
+            log.warning("t=%.2f s: body %d was commanded faster than the world's speed bound "
+                        "(%g m/s): held to it (logged once per body)", core.t, i, v)
+        for f in core.take_failures():
+            self.odom_sent.pop(f.agent_id, None)
+            log.warning("t=%.2f s: body %d failed: %s; removed, the others carry on", f.t,
+                        f.agent_id, f.reason)
 
     def _next(self, stream: str) -> int:
         n = self.seq[stream]
@@ -338,6 +354,7 @@ class _World:
                 self.inbox.stop_reason = f"max time {p.max_time_s:g} s reached"
                 break
             core.step()
+            self.log_bounds()
             for ev in core.take_contact_events():
                 log.warning("t=%.2f s: contact between agents %d and %d (gap %.3f m)", ev.t,
                             ev.i, ev.j, ev.gap_m)
