@@ -43,11 +43,12 @@ import time
 from dataclasses import dataclass, field, replace
 
 from rdv.agent.core import AgentCore
-from rdv.agent.node import FINAL_LINGER_S, AgentReceiver, put_message
+from rdv.agent.node import FINAL_LINGER_S, AgentReceiver
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import Odometry, VehicleStatus
+from rdv.comms.outbox import Outbox
 from rdv.comms.proc import CountLog
 from rdv.comms.session import Bus, SessionOptions
 from rdv.math.geodesy import GeodeticPoint
@@ -177,6 +178,7 @@ def run(config: FixedWingConfig) -> int:
         pub_links = bus.publisher(keys.links(swarm, i))
         pub_status = bus.publisher(keys.status(swarm, i))
         pub_vehicle = bus.publisher(keys.vehicle(swarm, i))
+        outbox = Outbox(core.faults.append)       # never raises; rx.log_faults says why
         bus.declare_token(keys.alive(swarm, i))
         log.info("agent %d (fixed_wing) up in swarm %r; loiter radius %.0f m", i, swarm,
                  ctl.loiter_radius_m)
@@ -227,12 +229,13 @@ def run(config: FixedWingConfig) -> int:
                     odom_seq += 1
                     inbox.drain()             # the world clock and netem first, then
                     rx.drain_beacons()        # the beacons, as in an agent process
-                    u = _act(core, odom, pub_beacon, pub_links, pub_status, failed_steps)
+                    u = _act(core, odom, outbox, (pub_beacon, pub_links, pub_status),
+                             failed_steps)
                     if u is not None:
                         pilot.fly(u, t_fix)
                 if t_fix >= next_vehicle_status_t:
                     next_vehicle_status_t = t_fix + 1.0
-                    put_message(pub_vehicle, pilot.status(t_fix, silences), core.faults)
+                    outbox.send(pub_vehicle, pilot.status(t_fix, silences))
                 rx.log_faults()
             # On the vehicle's clock; while it is silent that clock stands still, so keep
             # the heartbeat going on wall time: a vehicle that listens (udpin) and comes
@@ -248,9 +251,9 @@ def run(config: FixedWingConfig) -> int:
                  "jumps, %d failsafe entries", i, stop_reason, sent, pilot.command_name, span,
                  sent / span if span > 0 else 0.0, pilot.refused(), bad_telemetry, silences,
                  clock_jumps, pilot.failsafe_entries)
-        put_message(pub_status, core.status(final=True), core.faults)
-        put_message(pub_vehicle, pilot.status(last_fix_t or 0.0, silences, final=True),
-                    core.faults)
+        outbox.send(pub_status, core.status(final=True))
+        outbox.send(pub_vehicle, pilot.status(last_fix_t or 0.0, silences, final=True))
+        rx.log_faults()
         return 0
     finally:
         link.close()
@@ -416,18 +419,17 @@ class _Pilot:
             self.link.set_attitude(-eta)     # ENU η > 0 banks left; ArduPlane's roll: right
 
 
-def _act(core: AgentCore, odom: Odometry, pub_beacon, pub_links, pub_status,
-         failed_steps: CountLog):
-    """One odometry through the core; publish; return the command's u (or None)."""
+def _act(core: AgentCore, odom: Odometry, outbox: Outbox, pubs: tuple, failed_steps: CountLog):
+    """One odometry through the core; publish its beacon, links and status on ``pubs``;
+    return the command's u (or None)."""
     try:
         out = core.on_odometry(odom)
     except (ValueError, FloatingPointError) as err:     # never fatal: skip this sample
         failed_steps(err)
         return None
-    for pub, msg in ((pub_beacon, out.beacon), (pub_links, out.links),
-                     (pub_status, out.status)):
+    for pub, msg in zip(pubs, (out.beacon, out.links, out.status), strict=True):
         if msg is not None:
-            put_message(pub, msg, core.faults)
+            outbox.send(pub, msg)
     cmd = out.command
     if cmd is None or len(cmd.u) != 5 or not all(math.isfinite(x) for x in cmd.u):
         return None

@@ -27,7 +27,10 @@ shared with the fixed-wing agent (:mod:`rdv.agent.fixed_wing`). Each payload is 
 once per process and offered to every local agent's own receive path; co-located agents
 still hear each other only through Zenoh. A bad payload never raises: it is counted by
 reason and source key by every agent it was for (in their statuses) and logged once per
-key; so is a message whose ``src`` is not its key's owner.
+key; so is a message whose ``src`` is not its key's owner. Nor does anything an agent
+publishes: each local agent sends through its own :class:`rdv.comms.outbox.Outbox`, so a
+message that cannot go on the wire (a guidance beyond the codec's limits, from a hostile
+neighbour's beacon far out) is counted, dropped and logged once per type.
 
 SIGINT/SIGTERM (or the death of the parent launcher, when ``parent_pid`` is set) stop
 the loop; each agent then publishes a final status and the session closes.
@@ -42,15 +45,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from rdv.agent.core import Actions, AgentCore
-from rdv.comms import codec, keys
+from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
-from rdv.comms.messages import Beacon, Clock, Message, Netem, Odometry
+from rdv.comms.messages import Beacon, Clock, Netem, Odometry
+from rdv.comms.outbox import Outbox
 from rdv.comms.receive import receive
-from rdv.comms.session import CONTROL, Bus, Publisher, Pull, SessionOptions
+from rdv.comms.session import CONTROL, Bus, Pull, SessionOptions
 from rdv.scenario import AgentParams
 
-__all__ = ["AgentProcessConfig", "AgentReceiver", "put_message", "run"]
+__all__ = ["AgentProcessConfig", "AgentReceiver", "run"]
 
 log = logging.getLogger("rdv.agent")
 
@@ -94,30 +98,15 @@ class _Agent:
         self.pub_cmd = bus.publisher(keys.cmd(swarm, i), CONTROL)
         self.pub_links = bus.publisher(keys.links(swarm, i))
         self.pub_status = bus.publisher(keys.status(swarm, i))
-        self.faults_logged = 0
+        self.outbox = Outbox(self.core.faults.append)    # the process logs the faults
 
     def publish(self, out: Actions) -> None:
         # Beacon first: it is put before the command that releases the world in lockstep
         # (the command, at CONTROL priority, can still leave ahead of it).
-        faults = self.core.faults
         for pub, msg in ((self.pub_beacon, out.beacon), (self.pub_links, out.links),
                          (self.pub_status, out.status), (self.pub_cmd, out.command)):
             if msg is not None:
-                put_message(pub, msg, faults)
-
-
-def put_message(pub: Publisher, msg: Message, faults: list[str]) -> bool:
-    """Encode and publish ``msg``. One that cannot go on the wire (a value out of the
-    codec's range) is skipped, never raised: the first such failure per message type is
-    described in ``faults``, which the process logs."""
-    try:
-        pub.put(codec.encode(msg))
-        return True
-    except codec.EncodeError as err:
-        what = f"cannot publish a {type(msg).TYPE} message"
-        if not any(f.startswith(what) for f in faults):
-            faults.append(f"{what} (skipped; only the first is logged): {err}")
-        return False
+                self.outbox.send(pub, msg)
 
 
 class AgentReceiver:
@@ -233,7 +222,11 @@ def run(config: AgentProcessConfig) -> int:
             rx.log_faults()
         log.info("agents %s stopping (%s)", _ids_text(ids), inbox.stop_reason)
         for a in local:
-            put_message(a.pub_status, a.core.status(final=True), a.core.faults)
+            a.outbox.send(a.pub_status, a.core.status(final=True))
+            if a.outbox.total_unsent:
+                log.warning("agent %d: %d message(s) could not be published: %s", a.core.id,
+                            a.outbox.total_unsent, dict(a.outbox.unsent))
+        rx.log_faults()
         return 0
     finally:
         bus.close(linger_s=FINAL_LINGER_S if inbox.stopped else 0.0)

@@ -6,7 +6,10 @@ agents' latest beacons and the wall time. :meth:`Judge.step` returns the reason 
 is over, or None:
 
 * ``converged``: the diameter ≤ δ held for ``hold`` sim seconds with every expected
-  agent present in the world's metrics and none still to join (for bodies with a size:
+  agent present in the world's metrics and none still to join, judged on the bodies of
+  the expected agents alone (:func:`judged_ids`: a body that failed, i.e. left the world,
+  is not waited for, and a body whose agent's process is gone while someone else holds
+  its token is not one of the swarm's) (for bodies with a size:
   *gathered*, :func:`ground_met`, held as long); for fixed-wing agents,
   every scenario aircraft within R + δ of one common centre
   (:func:`rdv.math.metrics.orbit_convergence`), held for ``hold`` in the aircraft's own
@@ -33,7 +36,7 @@ from rdv.comms.messages import Beacon, Metrics
 from rdv.scenario import Scenario
 
 __all__ = ["CONVERGED", "TIMEOUT", "Judge", "JudgeParams", "View", "gather_check", "ground_met",
-           "judge_params", "orbit_radii"]
+           "judge_params", "judged_ids", "orbit_radii"]
 
 CONVERGED = "converged"
 TIMEOUT = "timeout"
@@ -107,6 +110,7 @@ class Judge:
         self.gone_at: float | None = None           # sim s the last agent left
         self.joined = 0                             # agents ever alive, before the start
         self.joined_wall: float | None = None       # wall s of the latest join (or first view)
+        self.judged: tuple[int, ...] | None = None  # the bodies of the latest ground check
 
     def step(self, v: View) -> str | None:
         """The reason the run is over, or None."""
@@ -134,12 +138,14 @@ class Judge:
         orbits_ok = not vehicles or (self.orbit_below_since is not None and (
             self.orbit_t - self.orbit_below_since >= p.hold_s - _TOL))
         m = v.metrics
+        if m is not None and expected:
+            self.judged = judged_ids(m, expected)
         if not expected and vehicles:                 # aircraft only
             if orbits_ok and not v.pending:
                 self.below_since = self.orbit_below_since
                 return CONVERGED
-        elif m is not None and not v.pending and expected and expected <= set(m.ids) and \
-                ground_met(m, p):
+        elif m is not None and not v.pending and expected and self.judged is not None and \
+                ground_met(m, p, self.judged):
             if self.below_since is None:
                 self.below_since = m.t
             if m.t - self.below_since >= p.hold_s - _TOL and orbits_ok:
@@ -174,24 +180,47 @@ class Judge:
             self.orbit_radii_range = (min(lo, *radii), max(hi, *radii))
 
 
-def ground_met(m: Metrics, p: JudgeParams) -> bool:
-    """Whether the world's bodies meet the criterion at one metrics sample: the diameter
-    ≤ δ (the paper's point model), or for bodies with a size *gathered*
-    (:func:`rdv.math.metrics.gathered`: every body within R_g of one common centre, no
-    two in contact) with no contact episode begun since the previous sample."""
+def judged_ids(m: Metrics, expected: set[int] | frozenset[int]) -> tuple[int, ...] | None:
+    """The bodies a ground check judges: those of the expected agents whose bodies did not
+    fail, ascending; None while one of them is not (yet) in the metrics, or none is left."""
+    ids = expected - set(m.failed)
+    if not ids or not ids <= set(m.ids):
+        return None
+    return tuple(sorted(ids))
+
+
+def _rows(m: Metrics, ids: tuple[int, ...] | None) -> tuple[list[int], np.ndarray]:
+    """(ids, positions (n, M)) of ``ids`` in ``m`` (every body for None)."""
+    P = np.asarray(m.positions, dtype=np.float64).reshape(len(m.ids), -1)
+    if ids is None or list(ids) == list(m.ids):
+        return list(m.ids), P
+    row = {i: r for r, i in enumerate(m.ids)}
+    return list(ids), P[[row[i] for i in ids]]
+
+
+def ground_met(m: Metrics, p: JudgeParams, ids: tuple[int, ...] | None = None) -> bool:
+    """Whether the bodies ``ids`` (None: every body in ``m``) meet the criterion at one
+    metrics sample: their diameter ≤ δ (the paper's point model), or for bodies with a
+    size *gathered* (:func:`rdv.math.metrics.gathered`: every body within R_g of one
+    common centre, no two in contact) with no contact episode begun since the previous
+    sample."""
     if p.gather_radius_m is None:
-        return m.diameter <= p.delta_m
-    return not m.new_contacts and gather_check(m, p).gathered
+        if ids is None or list(ids) == list(m.ids):
+            return m.diameter <= p.delta_m
+        from rdv.math.metrics import diameter
+
+        return bool(diameter(_rows(m, ids)[1]) <= p.delta_m)
+    return not m.new_contacts and gather_check(m, p, ids).gathered
 
 
-def gather_check(m: Metrics, p: JudgeParams) -> Any:
-    """:func:`rdv.math.metrics.gathered` of the bodies in ``m``, with R_g = p's (0 for
-    the point model)."""
+def gather_check(m: Metrics, p: JudgeParams, ids: tuple[int, ...] | None = None) -> Any:
+    """:func:`rdv.math.metrics.gathered` of the bodies ``ids`` in ``m`` (None: all), with
+    R_g = p's (0 for the point model)."""
     from rdv.math.metrics import gathered
 
     radii = dict(p.body_radii)
-    return gathered(np.asarray(m.positions, dtype=np.float64).reshape(len(m.ids), -1),
-                    np.array([radii.get(i, 0.0) for i in m.ids]), p.gather_radius_m or 0.0)
+    which, P = _rows(m, ids)
+    return gathered(P, np.array([radii.get(i, 0.0) for i in which]), p.gather_radius_m or 0.0)
 
 
 def orbit_radii(beacons: Mapping[int, Beacon], loiter_radius_m: float) -> dict[str, Any]:

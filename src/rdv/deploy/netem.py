@@ -19,11 +19,12 @@ import argparse
 import os
 import time
 
-from rdv.comms import codec, keys
+from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import GilbertElliott, ImpairmentUpdate, stale_time_warning
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import TOOL_ID, AgentStatus, Clock, Netem
+from rdv.comms.outbox import Outbox
 from rdv.comms.session import (
     CONTROL,
     Bus,
@@ -156,7 +157,11 @@ def main(args: argparse.Namespace) -> int:
         sent_t = clocks[0].t
         msg = Netem(src=TOOL_ID, seq=0, t=sent_t, nonce=nonce, target=args.agent,
                     reset=args.reset, update=update)
-        bus.put(keys.netem(args.swarm), codec.encode(msg), CONTROL)
+        failed: list[str] = []
+        if Outbox(failed.append).send(bus.publisher(keys.netem(args.swarm), CONTROL),
+                                      msg) is None:
+            print(f"rdv netem: the change was not sent: {failed[0]}")
+            return 1
         sent = True
         while set(acked) < targets and time.monotonic() < deadline + args.wait:
             inbox.drain(timeout_s=0.2)

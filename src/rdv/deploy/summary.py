@@ -22,6 +22,7 @@ from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics
 from rdv.comms.receive import Rejections
 from rdv.deploy.aircraft import AircraftTracker, DegradationThresholds
 from rdv.deploy.judge import CONVERGED, Judge, gather_check, orbit_radii
+from rdv.math.metrics import diameter
 from rdv.scenario import Scenario
 
 __all__ = ["RunState", "human", "in_convex_hull", "summary", "totals"]
@@ -49,6 +50,14 @@ class RunState:
     stopped_wall: float | None = None
     aircraft: AircraftTracker | None = None
     contact_events: list[tuple[float, int, int]] = field(default_factory=list)  # (t, i, j)
+    bounded_since: dict[int, float] = field(default_factory=dict)  # body -> first metrics t
+    failed_since: dict[int, float] = field(default_factory=dict)   # ... that said so
+
+    def note_bounds(self, m: Metrics) -> None:
+        """Remember when the world first listed each body as bounded or failed."""
+        for ids, since in ((m.bounded, self.bounded_since), (m.failed, self.failed_since)):
+            for i in ids:
+                since.setdefault(i, m.t)
 
     @property
     def t(self) -> float:
@@ -135,8 +144,13 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
         }
     meeting = None
     in_hull = None
+    judged = judge.judged if m is not None and judge.judged is not None else None
     if m is not None and m.positions:
-        P = np.asarray(m.positions)
+        # The swarm's own bodies, as the judge saw them (not a failed one, nor one whose
+        # agent's process is gone while someone else holds its token).
+        ids = list(m.ids) if judged is None else list(judged)
+        row = {i: r for r, i in enumerate(m.ids)}
+        P = np.asarray([m.positions[row[i]] for i in ids])
         meeting = P.mean(axis=0).tolist()
         took_part = [a for a in scn.agents if a.agent_id in st.travelled]
         init = np.asarray([a.pose.position for a in took_part]) if took_part else P
@@ -160,7 +174,10 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
         "delta_m": scn.convergence.delta_m,
         "hold_s": scn.convergence.hold_s,
         "alive": (m.alive if m is not None else 0) + (air["flying"] if air else 0),
-        "diameter_m": m.diameter if m is not None else None,
+        "diameter_m": None if m is None else (m.diameter if judged is None or
+                                              list(judged) == list(m.ids) else
+                                              float(diameter(np.asarray(P)))),
+        "judged_ids": None if judged is None else list(judged),
         "dxm_m": m.dxm if m is not None else None,
         "meeting_point": meeting,
         "meeting_point_in_initial_hull": in_hull,
@@ -183,7 +200,20 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
         "world_rejected": None if m is None else _refusals(m.rejected),
         "router_refused": None if router_refused is None else {
             "total": sum(router_refused.values()), "by_reason": dict(router_refused)},
+        "bodies": _bodies(scn, st),
     }
+
+
+def _bodies(scn: Scenario, st: RunState) -> dict[str, Any]:
+    """What the world's physics bounds did: the bodies held to the speed bound, the bodies
+    that failed (left the world), each with when ``rdv up`` first heard of it, and what
+    the world could not publish."""
+    m = st.metrics
+    return {"max_body_speed_mps": scn.world.max_body_speed_mps,
+            "extent_m": scn.world.extent_m,
+            "bounded": {str(i): t for i, t in sorted(st.bounded_since.items())},
+            "failed": {str(i): t for i, t in sorted(st.failed_since.items())},
+            "world_unsent": 0 if m is None else m.unsent}
 
 
 def _gathered(scn: Scenario, st: RunState, judge: Judge) -> dict[str, Any] | None:
@@ -192,7 +222,7 @@ def _gathered(scn: Scenario, st: RunState, judge: Judge) -> dict[str, Any] | Non
     m = st.metrics
     if not scn.sized or m is None:
         return None
-    check = gather_check(m, judge.p) if m.ids else None
+    check = gather_check(m, judge.p, judge.judged) if m.ids else None
     return {"radius_m": None if check is None else check.radius_m,
             "limit_m": scn.gather_radius_m, "keep_m": scn.keep_m,
             "gap_m": scn.separation.gap_m if scn.separation is not None else None,
@@ -257,6 +287,16 @@ def human(s: dict[str, Any]) -> str:
         lines.append(f"  beacons missed on the way (network, Zenoh, receive ring; summed "
                      f"over receivers): {tot['missed_beacons']} "
                      f"({100 * tot['missed_beacons'] / heard:.2f} %)")
+    bodies = s.get("bodies") or {}
+    for i, t in (bodies.get("bounded") or {}).items():
+        lines.append(f"  body {i} was commanded faster than the world's speed bound "
+                     f"({bodies['max_body_speed_mps']:g} m/s) and held to it (from t = {t:.2f} s)")
+    for i, t in (bodies.get("failed") or {}).items():
+        lines.append(f"  body {i} FAILED by t = {t:.2f} s: it left the world (extent "
+                     f"{bodies['extent_m']:g} m); removed, not waited for")
+    if bodies.get("world_unsent"):
+        lines.append(f"  the world could not publish {bodies['world_unsent']} message(s) "
+                     "(dropped and counted; see its log)")
     if tot["missed_odometry"]:
         lines.append(f"  odometry missed by the agents: {tot['missed_odometry']} (lost on the way, "
                      "or replaced before their process got to it)")

@@ -303,6 +303,7 @@ class _Events:
         if st.frozen or self.clock.refuse_ahead(key, "metrics", m.t, self.reject):
             return
         st.contact_events.extend((m.t, i, j) for i, j in m.contact_pairs)
+        st.note_bounds(m)
         if st.metrics is None or m.t >= st.metrics.t:
             st.metrics = m
             for i, d, pos in zip(m.ids, m.travelled, m.positions, strict=True):
@@ -570,8 +571,9 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
             if now - last_progress >= (0.25 if con.tty else config.progress_every_wall_s):
                 last_progress = now
                 ground = view.expected - scn.vehicle_ids
-                con.progress(_progress_line(st, judge, len(ground),
-                                            aircraft_only=not ground and bool(scn.vehicle_ids)))
+                con.progress(_progress_line(st, judge, len(scn.agents) - len(scn.vehicle_ids),
+                                            ground, aircraft_only=not ground and
+                                            bool(scn.vehicle_ids)))
         if inbox.stopped:
             reason = f"interrupted ({inbox.stop_reason})"
     except RuntimeError as err:
@@ -851,8 +853,11 @@ class _Console:
         stream.flush()
 
 
-def _progress_line(st: RunState, judge: Judge, expected: int, *,
-                   aircraft_only: bool = False) -> str | None:
+def _progress_line(st: RunState, judge: Judge, bodies: int, expected: frozenset[int] = frozenset(),
+                   *, aircraft_only: bool = False) -> str | None:
+    """One progress line. ``alive A/N``: the world's bodies of the scenario's N ground
+    agents (never more than N); then the bodies that failed, and those present while the
+    process of their agent is not running (someone else holds its token)."""
     m = st.metrics
     tot = totals(st.statuses)
     lossp = 100.0 * tot["dropped"] / tot["received"] if tot["received"] else 0.0
@@ -862,9 +867,17 @@ def _progress_line(st: RunState, judge: Judge, expected: int, *,
                 f"rx {tot['received']} dropped {tot['dropped']} ({lossp:.0f} %)")
     if m is None:
         return None
-    line = (f"  t = {m.t:7.2f} s ({rate})  alive {m.alive}/{expected}  diameter "
+    line = (f"  t = {m.t:7.2f} s ({rate})  alive {m.alive}/{bodies}"
+            + (f" (failed {_ids(m.failed)})" if m.failed else "")
+            + (f" (no process: {_ids(stray)})" if expected and
+               (stray := sorted(set(m.ids) - expected)) else "")
+            + "  diameter "
             f"{m.diameter:8.3f} m  d_xm {m.dxm:7.3f} m  beacons rx {tot['received']} "
             f"dropped {tot['dropped']} ({lossp:.0f} %)")
     if m.gap is not None:
         line += f"  gap {m.gap:6.3f} m  contacts {m.contacts}"
     return line
+
+
+def _ids(ids: list[int] | tuple[int, ...]) -> str:
+    return ",".join(map(str, ids[:5])) + (f",... ({len(ids)})" if len(ids) > 5 else "")

@@ -42,6 +42,7 @@ import hmac
 import os
 import select
 import socket
+import struct
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -193,6 +194,7 @@ class LinkCounters:
     bad_signature: int = 0      # signed packets whose signature or timestamp failed
     unknown_messages: int = 0   # well-formed packets of a message id the dialect lacks
     send_errors: int = 0
+    unencodable: int = 0        # outgoing messages with a field its wire type cannot hold
 
     @property
     def dropped(self) -> int:
@@ -319,12 +321,18 @@ class MavEndpoint:
     def send(self, msg: Any, to: Any = None) -> bool:
         """Pack, sign (if enabled) and send ``msg`` to ``to`` (default: the peer).
 
-        Returns False if there is nowhere to send yet, or the send failed."""
+        Returns False if there is nowhere to send yet, or the send failed. Never raises: a
+        message with a value its field cannot hold (an int16 speed in cm/s past 327 m/s, a
+        NaN into an integer field) is counted in ``unencodable`` and dropped."""
         dest = self.peer if to is None else to
         if dest is None:
             return False
         try:
             buf = msg.pack(self.mav)
+        except (struct.error, ValueError, OverflowError, TypeError):
+            self.counters.unencodable += 1
+            return False
+        try:
             self.mav.seq = (self.mav.seq + 1) % 256
             self.sock.sendto(buf, dest)
             return True

@@ -293,6 +293,7 @@ def _watch(config: MonitorConfig, rec: Any, web: WebViewer | None) -> int:
     cpu0 = _cpu_s()
     stop = None
     metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
+    said_bounds: set[tuple[str, int]] = set()   # (what, body) already on the agent's log
     world = {"seen": False, "up": False}
 
     def on_metrics(key: str, m: Metrics) -> None:
@@ -411,6 +412,7 @@ def _watch(config: MonitorConfig, rec: Any, web: WebViewer | None) -> int:
                     for i, j in m.contact_pairs:
                         for a, b in ((i, j), (j, i)):
                             out.agent_text(m.t, a, "WARN", f"in contact with agent {b}")
+                _say_bounds(out, metrics_rows, said_bounds)
                 metrics_rows.clear()
             n_alive = st.alive_count()
             if n_alive != alive_logged:
@@ -534,3 +536,17 @@ def _newest_valid(key: str, cls: type, payloads: list[bytes], reject, clock: Clo
             continue
         return msg
     return None
+
+
+def _say_bounds(out: Any, rows: list[Metrics], said: set[tuple[str, int]]) -> None:
+    """One line on an agent's log when the world first says its body was held to the
+    speed bound, or failed (left the world)."""
+    for m in rows:
+        for what, ids, text in (("bounded", m.bounded, "commanded beyond the world's speed "
+                                 "bound: its body is held to it"),
+                                ("failed", m.failed, "its body failed: it left the world "
+                                 "(removed)")):
+            for i in ids:
+                if (what, i) not in said:
+                    said.add((what, i))
+                    out.agent_text(m.t, i, "WARN", text)

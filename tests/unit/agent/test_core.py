@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from rdv.agent.core import AgentCore, sequence_gap
-from rdv.agent.node import put_message
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentConfig, ImpairmentUpdate
 from rdv.comms.messages import TOOL_ID, WORLD_ID, Beacon, Clock, Netem, Odometry
+from rdv.comms.outbox import Outbox
 from rdv.math.guidance import guidance_and_neighbours
 from rdv.scenario import AgentParams
 
@@ -315,13 +315,13 @@ def test_a_message_that_cannot_be_encoded_is_skipped_and_described_once():
 
     core = AgentCore(AgentParams(agent_id=0))
     core.on_odometry(odom(0.0))
-    pub, faults = Recorder(), []
-    assert put_message(pub, core.status(), faults) and len(pub.payloads) == 1
+    pub, out = Recorder(), Outbox(core.faults.append)    # as the agent process does
+    assert out.send(pub, core.status()) is not None and len(pub.payloads) == 1
     core.sent = 2**64                      # beyond what the codec carries
-    assert not put_message(pub, core.status(), faults)
-    assert not put_message(pub, core.status(), faults)
-    assert len(pub.payloads) == 1 and len(faults) == 1
-    assert faults[0].startswith("cannot publish a status message")
+    assert out.send(pub, core.status()) is None
+    assert out.send(pub, core.status()) is None
+    assert len(pub.payloads) == 1 and len(core.faults) == 1 and out.unsent == {"status": 2}
+    assert core.faults[0].startswith("a status message cannot be encoded")
 
 
 def clock(t):

@@ -155,3 +155,60 @@ def test_rdv_status_refuses_a_status_stamped_far_ahead_of_the_world_clock():
     view.on_status(keys.status("s", 3), status(1e9))
     assert view.statuses[3].t == 5.1
     assert refusals.counts().by_reason == (("future", 1),)
+
+
+def placed(t: float, positions: dict[int, tuple[float, float]], failed=()) -> Metrics:
+    """Metrics of bodies at ``positions``, the world's diameter of them all."""
+    import numpy as np
+
+    from rdv.math.metrics import diameter
+
+    ids = tuple(sorted(positions))
+    P = np.array([positions[i] for i in ids])
+    return Metrics(src=WORLD_ID, seq=0, t=t, alive=len(ids), ids=ids,
+                   positions=tuple(map(tuple, P.tolist())), travelled=(0.0,) * len(ids),
+                   diameter=float(diameter(P)), dxm=0.0, eps=1.0, rejected=Rejections(),
+                   failed=tuple(failed))
+
+
+def test_a_failed_body_is_not_waited_for_and_the_others_converge():
+    """Body 2 left the world (the world removed it and lists it as failed) while agent 2's
+    process still runs: the others' bodies are judged."""
+    j = Judge(P)
+    met = {0: (0.0, 0.0), 1: (0.05, 0.0)}
+    for t in (1.0, 1.5):
+        assert j.step(View(t_s=t, wall_s=t, metrics=placed(t, met, failed=(2,)),
+                           expected=frozenset({0, 1, 2}), alive=frozenset({0, 1, 2}),
+                           ever_alive=frozenset({0, 1, 2}))) is None
+    assert j.step(View(t_s=2.0, wall_s=2.0, metrics=placed(2.0, met, failed=(2,)),
+                       expected=frozenset({0, 1, 2}), alive=frozenset({0, 1, 2}),
+                       ever_alive=frozenset({0, 1, 2}))) == CONVERGED
+    assert j.judged == (0, 1)
+
+
+def test_a_body_driven_by_someone_else_is_not_judged_as_the_swarms():
+    """Agent 2's process is gone (not expected) but its body is still in the world, far
+    out: someone else holds agent 2's token and commands its body. The expected agents'
+    bodies are judged; the world's own diameter (every body) would never be ≤ δ."""
+    j = Judge(P)
+    bodies = {0: (0.0, 0.0), 1: (0.05, 0.0), 2: (900.0, 900.0)}
+    for t in (1.0, 2.0):
+        verdict = j.step(View(t_s=t, wall_s=t, metrics=placed(t, bodies),
+                              expected=frozenset({0, 1}), alive=frozenset({0, 1, 2}),
+                              ever_alive=frozenset({0, 1, 2})))
+    assert verdict == CONVERGED and j.judged == (0, 1)
+    assert placed(2.0, bodies).diameter > 1000.0
+
+
+def test_the_progress_line_never_counts_more_agents_than_the_scenario():
+    """The thief of issue 18 held agent 3's token after its process was killed: the line
+    read "alive 10/9" (bodies over running processes). Now: bodies over the scenario's
+    ground agents, and the body without its process named."""
+    from rdv.deploy.summary import RunState
+    from rdv.deploy.up import _progress_line
+
+    st = RunState(metrics=placed(3.0, {i: (float(i), 0.0) for i in range(10)}, failed=()))
+    line = _progress_line(st, Judge(P), 10, frozenset(set(range(10)) - {3}))
+    assert "alive 10/10 (no process: 3)" in line
+    st.metrics = placed(4.0, {i: (float(i), 0.0) for i in range(10) if i != 3}, failed=(3,))
+    assert "alive 9/10 (failed 3)" in _progress_line(st, Judge(P), 10, frozenset(range(10)))
