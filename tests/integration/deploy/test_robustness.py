@@ -8,12 +8,19 @@ a hub of its own: rdv up's default, mutual TLS with its own CA, except for the i
 * An insider publishing malformed messages on agent 3's own keys while the swarm runs
   without agent 3: nothing crashes, every refusal is counted where an operator sees it
   (``rdv status --json``, the summary), the rest converge.
+* A thief of agent 3's certificate (tests/integration/deploy/thief.py) holds its token,
+  agent 3's process is killed, and the thief commands u = (1e6, 1e6) m/s on agent 3's own
+  ``cmd`` key (once the world's crash: body 3 passed the codec's position limit and the
+  metrics raised): the world lives, body 3 moves at the scenario's speed bound and no
+  faster, fails at the world's extent, both are reported, and the others converge.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -23,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
+from scipy.spatial import Delaunay
 from swarm_support import RDV, REPO, TEN, Observer, descendants, scenario_text, wait_hub
 
 from rdv.comms import keys
@@ -31,6 +39,7 @@ from rdv.comms.session import free_tcp_port, loopback_endpoint
 
 pytestmark = pytest.mark.integration
 INSIDER = Path(__file__).with_name("insider.py")
+THIEF = Path(__file__).with_name("thief.py")
 
 
 class Up:
@@ -289,3 +298,65 @@ def test_an_insider_on_agent_3s_keys_crashes_nothing_and_is_counted(launch, tmp_
     monitor = [ln for ln in text.splitlines() if "rdv monitor: stopped" in ln]
     assert monitor and " 0 bad)" not in monitor[-1], monitor
     assert_no_crash(text)
+
+
+V_MAX = 15.0          # m/s, the scenario's speed bound (single integrators have no limit)
+EXTENT = 60.0         # m, the world's extent: body 3 leaves it a few seconds after the theft
+
+
+@pytest.mark.timeout(300)
+def test_a_thief_commanding_1e6_mps_is_held_to_the_bound_and_the_rest_converge(launch,
+                                                                              tmp_path):
+    """Agent 3's certificate stolen, its token held, its process killed, its body commanded
+    at 1e6 m/s: held to the bound, failed at the extent, reported; the rest converge."""
+    scn = tmp_path / "ten.toml"
+    # Slow gains at real time (about 30 s to converge): honest commands stay below the
+    # bound (0.3 · 42 m < 15 m/s), and the swarm still runs when the theft begins.
+    scn.write_text(scenario_text(TEN).replace(
+        "speed = 0.0", f"speed = 0.0\nmax_body_speed = {V_MAX}\nextent = {EXTENT}")
+        .replace("gains = 1.0", "gains = 0.3"))
+    up, obs = launch("thief", scn, "--speed", "1", "--timeout", "200",
+                     "--rrd", str(tmp_path / "thief.rrd"))
+    obs.wait_for(lambda: (m := obs.last_metrics()) is not None and m.alive == 10, 90,
+                 "ten agents running")
+    thief = subprocess.Popen([sys.executable, str(THIEF), "--swarm", up.swarm, "--id", "3",
+                              "--u", "1e6", "1e6", "--token", *up.session_args()], cwd=REPO,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                             start_new_session=True)
+    try:
+        first = thief.stdout.readline()
+        assert first.startswith("thief: commanding"), first
+        up.agent_processes()[3].kill()         # the thief keeps agent 3's token
+        m_bounded = obs.wait_for(lambda: next((m for m in obs.metrics if 3 in m.bounded),
+                                              None), 60, "body 3 held to the bound")
+        m_failed = obs.wait_for(lambda: next((m for m in obs.metrics if 3 in m.failed),
+                                             None), 60, "body 3 failed")
+        status, text, s = up.wait(240)
+    finally:
+        thief.send_signal(signal.SIGTERM)
+        out, _ = thief.communicate(timeout=30)
+    assert "thief: sent" in out, out
+    # Body 3 moved at the bound and no faster, from the theft to its failure.
+    track = [(m.t, np.array(m.positions[m.ids.index(3)])) for m in obs.metrics
+             if m_bounded.t <= m.t < m_failed.t and 3 in m.ids]
+    speeds = [np.linalg.norm(p1 - p0) / (t1 - t0)
+              for (t0, p0), (t1, p1) in itertools.pairwise(track) if t1 > t0]
+    assert speeds and max(speeds) <= V_MAX * (1 + 1e-9), speeds
+    assert max(speeds) > 0.9 * V_MAX, speeds
+    assert 3 not in m_failed.ids and m_failed.alive == 9
+    # The world lived; rdv up converged on the others and says what happened to body 3.
+    assert status == 0, text[-4000:]
+    assert s["converged"] and s["judged_ids"] == [0, 1, 2, 4, 5, 6, 7, 8, 9], s["reason"]
+    assert set(s["bodies"]["bounded"]) == {"3"} and set(s["bodies"]["failed"]) == {"3"}
+    assert s["bodies"]["max_body_speed_mps"] == V_MAX and s["bodies"]["world_unsent"] == 0
+    others = np.array([p for i, p in enumerate(TEN) if i != 3])
+    assert Delaunay(others).find_simplex(np.array(s["meeting_point"])[None, :])[0] >= 0
+    assert s["diameter_m"] <= 0.1
+    assert "body 3 failed: it left the world" in text, text[-3000:]
+    assert "body 3 was commanded faster than the world's speed bound" in text
+    assert "body 3 FAILED by t =" in text and "held to it" in text
+    # The progress line never counts more agents than the scenario has.
+    alive = [tuple(map(int, a)) for a in re.findall(r"alive (\d+)/(\d+)", text)]
+    assert alive and all(a <= b == 10 for a, b in alive), alive
+    assert_no_crash(text)
+    print(text[text.rindex("rdv up: "):])
