@@ -19,6 +19,7 @@ from rdv import api
 from rdv.comms.config import ConfigError, SettingsWarning
 from rdv.comms.output import check_output_path, viewer_command, write_json
 from rdv.scenario import Scenario, load_scenario
+from rdv.scenario.loader import MAX_L
 from rdv.sim.checks import check_memory, settings_warnings
 from rdv.sim.core import (
     DYNAMICS,
@@ -160,6 +161,8 @@ def _config_and_scenario(args: argparse.Namespace
         record = (1 if args.rrd else max(1, config.max_steps // 500) if args.save_trajectory
                   else 0)
     given["record_every"] = record
+    if config.L > MAX_L:
+        raise ConfigError("--L", f"must be ≤ {MAX_L:,} (as in a scenario), got {config.L}")
     with _flag_errors():
         return replace(config, record_every=record), scn, given
 
@@ -183,6 +186,8 @@ def main(args: argparse.Namespace) -> int:
         check_output_path(args.save_trajectory, "--save-trajectory", suffix=".npz")
     config, scenario, given = _config_and_scenario(args)
     with _flag_errors():
+        if config.init_path is None and scenario is None:   # before drawing N positions
+            check_memory(config, config.n_agents, config.dim or 2, "agents")
         initial = initial_positions(config)  # validates --init before anything runs
         resolve_graph(config.graph, initial.shape[0])  # and --graph
         check_memory(config, initial.shape[0], initial.shape[1],

@@ -7,8 +7,11 @@ Every process of the swarm connects to it (as a client, or a peer) and it routes
 them. Secure (the default), it speaks only mutual TLS with the swarm's CA and enforces
 the swarm's access control (:mod:`rdv.comms.acl`): each agent of the scenario writes
 only its own keys (``--agent-group 5-9`` for a process that carries agents 5-9 on one
-certificate), the world its own, the operator only netem, and the rest only read. It
-refuses to listen on a non-loopback address without TLS unless ``--insecure`` is given.
+certificate), the world its own, the operator only netem, and the rest only read.
+``--insecure`` (plain tcp, no authentication, no access control) listens on loopback
+unless told otherwise; given a non-loopback ``--listen`` too (two explicit choices) it
+does listen there, and says in a warning line that anyone who reaches the port can then
+be any agent, the world or the operator.
 Zenoh's own warnings go to stderr (a refused TLS handshake is one); ``--log-level DEBUG``
 adds the common name of every certificate admitted. Messages the access control denies
 are dropped before any process sees them; Zenoh reports them only at TRACE
@@ -42,6 +45,7 @@ from rdv.comms.session import (
     enable_zenoh_log,
     endpoints_are_loopback,
     identity_of,
+    loopback_endpoint,
     tls_refusal,
 )
 
@@ -89,7 +93,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="agents that share one process and certificate, e.g. 5-9")
     p.add_argument("--listen", nargs="+", action="extend", default=[], metavar="ENDPOINT",
                    help=f"endpoints to listen on (default tls/{DEFAULT_LISTEN_HOST}:"
-                        f"{DEFAULT_PORT}, tcp/ with --insecure)")
+                        f"{DEFAULT_PORT}; with --insecure tcp/127.0.0.1:{DEFAULT_PORT}, and a "
+                        "non-loopback one only if given here)")
     p.add_argument("--connect", nargs="+", action="extend", default=[], metavar="ENDPOINT",
                    help="other routers to connect to")
     p.add_argument("--no-multicast", action="store_true", help="disable multicast scouting")
@@ -120,7 +125,7 @@ def options_from_args(args: argparse.Namespace) -> SessionOptions:
         resolve_security(swarm=args.swarm, identity=None, insecure=True, pki_dir=args.pki,
                          cert=args.cert, key=args.key, ca=args.ca)
         return SessionOptions(mode="router", connect=tuple(args.connect),
-                              listen=listen or (f"tcp/{DEFAULT_LISTEN_HOST}:{DEFAULT_PORT}",),
+                              listen=listen or (loopback_endpoint(DEFAULT_PORT, "tcp"),),
                               multicast=not args.no_multicast)
     if args.swarm is None:
         raise ConfigError("--swarm", "a secure router serves one swarm: give --swarm (or "
@@ -172,9 +177,10 @@ def _count_sessions(bus: Bus, inbox: Inbox, quiet_s: float = 0.5) -> None:
 def main(args: argparse.Namespace) -> int:
     opts = options_from_args(args)
     if opts.security is None and not endpoints_are_loopback(opts.listen):
-        raise ConfigError("--listen", f"will not listen on {', '.join(opts.listen)} without "
-                          "TLS: give credentials (--pki DIR), a loopback address, or "
-                          "--insecure to accept anyone on the network")
+        log.warning("INSECURE ON THE NETWORK (--insecure --listen %s): anyone who reaches "
+                    "this port can join as any agent, the world or the operator and steer "
+                    "the swarm; use rdv pki and TLS on a shared network",
+                    ", ".join(opts.listen))
     # Zenoh's warnings (a refused TLS handshake: no certificate, another CA's, plain tcp);
     # at DEBUG also the common name of every certificate admitted (an audit trail).
     enable_zenoh_log("zenoh_link_tls::unicast=debug,warn" if args.log_level == "DEBUG"

@@ -101,15 +101,17 @@ def check_protocol_params(eps_m: float, L: int) -> tuple[float, int]:
     return eps, int(L)
 
 
-def check_gains(gains: float | np.ndarray, L: int) -> np.ndarray:
+def check_gains(gains: float | np.ndarray, L: int, ranks: int | None = None) -> np.ndarray:
     """Return the per-rank gains a_j, j = 1..L, as a float64 (L,) array.
 
     ``gains`` is one positive scalar (the same a for every rank) or a sequence of L
-    positive values, one per priority rank.
+    positive values, one per priority rank. With ``ranks`` (how many neighbours there
+    are to rank at most), one scalar gives only min(L, ranks) of them: only those are
+    ever used, and an L far beyond the swarm then costs nothing.
     """
     g = np.asarray(gains, dtype=np.float64)
     if g.ndim == 0:
-        g = np.full(L, float(g))
+        g = np.full(L if ranks is None else max(1, min(L, ranks)), float(g))
     elif g.ndim != 1 or g.shape[0] != L:
         raise ValueError(f"gains must be a scalar or have one value per rank (length L = {L}); "
                          f"got shape {g.shape}")
@@ -230,7 +232,7 @@ def guidance_and_neighbours(own_position: np.ndarray, neighbour_positions: np.nd
     (K = 0) the guidance is zero: the agent holds still.
     """
     diff, d, eps, L = _one_agent(own_position, neighbour_positions, eps_m, L)
-    g = check_gains(gains, L)
+    g = check_gains(gains, L, ranks=d.shape[1])
     order = _rank(d, _arange_row(d), eps, L)
     return _weighted_sum(diff, order, g)[0], order[0]
 
@@ -301,7 +303,7 @@ def swarm_guidance(positions: np.ndarray, eps_m: float, L: int,
     """
     X = check_positions(positions)
     eps, L = check_protocol_params(eps_m, L)
-    g = check_gains(gains, L)
+    g = check_gains(gains, L, ranks=X.shape[0] - 1)
     if X.shape[0] <= DENSE_MAX_AGENTS:
         return _dense_swarm_guidance(X, eps, L, g)
     return _tree_swarm_guidance(X, eps, L, g)

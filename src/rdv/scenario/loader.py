@@ -127,11 +127,12 @@ from rdv.math.geodesy import GeodeticPoint
 from rdv.math.separation import keep_distance_m
 from rdv.scenario.agent import AgentParams
 
-__all__ = ["SCENARIO_DIR", "AgentSpec", "ConfigErrors", "Convergence", "Scenario",
+__all__ = ["MAX_L", "SCENARIO_DIR", "AgentSpec", "ConfigErrors", "Convergence", "Scenario",
            "SeparationSettings", "VehicleSpec", "WorldSettings", "find_scenario",
            "load_scenario", "parse_scenario", "scenario_schema", "shipped_scenarios"]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
+MAX_L = 10_000        # the most priority neighbours an agent may have (and rdv sim's --L)
 # Kinds whose body is a MAVLink vehicle (rdv up starts a bridge for each), not the world's.
 VEHICLE_KINDS = tuple(name for name, kind in KINDS.items() if kind.flies_a_vehicle)
 
@@ -291,6 +292,9 @@ def load_scenario(path: str | Path) -> Scenario:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError("toml", f"not valid TOML ({err})", src) from None
+    except RecursionError:
+        raise ConfigError("toml", "nested deeper than a scenario can be (arrays or tables "
+                          "within each other beyond the parser's limit)", src) from None
     except UnicodeDecodeError as err:
         raise ConfigError("toml", f"not a TOML file: byte {err.start} is not UTF-8 text",
                           src) from None
@@ -603,7 +607,7 @@ _IMPAIRMENT = {
 _AGENT = {
     "kind": _Field("kind", _kind, "the agent's kind (rdv/kinds/)"),
     "eps": _Field("eps_m", _num(0.0), "ε, the priority zone's radius, m (eq. 3)"),
-    "L": _Field("L", _integer(1, 10_000), "L, the number of priority neighbours"),
+    "L": _Field("L", _integer(1, MAX_L), "L, the number of priority neighbours"),
     "gains": _Field("gains", _gains, "a_ij of eq. 4, 1/s: one, or one per rank 1..L"),
     "rate": _Field("rate_hz", _num(0.0, 1000.0, lo_excl=True), "beacon rate, Hz"),
     "control_rate": _Field("control_rate_hz", _num(0.0, 1000.0, lo_excl=True),

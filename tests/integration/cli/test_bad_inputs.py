@@ -23,7 +23,8 @@ BAD_SCENARIO = "[[agents]]\nid = 0\nposition = [0.0, 0.0]\neps = -1.0\n"
 
 # (argv, the text the one line must hold). Paths are relative to the case's directory:
 # missing/ does not exist, afile is a file, adir a directory, empty.csv empty, bin.toml
-# random bytes, bad.toml a scenario with one bad field, junk.npy not an array.
+# random bytes, bad.toml a scenario with one bad field, junk.npy not an array, nest.toml
+# arrays nested deeper than the TOML parser recurses.
 CASES: list[tuple[list[str], str]] = [
     # rdv sim
     (["sim", "--agents", "1"], "--agents"),
@@ -46,6 +47,9 @@ CASES: list[tuple[list[str], str]] = [
     (["sim", "--graph", "missing/g.txt"], "--graph"),
     (["sim", "--scenario", "bin.toml"], "bin.toml"),
     (["sim", "--scenario", "ten", "--eps", "1"], "--eps"),
+    (["sim", "--scenario", "nest.toml"], "nest.toml: toml: nested deeper"),
+    (["sim", "--agents", "5", "--L", "99999999999999999999"], "--L"),   # numpy's max dimension
+    (["sim", "--agents", "99999999999999999999"], "--agents"),
     # rdv paper
     (["paper", "nosuch"], "nosuch"),
     (["paper", "fig1", "--out", "afile/x"], "--out"),
@@ -54,12 +58,14 @@ CASES: list[tuple[list[str], str]] = [
     (["scenario", "check", "bad.toml"], "agents[0].eps"),
     (["scenario", "check", "bin.toml"], "bin.toml"),
     (["scenario", "check", "missing/x.toml"], "missing/x.toml"),
+    (["scenario", "check", "nest.toml"], "nest.toml: toml: nested deeper"),
     (["scenario"], "ACTION"),
     # rdv up
     (["up", "ten", "--json", "missing/x.json"], "--json"),
     (["up", "ten", "--rrd", "x.txt"], "--rrd"),
     (["up", "bin.toml"], "bin.toml"),
     (["up", "bad.toml"], "agents[0].eps"),
+    (["up", "nest.toml"], "nest.toml: toml: nested deeper"),
     (["up", "missing/x.toml"], "missing/x.toml"),
     (["up", "adir"], "adir"),
     (["up", "ten", "--timeout", "-1"], "--timeout"),
@@ -109,6 +115,7 @@ def _fixtures(d: Path) -> None:
     (d / "bin.toml").write_bytes(np.random.default_rng(0).bytes(2000))
     (d / "bad.toml").write_text(BAD_SCENARIO)
     (d / "junk.npy").write_bytes(b"not an array at all")
+    (d / "nest.toml").write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
     (d / "data").mkdir()
     (d / "run").mkdir(mode=0o700)
 

@@ -77,3 +77,30 @@ def test_router_logs_how_many_sessions_are_connected(tmp_path, secure):
             b.close()
         procs.stop_all()
         procs.assert_none_left()
+
+
+@pytest.mark.timeout(120)
+def test_insecure_router_listens_on_the_network_when_told_and_says_what_it_exposes(tmp_path):
+    """``--insecure`` and a non-loopback ``--listen`` together (two explicit choices): the
+    router listens there, as its help and the README say, with a warning line naming the
+    exposure (``--insecure`` alone listens on loopback: tests/unit/deploy)."""
+    port = free_tcp_port()
+    procs = Procs(tmp_path)
+    try:
+        procs.start("router", ["router", "--insecure", "--listen", f"tcp/0.0.0.0:{port}",
+                               "--no-multicast", "--log-level", "INFO"])
+        deadline = time.monotonic() + 60
+        while "router ready" not in procs.log("router"):
+            assert time.monotonic() < deadline, procs.tail()
+            procs.check_running()
+            time.sleep(0.05)   # polling a log file, bounded by the deadline
+        text = procs.log("router")
+        assert f"INSECURE ON THE NETWORK (--insecure --listen tcp/0.0.0.0:{port})" in text
+        assert f"listening on tcp/0.0.0.0:{port}" in text
+        b = Bus(SessionOptions(mode="client", connect=(loopback_endpoint(port, "tcp"),),
+                               multicast=False))
+        wait_count(procs, 1, 0)                    # a client reached it
+        b.close()
+    finally:
+        procs.stop_all()
+        procs.assert_none_left()
