@@ -29,11 +29,13 @@ from __future__ import annotations
 import os
 import re
 import stat
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from rdv.comms import keys
 from rdv.comms.config import ConfigError
+from rdv.comms.output import umask
 
 __all__ = ["CA_CERT", "CA_KEY", "ROLES", "Credentials", "Identity", "PkiError",
            "credentials_in", "private_dir"]
@@ -154,13 +156,20 @@ def private_dir(path: Path) -> Path:
 
 
 def write_new(path: Path, data: bytes, mode: int) -> None:
-    """Write ``data`` to a new file created with ``mode`` (never an existing one: keys are
-    not overwritten by accident, and no other process sees a half-written file)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), mode)
+    """Write ``data`` to a new file of ``mode``, whole or not at all, and never over an
+    existing one (FileExistsError: keys are not overwritten by accident, and a symlink
+    planted there is refused, never followed). It is written beside it first, then
+    hard-linked to its name, so no other process ever sees a half-written file."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     try:
-        os.write(fd, data)
+        with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), mode & ~umask())
+            f.write(data)
+        os.link(tmp, path)
     finally:
-        os.close(fd)
+        os.unlink(tmp)
+
 
 
 def read_file(path: Path) -> bytes:

@@ -4,8 +4,10 @@ whole or not at all, and ``-`` for stdout.
 * :func:`check_output_path`: the file can be written (its directory is made if missing),
   or a :class:`~rdv.comms.config.ConfigError` naming the flag, so that a run never ends in
   an error about where its results go;
-* :func:`write_text_atomic`: the text goes to a temporary file beside the target, which
-  then replaces it, so a reader (or a crash) never sees half a file;
+* :func:`atomic_file`: a temporary path beside the target to write (by whatever writes
+  files: numpy, matplotlib, Rerun), which then replaces the target, so a reader (or a
+  crash) never sees half a file, and a symlink at the target is replaced, never followed
+  (nothing is ever written through it); :func:`write_text_atomic` writes text so;
 * :func:`write_json`: a JSON document to a path, or to stdout for ``-``;
 * :func:`default_recording`: where ``rdv up`` and ``rdv monitor`` record a swarm when not
   told (``$XDG_DATA_HOME/rdv/recordings/<swarm>.rrd``, ``~/.local/share/...`` by default;
@@ -18,19 +20,21 @@ whole or not at all, and ``-`` for stdout.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import shlex
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from rdv.comms.config import ConfigError
 
-__all__ = ["STDOUT", "check_output_dir", "check_output_path", "default_recording",
-           "recordings_dir", "rerun_program", "temporary_beside", "viewer_command", "write_json",
-           "write_text_atomic"]
+__all__ = ["STDOUT", "atomic_file", "check_output_dir", "check_output_path", "default_recording",
+           "recordings_dir", "rerun_program", "temporary_beside", "umask", "viewer_command",
+           "write_json", "write_text_atomic"]
 
 STDOUT = "-"
 
@@ -132,16 +136,36 @@ def temporary_beside(path: Path) -> Path:
     return Path(tmp)
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole or not at all (a temporary file, then a rename)."""
+@functools.cache
+def umask() -> int:
+    """This process's file mode creation mask (read once)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | Path, mode: int = 0o666) -> Iterator[Path]:
+    """A fresh temporary path beside ``path`` for the caller to write; when the block ends
+    without an error it becomes ``path`` by one rename (``mode`` less the umask), else it
+    is removed. A symlink at ``path`` is replaced by the file, never followed: whatever it
+    pointed at stays as it was."""
+    path = Path(path)
     tmp = temporary_beside(path)
     try:
-        tmp.write_text(text)
+        yield tmp
+        os.chmod(tmp, mode & ~umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def write_text_atomic(path: Path, text: str, mode: int = 0o666) -> None:
+    """Write ``text`` to ``path`` whole or not at all (:func:`atomic_file`)."""
+    with atomic_file(path, mode) as tmp:
+        tmp.write_text(text)
 
 
 def write_json(doc: Any, target: str | Path) -> None:

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 import numpy as np
 from scipy.spatial import cKDTree
 
-from rdv.comms.output import viewer_command
+from rdv.comms.output import atomic_file, viewer_command, write_text_atomic
 from rdv.sim.core import SimConfig, SimResult
 from rdv.sim.core import run as sim_run
 
@@ -194,7 +194,8 @@ class Context:
         """Lay out ``fig`` and write it as ``out_dir/name`` (PNG); return the path."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         fig.tight_layout()
-        fig.savefig(self.out_dir / name, dpi=110)
+        with atomic_file(self.out_dir / name) as tmp:   # whole or not at all, no symlink
+            fig.savefig(tmp, dpi=110, format="png")
         return self.out_dir / name
 
 
@@ -352,8 +353,8 @@ beside them. Where they disagree the text says so.
 ({", ".join(f"{n} {t:.0f} s" for n, t in timings)}).
 """
     path = out_dir / "report.md"
-    path.write_text(header + (f"\n{preamble.strip()}\n" if preamble else "")
-                    + "\n" + "\n".join(parts))
+    write_text_atomic(path, header + (f"\n{preamble.strip()}\n" if preamble else "")
+                      + "\n" + "\n".join(parts))
     return path
 
 

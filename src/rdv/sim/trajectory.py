@@ -8,7 +8,6 @@ run's summary as a dict), so a notebook can plot a run made on the command line.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from rdv.comms.config import ConfigError
+from rdv.comms.output import atomic_file
 
 __all__ = ["Trajectory", "read_trajectory", "save_trajectory"]
 
@@ -66,16 +66,12 @@ def save_trajectory(result: Any, path: Path) -> Path:
                      controls=result.control_trajectory,
                      control_names=np.array(result.control_names),
                      guidance=result.guidance_trajectory, effort=result.effort_m)
-    tmp = path.with_name(f".{path.name}.part.npz")
-    try:
-        np.savez_compressed(tmp, steps=result.trajectory_steps, positions_m=result.trajectory_m,
+    with atomic_file(path) as tmp, open(tmp, "wb") as f:   # a file: numpy adds no suffix
+        np.savez_compressed(f, steps=result.trajectory_steps, positions_m=result.trajectory_m,
                             dt_s=result.config.dt_s, diameter_m=result.diameter_m,
                             dxm_m=result.dxm_m, travelled_m=result.travelled_m,
                             summary_json=json.dumps(result.summary()),
                             **extra)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 
