@@ -85,7 +85,7 @@ def simulate(config: SimConfig | None = None, /, *, initial_m: np.ndarray | None
     X = initial_positions(cfg) if initial_m is None else np.asarray(initial_m, np.float64)
     for text in settings_warnings(cfg, int(X.shape[0]) if X.ndim == 2 else 0):
         warnings.warn(text, SettingsWarning, stacklevel=2)
-    on_step, close = _progress(progress, cfg.max_steps)
+    on_step, close = _progress(progress, cfg.max_steps, int(X.shape[0]) if X.ndim == 2 else 0)
     try:
         result = run(cfg, X, on_step, initial_state=initial_state)
     finally:
@@ -118,25 +118,47 @@ def simulate_scenario(scenario: Scenario | str | Path, /, *,
     return result
 
 
-def _progress(progress: Progress | bool | None, total: int
+def _progress(progress: Progress | bool | None, total: int, n_agents: int = 0
               ) -> tuple[Progress | None, Callable[[], None]]:
+    """The progress bar (``progress=True``), and until the first step is done a line on
+    stderr after 1 s and every 5 s after that: a large swarm's set-up (its start states,
+    the compiled kernels, the first k-d tree and guidance) can take a minute."""
     if progress is None or progress is False:
         return None, lambda: None
     if progress is not True:
         return progress, lambda: None
     import sys
+    import threading
+    import time
 
     from tqdm import tqdm
 
     bar = tqdm(total=total, desc="rdv sim", unit="step", file=sys.stderr, disable=None,
                mininterval=0.5, leave=False)
+    started = threading.Event()
+    t0 = time.monotonic()
+
+    def say_setting_up() -> None:
+        wait_s = 1.0
+        while not started.wait(wait_s):
+            bar.write(f"rdv sim: setting up {n_agents:,} agents (start states, compiled "
+                      f"kernels, the first k-d tree and guidance): "
+                      f"{time.monotonic() - t0:.0f} s so far", file=sys.stderr)
+            wait_s = 5.0
+
+    threading.Thread(target=say_setting_up, name="rdv-sim-setup", daemon=True).start()
 
     def on_step(info: StepInfo) -> None:
+        started.set()
         bar.update(1)
         if info.step % 50 == 0:
             bar.set_postfix(diameter=f"{info.diameter_m:.3g}", dxm=f"{info.dxm_m:.3g}")
 
-    return on_step, bar.close
+    def close() -> None:
+        started.set()
+        bar.close()
+
+    return on_step, close
 
 
 # --------------------------------------------------------------------------- recordings
