@@ -170,6 +170,9 @@ def main(args: argparse.Namespace) -> int:
             "world_rejected": None if metrics is None else {
                 "by_reason": metrics.rejected.reasons(),
                 "by_source": metrics.rejected.sources()},
+            "bodies": None if metrics is None else {
+                "failed": list(metrics.failed), "bounded": list(metrics.bounded),
+                "world_unsent": metrics.unsent},
             "status_rejected": {"by_reason": own.by_reason, "by_source": own.by_source}},
             args.json)
         return 0 if alive or info["world"] else 1
@@ -189,6 +192,9 @@ def main(args: argparse.Namespace) -> int:
         used = ",".join(map(str, s.neighbours)) or "-"
         print(f"  {i:>5} {s.kind:<18} {len(s.table):>5} {used:<12} {s.sent:>7} {s.received:>8} "
               f"{s.dropped:>8} {s.rejected:>8}  {s.impairment.describe()}")
+    if metrics is not None and (metrics.failed or metrics.bounded):
+        print(f"  bodies held to the world's speed bound: {list(metrics.bounded) or '-'}; "
+              f"failed (left the world): {list(metrics.failed) or '-'}")
     for who, counts in (("the world", None if metrics is None else metrics.rejected.reasons()),
                         ("rdv status", own.by_reason)):
         if counts:

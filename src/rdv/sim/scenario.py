@@ -10,8 +10,11 @@ for the whole swarm, so the agents must share kind, ε, L, gains and control tab
 :func:`config_from_scenario`, so the caller can say so: the network impairment (its
 agents hear each other at once and without loss; ``--delay`` is its own delay), the
 beacon and control rates (its agents act every dt), late joins (everyone starts at
-t = 0), and the process-only settings (pacing, odometry and clock rates, failsafe and
-lockstep timeouts), which cannot change its outcome and are not listed.
+t = 0), the world's physics bounds when the scenario sets them (``max_body_speed``,
+``extent``: they bound what the world is sent by agents it cannot trust, and every
+command here is the simulator's own, by the paper's equations), and the process-only
+settings (pacing, odometry and clock rates, failsafe and lockstep timeouts), which cannot
+change its outcome and are not listed.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import msgspec
 from rdv.comms.config import ConfigError
 from rdv.comms.impairment import ImpairmentConfig
 from rdv.kinds import KINDS
-from rdv.scenario import AgentSpec, Scenario
+from rdv.scenario import AgentSpec, Scenario, WorldSettings
 from rdv.sim.core import SimConfig
 
 __all__ = ["config_from_scenario"]
@@ -96,6 +99,11 @@ def _left_out(scn: Scenario, config: SimConfig) -> list[str]:
     if any(abs(t - config.dt_s) > 1e-12 for t in periods):
         out.append(f"the control rate ({', '.join(f'{1 / t:g} Hz' for t in sorted(periods))}): "
                    f"the simulator's agents act every dt = {config.dt_s:g} s")
+    w, default = scn.world, WorldSettings()
+    if (w.max_body_speed_mps, w.extent_m) != (default.max_body_speed_mps, default.extent_m):
+        out.append(f"the world's physics bounds (max_body_speed {w.max_body_speed_mps:g} m/s, "
+                   f"extent {w.extent_m:g} m): the simulator computes every command itself "
+                   "and bounds none")
     late = [a.agent_id for a in scn.agents if a.join_at_s > 0.0]
     if late:
         out.append(f"late joins (agents {', '.join(map(str, late))}): every agent starts at "

@@ -12,7 +12,7 @@ import pytest
 from rdv.cli import main as rdv
 from rdv.comms.config import ConfigError
 from rdv.kinds import KINDS, InitialPose
-from rdv.scenario import load_scenario, parse_scenario
+from rdv.scenario import SCENARIO_DIR, load_scenario, parse_scenario
 from rdv.sim import DYNAMICS, SimConfig, run
 from rdv.sim.scenario import config_from_scenario
 
@@ -104,6 +104,21 @@ def test_a_late_join_is_named(tmp_path):
     """))
     _, left_out = config_from_scenario(load_scenario(f))
     assert any("late joins (agents 1)" in w for w in left_out)
+
+
+def test_the_worlds_physics_bounds_are_named_when_set_and_change_nothing(tmp_path):
+    """The world bounds what agents it cannot trust send it; the simulator's commands are
+    its own. A scenario that sets the bounds is told so, and its run is the same."""
+    from rdv.api import simulate_scenario
+
+    text = (SCENARIO_DIR / "ten.toml").read_text()
+    f = tmp_path / "bounded.toml"
+    f.write_text(text.replace("[world]", "[world]\nmax_body_speed = 0.5\nextent = 20.0"))
+    _, left_out = config_from_scenario(load_scenario(f))
+    assert any("physics bounds (max_body_speed 0.5 m/s, extent 20 m)" in w for w in left_out)
+    assert not any("physics bounds" in w for w in config_from_scenario(load_scenario("ten"))[1])
+    a, b = simulate_scenario(load_scenario(f)), simulate_scenario(load_scenario("ten"))
+    assert a.final_m.tobytes() == b.final_m.tobytes() and a.steps == b.steps
 
 
 def test_rdv_sim_takes_a_scenario_and_says_what_it_leaves_out(capsys):
