@@ -106,6 +106,7 @@ def test_a_late_join_is_named(tmp_path):
     assert any("late joins (agents 1)" in w for w in left_out)
 
 
+@pytest.mark.filterwarnings("ignore::rdv.comms.config.SettingsWarning")   # the control rate
 def test_the_worlds_physics_bounds_are_named_when_set_and_change_nothing(tmp_path):
     """The world bounds what agents it cannot trust send it; the simulator's commands are
     its own. A scenario that sets the bounds is told so, and its run is the same."""
