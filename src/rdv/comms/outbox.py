@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
-from typing import Any, Protocol
+from typing import Protocol
 
 from rdv.comms import codec
 from rdv.comms.messages import Message
@@ -69,7 +69,3 @@ class Outbox:
         if (what, cause) not in self._said:
             self._said.add((what, cause))
             self.on_fault(f"{text}: dropped, and every further one counted (not logged)")
-
-    def summary(self) -> dict[str, Any]:
-        """The unsent counts as JSON: ``{"total": n, "by_type": {...}}``."""
-        return {"total": self.total_unsent, "by_type": dict(sorted(self.unsent.items()))}

@@ -46,7 +46,6 @@ def test_unencodable_messages_are_counted_dropped_and_said_once_per_type():
     assert out.unsent == {"cmd": 3, "links": 1} and out.total_unsent == 4
     assert len(said) == 2 and "cmd message cannot be encoded" in said[0] and "absurd" in said[0]
     assert "nonfinite" in said[1]
-    assert out.summary() == {"total": 4, "by_type": {"cmd": 3, "links": 1}}
 
 
 def test_a_session_that_refuses_a_put_is_counted_not_raised():
