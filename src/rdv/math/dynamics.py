@@ -121,6 +121,8 @@ def limit_speed(velocity_mps: np.ndarray, limit_mps: float) -> tuple[np.ndarray,
     the (N,) bool mask of the rows that were. Rows within the limit are returned bit for
     bit (the same array when none is over)."""
     v = np.asarray(velocity_mps, dtype=np.float64)
+    if v.size and np.abs(v).max() * math.sqrt(v.shape[1]) <= limit_mps:  # none can be over
+        return v, np.zeros(v.shape[0], dtype=bool)
     speed = np.sqrt((v * v).sum(axis=1))
     over = speed > limit_mps
     if not over.any():

@@ -402,13 +402,15 @@ class WorldCore:
             if not fresh.all():
                 u = np.where(fresh[:, None], u, g.body.failsafe(g.states, g.params))
             u, cut = g.body.govern(g.states, u, dt, g.params, self.p.max_body_speed_mps)
-            for r in np.flatnonzero(cut & fresh):
-                self._mark_bounded(g.ids[r])
+            if cut.any():
+                for r in np.flatnonzero(cut & fresh):
+                    self._mark_bounded(g.ids[r])
             before = g.body.odometry(g.states, g.params).positions
             g.states = g.body.step(g.states, u, dt, g.params)
             after = g.body.odometry(g.states, g.params)
             g.travelled = g.travelled + np.sqrt(((after.positions - before) ** 2).sum(axis=1))
-            out.extend((g.ids[r], why) for r, why in self._out_of_world(after, g.travelled))
+            if not self._in_world(after, g.travelled):
+                out.extend((g.ids[r], why) for r, why in self._out_of_world(after, g.travelled))
         self.tick += 1
         for agent_id, why in out:
             self.remove_body(agent_id)
@@ -422,6 +424,15 @@ class WorldCore:
         if agent_id not in self.bounded:
             self.bounded[agent_id] = self.t
             self._bounded_new.append(agent_id)
+
+    def _in_world(self, odo: OdomRows, travelled: np.ndarray) -> bool:
+        """Whether every body of a group is inside the world (one reduction per value, and a
+        NaN fails each comparison): the fast path of every step."""
+        aux = odo.aux
+        return bool(np.abs(odo.positions).max() <= self.p.extent_m
+                    and np.abs(odo.velocities).max() <= MAX_ABS_VELOCITY_MPS
+                    and (aux.size == 0 or np.abs(aux).max() <= MAX_ABS_COMMAND)
+                    and travelled.max() <= _MAX_TRAVELLED_M)
 
     def _out_of_world(self, odo: OdomRows, travelled: np.ndarray) -> list[tuple[int, str]]:
         """(row, why) of the bodies that left the world: a value not finite, a coordinate
