@@ -71,6 +71,21 @@ def test_udpin_answers_whoever_spoke(pair: tuple[MavEndpoint, MavEndpoint]) -> N
     assert back and back[0].get_srcSystem() == 1
 
 
+def test_a_message_its_fields_cannot_hold_is_counted_and_never_raises(
+        pair: tuple[MavEndpoint, MavEndpoint]) -> None:
+    """GLOBAL_POSITION_INT's vx is an int16 in cm/s: 400 m/s does not fit, and neither does
+    a NaN in an int32. Packing raised struct.error in the sender; now it is dropped and
+    counted, and the next message goes."""
+    server, client = pair
+    too_fast = client.mav.global_position_int_encode(0, 0, 0, 0, 0, 40_000, 0, 0, 0)
+    assert not client.send(too_fast)
+    assert not client.send(client.mav.global_position_int_encode(0, float("nan"), 0, 0, 0,
+                                                                0, 0, 0, 0))
+    assert client.counters.unencodable == 2
+    assert client.send(heartbeat(client))
+    assert [m.get_type() for m in drain(server, 1)] == ["HEARTBEAT"]
+
+
 def test_garbage_is_counted_and_never_raises(pair: tuple[MavEndpoint, MavEndpoint]) -> None:
     server, client = pair
     good = heartbeat(client).pack(client.mav)
