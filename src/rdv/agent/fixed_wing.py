@@ -47,12 +47,13 @@ import time
 from dataclasses import dataclass, field, replace
 
 from rdv.agent.core import AgentCore
-from rdv.agent.node import FINAL_LINGER_S, AgentReceiver, put_message
+from rdv.agent.node import FINAL_LINGER_S, AgentReceiver
 from rdv.agent.swarm_time import SwarmClock
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import Clock, Odometry
+from rdv.comms.outbox import Outbox
 from rdv.comms.proc import CountLog
 from rdv.comms.session import Bus, SessionOptions
 from rdv.math.geodesy import GeodeticPoint
@@ -260,6 +261,7 @@ class _Flight:
             self.rx.subscribe(bus, swarm, odometry=False)   # its odometry is its vehicle's
             bus.subscribe_liveliness(keys.world_alive(swarm), self.inbox.raw(self._on_world))
             self.swarm_clock.listening(time.monotonic())
+            self.outbox = Outbox(core.faults.append)   # never raises; rx.log_faults says why
             self.pubs = {name: bus.publisher(key(swarm, i)) for name, key in (
                 ("beacon", keys.beacon), ("links", keys.links), ("status", keys.status),
                 ("vehicle", keys.vehicle))}
@@ -354,9 +356,8 @@ class _Flight:
             self._fly(stamp, t_fix)
         if stamp >= self.next_vehicle_status_t:      # also while it waits for a position
             self.next_vehicle_status_t = stamp + 1.0
-            put_message(self.pubs["vehicle"],
-                        self.pilot.status(stamp, self.silences, vehicle_t_s=t_fix),
-                        self.core.faults)
+            self.outbox.send(self.pubs["vehicle"],
+                             self.pilot.status(stamp, self.silences, vehicle_t_s=t_fix))
         self.rx.log_faults()
 
     def _fly(self, stamp: float, t_fix: float) -> None:
@@ -376,7 +377,7 @@ class _Flight:
         self.odom_seq += 1
         self.inbox.drain()              # the world clock and netem first, then
         self.rx.drain_beacons()         # the beacons, as in an agent process
-        u = _act(self.core, odom, self.pubs, self.failed_steps)
+        u = _act(self.core, odom, self.outbox, self.pubs, self.failed_steps)
         if u is not None:
             self.pilot.fly(u, t_fix)
 
@@ -437,15 +438,15 @@ class _Flight:
                      len(self.ages_s), 1e3 * statistics.median(self.ages_s),
                      1e3 * max(self.ages_s), statistics.median(self.offsets_s),
                      min(self.offsets_s), max(self.offsets_s), vc.rate, vc.answers)
-        put_message(self.pubs["status"], core.status(final=True), core.faults)
-        put_message(self.pubs["vehicle"], pilot.status(self.last_stamp or 0.0, self.silences,
-                                                       final=True,
-                                                       vehicle_t_s=self.last_fix_t),
-                    core.faults)
+        self.outbox.send(self.pubs["status"], core.status(final=True))
+        self.outbox.send(self.pubs["vehicle"], pilot.status(
+            self.last_stamp or 0.0, self.silences, final=True, vehicle_t_s=self.last_fix_t))
+        self.rx.log_faults()
 
 
-def _act(core: AgentCore, odom: Odometry, pubs, failed_steps: CountLog):
-    """One odometry through the core; publish; return the command's u (or None)."""
+def _act(core: AgentCore, odom: Odometry, outbox: Outbox, pubs, failed_steps: CountLog):
+    """One odometry through the core; publish its beacon, links and status (``pubs`` by
+    name) through the outbox, which never raises; return the command's u (or None)."""
     try:
         out = core.on_odometry(odom)
     except (ValueError, FloatingPointError) as err:     # never fatal: skip this sample
@@ -453,7 +454,7 @@ def _act(core: AgentCore, odom: Odometry, pubs, failed_steps: CountLog):
         return None
     for name, msg in (("beacon", out.beacon), ("links", out.links), ("status", out.status)):
         if msg is not None:
-            put_message(pubs[name], msg, core.faults)
+            outbox.send(pubs[name], msg)
     cmd = out.command
     if cmd is None or len(cmd.u) != 5 or not all(math.isfinite(x) for x in cmd.u):
         return None

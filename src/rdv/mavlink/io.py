@@ -44,6 +44,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import os
+import struct
 import time
 from typing import Any
 
@@ -288,10 +289,16 @@ class MavEndpoint:
         """Pack, sign (if enabled) and send ``msg`` to ``to`` (default: the peer; a stream
         has one peer, the live connection).
 
-        Returns False if there is nowhere to send yet, or the send failed."""
+        Returns False if there is nowhere to send yet, or the send failed. Never raises: a
+        message with a value its field cannot hold (an int16 speed in cm/s past 327 m/s, a
+        NaN into an integer field) is counted in ``unencodable`` and dropped."""
         if self.transport.destination(to) is None:
             return False
-        buf = msg.pack(self.mav)
+        try:
+            buf = msg.pack(self.mav)
+        except (struct.error, ValueError, OverflowError, TypeError):
+            self.counters.unencodable += 1
+            return False
         self.mav.seq = (self.mav.seq + 1) % 256
         return self.transport.send(buf, to)
 

@@ -77,6 +77,7 @@ class LinkCounters:
     connections: int = 0        # streams: connections made or accepted, ports (re)opened
     connection_losses: int = 0  # streams: connections dropped, ports that failed
     clients_refused: int = 0    # tcpin: newcomers closed while a live client held it
+    unencodable: int = 0        # outgoing messages with a field its wire type cannot hold
 
     @property
     def dropped(self) -> int:

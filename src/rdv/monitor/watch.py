@@ -180,6 +180,7 @@ class Watch:
         self.series = _SwarmSeries(out, config.counters_every_s)
         self.lags = _Lags()
         self.metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
+        self.said_bounds: set[tuple[str, int]] = set()   # (bounded|failed, body) said
         self.vehicles: dict[int, VehicleStatus] = {}
         self.world_seen = self.world_up = False
         self.n_msgs = self.frames = self.behind = 0
@@ -354,7 +355,21 @@ class Watch:
             for i, j in m.contact_pairs:
                 for a, b in ((i, j), (j, i)):
                     out.agent_text(m.t, a, "WARN", f"in contact with agent {b}")
+        self._say_bounds(rows)
         rows.clear()
+
+    def _say_bounds(self, rows: list[Metrics]) -> None:
+        """One line on an agent's log when the world first says its body was held to the
+        speed bound, or failed (left the world)."""
+        for m in rows:
+            for what, ids, text in (("bounded", m.bounded, "commanded beyond the world's "
+                                     "speed bound: its body is held to it"),
+                                    ("failed", m.failed, "its body failed: it left the "
+                                     "world (removed)")):
+                for i in ids:
+                    if (what, i) not in self.said_bounds:
+                        self.said_bounds.add((what, i))
+                        self.out.agent_text(m.t, i, "WARN", text)
 
     # ------------------------------------------------------------------ the whole run
 
