@@ -55,7 +55,8 @@ def bridge(tmp_path: Path, *args: str, sysid: int = 42, swarm: str = "test"
            str(sysid), "--stats-json", str(stats), *args]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, "PYTHONPATH": str(REPO)})
+                            env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                                [str(REPO / "src"), os.environ.get("PYTHONPATH", "")])})
     bp = BridgeProcess(proc, stats)
     try:
         yield bp

@@ -31,6 +31,8 @@ from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
 from rdv.uav_bridge.clock import PacedClock, SimClock
+from rdv.uav_bridge.inner_loops import Envelope
+from rdv.uav_bridge.launch import GroundStart
 from rdv.uav_bridge.state import InitialCondition
 from rdv.uav_bridge.vehicle import Vehicle, VehicleConfig
 
@@ -57,6 +59,7 @@ class BridgeConfig:
     params: tuple[tuple[str, float], ...] = ()     # --param NAME=VALUE, set at start
     stats_path: Path | None = None
     clock: str = "own"                  # "own": PacedClock(speed); "world": follow Zenoh
+    start: str = "air"                  # "air": flying; "ground": on the runway, disarmed
     session: Any = None                 # comms.session.SessionOptions, for clock="world"
 
 
@@ -72,16 +75,26 @@ class BridgeStats:
 
 
 def make_backend(cfg: BridgeConfig) -> Any:
-    """The flight model named by ``cfg.backend`` (imports JSBSim only when used)."""
+    """The flight model named by ``cfg.backend`` (imports JSBSim only when used), in the
+    air or, ``cfg.start == "ground"``, behind a runway (:mod:`rdv.uav_bridge.launch`)."""
     if cfg.backend == "jsbsim":
-        from rdv.uav_bridge.jsbsim_backend import JSBSimBackend
+        from rdv.uav_bridge.jsbsim_backend import AIRFRAMES, DT_S, JSBSimBackend
 
-        return JSBSimBackend(cfg.aircraft, cfg.initial)
-    if cfg.backend == "pointmass":
+        def model(ic: InitialCondition) -> Any:
+            return JSBSimBackend(cfg.aircraft, ic)
+        envelope, dt = AIRFRAMES[cfg.aircraft][0], DT_S
+    elif cfg.backend == "pointmass":
+        from rdv.uav_bridge.pointmass_backend import DT_S as PM_DT_S
         from rdv.uav_bridge.pointmass_backend import PointMassBackend
 
-        return PointMassBackend(cfg.initial)
-    raise ValueError(f"unknown backend {cfg.backend!r}")
+        def model(ic: InitialCondition) -> Any:
+            return PointMassBackend(ic)
+        envelope, dt = Envelope(), PM_DT_S
+    else:
+        raise ValueError(f"unknown backend {cfg.backend!r}")
+    if cfg.start == "ground":
+        return GroundStart(model, cfg.initial, envelope, dt)
+    return model(cfg.initial)
 
 
 def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stderr) -> int:
@@ -126,7 +139,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     k = 0
     host, port = endpoint.local_address
     print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
-          f"{cfg.aircraft}) on "
+          f"{cfg.aircraft}, {cfg.start} start) on "
           f"{cfg.mavlink.mode}:{host}:{port}"
           f"{' → ' + str(endpoint.peer) if cfg.mavlink.mode == 'udpout' else ''}"
           f"{', signed' if cfg.signing_key else ''}; "

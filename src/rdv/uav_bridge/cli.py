@@ -38,6 +38,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mavlink", required=True, metavar="URL",
                    help="udpout:HOST:PORT (send to a GCS/companion there, as SITL) or "
                         "udpin:HOST:PORT (listen, answer whoever spoke last)")
+    p.add_argument("--start", choices=("air", "ground"), default="air",
+                   help="air (default): flying, armed, in FBWB at --alt-m, as rdv up and "
+                        "the fixed-wing agent expect; ground: as ArduPlane starts, disarmed "
+                        "in MANUAL on the runway at --alt-m, home there (take off with "
+                        "mode TAKEOFF and arm)")
     p.add_argument("--lat", type=float, default=0.0, metavar="DEG", help="start latitude")
     p.add_argument("--lon", type=float, default=0.0, metavar="DEG", help="start longitude")
     p.add_argument("--alt-m", type=float, default=1000.0, metavar="M",
@@ -108,7 +113,9 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
         raise ConfigError("--mavlink", str(err)) from None
     lat = field_float(args.lat, "--lat", min_value=-89.0, max_value=89.0)
     lon = field_float(args.lon, "--lon", min_value=-180.0, max_value=180.0)
-    alt = field_float(args.alt_m, "--alt-m", min_value=30.0, max_value=4000.0)
+    ground = args.start == "ground"
+    alt = field_float(args.alt_m, "--alt-m", min_value=-400.0 if ground else 30.0,
+                      max_value=4000.0)
     heading = field_float(args.heading_deg, "--heading-deg")
     speed = field_float(args.speed, "--speed", min_value=0.0)
     if args.backend not in BACKENDS:
@@ -148,7 +155,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
                         backend=args.backend, speed=speed, signing_key=key,
                         autopilot=args.autopilot, duration_s=duration, params=params,
                         stats_path=args.stats_json,
-                        clock=args.clock, session=session)
+                        clock=args.clock, session=session, start=args.start)
 
 
 def main(args: argparse.Namespace) -> int:

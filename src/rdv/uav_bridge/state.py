@@ -43,6 +43,7 @@ class AircraftState:
     beta_rad: float             # sideslip
     throttle: float             # throttle position, 0..1
     air_density_kgpm3: float
+    on_ground: bool = False     # standing or rolling on the runway (a ground start)
 
     @property
     def groundspeed_mps(self) -> float:

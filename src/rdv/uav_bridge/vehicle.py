@@ -13,10 +13,10 @@ autopilot:
   telemetry due (:meth:`Vehicle.outgoing`), each stream at its own interval of sim time
   (set per message by the personality's SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM);
 * telemetry encoding from the SI :class:`rdv.uav_bridge.state.AircraftState`
-  (:meth:`Vehicle.encode`): HEARTBEAT, SYS_STATUS, GLOBAL_POSITION_INT,
-  LOCAL_POSITION_NED, ATTITUDE, ATTITUDE_QUATERNION, VFR_HUD, GPS_RAW_INT,
-  EXTENDED_SYS_STATE, HOME_POSITION, AUTOPILOT_VERSION; the personality supplies the
-  identity fields (type, autopilot, modes, state, capabilities, version);
+  (:meth:`Vehicle.encode`): the messages every ArduPilot vehicle has
+  (:mod:`rdv.uav_bridge.telemetry`) and the personality's own (:meth:`make_encoders`);
+  the personality supplies the identity (HEARTBEAT, AUTOPILOT_VERSION);
+* STATUSTEXT, in 50-character chunks when longer, as ArduPilot sends them;
 * the parameter protocol over a typed table (:class:`Param`: MAV_PARAM_TYPE INT8 / INT16
   / INT32 / REAL32, values sent as floats, as ArduPilot's PARAM_FLOAT does);
 * MAVLink FTP answered with a NAK (no files), so ground stations fall back to the
@@ -36,8 +36,9 @@ from typing import Any, ClassVar
 from rdv.math.geodesy import GeodeticPoint, geodetic_to_ned
 from rdv.mavlink import wire
 from rdv.mavlink.io import mavlink as mv
-from rdv.uav_bridge.inner_loops import Envelope, clamp
+from rdv.uav_bridge.inner_loops import Envelope
 from rdv.uav_bridge.state import AircraftState, FlightTarget
+from rdv.uav_bridge.telemetry import Encoder, common_encoders
 
 __all__ = ["Param", "ParamError", "Vehicle", "VehicleConfig", "VehicleCounters"]
 
@@ -71,7 +72,6 @@ class VehicleConfig:
     origin: GeodeticPoint                # local NED origin (LOCAL_POSITION_NED)
     cruise_airspeed_mps: float           # initial airspeed target, true airspeed
     component_id: int = 1
-    default_rate_hz: float = 10.0
     min_interval_s: float = 1.0 / 120.0  # fastest stream: once per flight-model step
     params: tuple[tuple[str, float], ...] = ()
 
@@ -133,7 +133,6 @@ class Vehicle:
     """
 
     NAME: ClassVar[str] = "?"
-    STREAM_DEFAULTS_HZ: ClassVar[dict[int, float | None]] = {}
 
     def __init__(self, cfg: VehicleConfig, mav: Any, envelope: Envelope,
                  state: AircraftState) -> None:
@@ -146,16 +145,15 @@ class Vehicle:
         self.failsafe = False
         self.last_rx_s = -math.inf
         self._outbox: list[Any] = []
+        self._statustext_id = 0
         self._streams = _Streams()
+        self.encoders: dict[int, Encoder] = {**common_encoders(self), **self.make_encoders()}
         self.handlers: dict[str, Any] = {
             "PARAM_REQUEST_LIST": self._on_param_request_list,
             "PARAM_REQUEST_READ": self._on_param_request_read,
             "PARAM_SET": self._on_param_set,
             "FILE_TRANSFER_PROTOCOL": self._on_ftp,
         }
-        for msg_id in self.STREAM_DEFAULTS_HZ:
-            self.set_stream_default(msg_id)
-            self._streams.next_due_s[msg_id] = 0.0
         self.params: list[Param] = self.make_params()
         self._param_by_name = {p.name: i for i, p in enumerate(self.params)}
         for name, value in cfg.params:
@@ -168,11 +166,19 @@ class Vehicle:
                                  + (f" (range {p.lo:g}..{p.hi:g})" if p.writable
                                     else " (read-only)"))
             p.value = _typed(p.kind, value)
+        for msg_id in (mv.MAVLINK_MSG_ID_HEARTBEAT, *self.encoders):
+            self._streams.interval_s[msg_id] = self.default_interval_s(msg_id)
+            self._streams.next_due_s[msg_id] = 0.0
 
     # ================================================================== subclass API
 
     def make_params(self) -> list[Param]:
         return []
+
+    def make_encoders(self) -> dict[int, Encoder]:
+        """The personality's own telemetry encoders (added to
+        :func:`rdv.uav_bridge.telemetry.common_encoders`)."""
+        return {}
 
     def param(self, name: str) -> float:
         return self.params[self._param_by_name[name]].value
@@ -237,14 +243,22 @@ class Vehicle:
         self._outbox.append(msg)
 
     def statustext(self, severity: int, text: str) -> None:
-        self._outbox.append(self._mav.statustext_encode(severity, text[:50].encode()))
+        """Queue a STATUSTEXT; a text longer than 50 characters goes in chunks of 50 with
+        one id and chunk_seq 0, 1, ... (``GCS_Common.cpp: GCS::send_textv``, MAVLink 2)."""
+        raw = text.encode()[:250]
+        if len(raw) <= 50:
+            self._outbox.append(self._mav.statustext_encode(severity, raw))
+            return
+        self._statustext_id = self._statustext_id % 65535 + 1
+        for seq, i in enumerate(range(0, len(raw), 50)):
+            self._outbox.append(self._mav.statustext_encode(severity, raw[i:i + 50],
+                                                            self._statustext_id, seq))
 
     # ------------------------------------------------------------------ streams
 
-    def set_stream_default(self, msg_id: int) -> None:
-        hz = self.STREAM_DEFAULTS_HZ[msg_id]
-        rate = self.cfg.default_rate_hz if hz is None else hz
-        self._streams.interval_s[msg_id] = 1.0 / rate if rate > 0 else None
+    def default_interval_s(self, msg_id: int) -> float | None:
+        """A stream's interval at start and after SET_MESSAGE_INTERVAL 0 (None: off)."""
+        return None
 
     def set_stream_interval(self, msg_id: int, interval_s: float | None, now_s: float) -> None:
         """Stream ``msg_id`` every ``interval_s`` (None: stop), from ``now_s`` on."""
@@ -255,8 +269,6 @@ class Vehicle:
     def stream_interval(self, msg_id: int) -> float | None:
         return self._streams.interval_s.get(msg_id)
 
-    def has_stream(self, msg_id: int) -> bool:
-        return msg_id in self._streams.interval_s
 
     # ------------------------------------------------------------------ params
 
@@ -348,50 +360,20 @@ class Vehicle:
     def encode(self, msg_id: int, now_s: float, s: AircraftState) -> Any | None:
         """One message of the given id, or None if the vehicle has no such message (or,
         HOME_POSITION, no home yet)."""
-        mav = self._mav
-        t_ms = int(now_s * 1000.0) & 0xFFFFFFFF
         if msg_id == mv.MAVLINK_MSG_ID_HEARTBEAT:
             return self.heartbeat()
-        if msg_id == mv.MAVLINK_MSG_ID_SYS_STATUS:
-            return self.sys_status()
-        if msg_id == mv.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            home = self.home()
-            rel = s.alt_m - (home.alt_m if home is not None else 0.0)
-            return mav.global_position_int_encode(
-                t_ms, wire.deg_e7(s.lat_rad), wire.deg_e7(s.lon_rad), wire.mm_int32(s.alt_m),
-                wire.mm_int32(rel), wire.cm_s_int16(s.v_north_mps),
-                wire.cm_s_int16(s.v_east_mps), wire.cm_s_int16(s.v_down_mps),
-                wire.cdeg_heading(s.yaw_rad))
-        if msg_id == mv.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            n, e, d = geodetic_to_ned(s.lat_rad, s.lon_rad, s.alt_m, self.cfg.origin)
-            return mav.local_position_ned_encode(t_ms, n, e, d, s.v_north_mps, s.v_east_mps,
-                                                 s.v_down_mps)
-        if msg_id == mv.MAVLINK_MSG_ID_ATTITUDE:
-            return mav.attitude_encode(t_ms, s.roll_rad, s.pitch_rad, s.yaw_rad, s.roll_rate_rps,
-                                       s.pitch_rate_rps, s.yaw_rate_rps)
-        if msg_id == mv.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            q = wire.quaternion_from_euler(s.roll_rad, s.pitch_rad, s.yaw_rad)
-            return mav.attitude_quaternion_encode(t_ms, *q, s.roll_rate_rps, s.pitch_rate_rps,
-                                                  s.yaw_rate_rps)
-        if msg_id == mv.MAVLINK_MSG_ID_VFR_HUD:
-            return mav.vfr_hud_encode(s.eas_mps, s.groundspeed_mps,
-                                      wire.heading_deg_int(s.yaw_rad),
-                                      round(clamp(s.throttle, 0.0, 1.0) * 100.0), s.alt_m,
-                                      s.climb_rate_mps)
-        if msg_id == mv.MAVLINK_MSG_ID_GPS_RAW_INT:
-            return mav.gps_raw_int_encode(
-                int(now_s * 1e6), mv.GPS_FIX_TYPE_3D_FIX, wire.deg_e7(s.lat_rad),
-                wire.deg_e7(s.lon_rad), wire.mm_int32(s.alt_m), 80, 120,
-                min(round(s.groundspeed_mps * 100.0), wire.UINT16_MAX - 1),
-                wire.cdeg_heading(s.course_rad), 12)
-        if msg_id == mv.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            return mav.extended_sys_state_encode(mv.MAV_VTOL_STATE_UNDEFINED,
-                                                 mv.MAV_LANDED_STATE_IN_AIR)
-        if msg_id == mv.MAVLINK_MSG_ID_HOME_POSITION:
-            return self.home_position(now_s)
-        if msg_id == mv.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return self.autopilot_version()
-        return None
+        encoder = self.encoders.get(msg_id)
+        return None if encoder is None else encoder(now_s, s)
+
+    def produces(self, msg_id: int) -> bool:
+        """Whether the vehicle has message ``msg_id`` to send at all."""
+        return msg_id == mv.MAVLINK_MSG_ID_HEARTBEAT or msg_id in self.encoders
+
+    def gps_global_origin(self, now_s: float) -> Any:
+        """GPS_GLOBAL_ORIGIN: the EKF's origin, here the local frame's (``--origin``)."""
+        o = self.cfg.origin
+        return self._mav.gps_global_origin_encode(wire.deg_e7(o.lat_rad), wire.deg_e7(o.lon_rad),
+                                                  wire.mm_int32(o.alt_m), int(now_s * 1e6))
 
     def home_position(self, now_s: float) -> Any | None:
         """HOME_POSITION: lat, lon, alt (mm AMSL), x/y/z = home in the local NED frame of

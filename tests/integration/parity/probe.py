@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil
 
 mav = mavutil.mavlink
 __all__ = ["Probe", "ProbeLink", "Step", "arduplane_sequence", "compare", "load", "main"]
@@ -63,8 +63,12 @@ def text_of(msg: Any) -> str:
 
 
 def rate_class(hz: float) -> float | str:
-    """A rate rounded to 0.5 Hz, or "sporadic" below 0.75 Hz."""
-    return "sporadic" if hz < 0.75 else round(hz * 2.0) / 2.0
+    """A rate rounded to 0.5 Hz below 2 Hz and to 2.5 Hz above (over a few seconds of
+    vehicle time a faster stream's count jitters by a message or two), or "sporadic"
+    below 0.75 Hz."""
+    if hz < 0.75:
+        return "sporadic"
+    return round(hz * 2.0) / 2.0 if hz < 2.0 else round(hz / 2.5) * 2.5
 
 
 # ============================================================================ the link
@@ -417,7 +421,9 @@ def _takeoff(opts: PlaneOptions) -> Callable[[ProbeLink], dict[str, Any]]:
                              lambda m: m.relative_alt >= (opts.takeoff_alt_m - 5.0) * 1000)
         out["climbed"] = top is not None
         link.run_for(10.0)                 # what it does once there
-        out["text"] = sorted(set(link.texts(mark)))
+        # "Takeoff level-off starting at" comes only if it nears TKOFF_ALT before it is
+        # TKOFF_DIST away: the airframe's climb rate decides (mode_takeoff.cpp, takeoff.cpp)
+        out["text"] = sorted({t for t in link.texts(mark) if "level-off" not in t})
         out["mode after"] = PLANE_MODES.get(link.mode() or -1)
         return out
     return ask
@@ -440,11 +446,14 @@ def _home_in_air(link: ProbeLink) -> dict[str, Any]:
 
 def _modes(link: ProbeLink) -> dict[str, Any]:
     """DO_SET_MODE to every ArduPlane mode number (and 99), each followed by LOITER:
-    the ACK, the STATUSTEXTs and the mode the HEARTBEAT then reports."""
+    the ACK, the STATUSTEXTs and the mode the HEARTBEAT then reports. TKOFF_ALT is
+    lowered to 10 m for TAKEOFF, so that it is above it whatever the airframe climbed."""
     out = {}
     for number, name in PLANE_MODES.items():
         if number == LOITER:
             continue
+        if number == TAKEOFF:
+            link.set_param("TKOFF_ALT", 10, mav.MAV_PARAM_TYPE_INT16)
         result, mark = link.set_mode(number)
         link.run_for(0.5)
         hb = link.wait_type("HEARTBEAT", 2.0, lambda m: m.get_srcComponent() == 1)
@@ -894,7 +903,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["RDV_ARDUPILOT_SITL"] = str(args.sitl.resolve())
         import tempfile
 
-        import sitl_support          # reads RDV_ARDUPILOT_SITL when imported
+        import sitl_support  # reads RDV_ARDUPILOT_SITL when imported
         with tempfile.TemporaryDirectory() as d, \
                 sitl_support.Sitl(Path(d), speedup=args.speedup) as s:
             answers = probe_url(s.url(0), steps, alive=lambda: s.proc.poll() is None)

@@ -35,6 +35,7 @@ pytestmark = pytest.mark.unit
 
 SYSID = 7
 LAT0, LON0, ALT0 = 47.4, 8.5, 1000.0
+HOME_ALT = 400.0          # the ground below an air start: the origin's altitude
 A = mv
 
 
@@ -63,6 +64,7 @@ class Rig:
                             min_interval_s=self.backend.dt_s, params=tuple(params.items()))
         self.v = ArduPlane(cfg, mv.MAVLink(_Null(), SYSID, 1), self.backend.envelope,
                            self.backend.state)
+        self.v.replies()          # HOME_POSITION and GPS_GLOBAL_ORIGIN, sent at start
         self.t = 0.0
 
     @property
@@ -131,7 +133,10 @@ def test_default_streams_are_arduplanes_one_hertz() -> None:
     for k in range(1, 50 * 4):                 # (0, 4) s
         for m in r.v.outgoing(k / 50.0, r.s):
             counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
-    for name in ("HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD"):
+    for name in ("HEARTBEAT", "SYS_STATUS", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD",
+                 "NAV_CONTROLLER_OUTPUT", "POSITION_TARGET_GLOBAL_INT", "MISSION_CURRENT",
+                 "SYSTEM_TIME", "EKF_STATUS_REPORT", "BATTERY_STATUS", "WIND", "AHRS",
+                 "RAW_IMU", "SIMSTATE", "TERRAIN_REPORT"):
         assert counts[name] == 4, (name, counts)
     assert "HOME_POSITION" not in counts and "AUTOPILOT_VERSION" not in counts
 
@@ -161,9 +166,11 @@ def test_autopilot_version_capabilities_match_what_the_bridge_answers() -> None:
     (MODE_FBWB, A.MAV_RESULT_ACCEPTED), (MODE_CRUISE, A.MAV_RESULT_ACCEPTED),
     (MODE_LOITER, A.MAV_RESULT_ACCEPTED), (MODE_CIRCLE, A.MAV_RESULT_ACCEPTED),
     (MODE_RTL, A.MAV_RESULT_ACCEPTED), (MODE_GUIDED, A.MAV_RESULT_ACCEPTED),
-    (0, A.MAV_RESULT_FAILED),       # MANUAL: needs sticks the bridge lacks
-    (5, A.MAV_RESULT_FAILED),       # FBWA, likewise
-    (16, A.MAV_RESULT_FAILED),      # INITIALISING: entry always fails
+    (0, A.MAV_RESULT_ACCEPTED),     # MANUAL: flown with SITL's sticks (a glide)
+    (5, A.MAV_RESULT_ACCEPTED),     # FBWA, likewise
+    (16, A.MAV_RESULT_FAILED),      # INITIALISING: not a mode to choose
+    (17, A.MAV_RESULT_FAILED),      # QSTABILIZE: "Q_ENABLE 0"
+    (24, A.MAV_RESULT_FAILED),      # THERMAL: "Flight mode change failed"
     (9, A.MAV_RESULT_FAILED),       # no such mode
     (99, A.MAV_RESULT_FAILED)])
 def test_do_set_mode_results(number: int, result: int) -> None:
@@ -171,10 +178,10 @@ def test_do_set_mode_results(number: int, result: int) -> None:
     out = r.cmd(A.MAV_CMD_DO_SET_MODE, 1, number)
     assert r.result(out, A.MAV_CMD_DO_SET_MODE) == result
     texts = [m.text for m in out if m.get_type() == "STATUSTEXT"]
-    if number in (9, 99):
+    if number in (9, 16, 99):
         assert texts == [f"No such mode {number}"]
     elif result == A.MAV_RESULT_FAILED:
-        assert texts == ["Flight mode change failed"]
+        assert texts == ["Q_ENABLE 0" if number == 17 else "Flight mode change failed"]
         assert r.v.mode == MODE_FBWB
     else:
         assert r.v.mode == number
@@ -238,7 +245,7 @@ def test_rtl_flies_home_at_rtl_altitude() -> None:
     r.mode(MODE_RTL)
     r.fly(300.0)
     assert r.distance_to(LAT0, LON0) == pytest.approx(350.0, abs=30.0)
-    assert r.s.alt_m == pytest.approx(ALT0 + 60.0, abs=10.0)
+    assert r.s.alt_m == pytest.approx(HOME_ALT + 60.0, abs=10.0)
     assert r.s.roll_rad < -0.2                     # RTL_RADIUS < 0: counter-clockwise
 
 
@@ -317,7 +324,7 @@ def test_mission_item_current_2_guides_only_in_guided_and_3_changes_altitude() -
     assert item(2, 100.0) == A.MAV_MISSION_ERROR           # not GUIDED: refused, no switch
     assert r.v.mode == MODE_FBWB
     assert item(3, 150.0) == A.MAV_MISSION_ACCEPTED         # any mode: altitude only
-    assert r.v.next_wp.alt_m == pytest.approx(ALT0 + 150.0)  # relative to home (the start)
+    assert r.v.next_wp.alt_m == pytest.approx(HOME_ALT + 150.0)   # relative to home
     r.mode(MODE_GUIDED)
     assert item(2, 100.0) == A.MAV_MISSION_ACCEPTED
     assert math.degrees(r.v.next_wp.lat_rad) == pytest.approx(lat, abs=1e-6)
@@ -342,8 +349,9 @@ def test_set_position_target_global_int_is_altitude_only_in_guided() -> None:
     assert r.v.counters.ignored["SET_POSITION_TARGET_GLOBAL_INT.position"] == 1
     assert r.v.counters.ignored["SET_POSITION_TARGET_GLOBAL_INT.velocity"] == 1
     out = target(0, frame=A.MAV_FRAME_LOCAL_NED)
+    text = "Invalid coord frame in SET_POSTION_TARGET_GLOBAL_INT"   # 4.6.2's spelling
     assert [m.text for m in out if m.get_type() == "STATUSTEXT"] == [
-        "Invalid coord frame in SET_POSTION_TARGET_GLOBAL_INT"[:50]]    # one STATUSTEXT
+        "Unknown mavlink coordinate frame 1", text[:50], text[50:]]     # chunks of 50
     r.v.counters.ignored.clear()
     target(0b0000_1101_1111_1011 | 4)                     # everything ignored, Z too
     assert r.v.counters.ignored_total == 0
@@ -360,7 +368,8 @@ def test_set_position_target_local_ned_is_a_relative_climb_that_ignores_type_mas
 
     out = local(A.MAV_FRAME_LOCAL_OFFSET_NED, -20.0)       # velocity-only mask, z = −20
     assert r.v.next_wp.alt_m == pytest.approx(alt0 + 20.0)
-    assert [m.text for m in out if m.get_type() == "STATUSTEXT"] == ["Change alt to 20.0"]
+    assert [m.text for m in out if m.get_type() == "STATUSTEXT"] == [
+        f"Change alt to {alt0 + 20.0 - HOME_ALT:.1f}"]                  # above home
     local(A.MAV_FRAME_LOCAL_OFFSET_NED, -20.0)              # it accumulates
     assert r.v.next_wp.alt_m == pytest.approx(alt0 + 40.0)
     assert r.v.counters.ignored["SET_POSITION_TARGET_LOCAL_NED.velocity"] == 2
@@ -403,13 +412,14 @@ def test_guided_change_commands_results_and_effect() -> None:
     assert r.result(r.cmd(spd, 0, 70.0), spd) == A.MAV_RESULT_DENIED       # > AIRSPEED_MAX
     assert r.result(r.cmd(spd, 0, 40.0), spd) == A.MAV_RESULT_ACCEPTED
     assert r.result(r.cmd(alt, 0, 0, 0, 0, 0, 0, 0.0), alt) == A.MAV_RESULT_DENIED   # z = 0
-    assert r.result(r.cmd(alt, 0, 0, 2.0, 0, 0, 0, 60.0), alt) == A.MAV_RESULT_ACCEPTED
+    climb_to = ALT0 + 60.0 - HOME_ALT                       # relative to home
+    assert r.result(r.cmd(alt, 0, 0, 2.0, 0, 0, 0, climb_to), alt) == A.MAV_RESULT_ACCEPTED
     assert r.result(r.cmd(hdg, 0, 360.0), hdg) == A.MAV_RESULT_DENIED
     assert r.result(r.cmd(hdg, 2, 90.0), hdg) == A.MAV_RESULT_DENIED       # 4.6: no "default"
     assert r.result(r.cmd(hdg, 0, 90.0, 3.0), hdg) == A.MAV_RESULT_ACCEPTED
     r.fly(80.0)
     assert r.s.eas_mps == pytest.approx(40.0, abs=1.5)
-    assert r.s.alt_m == pytest.approx(ALT0 + 60.0, abs=5.0)    # relative to home, 2 m/s
+    assert r.s.alt_m == pytest.approx(ALT0 + 60.0, abs=5.0)       # above home, 2 m/s
     assert math.degrees(r.s.course_rad) == pytest.approx(90.0, abs=3.0)
     r.mode(MODE_LOITER)
     r.mode(MODE_GUIDED)                                     # a mode change resets them
@@ -438,6 +448,7 @@ def test_arming_sets_home_and_disarm_in_flight_needs_the_magic() -> None:
     r = Rig()
     c = A.MAV_CMD_COMPONENT_ARM_DISARM
     assert r.result(r.cmd(c, 0), c) == A.MAV_RESULT_FAILED               # flying
+    home = r.v.home()
     assert r.result(r.cmd(c, 3), c) == A.MAV_RESULT_UNSUPPORTED
     assert r.result(r.cmd(c, 0, FORCE_DISARM_MAGIC), c) == A.MAV_RESULT_ACCEPTED
     assert not r.v.armed
@@ -445,7 +456,7 @@ def test_arming_sets_home_and_disarm_in_flight_needs_the_magic() -> None:
     out = r.cmd(c, 1)
     assert r.result(out, c) == A.MAV_RESULT_ACCEPTED
     assert "Throttle armed" in [m.text for m in out if m.get_type() == "STATUSTEXT"]
-    assert r.v.home().lat_rad == pytest.approx(r.s.lat_rad)              # home reset here
+    assert r.v.home() == home                        # in the air home stays on the ground
 
 
 def test_home_position_commands() -> None:
@@ -453,12 +464,14 @@ def test_home_position_commands() -> None:
     out = r.cmd(A.MAV_CMD_GET_HOME_POSITION)
     assert r.result(out, A.MAV_CMD_GET_HOME_POSITION) == A.MAV_RESULT_ACCEPTED
     home = next(m for m in out if m.get_type() == "HOME_POSITION")
-    assert home.latitude == e7(LAT0) and home.altitude == round(ALT0 * 1000)
+    assert home.latitude == e7(LAT0) and home.altitude == round(HOME_ALT * 1000)
     assert [m for m in out if m.get_type() == "GPS_GLOBAL_ORIGIN"]
     out = r.cmd(A.MAV_CMD_REQUEST_MESSAGE, A.MAVLINK_MSG_ID_HOME_POSITION)
     assert r.result(out, A.MAV_CMD_REQUEST_MESSAGE) == A.MAV_RESULT_ACCEPTED
     assert [m for m in out if m.get_type() == "HOME_POSITION"]
     assert r.result(r.cmd(A.MAV_CMD_REQUEST_MESSAGE, A.MAVLINK_MSG_ID_RAW_IMU),
+                    A.MAV_CMD_REQUEST_MESSAGE) == A.MAV_RESULT_ACCEPTED
+    assert r.result(r.cmd(A.MAV_CMD_REQUEST_MESSAGE, 9999),
                     A.MAV_CMD_REQUEST_MESSAGE) == A.MAV_RESULT_FAILED
 
 
@@ -501,10 +514,10 @@ def test_parameters_have_arduplanes_names_and_types() -> None:
         Rig(AIRSPEED_MAX=99)                                # read-only
 
 
-def test_mission_download_is_home_only_and_uploads_are_refused() -> None:
+def test_mission_download_is_empty_and_uploads_are_refused() -> None:
     r = Rig()
     out = r.send(GCS.mission_request_list_encode(SYSID, 1, 0))
-    assert out[0].get_type() == "MISSION_COUNT" and out[0].count == 1
+    assert out[0].get_type() == "MISSION_COUNT" and out[0].count == 0
     out = r.send(GCS.mission_request_int_encode(SYSID, 1, 0, 0))
     item = out[0]
     assert item.get_type() == "MISSION_ITEM_INT" and item.x == e7(LAT0) and item.seq == 0
@@ -534,7 +547,7 @@ def test_unknown_messages_and_commands() -> None:
     out = r.cmd(65000)
     assert r.result(out, 65000) == A.MAV_RESULT_UNSUPPORTED
     assert r.result(r.cmd(A.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 100),
-                    A.MAV_CMD_NAV_TAKEOFF) == A.MAV_RESULT_UNSUPPORTED      # not a quadplane
+                    A.MAV_CMD_NAV_TAKEOFF) == A.MAV_RESULT_FAILED           # not a quadplane
     r.send(GCS.manual_control_encode(SYSID, 0, 0, 500, 0, 0))
     assert r.v.counters.ignored["MANUAL_CONTROL"] == 1
     assert r.cmd(A.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=SYSID + 1) == []  # not for us
