@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--id", type=int, required=True, metavar="ID",
                    help="agent id = MAVLink system id (1..254)")
     p.add_argument("--aircraft", default="c172x", metavar="MODEL",
-                   help="JSBSim aircraft (tuned: c172x, c172p; default c172x)")
+                   help="JSBSim aircraft (tuned: c172x, c172p, J3Cub; default c172x)")
     p.add_argument("--mavlink", required=True, metavar="URL",
                    help="udpout:HOST:PORT (send to a GCS/companion there, as SITL) or "
                         "udpin:HOST:PORT (listen, answer whoever spoke last)")
@@ -121,6 +121,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
     if args.backend not in BACKENDS:
         raise ConfigError("--backend", f"must be one of {', '.join(BACKENDS)}")
     aircraft = str(args.aircraft)
+    envelope = Envelope()
     if args.backend == "pointmass":
         if aircraft not in POINTMASS_AIRCRAFT:
             raise ConfigError("--aircraft", f"the point-mass backend models "
@@ -133,9 +134,10 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
                               f"supported: {', '.join(sorted(AIRFRAMES))}")
         if aircraft not in available_aircraft():
             raise ConfigError("--aircraft", f"JSBSim has no aircraft {aircraft!r}")
-    # Airspeed: inside the envelope at the start altitude (true airspeed).
+        envelope = AIRFRAMES[aircraft][0]
+    # Airspeed: inside the airframe's envelope at the start altitude (true airspeed).
     eas_to_tas = math.sqrt(RHO0_KGPM3 / isa_density_kgpm3(alt))
-    lo, hi = speed_limits_mps(Envelope(), eas_to_tas)
+    lo, hi = speed_limits_mps(envelope, eas_to_tas)
     airspeed = field_float(args.airspeed_mps, "--airspeed-mps", min_value=round(lo, 1),
                            max_value=round(hi, 1))
     key = signing_key_option(args.signing_key, path=args.signing_key_file)

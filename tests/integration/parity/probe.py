@@ -170,15 +170,20 @@ class ProbeLink:
                 x: float = 0.0, y: float = 0.0, z: float = 0.0, vehicle_s: float = 3.0
                 ) -> tuple[str | None, int]:
         """Send a command (COMMAND_INT when ``frame`` is given, else COMMAND_LONG with
-        ``params`` 1-7); (the ACK's result name or None, the log mark before sending)."""
+        ``params`` 1-7), again if no ACK came; (the ACK's result name or None, the log
+        mark before sending)."""
         p = list(params) + [0.0] * (7 - len(params))
         mark = self.mark()
-        if frame is None:
-            self.mav.command_long_send(self.sysid, 1, cmd, 0, *p)
-        else:
-            self.mav.command_int_send(self.sysid, 1, frame, cmd, 0, 0, *p[:4],
-                                      int(x), int(y), z)
-        ack = self.wait_type("COMMAND_ACK", vehicle_s, lambda a: a.command == cmd)
+        ack = None
+        for _ in range(2):                  # once more if no ACK came (a lost datagram)
+            if frame is None:
+                self.mav.command_long_send(self.sysid, 1, cmd, 0, *p)
+            else:
+                self.mav.command_int_send(self.sysid, 1, frame, cmd, 0, 0, *p[:4],
+                                          int(x), int(y), z)
+            ack = self.wait_type("COMMAND_ACK", vehicle_s, lambda a: a.command == cmd)
+            if ack is not None:
+                break
         return (None if ack is None else RESULTS.get(ack.result, str(ack.result))), mark
 
     def texts(self, mark: int) -> list[str]:
@@ -644,21 +649,31 @@ def _missions(link: ProbeLink) -> dict[str, Any]:
         link.run_for(vehicle_s)
         return [mission_answer(m) for m in link.since(mark, kinds)]
 
+    def ask(send: Callable[[], None]) -> Any:
+        """Every query here has an answer: asked again once if none came (a datagram
+        lost on a loaded machine)."""
+        send()
+        got = reply()
+        if not got:
+            send()
+            got = reply()
+        return got
+
     link.run_for(1.0)
-    link.mav.mission_request_list_send(link.sysid, 1, mav.MAV_MISSION_TYPE_MISSION)
-    out["request list"] = reply()
+    tgt = (link.sysid, 1)
+    out["request list"] = ask(lambda: link.mav.mission_request_list_send(
+        *tgt, mav.MAV_MISSION_TYPE_MISSION))
     for kind in (mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY):
-        link.mav.mission_request_list_send(link.sysid, 1, kind)
-        out[f"request list type {kind}"] = reply()
-    link.mav.mission_request_int_send(link.sysid, 1, 0, mav.MAV_MISSION_TYPE_MISSION)
-    out["request int 0"] = reply()
-    link.mav.mission_request_int_send(link.sysid, 1, 5, mav.MAV_MISSION_TYPE_MISSION)
-    out["request int 5"] = reply()
-    link.mav.mission_clear_all_send(link.sysid, 1, mav.MAV_MISSION_TYPE_MISSION)
-    out["clear all"] = reply()
-    link.mav.mission_item_int_send(link.sysid, 1, 0, mav.MAV_FRAME_GLOBAL,
-                                   mav.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 0, 0, 100)
-    out["item, no upload"] = reply()
+        out[f"request list type {kind}"] = ask(
+            lambda kind=kind: link.mav.mission_request_list_send(*tgt, kind))
+    out["request int 0"] = ask(lambda: link.mav.mission_request_int_send(
+        *tgt, 0, mav.MAV_MISSION_TYPE_MISSION))
+    out["request int 5"] = ask(lambda: link.mav.mission_request_int_send(
+        *tgt, 5, mav.MAV_MISSION_TYPE_MISSION))
+    out["clear all"] = ask(lambda: link.mav.mission_clear_all_send(
+        *tgt, mav.MAV_MISSION_TYPE_MISSION))
+    out["item, no upload"] = ask(lambda: link.mav.mission_item_int_send(
+        *tgt, 0, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 0, 0, 100))
     return out
 
 

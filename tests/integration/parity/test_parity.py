@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from probe import PlaneOptions, Probe, ProbeLink, arduplane_sequence, compare, load
+from parity.probe import PlaneOptions, Probe, ProbeLink, arduplane_sequence, compare, load
 from sitl_support import Sitl, requires_sitl
 from uav_support import bridge, free_udp_port
 
@@ -37,7 +37,7 @@ def test_emulator_answers_as_arduplane_4_6_2(tmp_path: Path) -> None:
     port = free_udp_port()
     with bridge(tmp_path, "--mavlink", f"udpin:127.0.0.1:{port}", "--start", "ground",
                 "--lat", "47.397742", "--lon", "8.545594", "--alt-m", "488",
-                "--heading-deg", "90", "--speed", "8", sysid=1, swarm="parity") as b:
+                "--heading-deg", "90", "--speed", "5", sysid=1, swarm="parity") as b:
         got = _run(f"udpout:127.0.0.1:{port}", b.alive)
         assert b.alive(), b.stop()[1][-2000:]
     diff = compare(load(RECORDING), got)

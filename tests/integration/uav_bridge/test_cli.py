@@ -18,7 +18,8 @@ def rdv(*args: str, timeout_s: float = 20.0, cwd: Path | None = None
         ) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "rdv", "uav-bridge", *args],
                           capture_output=True, text=True, timeout=timeout_s, cwd=cwd,
-                          env={**os.environ, "PYTHONPATH": str(REPO)},
+                          env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                              [str(REPO / "src"), os.environ.get("PYTHONPATH", "")])},
                           start_new_session=True)
 
 

@@ -94,7 +94,7 @@ def test_malformed_input_crashes_nothing(tmp_path: Path) -> None:
             # Still alive, still flying, still answering commands.
             assert b.alive()
             assert link.arm() == mv.MAV_RESULT_ACCEPTED
-            assert link.command(mv.MAV_CMD_NAV_TAKEOFF) == mv.MAV_RESULT_UNSUPPORTED
+            assert link.command(mv.MAV_CMD_NAV_TAKEOFF) == mv.MAV_RESULT_FAILED   # no quadplane
             assert link.wait_for(lambda t: t.vehicle_time_s is not None, 5.0)
             # The vehicle reports the garbage it dropped (SYS_STATUS.errors_comm) and what
             # it ignored (errors_count3: the NaN set-points, among others).

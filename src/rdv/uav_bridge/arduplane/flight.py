@@ -13,8 +13,9 @@
   xaccel = 0.0 m/s/s, waiting 0.2 sec", TKOFF_THR_DELAY 2) and, its delay over,
   "Triggered AUTO. GPS speed = 0.0": full throttle (TKOFF_THR_MAX, 0 = 100 %), wings
   level, 5° of pitch; past AIRSPEED_MIN·0.3 of ground speed "Takeoff to Am for Dm
-  heading H deg": the loiter point TKOFF_DIST ahead and TKOFF_ALT up. It climbs at
-  TKOFF_LVL_PITCH (wings level below TKOFF_LVL_ALT), says "Takeoff level-off starting
+  heading H deg": the loiter point TKOFF_DIST ahead and TKOFF_ALT up. It climbs at full
+  throttle, its pitch flying the airspeed as TECS does in a take-off (at most
+  TKOFF_LVL_PITCH; wings level below TKOFF_LVL_ALT), says "Takeoff level-off starting
   at Nm" 2 s before TKOFF_ALT (TKOFF_PLIM_SEC), and 2 m below it the take-off is over:
   it stays in TAKEOFF and loiters that point at WP_LOITER_RAD (``navigate``:
   update_loiter(0)). Entered in flight (flying > 10 s): "Above TKOFF alt - loitering"
@@ -252,11 +253,18 @@ class FlightMixin:
             wp = self.next_wp
             dn, de = flat_ne_m(wp.lat_rad, wp.lon_rad, state.lat_rad, state.lon_rad)
             roll = course_hold_bank(math.atan2(de, dn), state)
-        pitch = math.radians(self.param("TKOFF_LVL_PITCH"))
+        # TECS in the take-off flies the airspeed with the pitch at full throttle: the
+        # climb angle (at most TKOFF_LVL_PITCH, and the envelope's) grows from level at
+        # the slowest airspeed to all of it at AIRSPEED_CRUISE; levelling off, the
+        # altitude hold takes over.
+        env = self.envelope
+        margin = max(self.param("AIRSPEED_CRUISE") - env.min_eas_mps, 1.0)
+        share = clamp((state.eas_mps - env.min_eas_mps) / margin, 0.0, 1.0)
+        gamma = share * min(math.radians(self.param("TKOFF_LVL_PITCH")), env.gamma_max_rad)
         if t.level_off:
-            pitch = min(pitch, altitude_hold_gamma(self.next_wp.alt_m, state) + state.alpha_rad)
-        self.nav_out = (roll, pitch, t.direction_rad, 0.0, remaining)
-        return FlightTarget(roll_rad=roll, pitch_rad=pitch, throttle=throttle)
+            gamma = min(gamma, altitude_hold_gamma(self.next_wp.alt_m, state))
+        self.nav_out = (roll, gamma, t.direction_rad, 0.0, remaining)
+        return FlightTarget(roll_rad=roll, gamma_rad=gamma, throttle=throttle)
 
     # ------------------------------------------------------------------ GUIDED
 
