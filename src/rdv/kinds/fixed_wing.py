@@ -63,7 +63,7 @@ INTERFACES = ("reposition", "attitude")
 # What `rdv uav-bridge` flies (its backends, and the airframes whose inner loops were
 # tuned: the bridge's own tables, checked equal to these by a unit test).
 VEHICLE_BACKENDS = ("jsbsim", "pointmass")
-SIMULATED_AIRCRAFT = ("c172p", "c172x")
+SIMULATED_AIRCRAFT = ("J3Cub", "c172p", "c172x")
 
 _COMMAND = Layout.of(("speed", ("v_cmd_mps",)), ("flight_path", ("gamma_cmd_rad",)),
                      ("turn_rate", ("turn_rate_cmd_rps",)), ("bank", ("bank_rad",)),

@@ -31,7 +31,6 @@ from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
 from rdv.uav_bridge.clock import PacedClock, SimClock
-from rdv.uav_bridge.inner_loops import Envelope
 from rdv.uav_bridge.launch import GroundStart
 from rdv.uav_bridge.state import InitialCondition
 from rdv.uav_bridge.vehicle import Vehicle, VehicleConfig
@@ -85,11 +84,13 @@ def make_backend(cfg: BridgeConfig) -> Any:
         envelope, dt = AIRFRAMES[cfg.aircraft][0], DT_S
     elif cfg.backend == "pointmass":
         from rdv.uav_bridge.pointmass_backend import DT_S as PM_DT_S
-        from rdv.uav_bridge.pointmass_backend import PointMassBackend
+        from rdv.uav_bridge.pointmass_backend import PRESETS, PointMassBackend
+
+        aero, envelope = PRESETS[cfg.aircraft]
 
         def model(ic: InitialCondition) -> Any:
-            return PointMassBackend(ic)
-        envelope, dt = Envelope(), PM_DT_S
+            return PointMassBackend(ic, aero=aero, envelope=envelope)
+        dt = PM_DT_S
     else:
         raise ValueError(f"unknown backend {cfg.backend!r}")
     if cfg.start == "ground":

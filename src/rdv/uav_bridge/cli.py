@@ -18,7 +18,7 @@ from rdv.mavlink.io import parse_url, signing_key_option
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
 from rdv.uav_bridge.bridge import BACKENDS, BridgeConfig, run
 from rdv.uav_bridge.inner_loops import Envelope, speed_limits_mps, wrap_pi
-from rdv.uav_bridge.pointmass_backend import RHO0_KGPM3, isa_density_kgpm3
+from rdv.uav_bridge.pointmass_backend import PRESETS, RHO0_KGPM3, isa_density_kgpm3
 from rdv.uav_bridge.state import BackendError, InitialCondition
 from rdv.uav_bridge.vehicle import ParamError
 
@@ -26,7 +26,7 @@ __all__ = ["LOG_LEVEL", "add_arguments", "config_from_args", "main"]
 
 LOG_LEVEL = "INFO"
 
-POINTMASS_AIRCRAFT = ("c172x", "c172p")      # the point mass's aero preset is a C172
+POINTMASS_AIRCRAFT = tuple(PRESETS)          # the point mass's aero presets
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -126,6 +126,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
         if aircraft not in POINTMASS_AIRCRAFT:
             raise ConfigError("--aircraft", f"the point-mass backend models "
                               f"{' or '.join(POINTMASS_AIRCRAFT)}, got {aircraft!r}")
+        envelope = PRESETS[aircraft][1]
     else:
         from rdv.uav_bridge.jsbsim_backend import AIRFRAMES, available_aircraft
 

@@ -32,6 +32,7 @@ from rdv.uav_bridge.state import AircraftState, FlightTarget, SurfaceCommand
 
 __all__ = [
     "G_MPS2",
+    "J3CUB_ENVELOPE",
     "Envelope",
     "SurfaceGains",
     "SurfaceLoopState",
@@ -91,6 +92,17 @@ class Envelope:
     @property
     def min_eas_mps(self) -> float:
         return self.speed_margin * self.stall_eas_mps
+
+
+# J3Cub: JSBSim's Piper Cub, a small aircraft in the speed range of ArduPilot's SITL plane
+# (AIRSPEED_CRUISE 22 m/s in its plane.parm), so that one scenario flies on both. Its
+# stall: W = 967 lb (4302 N), S = 178.5 ft² (16.6 m²) and CLmax ≈ 1.65 (its lift table,
+# USA-35B) give Vs ≈ 16 m/s EAS, so its slowest target is 1.3 Vs = 20.8 m/s; full power
+# holds about 7° of climb at 22-26 m/s and a level turn up to about 35° of bank (its 65 hp
+# against the induced drag of n = 1/cos φ); faster than 32 m/s is not asked.
+J3CUB_ENVELOPE = Envelope(stall_eas_mps=16.0, max_eas_mps=32.0, bank_max_rad=math.radians(35.0),
+                          gamma_max_rad=math.radians(7.0),
+                          stall_guard_rad_per_mps=math.radians(5.0))
 
 
 def bank_limit_rad(env: Envelope, eas_mps: float) -> float:

@@ -27,6 +27,7 @@ from typing import Any
 import jsbsim
 
 from rdv.uav_bridge.inner_loops import (
+    J3CUB_ENVELOPE,
     Envelope,
     SurfaceGains,
     SurfaceLoopState,
@@ -45,15 +46,9 @@ _log = logging.getLogger("rdv.jsbsim")
 # Airframes whose inner-loop gains and envelope were tuned and tested. Other JSBSim models
 # load, but would fly on gains made for another aircraft, so they are refused.
 #
-# J3Cub: the Piper Cub shipped with JSBSim, a small aircraft in the speed range of
-# ArduPilot's SITL plane (AIRSPEED_CRUISE 22 m/s, plane.parm), so that one scenario flies
-# on both. Its stall: W = 967 lb (4302 N), S = 178.5 ft² (16.6 m²), CLmax ≈ 1.65 (its
-# lift table, USA-35B) give Vs ≈ 16 m/s EAS, so its slowest target is 1.3 Vs = 20.8 m/s;
-# full power holds about 7° of climb at 22-26 m/s; faster than 32 m/s is not asked. Its
-# gains: a stiffer pitch loop (it is light in pitch) and a roll integrator over ±3.4° (it
-# sags in a turn); tested in tests/integration/uav_bridge/test_jsbsim_backend.py.
-J3CUB_ENVELOPE = Envelope(stall_eas_mps=16.0, max_eas_mps=32.0, gamma_max_rad=math.radians(7.0),
-                          stall_guard_rad_per_mps=math.radians(5.0))
+# J3Cub (its envelope: rdv.uav_bridge.inner_loops.J3CUB_ENVELOPE): a stiffer pitch loop
+# (it is light in pitch) and a roll integrator over ±3.4° (it sags in a turn); tested in
+# tests/integration/uav_bridge/test_jsbsim_backend.py.
 J3CUB_GAINS = SurfaceGains(pitch_kp=6.0, pitch_ki=2.4, gamma_kp=1.0, roll_ki=5.0,
                            roll_i_band_rad=0.06)
 AIRFRAMES: dict[str, tuple[Envelope, SurfaceGains]] = {

@@ -44,11 +44,18 @@ from rdv.math.dynamics import (
     pointmass_aircraft_step,
 )
 from rdv.math.geodesy import GeodeticPoint, ned_to_geodetic
-from rdv.uav_bridge.inner_loops import G_MPS2, Envelope, apply_envelope, clamp, wrap_pi
+from rdv.uav_bridge.inner_loops import (
+    G_MPS2,
+    J3CUB_ENVELOPE,
+    Envelope,
+    apply_envelope,
+    clamp,
+    wrap_pi,
+)
 from rdv.uav_bridge.state import AircraftState, FlightTarget, InitialCondition
 
-__all__ = ["DT_S", "PointMassAero", "PointMassBackend", "PointMassGains", "PointMassLoopState",
-           "isa_density_kgpm3", "pointmass_autopilot_step"]
+__all__ = ["DT_S", "PRESETS", "PointMassAero", "PointMassBackend", "PointMassGains",
+           "PointMassLoopState", "isa_density_kgpm3", "pointmass_autopilot_step"]
 
 DT_S = 1.0 / 50.0
 RHO0_KGPM3 = 1.225
@@ -86,6 +93,19 @@ class PointMassAero:
         qs = 0.5 * rho * v_mps * v_mps * self.wing_area_m2
         cl = lift_n / qs if qs > 1e-6 else 0.0
         return (cl - self.cl0) / self.cl_alpha_per_rad
+
+
+# A Piper J3 Cub (JSBSim's J3Cub): 967 lb, 178.5 ft², aspect ratio 7 (e ≈ 0.75), lift
+# from its USA-35B table near α = 0, a 65 hp Continental at ≈ 0.7 propeller efficiency.
+J3CUB_AERO = PointMassAero(mass_kg=439.0, wing_area_m2=16.58, cd0=0.040, k_induced=0.061,
+                           cl0=0.53, cl_alpha_per_rad=5.5, power_w=34000.0,
+                           static_thrust_n=1100.0, load_factor_max=2.5)
+# The aircraft the point mass models (rdv uav-bridge --backend pointmass --aircraft NAME).
+PRESETS: dict[str, tuple[PointMassAero, Envelope]] = {
+    "c172x": (PointMassAero(), Envelope()),
+    "c172p": (PointMassAero(), Envelope()),
+    "J3Cub": (J3CUB_AERO, J3CUB_ENVELOPE),
+}
 
 
 @dataclass(frozen=True, slots=True)

@@ -75,6 +75,51 @@ def test_slow_flight_keeps_the_stall_margin() -> None:
     assert max(math.degrees(s.alpha_rad) for s in hist) < 15.0
 
 
+CUB_IC = InitialCondition(math.radians(47.4), math.radians(8.5), 600.0, math.radians(90), 22.0)
+
+
+def test_j3cub_flies_the_sitl_planes_speeds_inside_its_envelope() -> None:
+    """The small airframe at the SITL plane's 22 m/s: level, a 30° loiter turn (the
+    scenario's R = v²/(g tan 30°)), a climb with a faster airspeed, and the envelope
+    holding the bank, the slowest airspeed and the altitude when asked for more."""
+    b = JSBSimBackend("J3Cub", CUB_IC)
+    env = b.envelope
+    assert env.min_eas_mps == pytest.approx(20.8) and env.max_eas_mps == 32.0
+    hold = 600.0
+
+    def level(roll: float, v: float, alt: float = hold):  # type: ignore[no-untyped-def]
+        return lambda s: FlightTarget(roll_rad=roll, gamma_rad=altitude_hold_gamma(alt, s),
+                                      airspeed_mps=v)
+
+    hist = fly(b, 20.0, level(0.0, 22.0))
+    assert max(abs(s.alt_m - hold) for s in hist) < 1.0
+    assert max(abs(s.airspeed_mps - 22.0) for s in hist) < 0.5
+    hist = fly(b, 20.0, level(math.radians(30), 22.0))
+    late = hist[len(hist) // 2:]
+    assert all(abs(math.degrees(s.roll_rad) - 30.0) < 2.0 for s in late)
+    assert max(abs(math.degrees(s.beta_rad)) for s in late) < 1.5        # coordinated
+    assert max(abs(s.alt_m - hold) for s in hist) < 3.0
+
+    def stall_margin(states) -> float:  # type: ignore[no-untyped-def]
+        """The smallest EAS / stall speed at the load factor of the bank, Vs·√(1/cos φ)."""
+        return min(s.eas_mps / (env.stall_eas_mps / math.sqrt(math.cos(s.roll_rad)))
+                   for s in states)
+
+    assert stall_margin(hist) > 1.15
+    rate = (late[-1].yaw_rad - late[-121].yaw_rad) / (120 * b.dt_s)
+    radius = late[-1].groundspeed_mps / rate
+    assert radius == pytest.approx(22.0 ** 2 / (9.80665 * math.tan(math.radians(30))),
+                                   rel=0.1)
+    hist = fly(b, 30.0, level(0.0, 26.0, hold + 50.0))                   # climb, faster
+    assert hist[-1].alt_m == pytest.approx(hold + 50.0, abs=6.0)
+    assert stall_margin(hist) > 1.15
+    assert hist[-1].airspeed_mps == pytest.approx(26.0, abs=1.0)
+    hist = fly(b, 30.0, level(math.radians(-60), 15.0, hold + 50.0))     # too steep, too slow
+    assert min(math.degrees(s.roll_rad) for s in hist) > -37.0        # 35°, 2° of overshoot
+    assert stall_margin(hist) > 1.05
+    assert max(abs(s.alt_m - hold - 50.0) for s in hist) < 10.0
+
+
 def test_refusals(capfd: pytest.CaptureFixture[str]) -> None:
     assert "c172x" in available_aircraft() and "f16" in available_aircraft()
     with pytest.raises(BackendError):

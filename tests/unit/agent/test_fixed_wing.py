@@ -320,12 +320,12 @@ def write(tmp_path, text):
 def test_shipped_aircraft_scenario():
     s = load_scenario("aircraft")
     assert len(s.vehicle_agents) == 4 and s.geodetic_origin is not None
-    assert s.loiter_radius_m == pytest.approx(441.4, abs=0.1)
+    assert s.loiter_radius_m == pytest.approx(93.4, abs=0.1)         # 23 m/s at 30°
     assert world_params(s).bodies == ()                   # the world keeps only the clock
-    assert all(a.vehicle.aircraft == "c172x" and a.vehicle.backend == "jsbsim"
+    assert all(a.vehicle.aircraft == "J3Cub" and a.vehicle.backend == "jsbsim"
                for a in s.agents)
     P = np.array([a.pose.position for a in s.agents])
-    assert min(np.linalg.norm(P[i, :2] - P[j, :2]) for i in range(4) for j in range(i)) > 2500
+    assert min(np.linalg.norm(P[i, :2] - P[j, :2]) for i in range(4) for j in range(i)) > 1000
 
 
 @pytest.mark.parametrize("edit, field", [
@@ -403,16 +403,16 @@ def test_rdv_up_starts_each_bridge_at_the_scenario_pose():
     from rdv.math.geodesy import GeodeticPoint, geodetic_to_enu
 
     s = load_scenario("aircraft")
-    a = s.agent(2)                                  # [5000, 500, 700], heading π (west)
+    a = s.agent(2)                                  # [2200, 220, 550], heading π (west)
     argv = vehicle_bridge_args("sw", s, a, 14600)
     opt = {argv[k]: argv[k + 1] for k in range(1, len(argv) - 1) if argv[k].startswith("--")}
     assert argv[0] == "uav-bridge" and opt["--id"] == "2" and opt["--clock"] == "world"
-    assert opt["--mavlink"] == "udpin:127.0.0.1:14600" and opt["--aircraft"] == "c172x"
+    assert opt["--mavlink"] == "udpin:127.0.0.1:14600" and opt["--aircraft"] == "J3Cub"
     enu = geodetic_to_enu(math.radians(float(opt["--lat"])), math.radians(float(opt["--lon"])),
                           float(opt["--alt-m"]), s.geodetic_origin)
-    np.testing.assert_allclose(enu, (5000.0, 500.0, 700.0), atol=0.01)
-    # MSL = origin + z, plus the Earth's curvature over 5 km of tangent plane: d²/2R ≈ 2 m.
-    assert float(opt["--alt-m"]) == pytest.approx(400.0 + 700.0 + 5025.0 ** 2 / 12.74e6,
+    np.testing.assert_allclose(enu, (2200.0, 220.0, 550.0), atol=0.01)
+    # MSL = origin + z, plus the Earth's curvature over 2.2 km of tangent plane: d²/2R.
+    assert float(opt["--alt-m"]) == pytest.approx(400.0 + 550.0 + 2211.0 ** 2 / 12.74e6,
                                                   abs=0.05)
     assert float(opt["--heading-deg"]) == pytest.approx(90.0 - 180.0, abs=0.01)  # west
     lat, lon, alt = (float(x) for x in opt["--origin"].split(","))

@@ -45,7 +45,8 @@ def test_defaults_and_si_conversion() -> None:
     (["--airspeed-mps", "20"], "--airspeed-mps"), (["--airspeed-mps", "90"], "--airspeed-mps"),
     (["--speed", "-1"], "--speed"), (["--signing-key", "abc"], "--signing-key"),
     (["--aircraft", "f16"], "--aircraft"), (["--aircraft", "nope"], "--aircraft"),
-    (["--backend", "pointmass", "--aircraft", "J3Cub"], "--aircraft"),
+    (["--backend", "pointmass", "--aircraft", "f16"], "--aircraft"),
+    (["--aircraft", "J3Cub"], "--airspeed-mps"),          # 50 m/s: past a Cub's 32
     (["--origin", "1,2,3,4"], "--origin"), (["--duration", "0"], "--duration"),
     (["--swarm", "a/b"], "--swarm"), (["--param", "WP_LOITER_RAD"], "--param"),
     (["--param", "X=nan"], "--param"),
