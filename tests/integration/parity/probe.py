@@ -704,7 +704,8 @@ def _mission_items(opts: PlaneOptions) -> Callable[[ProbeLink], dict[str, Any]]:
 
 
 def _position_targets(link: ProbeLink) -> dict[str, Any]:
-    """SET_POSITION_TARGET_GLOBAL_INT and _LOCAL_NED in GUIDED (what each says back)."""
+    """SET_POSITION_TARGET_GLOBAL_INT and _LOCAL_NED in GUIDED: what each says back, and
+    which type masks make the altitude the target's (POSITION_TARGET_GLOBAL_INT.alt)."""
     out: dict[str, Any] = {}
     pos = link.position()
     assert pos is not None
@@ -716,6 +717,16 @@ def _position_targets(link: ProbeLink) -> dict[str, Any]:
             0, 0, 0, 0, 0, 0, 0, 0)
         link.run_for(1.0)
         out[f"global_int frame {frame}"] = link.texts(mark)
+    for mask in (0, 0b110111111000, 0b110111111100):
+        target = link.wait_type("POSITION_TARGET_GLOBAL_INT", 3.0)
+        before = None if target is None else target.alt
+        link.mav.set_position_target_global_int_send(
+            0, link.sysid, 1, mav.MAV_FRAME_GLOBAL_INT, mask, pos.lat, pos.lon,
+            (before or 0.0) + 30.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        link.run_for(1.5)
+        after = link.wait_type("POSITION_TARGET_GLOBAL_INT", 3.0)
+        out[f"global_int mask {mask:#x}: altitude used"] = (
+            None if before is None or after is None else abs(after.alt - before - 30.0) < 1.0)
     mark = link.mark()
     link.mav.set_position_target_local_ned_send(0, link.sysid, 1, mav.MAV_FRAME_LOCAL_OFFSET_NED,
                                                 0, 0, 0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0)

@@ -2,8 +2,9 @@
 sequence (``probe.py``), one recorded table (``tests/data/sitl/arduplane-4.6.2.json``,
 made by ``probe.py --sitl DIR --out FILE``), compared answer by answer.
 
-* ``test_emulator_answers_as_arduplane_4_6_2``: a real ``rdv uav-bridge`` (JSBSim c172x,
-  started on the ground) through the probe, in every run of the suite;
+* ``test_emulator_answers_as_arduplane_4_6_2``: a real ``rdv uav-bridge`` (JSBSim J3Cub,
+  the SITL plane's speeds, started on the ground) through the probe, in every run of the
+  suite;
 * ``test_sitl_arduplane_answers_as_recorded``: the real ArduPlane 4.6.2 SITL through the
   same probe, where it is found, so that a change on either side shows.
 """
@@ -37,7 +38,8 @@ def test_emulator_answers_as_arduplane_4_6_2(tmp_path: Path) -> None:
     port = free_udp_port()
     with bridge(tmp_path, "--mavlink", f"udpin:127.0.0.1:{port}", "--start", "ground",
                 "--lat", "47.397742", "--lon", "8.545594", "--alt-m", "488",
-                "--heading-deg", "90", "--speed", "5", sysid=1, swarm="parity") as b:
+                "--heading-deg", "90", "--speed", "5", "--aircraft", "J3Cub",
+                "--airspeed-mps", "23", sysid=1, swarm="parity") as b:
         got = _run(f"udpout:127.0.0.1:{port}", b.alive)
         assert b.alive(), b.stop()[1][-2000:]
     diff = compare(load(RECORDING), got)

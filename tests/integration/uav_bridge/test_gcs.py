@@ -108,6 +108,7 @@ def test_ground_station_session(tmp_path: Path) -> None:
             assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == mav.MAV_RESULT_FAILED
             assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 100) == \
                 mav.MAV_RESULT_FAILED                    # a plane: no quadplane (4.6.2 SITL)
+            assert command(gcs, 31999) == mav.MAV_RESULT_UNSUPPORTED     # no such command
             assert command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, 9) == mav.MAV_RESULT_FAILED
             for name, number in (("LOITER", 12), ("RTL", 11), ("CIRCLE", 1), ("CRUISE", 7),
                                  ("GUIDED", 15)):

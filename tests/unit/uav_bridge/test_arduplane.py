@@ -343,11 +343,13 @@ def test_set_position_target_global_int_is_altitude_only_in_guided() -> None:
     assert r.v.counters.ignored["SET_POSITION_TARGET_GLOBAL_INT"] == 1     # not GUIDED
     r.mode(MODE_GUIDED)
     wp = r.v.next_wp
-    target(0)
+    target(0)                         # 4.6.2: a mask of 0 (use everything) uses no altitude
+    assert r.v.next_wp.alt_m == pytest.approx(wp.alt_m)
+    target(0b1100_0000_0000)                      # yaw and yaw rate ignored: the altitude
     assert r.v.next_wp.alt_m == pytest.approx(ALT0 + 80.0)
     assert r.v.next_wp.lat_rad == wp.lat_rad                              # lat/lon unused
-    assert r.v.counters.ignored["SET_POSITION_TARGET_GLOBAL_INT.position"] == 1
-    assert r.v.counters.ignored["SET_POSITION_TARGET_GLOBAL_INT.velocity"] == 1
+    assert r.v.counters.ignored["SET_POSITION_TARGET_GLOBAL_INT.position"] == 2
+    assert r.v.counters.ignored["SET_POSITION_TARGET_GLOBAL_INT.velocity"] == 2
     out = target(0, frame=A.MAV_FRAME_LOCAL_NED)
     text = "Invalid coord frame in SET_POSTION_TARGET_GLOBAL_INT"   # 4.6.2's spelling
     assert [m.text for m in out if m.get_type() == "STATUSTEXT"] == [

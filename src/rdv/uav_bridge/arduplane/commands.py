@@ -1,5 +1,5 @@
 """ArduPlane's commands (COMMAND_LONG / COMMAND_INT): arming, reposition, speed, altitude,
-heading, home, take-off (``GCS_MAVLink_Plane.cpp: handle_command_int_packet`` and the
+heading, home, take-off (``GCS_Mavlink.cpp: handle_command_int_packet`` and the
 handlers it calls; what the 4.6.2 SITL answers is in ``tests/data/sitl/arduplane-4.6.2.json``)."""
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ class CommandsMixin:
         return mv.MAV_RESULT_UNSUPPORTED
 
     def _cmd_nav_loiter_unlim(self, p, x, y, z, frame, m, now_s, state) -> int:
-        """LOITER, always ACCEPTED at this commit (``GCS_MAVLink_Plane.cpp:
+        """LOITER, always ACCEPTED at this commit (``GCS_Mavlink.cpp:
         handle_command_int_packet``)."""
         self.set_mode(MODE_LOITER, now_s, state)
         return mv.MAV_RESULT_ACCEPTED
@@ -71,7 +71,7 @@ class CommandsMixin:
         return mv.MAV_RESULT_ACCEPTED
 
     def _cmd_nav_takeoff(self, p, x, y, z, frame, m, now_s, state) -> int:
-        """``GCS_MAVLink_Plane.cpp: handle_command_MAV_CMD_NAV_TAKEOFF`` (built with
+        """``GCS_Mavlink.cpp: handle_command_MAV_CMD_NAV_TAKEOFF`` (built with
         quadplane support, as SITL is): a COMMAND_LONG becomes LOCAL_OFFSET_NED; another
         frame is DENIED; without a quadplane (Q_ENABLE 0) FAILED."""
         if m.get_type() == "COMMAND_INT" and frame != mv.MAV_FRAME_LOCAL_OFFSET_NED:
@@ -86,7 +86,7 @@ class CommandsMixin:
         return mv.MAV_RESULT_ACCEPTED
 
     def _cmd_do_reposition(self, p, x, y, z, frame, m, now_s, state) -> int:
-        """``GCS_MAVLink_Plane.cpp: handle_command_int_do_reposition`` (COMMAND_INT only):
+        """``GCS_Mavlink.cpp: handle_command_int_do_reposition`` (COMMAND_INT only):
         a bad location is DENIED; param4 NaN or 0 means clockwise, any other value
         counter-clockwise (the sign of param3 is **not** used); with
         MAV_DO_REPOSITION_FLAGS_CHANGE_MODE in param2, or already in GUIDED: GUIDED, the
@@ -114,7 +114,7 @@ class CommandsMixin:
         return self.param("AIRSPEED_MIN"), self.param("AIRSPEED_MAX")
 
     def _cmd_do_change_speed(self, p, x, y, z, frame, m, now_s, state) -> int:
-        """``GCS_MAVLink_Plane.cpp: handle_command_DO_CHANGE_SPEED`` → ``commands_logic.cpp:
+        """``GCS_Mavlink.cpp: handle_command_DO_CHANGE_SPEED`` → ``commands_logic.cpp:
         Plane::do_change_speed``: FAILED unless GUIDED or AUTO; airspeed (type 0): −2 the
         default, within AIRSPEED_MIN..MAX the new target ("Set airspeed %u m/s");
         ground speed (type 1): sets MIN_GROUNDSPEED (ACCEPTED; the bridge does not model a
@@ -143,7 +143,7 @@ class CommandsMixin:
         return mv.MAV_RESULT_FAILED
 
     def _cmd_guided_change_speed(self, p, x, y, z, frame, m, now_s, state) -> int:
-        """@4.6 ``GCS_Mavlink.cpp: handle_command_int_guided_slew_commands``: FAILED
+        """4.6.2 ``GCS_Mavlink.cpp: handle_command_int_guided_slew_commands``: FAILED
         unless GUIDED; speed type ≠ airspeed, or an airspeed outside AIRSPEED_MIN..MAX:
         DENIED (4.7-dev: FAILED for the range); param3 the acceleration (0: at once)."""
         if self.mode != MODE_GUIDED:
@@ -161,7 +161,7 @@ class CommandsMixin:
         return mv.MAV_RESULT_ACCEPTED
 
     def _cmd_guided_change_altitude(self, p, x, y, z, frame, m, now_s, state) -> int:
-        """@4.6: FAILED unless GUIDED; z = 0 or −1: DENIED; frame global / relative /
+        """4.6.2: FAILED unless GUIDED; z = 0 or −1: DENIED; frame global / relative /
         terrain else DENIED; param3 the climb rate (0: at once). While it holds,
         reposition and position-target altitudes are not flown (mode_guided.cpp:
         ModeGuided::update_target_altitude)."""
@@ -180,7 +180,7 @@ class CommandsMixin:
         return mv.MAV_RESULT_ACCEPTED
 
     def _cmd_guided_change_heading(self, p, x, y, z, frame, m, now_s, state) -> int:
-        """@4.6: FAILED unless GUIDED; heading (param2) outside [0, 360): DENIED; param1
+        """4.6.2: FAILED unless GUIDED; heading (param2) outside [0, 360): DENIED; param1
         0 course over ground, 1 heading, else DENIED (4.7-dev: 2 cancels); param3 the
         lateral acceleration limit (≥ 0.05 m/s²)."""
         if self.mode != MODE_GUIDED:
@@ -197,7 +197,7 @@ class CommandsMixin:
 
     def _cmd_do_set_home(self, p, x, y, z, frame, m, now_s, state) -> int:
         """param1 = 1: here; else the given location (a bad one DENIED). In RTL the mode
-        is re-entered for the new home (``GCS_MAVLink_Plane.cpp:
+        is re-entered for the new home (``GCS_Mavlink.cpp:
         handle_command_int_do_set_home``)."""
         if p[0] == 1.0:
             self._home = GeodeticPoint(state.lat_rad, state.lon_rad, state.alt_m)

@@ -3,11 +3,12 @@ composition of its concerns (:mod:`.modes`, :mod:`.flight`, :mod:`.commands`,
 :mod:`.setpoints`, :mod:`.missions`; ArduPilot's common GCS behaviour is
 :mod:`rdv.uav_bridge.gcs_common`).
 
-Sources: ArduPilot's Plane-4.6 branch as ArduPlane 4.6.2 answers (commit 1ebd4d996e, the
-SITL in ../shared/sitl, probed by ``tests/integration/parity/probe.py`` and recorded in
-``tests/data/sitl/arduplane-4.6.2.json``), read from the stored copies of
-``ArduPlane/*.cpp`` and ``libraries/GCS_MAVLink/*.cpp`` (cited ``file: function``), and
-master 90700977c5 where the table in ``src/rdv/uav_bridge/README.md`` says so.
+Sources: ArduPlane 4.6.2 itself, its SITL in ../shared/sitl probed by
+``tests/integration/parity/probe.py`` (answers recorded in
+``tests/data/sitl/arduplane-4.6.2.json``), and its source at that commit (1ebd4d996e, the
+Plane-4.6 branch), cited ``file: function`` (in 4.6.2 ArduPlane's MAVLink handlers are in
+``ArduPlane/GCS_Mavlink.cpp``; the common ones in ``libraries/GCS_MAVLink/GCS_Common.cpp``).
+``src/rdv/uav_bridge/README.md`` has the table: the SITL's answer beside the emulator's.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ __all__ = ["FIRMWARE_VERSION", "ArduPlane"]
 FIRMWARE_VERSION = (4, 6, 2)
 _m = mv
 # REQUEST_DATA_STREAM groups → (SRn_ suffix, messages), as ArduPlane's stream tables
-# (GCS_MAVLink_Parameters.cpp / GCS_MAVLink_Plane.cpp: STREAM_*_msgs) have them for the
+# (4.6.2 ArduPlane/GCS_Mavlink.cpp: STREAM_*_msgs) have them for the
 # messages the bridge has.
 STREAM_GROUPS: dict[int, tuple[str, tuple[int, ...]]] = {
     _m.MAV_DATA_STREAM_RAW_SENSORS: ("RAW_SENS", (
@@ -194,7 +195,7 @@ class ArduPlane(ModesMixin, FlightMixin, CommandsMixin, SetpointsMixin, Missions
         return not state.on_ground
 
     def base_mode(self) -> int:
-        """``GCS_MAVLink_Plane.cpp: GCS_MAVLINK_Plane::base_mode``: CUSTOM_MODE_ENABLED,
+        """``GCS_Mavlink.cpp: GCS_MAVLINK_Plane::base_mode``: CUSTOM_MODE_ENABLED,
         STABILIZE (every mode, training_manual_* being off), GUIDED for the navigating
         modes, MANUAL_INPUT with STICK_MIXING ≠ 0, SAFETY_ARMED when armed."""
         flags = mv.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mv.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -208,7 +209,7 @@ class ArduPlane(ModesMixin, FlightMixin, CommandsMixin, SetpointsMixin, Missions
 
     def system_status(self) -> int:
         """CRITICAL in a failsafe, ACTIVE when flying, else STANDBY
-        (``GCS_MAVLink_Plane.cpp: GCS_MAVLINK_Plane::vehicle_system_status``)."""
+        (``GCS_Mavlink.cpp: GCS_MAVLINK_Plane::vehicle_system_status``)."""
         if self.failsafe:
             return mv.MAV_STATE_CRITICAL
         return mv.MAV_STATE_ACTIVE if self.flying_since_s is not None else mv.MAV_STATE_STANDBY
@@ -226,7 +227,7 @@ class ArduPlane(ModesMixin, FlightMixin, CommandsMixin, SetpointsMixin, Missions
         | mv.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 
     def autopilot_version(self) -> Any:
-        """``GCS_MAVLink_Plane.cpp: GCS_MAVLINK_Plane::capabilities`` | ``GCS_Common.cpp:
+        """``GCS_Mavlink.cpp: GCS_MAVLINK_Plane::capabilities`` | ``GCS_Common.cpp:
         GCS_MAVLINK::capabilities``, less what the bridge lacks (compass calibration,
         FTP, fence, rally, terrain); version 4.6.2 official."""
         major, minor, patch = FIRMWARE_VERSION
@@ -238,7 +239,7 @@ class ArduPlane(ModesMixin, FlightMixin, CommandsMixin, SetpointsMixin, Missions
 
     def make_encoders(self) -> dict[int, Encoder]:
         """ArduPlane's own messages: navigation (NAV_CONTROLLER_OUTPUT and
-        POSITION_TARGET_GLOBAL_INT, none in MANUAL: ``GCS_MAVLink_Plane.cpp:
+        POSITION_TARGET_GLOBAL_INT, none in MANUAL: ``GCS_Mavlink.cpp:
         send_nav_controller_output, get_target_location``), MISSION_CURRENT, WIND (still
         air), EXTENDED_SYS_STATE, TERRAIN_REQUEST (the block under it, every other
         EXTRA3 cycle: nobody answers), the TIMESYNC request."""

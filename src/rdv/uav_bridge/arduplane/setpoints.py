@@ -1,5 +1,5 @@
 """ArduPlane's set-point messages: SET_ATTITUDE_TARGET, SET_POSITION_TARGET_GLOBAL_INT and
-SET_POSITION_TARGET_LOCAL_NED (``GCS_MAVLink_Plane.cpp``: their handlers), GUIDED only."""
+SET_POSITION_TARGET_LOCAL_NED (``GCS_Mavlink.cpp``: their handlers), GUIDED only."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ class SetpointsMixin:
     # ------------------------------------------------------------------ attitude target
 
     def _on_set_attitude_target(self, m: Any, now_s: float, state: AircraftState) -> None:
-        """``GCS_MAVLink_Plane.cpp: handle_set_attitude_target``: GUIDED only; with the
+        """``GCS_Mavlink.cpp: handle_set_attitude_target``: GUIDED only; with the
         type_mask inverted, roll is taken from q if the attitude bit or the roll-rate bit
         says "use" (likewise pitch, yaw); thrust (×100 %) unless THROTTLE_IGNORE. Body
         rates are never flown as rates. The yaw, which ArduPlane feeds to the rudder, is
@@ -68,7 +68,7 @@ class SetpointsMixin:
     # ------------------------------------------------------------------ position targets
 
     def _change_alt_request(self, alt_abs_m: float) -> None:
-        """``GCS_MAVLink_Plane.cpp: handle_change_alt_request``: next_WP_loc's altitude, in
+        """``GCS_Mavlink.cpp: handle_change_alt_request``: next_WP_loc's altitude, in
         any mode (it shows where the mode navigates to next_WP_loc)."""
         self.next_wp = GeodeticPoint(self.next_wp.lat_rad, self.next_wp.lon_rad, alt_abs_m)
         if self.mode in (MODE_GUIDED, MODE_LOITER, MODE_RTL):
@@ -76,12 +76,13 @@ class SetpointsMixin:
 
     def _on_set_position_target_global_int(self, m: Any, now_s: float, state: AircraftState
                                            ) -> None:
-        """``GCS_MAVLink_Plane.cpp: handle_set_position_target_global_int``: GUIDED only;
-        a frame other than global / relative / terrain gets a STATUSTEXT and the message
-        is dropped; only the altitude is used (unless Z_IGNORE). Position, velocity,
-        acceleration, yaw and yaw rate are ignored (each counted when not masked out).
-        4.6's mask test (``& 0b1111111111111011``) used the altitude whenever any other
-        bit was set; this follows the corrected rule of 4.7-dev."""
+        """4.6.2 ``GCS_Mavlink.cpp: handle_set_position_target_global_int``: GUIDED only; a
+        frame other than global / relative / terrain gets "Unknown mavlink coordinate
+        frame N" and "Invalid coord frame in SET_POSTION_TARGET_GLOBAL_INT" (4.6.2's
+        spelling) and the message is dropped; only the altitude is used, and only when
+        ``type_mask & 0b1111111111111011`` (4.6.2's test: any bit but Z_IGNORE set; master
+        tests Z_IGNORE itself). Position, velocity, acceleration, yaw and yaw rate are
+        ignored (each counted when not masked out)."""
         if not self.for_us(m.target_system, m.target_component):
             return
         if self.mode != MODE_GUIDED:
@@ -94,7 +95,7 @@ class SetpointsMixin:
             self.ignore("SET_POSITION_TARGET_GLOBAL_INT.frame")
             return
         mask = m.type_mask
-        if not mask & _PT_Z:
+        if mask & ~_PT_Z & 0xFFFF:
             if math.isfinite(alt):
                 self._change_alt_request(alt)
             else:
@@ -119,7 +120,7 @@ class SetpointsMixin:
 
     def _on_set_position_target_local_ned(self, m: Any, now_s: float, state: AircraftState
                                           ) -> None:
-        """``GCS_MAVLink_Plane.cpp: handle_set_position_target_local_ned``: GUIDED and
+        """``GCS_Mavlink.cpp: handle_set_position_target_local_ned``: GUIDED and
         MAV_FRAME_LOCAL_OFFSET_NED only (else silently dropped); ``type_mask`` is not
         read at all; next_WP_loc.alt += −z (a relative climb per message, which
         accumulates) with STATUSTEXT "Change alt to %.1f" (above home). x, y, velocity,
