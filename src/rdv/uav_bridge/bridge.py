@@ -138,13 +138,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     t0 = 0.0 if start is None else start
     t = t0
     k = 0
-    host, port = endpoint.local_address
-    print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
-          f"{cfg.aircraft}, {cfg.start} start) on "
-          f"{cfg.mavlink.mode}:{host}:{port}"
-          f"{' → ' + str(endpoint.peer) if cfg.mavlink.mode == 'udpout' else ''}"
-          f"{', signed' if cfg.signing_key else ''}; "
-          f"{_clock_text(cfg)}; sim time starts at {t0:g} s", file=log, flush=True)
+    _banner(cfg, endpoint, t0, log)
     wall0 = time.perf_counter()
     end_t = None if cfg.duration_s is None else t0 + cfg.duration_s
     for m in vehicle.outgoing(t, state):
@@ -178,6 +172,16 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def _banner(cfg: BridgeConfig, endpoint: MavEndpoint, t0: float, log: Any) -> None:
+    host, port = endpoint.local_address
+    print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
+          f"{cfg.aircraft}) on {cfg.mavlink.mode}:{host}:{port}"
+          f"{' → ' + str(endpoint.peer) if cfg.mavlink.mode == 'udpout' else ''}"
+          f"{', signed' if cfg.signing_key else ''}; "
+          f"{cfg.start} start; {_clock_text(cfg)}; sim time starts at {t0:g} s", file=log,
+          flush=True)
 
 
 def _ignored_text(vc: Any) -> str:

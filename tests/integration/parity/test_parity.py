@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from parity.probe import PlaneOptions, Probe, ProbeLink, arduplane_sequence, compare, load
+from parity.plane import PlaneOptions, arduplane_sequence
+from parity.probe import Probe, ProbeLink, compare, load
 from sitl_support import Sitl, requires_sitl
 from uav_support import bridge, free_udp_port
 
