@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from rdv.comms.output import write_json
+from rdv.comms.proc import ParentWatch, parent_pid_from_env
 from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
@@ -122,6 +123,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
         stop["flag"] = True
 
     old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    launcher = ParentWatch(parent_pid_from_env())       # rdv up (or a test) gone: stop
     follower = None
     if clock is None and cfg.clock == "world":
         from rdv.uav_bridge.clock import WorldClockSubscriber
@@ -132,7 +134,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     # The first step starts at the clock's start (0 for the own pacer; the first tick
     # received for a followed clock).
     start = clock.start_s()
-    while start is None and not stop["flag"]:
+    while start is None and not stop["flag"] and launcher.alive():
         endpoint.recv(0.01)
         start = clock.start_s()
     t0 = 0.0 if start is None else start
@@ -144,7 +146,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     for m in vehicle.outgoing(t, state):
         endpoint.send(m)
     try:
-        while not stop["flag"]:
+        while not stop["flag"] and launcher.alive():
             t_next = t0 + (k + 1) * dt
             if end_t is not None and t_next > end_t + 1e-9:
                 break
@@ -175,10 +177,8 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
 
 
 def _banner(cfg: BridgeConfig, endpoint: MavEndpoint, t0: float, log: Any) -> None:
-    host, port = endpoint.local_address
     print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
-          f"{cfg.aircraft}) on {cfg.mavlink.mode}:{host}:{port}"
-          f"{' → ' + str(endpoint.peer) if cfg.mavlink.mode == 'udpout' else ''}"
+          f"{cfg.aircraft}) on {endpoint.describe()}"
           f"{', signed' if cfg.signing_key else ''}; "
           f"{cfg.start} start; {_clock_text(cfg)}; sim time starts at {t0:g} s", file=log,
           flush=True)
@@ -188,6 +188,13 @@ def _ignored_text(vc: Any) -> str:
     if not vc.ignored:
         return ""
     return " (" + ", ".join(f"{k} {n}" for k, n in sorted(vc.ignored.items())) + ")"
+
+
+def _connections_text(cfg: BridgeConfig, lc: Any) -> str:
+    if not cfg.mavlink.stream:
+        return ""
+    refused = f", {lc.clients_refused} clients refused" if lc.clients_refused else ""
+    return f"; {lc.connections} connections, {lc.connection_losses} lost{refused}"
 
 
 def _clock_text(cfg: BridgeConfig) -> str:
@@ -215,7 +222,8 @@ def _report(cfg: BridgeConfig, stats: BridgeStats, endpoint: MavEndpoint, vehicl
           f"{stats.wall_time_s:.2f} s wall ({stats.real_time_factor:.1f}x); "
           f"{lc.messages} messages in, {lc.dropped} dropped "
           f"({lc.bad_data} garbage, {lc.truncated} truncated, {lc.unsigned_rejected} unsigned, "
-          f"{lc.bad_signature} bad signature); {vc.failsafe_entries} failsafe entries; "
+          f"{lc.bad_signature} bad signature){_connections_text(cfg, lc)}; "
+          f"{vc.failsafe_entries} failsafe entries; "
           f"{vc.ignored_total} ignored{_ignored_text(vc)}", file=log, flush=True)
     if cfg.stats_path is None:
         return
