@@ -127,9 +127,9 @@ class Vehicle:
 
     ``mav`` is the pymavlink ``MAVLink`` object of the endpoint, used only to *encode*
     messages. A subclass sets :attr:`handlers` (message type → handler), the stream
-    defaults :attr:`STREAM_DEFAULTS_HZ`, the parameter table (:meth:`make_params`), and
-    implements :meth:`control_target`, :meth:`heartbeat`, :meth:`autopilot_version` and
-    :meth:`home`.
+    defaults (:meth:`default_interval_s`), the parameter table (:meth:`make_params`), its
+    own telemetry (:meth:`make_encoders`), and implements :meth:`control_target`,
+    :meth:`heartbeat`, :meth:`autopilot_version` and :meth:`home`.
     """
 
     NAME: ClassVar[str] = "?"
