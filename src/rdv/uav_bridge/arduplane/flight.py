@@ -38,6 +38,7 @@ from rdv.uav_bridge.arduplane.modes import (
     MODE_AUTO,
     MODE_CIRCLE,
     MODE_CRUISE,
+    MODE_FBWB,
     MODE_GUIDED,
     MODE_RTL,
     MODE_TAKEOFF,
@@ -128,7 +129,7 @@ class FlightMixin:
             roll = math.radians(self.param("ROLL_LIMIT_DEG")) / 3.0
         elif self.mode == MODE_CRUISE:
             roll = self._cruise_roll(now_s, state)
-        elif self.mode == mv.PLANE_MODE_FLY_BY_WIRE_B:
+        elif self.mode == MODE_FBWB:
             roll = 0.0
         else:                                    # the loiters and RTL
             roll = self._orbit_roll(state)

@@ -7,11 +7,12 @@ Modes (``ArduPlane/mode.h: Mode::Number``; HEARTBEAT.custom_mode is the number),
   "Mission complete, changing mode to RTL"), GUIDED, TAKEOFF (:mod:`.flight`);
 * accepted and flown with SITL's RC sticks (centred, throttle low): MANUAL, STABILIZE,
   TRAINING, ACRO, FBWA, AUTOTUNE (with "Started autotune", "Autotuning roll pitch yaw":
-  ``mode_autotune.cpp``, ``Plane::autotune_start``) glide wings level, engine at idle;
+  ``control_modes.cpp: Plane::autotune_start``) glide wings level, engine at idle;
   AVOID_ADSB (``mode_avoidADSB.cpp: _enter`` enters guided: it loiters where it is) and
   LOITER_ALT_QLAND (a plane without Q_ENABLE loiters) loiter where they were entered;
-* refused: the Q-modes with "Q_ENABLE 0" (``mode_q*.cpp: _enter``: quadplane not
-  available), THERMAL with "Flight mode change failed" (soaring off), and a number this
+* refused: the Q-modes with "Q_ENABLE 0" (``system.cpp: Plane::set_mode``: a VTOL mode
+  without the quadplane), THERMAL with "Flight mode change failed" (its entry fails with
+  soaring off: ``set_mode``), and a number this
   build lacks (AUTOLAND, 26, is not in 4.6.2) with "No such mode N"
   (``AP_Vehicle.cpp: notify_no_such_mode``).
 """
@@ -24,16 +25,26 @@ from typing import Any
 
 from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import mavlink as mv
-from rdv.mavlink.protocol import ARDUPLANE_MODES
+from rdv.mavlink.protocol import (
+    ARDUPLANE_MODES,
+    MODE_AUTO,
+    MODE_CIRCLE,
+    MODE_CRUISE,
+    MODE_FBWB,
+    MODE_GUIDED,
+    MODE_LOITER,
+    MODE_RTL,
+)
 from rdv.uav_bridge.state import AircraftState
 
-__all__ = ["GLIDE_MODES", "GUIDED_FAMILY", "Guided", "ModesMixin", "Takeoff"]
+__all__ = ["GLIDE_MODES", "GUIDED_FAMILY", "MODE_AUTO", "MODE_CIRCLE", "MODE_CRUISE",
+           "MODE_FBWB", "MODE_GUIDED", "MODE_LOITER", "MODE_MANUAL", "MODE_RTL",
+           "MODE_TAKEOFF", "Guided", "ModesMixin", "Takeoff"]
 
 M = mv
-MODE_MANUAL, MODE_CIRCLE, MODE_STABILIZE, MODE_TRAINING, MODE_ACRO = 0, 1, 2, 3, 4
-MODE_FBWA, MODE_FBWB, MODE_CRUISE, MODE_AUTOTUNE = 5, 6, 7, 8
-MODE_AUTO, MODE_RTL, MODE_LOITER, MODE_TAKEOFF, MODE_AVOID_ADSB, MODE_GUIDED = (
-    10, 11, 12, 13, 14, 15)
+# ArduPlane/mode.h: Mode::Number, beyond the ones the agent uses (rdv.mavlink.protocol)
+MODE_MANUAL, MODE_STABILIZE, MODE_TRAINING, MODE_ACRO, MODE_FBWA = 0, 2, 3, 4, 5
+MODE_AUTOTUNE, MODE_TAKEOFF, MODE_AVOID_ADSB = 8, 13, 14
 MODE_THERMAL, MODE_LOITER_ALT_QLAND = 24, 25
 Q_MODES = frozenset({17, 18, 19, 20, 21, 22, 23})
 GLIDE_MODES = frozenset({MODE_MANUAL, MODE_STABILIZE, MODE_TRAINING, MODE_ACRO, MODE_FBWA,
@@ -141,7 +152,7 @@ class ModesMixin:
             self._enter_rtl(state)
         elif number == MODE_RTL:
             self._enter_rtl(state)
-        elif number == MODE_AUTOTUNE:          # mode_autotune.cpp: ModeAutoTune::_enter
+        elif number == MODE_AUTOTUNE:          # control_modes.cpp: Plane::autotune_start
             self.statustext(M.MAV_SEVERITY_INFO, "Started autotune")
             self.statustext(M.MAV_SEVERITY_INFO, "Autotuning roll pitch yaw")
         # the HEARTBEAT is sent at once on a mode change (system.cpp: Plane::set_mode)

@@ -24,6 +24,7 @@ from rdv.uav_bridge.arduplane.flight import FlightMixin
 from rdv.uav_bridge.arduplane.missions import MissionsMixin
 from rdv.uav_bridge.arduplane.modes import (
     GUIDED_FAMILY,
+    MODE_FBWB,
     MODE_MANUAL,
     Guided,
     ModesMixin,
@@ -130,7 +131,7 @@ class ArduPlane(ModesMixin, FlightMixin, CommandsMixin, SetpointsMixin, Missions
         self.reply(self.gps_global_origin(0.0))
         self.announce_home(0.0)
 
-    AIR_START_MODE: ClassVar[int] = mv.PLANE_MODE_FLY_BY_WIRE_B
+    AIR_START_MODE: ClassVar[int] = MODE_FBWB
 
     # ================================================================== parameters
 
