@@ -225,7 +225,7 @@ class GcsCommon:
             if group not in self.STREAM_GROUPS:
                 continue
             suffix, ids = self.STREAM_GROUPS[group]
-            self.params[self._param_by_name[f"SR0_{suffix}"]].value = float(int(hz))
+            self.params[self._param_by_name[f"SR0_{suffix}"]].value = float(min(int(hz), 50))
             for msg_id in ids:
                 self.set_stream_interval(msg_id, 1.0 / hz if hz > 0 else None, now_s)
 
