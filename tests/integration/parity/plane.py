@@ -428,11 +428,12 @@ def _position_targets(link: ProbeLink) -> dict[str, Any]:
 
 
 def _attitude_target(link: ProbeLink) -> dict[str, Any]:
-    """SET_ATTITUDE_TARGET in GUIDED: a 20° right bank for 2 s, then 5 s of nothing (the
-    3 s timeout): does it bank, and does it come back?"""
+    """SET_ATTITUDE_TARGET in GUIDED: a 20° left bank for 3 s (the guided loiter turns
+    right: clockwise), then 8 s of nothing, past the 3 s timeout: does it bank, and is it
+    released (away from −20° in the last 4 s)?"""
     link.set_mode(GUIDED)
     link.run_for(2.0)
-    q = _quat(math.radians(20.0), 0.0, 0.0)
+    q = _quat(math.radians(-20.0), 0.0, 0.0)
     mark = link.mark()
     end = link.vt_s + 3.0
     while link.vt_s < end:
@@ -440,11 +441,13 @@ def _attitude_target(link: ProbeLink) -> dict[str, Any]:
                                           0, 0, 0, 0)
         link.run_for(0.1)
     rolls = [m.roll for m in link.since(mark, "ATTITUDE")]
+    link.run_for(4.0)
     mark2 = link.mark()
-    link.run_for(8.0)
+    link.run_for(4.0)
     later = [m.roll for m in link.since(mark2, "ATTITUDE")]
-    return {"banked": bool(rolls) and max(rolls) > math.radians(12.0),
-            "released": bool(later) and abs(later[-1] - math.radians(20.0)) > math.radians(4),
+    return {"banked": bool(rolls) and min(rolls) < math.radians(-12.0),
+            "released": bool(later) and max(abs(r + math.radians(20.0)) for r in later)
+            > math.radians(4.0),
             "text": link.texts(mark)}
 
 
