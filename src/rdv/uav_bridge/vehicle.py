@@ -120,6 +120,7 @@ class Param:
 class _Streams:
     interval_s: dict[int, float | None] = field(default_factory=dict)
     next_due_s: dict[int, float] = field(default_factory=dict)
+    first_due_s: float = 0.0         # the earliest next_due_s of a running stream
 
 
 class Vehicle:
@@ -265,6 +266,7 @@ class Vehicle:
         self._streams.interval_s[msg_id] = (None if interval_s is None
                                             else max(interval_s, self.cfg.min_interval_s))
         self._streams.next_due_s[msg_id] = now_s
+        self._streams.first_due_s = min(self._streams.first_due_s, now_s)
 
     def stream_interval(self, msg_id: int) -> float | None:
         return self._streams.interval_s.get(msg_id)
@@ -347,14 +349,20 @@ class Vehicle:
         """Replies and STATUSTEXTs queued since the last call, then telemetry now due."""
         out, self._outbox = self._outbox, []
         st = self._streams
+        if now_s < st.first_due_s - 1e-6:        # nothing due this step (most steps)
+            return out
+        first = math.inf
         for msg_id, iv in st.interval_s.items():
-            if iv is None or now_s < st.next_due_s[msg_id] - 1e-6:   # float slack
+            if iv is None:
                 continue
-            msg = self.encode(msg_id, now_s, state)
-            if msg is not None:
-                out.append(msg)
-            nxt = st.next_due_s[msg_id] + iv
-            st.next_due_s[msg_id] = nxt if nxt > now_s else now_s + iv
+            if now_s >= st.next_due_s[msg_id] - 1e-6:   # float slack
+                msg = self.encode(msg_id, now_s, state)
+                if msg is not None:
+                    out.append(msg)
+                nxt = st.next_due_s[msg_id] + iv
+                st.next_due_s[msg_id] = nxt if nxt > now_s else now_s + iv
+            first = min(first, st.next_due_s[msg_id])
+        st.first_due_s = first
         return out
 
     def encode(self, msg_id: int, now_s: float, s: AircraftState) -> Any | None:
