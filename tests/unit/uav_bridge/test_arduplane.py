@@ -278,8 +278,8 @@ def test_reposition_flies_to_the_point_and_loiters_it_counter_clockwise_at_param
 
 
 def test_reposition_direction_is_param4_not_the_sign_of_param3() -> None:
-    """ArduPlane at 9070097 reads the loiter direction from param4 (NaN/0 clockwise) and
-    uses only a positive param3 as the radius (GCS_MAVLink_Plane.cpp:
+    """ArduPlane 4.6.2 reads the loiter direction from param4 (NaN/0 clockwise) and uses
+    only a positive param3 as the radius (GCS_Mavlink.cpp:
     handle_command_int_do_reposition); a negative param3 keeps the radius it had."""
     r = Rig()
     lat, lon = offset(1500.0, 0.0)
@@ -289,6 +289,13 @@ def test_reposition_direction_is_param4_not_the_sign_of_param3() -> None:
     assert r.v._loiter() == (441.0, False)         # negative param3: radius kept, CW
     r.cmd_int(A.MAV_CMD_DO_REPOSITION, 0, 0, 300, 1, e7(lat), e7(lon), ALT0)
     assert r.v._loiter() == (300.0, True)
+    # A radius past uint16 is bounded as ArduPlane bounds it on hardware, where the float
+    # conversion of constrain_int32(fabsf(radius), 0, UINT16_MAX) saturates (4.6.2
+    # mode_guided.cpp: set_radius_and_direction); the 4.6.2 SITL aborts on 1e30 instead.
+    for huge in (1e30, math.inf):
+        out = r.cmd_int(A.MAV_CMD_DO_REPOSITION, 0, 0, huge, 0, e7(lat), e7(lon), ALT0)
+        assert r.result(out, A.MAV_CMD_DO_REPOSITION) == A.MAV_RESULT_ACCEPTED
+        assert r.v._loiter() == (65535.0, False)
 
 
 def test_reposition_refusals() -> None:
