@@ -72,7 +72,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after S seconds of sim time (default: run until signalled)")
     p.add_argument("--autopilot", choices=sorted(AUTOPILOTS), default=DEFAULT_AUTOPILOT,
                    help="the autopilot it behaves as toward a companion and a ground "
-                        "station (default arduplane: ArduPlane 4.6)")
+                        "station (default arduplane: ArduPlane 4.6.2)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set an autopilot parameter at start (repeatable), e.g. "
                         "FS_GCS_ENABL=1")
