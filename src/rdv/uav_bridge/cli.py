@@ -18,7 +18,7 @@ from rdv.mavlink.io import parse_url, signing_key_option
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
 from rdv.uav_bridge.bridge import BACKENDS, BridgeConfig, run
 from rdv.uav_bridge.inner_loops import Envelope, speed_limits_mps, wrap_pi
-from rdv.uav_bridge.pointmass_backend import RHO0_KGPM3, isa_density_kgpm3
+from rdv.uav_bridge.pointmass_backend import PRESETS, RHO0_KGPM3, isa_density_kgpm3
 from rdv.uav_bridge.state import BackendError, InitialCondition
 from rdv.uav_bridge.vehicle import ParamError
 
@@ -26,7 +26,7 @@ __all__ = ["LOG_LEVEL", "add_arguments", "config_from_args", "main"]
 
 LOG_LEVEL = "INFO"
 
-POINTMASS_AIRCRAFT = ("c172x", "c172p")      # the point mass's aero preset is a C172
+POINTMASS_AIRCRAFT = tuple(PRESETS)          # the point mass's aero presets
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--id", type=int, required=True, metavar="ID",
                    help="agent id = MAVLink system id (1..254)")
     p.add_argument("--aircraft", default="c172x", metavar="MODEL",
-                   help="JSBSim aircraft (tuned: c172x, c172p; default c172x)")
+                   help="JSBSim aircraft (tuned: c172x, c172p, J3Cub; default c172x)")
     p.add_argument("--mavlink", required=True, metavar="URL",
                    help="where the vehicle speaks MAVLink: udpout:HOST:PORT (send to a "
                         "GCS/companion there, as SITL), udpin:HOST:PORT (listen, answer "
@@ -43,6 +43,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "reconnecting), or a serial device, as a flight controller's "
                         "TELEM port: /dev/ttyUSB0 (57600 baud), /dev/ttyUSB0,921600 or "
                         "serial:/dev/ttyUSB0:921600")
+    p.add_argument("--start", choices=("air", "ground"), default="air",
+                   help="air (default): flying, armed, in FBWB at --alt-m, as rdv up and "
+                        "the fixed-wing agent expect; ground: as ArduPlane starts, disarmed "
+                        "in MANUAL on the runway at --alt-m, home there (take off with "
+                        "mode TAKEOFF and arm)")
     p.add_argument("--lat", type=float, default=0.0, metavar="DEG", help="start latitude")
     p.add_argument("--lon", type=float, default=0.0, metavar="DEG", help="start longitude")
     p.add_argument("--alt-m", type=float, default=1000.0, metavar="M",
@@ -67,7 +72,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after S seconds of sim time (default: run until signalled)")
     p.add_argument("--autopilot", choices=sorted(AUTOPILOTS), default=DEFAULT_AUTOPILOT,
                    help="the autopilot it behaves as toward a companion and a ground "
-                        "station (default arduplane: ArduPlane 4.6)")
+                        "station (default arduplane: ArduPlane 4.6.2)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set an autopilot parameter at start (repeatable), e.g. "
                         "FS_GCS_ENABL=1")
@@ -113,16 +118,20 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
         raise ConfigError("--mavlink", str(err)) from None
     lat = field_float(args.lat, "--lat", min_value=-89.0, max_value=89.0)
     lon = field_float(args.lon, "--lon", min_value=-180.0, max_value=180.0)
-    alt = field_float(args.alt_m, "--alt-m", min_value=30.0, max_value=4000.0)
+    ground = args.start == "ground"
+    alt = field_float(args.alt_m, "--alt-m", min_value=-400.0 if ground else 30.0,
+                      max_value=4000.0)
     heading = field_float(args.heading_deg, "--heading-deg")
     speed = field_float(args.speed, "--speed", min_value=0.0)
     if args.backend not in BACKENDS:
         raise ConfigError("--backend", f"must be one of {', '.join(BACKENDS)}")
     aircraft = str(args.aircraft)
+    envelope = Envelope()
     if args.backend == "pointmass":
         if aircraft not in POINTMASS_AIRCRAFT:
             raise ConfigError("--aircraft", f"the point-mass backend models "
                               f"{' or '.join(POINTMASS_AIRCRAFT)}, got {aircraft!r}")
+        envelope = PRESETS[aircraft][1]
     else:
         from rdv.uav_bridge.jsbsim_backend import AIRFRAMES, available_aircraft
 
@@ -131,9 +140,10 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
                               f"supported: {', '.join(sorted(AIRFRAMES))}")
         if aircraft not in available_aircraft():
             raise ConfigError("--aircraft", f"JSBSim has no aircraft {aircraft!r}")
-    # Airspeed: inside the envelope at the start altitude (true airspeed).
+        envelope = AIRFRAMES[aircraft][0]
+    # Airspeed: inside the airframe's envelope at the start altitude (true airspeed).
     eas_to_tas = math.sqrt(RHO0_KGPM3 / isa_density_kgpm3(alt))
-    lo, hi = speed_limits_mps(Envelope(), eas_to_tas)
+    lo, hi = speed_limits_mps(envelope, eas_to_tas)
     airspeed = field_float(args.airspeed_mps, "--airspeed-mps", min_value=round(lo, 1),
                            max_value=round(hi, 1))
     key = signing_key_option(args.signing_key, path=args.signing_key_file)
@@ -153,7 +163,7 @@ def config_from_args(args: argparse.Namespace) -> BridgeConfig:
                         backend=args.backend, speed=speed, signing_key=key,
                         autopilot=args.autopilot, duration_s=duration, params=params,
                         stats_path=args.stats_json,
-                        clock=args.clock, session=session)
+                        clock=args.clock, session=session, start=args.start)
 
 
 def main(args: argparse.Namespace) -> int:
