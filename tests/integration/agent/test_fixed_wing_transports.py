@@ -175,11 +175,9 @@ def test_agent_flies_the_bridge_over_a_serial_null_modem(tmp_path):
         for k in ("bad_data", "truncated", "unsigned_rejected", "bad_signature"):
             assert doc["link"][k] == 0, doc["link"]
         assert doc["vehicle"]["commands_accepted"] >= 10, doc["vehicle"]
-        # The agent asks for EKF_STATUS_REPORT, which ArduPlane streams and today's
-        # emulator refuses (issue 17; the agent then gates its position without it).
-        refused = doc["vehicle"]["commands_refused"]
-        assert refused == 0 or (refused == 1 and "EKF_STATUS_REPORT (MAV_RESULT_DENIED)"
-                                in log), (doc["vehicle"], log[-2000:])
+        # Everything the agent asked for (its streams, EKF_STATUS_REPORT among them, as
+        # ArduPlane 4.6.2 accepts them) and flew was accepted.
+        assert doc["vehicle"]["commands_refused"] == 0, (doc["vehicle"], log[-2000:])
         assert doc["vehicle"]["ignored_total"] == 0, doc["vehicle"]["ignored"]
         assert doc["final"]["mode"] == 15, doc                      # GUIDED
     finally:
