@@ -3,9 +3,14 @@ one certificate per identity, verify credentials. Used by the tools (``rdv pki``
 up``); the processes only read their files (:mod:`rdv.comms.identity`).
 
 Keys are ECDSA P-256, PKCS#8 PEM, created mode 0600 (never world-readable, never
-overwritten). Certificates carry both TLS usages (server and client: a router accepts,
-a client connects) and the subject alternative names 127.0.0.1, ::1 and localhost, plus
-any hosts given.
+overwritten). A certificate says what it is for: only the router's is a server
+certificate (extended key usage serverAuth, and clientAuth to reach another router),
+naming the hosts clients reach it by (subject alternative names 127.0.0.1, ::1 and
+localhost, plus any hosts given); every other role's is a client certificate (clientAuth
+only, no host names). So a stolen agent certificate cannot serve a hub: a client's TLS
+(rustls, ``verify_name_on_connect``) refuses a server certificate without serverAuth or
+without the host it connected to, and the client then checks the hub's common name too
+(:meth:`rdv.comms.session.Bus`).
 """
 
 from __future__ import annotations
@@ -38,13 +43,19 @@ from rdv.comms.identity import (
 )
 
 __all__ = ["CA_CERT", "CA_DAYS", "CA_KEY", "LEAF_DAYS", "ROLES", "Credentials", "Identity",
-           "PkiError", "ca_swarm", "init_ca", "issue", "load_credentials", "not_valid_after",
-           "private_dir", "verify"]
+           "PkiError", "ca_swarm", "init_ca", "is_server_role", "issue", "load_credentials",
+           "not_valid_after", "private_dir", "purpose_problem", "verify"]
 
 CA_DAYS = 3650
 LEAF_DAYS = 825
 _ORG = "nn-rendezvous"
 _LOCAL_SANS = ("127.0.0.1", "::1", "localhost")
+_SERVER_ROLE = "router"
+
+
+def is_server_role(role: str) -> bool:
+    """Whether a role's certificate is a server certificate (only the router's)."""
+    return role == _SERVER_ROLE
 
 
 def verify(creds: Credentials) -> Identity:
@@ -167,10 +178,16 @@ def issue(directory: Path, identity: Identity, hosts: Iterable[str] = (),
           days: int = LEAF_DAYS) -> Credentials:
     """Issue ``identity`` a key and a certificate signed by the CA in ``directory``.
 
-    Writes ``<stem>.key`` (0600) and ``<stem>.crt`` there; returns the three paths. The
-    certificate names ``hosts`` (IP addresses or DNS names) besides loopback, for peers
-    that verify the name of the host they connect to."""
+    Writes ``<stem>.key`` (0600) and ``<stem>.crt`` there; returns the three paths. A
+    router's certificate is a server certificate naming ``hosts`` (IP addresses or DNS
+    names: those its clients connect to) besides loopback; any other is a client
+    certificate, which names no host (ConfigError naming --host if hosts are given)."""
     directory = Path(directory)
+    hosts = tuple(hosts)
+    server = is_server_role(identity.role)
+    if hosts and not server:
+        raise ConfigError("--host", f"only the router's certificate names hosts; a "
+                          f"{identity.role} certificate is a client certificate")
     swarm = ca_swarm(directory)
     if identity.swarm != swarm:
         raise PkiError(directory / CA_CERT, f"is the CA of swarm {swarm!r}, not "
@@ -184,32 +201,66 @@ def issue(directory: Path, identity: Identity, hosts: Iterable[str] = (),
             raise PkiError(p, "exists already (remove it to issue a new one)")
     key = ec.generate_private_key(ec.SECP256R1())
     now = _dt.datetime.now(_dt.UTC)
-    cert = (x509.CertificateBuilder()
-            .subject_name(x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, _ORG),
-                                     x509.NameAttribute(NameOID.COMMON_NAME,
-                                                        identity.common_name)]))
-            .issuer_name(ca_cert.subject).public_key(key.public_key())
-            .serial_number(x509.random_serial_number())
-            .not_valid_before(now - _dt.timedelta(minutes=5))
-            .not_valid_after(min(now + _dt.timedelta(days=days), ca_cert.not_valid_after_utc))
-            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
-            .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=False,
-                                         crl_sign=False, content_commitment=False,
-                                         key_encipherment=False, data_encipherment=False,
-                                         key_agreement=False, encipher_only=False,
-                                         decipher_only=False), critical=True)
-            .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.SERVER_AUTH,
-                                                  ExtendedKeyUsageOID.CLIENT_AUTH]),
-                           critical=False)
-            .add_extension(_san(hosts), critical=False)
-            .add_extension(x509.SubjectKeyIdentifier.from_public_key(key.public_key()),
-                           critical=False)
-            .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
-                ca_key.public_key()), critical=False)
-            .sign(ca_key, hashes.SHA256()))
+    builder = (x509.CertificateBuilder()
+               .subject_name(x509.Name([x509.NameAttribute(NameOID.ORGANIZATION_NAME, _ORG),
+                                        x509.NameAttribute(NameOID.COMMON_NAME,
+                                                           identity.common_name)]))
+               .issuer_name(ca_cert.subject).public_key(key.public_key())
+               .serial_number(x509.random_serial_number())
+               .not_valid_before(now - _dt.timedelta(minutes=5))
+               .not_valid_after(min(now + _dt.timedelta(days=days), ca_cert.not_valid_after_utc))
+               .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+               .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=False,
+                                            crl_sign=False, content_commitment=False,
+                                            key_encipherment=False, data_encipherment=False,
+                                            key_agreement=False, encipher_only=False,
+                                            decipher_only=False), critical=True)
+               .add_extension(x509.ExtendedKeyUsage(_usages(server)), critical=False)
+               .add_extension(x509.SubjectKeyIdentifier.from_public_key(key.public_key()),
+                              critical=False)
+               .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
+                   ca_key.public_key()), critical=False))
+    if server:
+        builder = builder.add_extension(_san(hosts), critical=False)
+    cert = builder.sign(ca_key, hashes.SHA256())
     write_new(key_path, _key_pem(key), 0o600)
     write_new(cert_path, _cert_pem(cert), 0o644)
     return Credentials(ca=directory / CA_CERT, cert=cert_path, key=key_path)
+
+
+def _usages(server: bool) -> list[x509.ObjectIdentifier]:
+    if server:
+        return [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
+    return [ExtendedKeyUsageOID.CLIENT_AUTH]
+
+
+def purpose_problem(cert_path: Path) -> str | None:
+    """What is wrong with the purpose of the certificate at ``cert_path`` for its role, or
+    None: a non-router certificate that is also a server certificate (serverAuth, or
+    host names; issued by an rdv before certificates said what they are for) could serve
+    a fake hub, and a router's that is not one cannot serve at all."""
+    cert = _read_cert(cert_path)
+    try:
+        role = Identity.from_common_name(_cn(cert)).role
+    except ValueError:
+        return None
+    try:
+        usages = set(cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value)
+    except x509.ExtensionNotFound:
+        usages = set()                        # no EKU: rustls accepts it for any purpose
+    try:
+        cert.extensions.get_extension_for_class(x509.SubjectAlternativeName)
+        names_hosts = True
+    except x509.ExtensionNotFound:
+        names_hosts = False
+    if is_server_role(role):
+        if ExtendedKeyUsageOID.SERVER_AUTH not in usages or not names_hosts:
+            return "a router certificate that is not a server certificate: reissue it"
+        return None
+    if not usages or ExtendedKeyUsageOID.SERVER_AUTH in usages or names_hosts:
+        return (f"a {role} certificate that is also a server certificate (an older rdv "
+                "issued it): it could serve a fake hub; reissue it")
+    return None
 
 
 def not_valid_after(cert_path: Path) -> _dt.datetime:

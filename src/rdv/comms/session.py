@@ -25,6 +25,7 @@ import argparse
 import json
 import logging
 import os
+import signal
 import socket
 import time
 from collections.abc import Callable, Sequence
@@ -46,7 +47,7 @@ from rdv.comms.security import (
 __all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions", "Traffic",
            "add_security_arguments", "add_session_arguments", "build_config", "check_endpoints",
            "check_listen_free", "enable_zenoh_log", "endpoints_are_loopback", "free_tcp_port",
-           "identity_of", "loopback_endpoint", "options_from_args", "split_endpoint",
+           "hub_refusal", "identity_of", "loopback_endpoint", "options_from_args", "split_endpoint",
            "tls_refusal"]
 
 MODES = ("peer", "client", "router")
@@ -360,11 +361,38 @@ class Bus:
                 # Only a client has something to wait for (its router); a peer or a
                 # router that cannot open (say, its --listen port is taken) fails now.
                 if opts.mode != "client" or time.monotonic() + delay > deadline:
+                    why = str(err).split("  at /")[0]      # not Zenoh's Rust location
+                    if opts.security is not None and opts.mode == "client":
+                        why += (" (no router there, or its certificate is not a server "
+                                "certificate of the swarm's CA)")
                     raise ConnectionError(f"cannot open a Zenoh session ({opts.mode}, "
-                                          f"connect {list(opts.connect)}): {err}") from None
+                                          f"connect {list(opts.connect)}): {why}") from None
                 time.sleep(delay)   # retry back-off while the router starts, not a sync
                 delay = min(1.0, delay * 2)
         self._declared: list[Any] = []
+        if opts.security is not None and opts.mode == "client":
+            self._insist_on_the_router(opts.security.identity.swarm)
+
+    def _insist_on_the_router(self, swarm: str) -> None:
+        """A secure client's hub is the swarm's router, by the common name of the
+        certificate it presented (Zenoh's ``Link.auth_identifier``), not just any server
+        certificate of the CA. Its TLS already refused a certificate without serverAuth
+        or without the host it connected to (rdv.comms.pki); this refuses a server
+        certificate of another role, say an agent's from an older CA. Checked before
+        anything is declared (ConnectionError), and on every later link (a reconnection):
+        the process is then stopped as by SIGTERM, its next step, before it trusts more."""
+        want = Identity(swarm, "router").common_name
+        wrong = [link for link in self.session.info.links() if link.auth_identifier != want]
+        if wrong:
+            self.session.close()
+            raise ConnectionError(hub_refusal(wrong[0].dst, wrong[0].auth_identifier, want))
+
+        def on_link(zid: str, common_name: str | None, opened: bool) -> None:
+            if opened and common_name != want:
+                log.error("%s: stopping", hub_refusal(f"zid {zid}", common_name, want))
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        self.subscribe_links(on_link)
 
     # -- publishing
     def _priority(self, traffic: Traffic) -> Any:
@@ -486,6 +514,21 @@ class Bus:
         self._declared.append(listener)
         return listener
 
+    def subscribe_links(self, callback: Callable[[str, str | None, bool], None]) -> Any:
+        """Call ``callback(zid, common_name, opened)`` as links to other sessions open and
+        close (those open now first): the remote session's zid and the common name of
+        the certificate it presented (None over plain tcp). Zenoh's link events."""
+        cb = _safe(callback, "link events")
+        put = self._zenoh.SampleKind.PUT
+
+        def on_event(ev: Any) -> None:
+            cb(str(ev.link.zid), ev.link.auth_identifier, ev.kind == put)
+
+        listener = self.session.info.declare_link_events_listener(
+            self._handler(on_event), history=True)
+        self._declared.append(listener)
+        return listener
+
     def zid(self) -> str:
         return str(self.session.info.zid())
 
@@ -517,6 +560,12 @@ class Bus:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def hub_refusal(endpoint: str, common_name: str | None, want: str) -> str:
+    """The one line saying a hub's certificate is not the swarm's router."""
+    return (f"refused the hub at {endpoint}: its certificate is {common_name or 'unnamed'}, "
+            f"not the swarm's router {want}")
 
 
 def split_endpoint(ep: str) -> tuple[str, str, str]:

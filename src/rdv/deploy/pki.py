@@ -6,6 +6,11 @@
     rdv pki issue DIR --role router --host 10.0.0.1   # names the host for TLS name checks
     rdv pki show DIR                               # what DIR holds, and until when
 
+Only the router's certificate is a server certificate, naming the hosts its clients
+connect to (``--host``; loopback always); every other is a client certificate, which
+names no host. ``show`` says so of a certificate that is not what its role needs (one an
+older rdv issued, with serverAuth for every role): reissue it.
+
 Copy ``ca.crt`` and each host's own ``.crt``/``.key`` files to that host (never
 ``ca.key``: whoever holds it can issue any identity) and give every command
 ``--pki DIR``. On one machine ``rdv up`` needs none of this: it makes a fresh CA per run.
@@ -42,8 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     issue.add_argument("--group", action="store_true",
                        help="agent: one certificate for all of --ids (one process)")
     issue.add_argument("--host", nargs="+", action="extend", default=[], metavar="HOST",
-                       help="IP addresses or DNS names to put in the certificate (for a "
-                            "router or a listening peer that others reach by name)")
+                       help="router: the IP addresses or DNS names its clients connect to "
+                            "(loopback is always named); only a router's names hosts")
     issue.add_argument("--days", type=int, default=pki.LEAF_DAYS,
                        help=f"validity, days (default {pki.LEAF_DAYS})")
     show = sub.add_parser("show", help="list the identities in DIR")
@@ -105,6 +110,8 @@ def _show(directory: Path) -> int:
             continue
         until = pki.not_valid_after(cert)
         left = (until - now).days
-        print(f"  {ident.common_name}: {cert.name}, valid until {until:%Y-%m-%d} ({left} days)")
+        problem = pki.purpose_problem(cert)
+        print(f"  {ident.common_name}: {cert.name}, valid until {until:%Y-%m-%d} ({left} days)"
+              f"{f'; {problem}' if problem else ''}")
     sys.stdout.flush()
     return 0

@@ -8,8 +8,10 @@ import os
 import pytest
 from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID
+from pki_support import legacy_certificate
 
 from rdv.comms import pki
+from rdv.comms.config import ConfigError
 from rdv.comms.pki import Credentials, Identity, PkiError
 
 pytestmark = pytest.mark.unit
@@ -54,21 +56,53 @@ def test_foreign_common_names_are_refused(cn):
         Identity.from_common_name(cn)
 
 
+def _usages_and_hosts(cert_path):
+    cert = x509.load_pem_x509_certificate(cert_path.read_bytes())
+    eku = set(cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value)
+    try:
+        san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:
+        return eku, None
+    return eku, ({str(ip) for ip in san.get_values_for_type(x509.IPAddress)}
+                 | set(san.get_values_for_type(x509.DNSName)))
+
+
 def test_a_ca_and_a_leaf_check_out_with_private_modes(ca_dir):
     assert pki.ca_swarm(ca_dir) == "s1"
     assert ca_dir.stat().st_mode & 0o777 == 0o700
     assert (ca_dir / pki.CA_KEY).stat().st_mode & 0o777 == 0o600
-    creds = pki.issue(ca_dir, Identity.agent("s1", 3), hosts=["10.0.0.7", "field.local"])
+    creds = pki.issue(ca_dir, Identity.agent("s1", 3))
     assert creds.key.stat().st_mode & 0o777 == 0o600
     assert pki.verify(creds) == Identity.agent("s1", 3)
     cert = x509.load_pem_x509_certificate(creds.cert.read_bytes())
-    eku = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
-    assert {ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH} <= set(eku)
-    san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
-    assert {str(ip) for ip in san.get_values_for_type(x509.IPAddress)} >= {"127.0.0.1",
-                                                                            "10.0.0.7"}
-    assert "field.local" in san.get_values_for_type(x509.DNSName)
     assert not cert.extensions.get_extension_for_class(x509.BasicConstraints).value.ca
+
+
+def test_only_the_router_certificate_is_a_server_certificate_naming_hosts(ca_dir):
+    router = pki.issue(ca_dir, Identity("s1", "router"), hosts=["10.0.0.7", "field.local"])
+    eku, hosts = _usages_and_hosts(router.cert)
+    assert eku == {ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH}
+    assert hosts == {"127.0.0.1", "::1", "localhost", "10.0.0.7", "field.local"}
+    assert pki.purpose_problem(router.cert) is None
+    for ident in (Identity.agent("s1", 3), Identity.agent("s1", 4, 5), Identity("s1", "world"),
+                  Identity("s1", "operator"), Identity("s1", "monitor")):
+        creds = pki.issue(ca_dir, ident)
+        assert _usages_and_hosts(creds.cert) == ({ExtendedKeyUsageOID.CLIENT_AUTH}, None)
+        assert pki.purpose_problem(creds.cert) is None
+
+
+def test_a_client_certificate_names_no_host(ca_dir):
+    with pytest.raises(ConfigError, match="--host: only the router's certificate names hosts"):
+        pki.issue(ca_dir, Identity.agent("s1", 3), hosts=["10.0.0.7"])
+    assert not (ca_dir / "agent-3.crt").exists() and not (ca_dir / "agent-3.key").exists()
+
+
+def test_a_certificate_of_an_older_rdv_is_named_as_a_server_it_should_not_be(ca_dir):
+    """Before certificates said what they were for, every role's carried serverAuth and the
+    loopback names: such an agent certificate could serve a fake hub."""
+    legacy = legacy_certificate(ca_dir, "rdv/s1/agent/4", "agent-4")
+    assert "could serve a fake hub" in pki.purpose_problem(legacy)
+    assert pki.verify(Credentials(ca_dir / pki.CA_CERT, legacy, legacy.with_suffix(".key")))
 
 
 def test_load_credentials_insists_on_the_identity(ca_dir):

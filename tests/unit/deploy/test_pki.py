@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from pki_support import legacy_certificate
 
 from rdv.cli import main as rdv
 from rdv.comms import pki
@@ -24,6 +25,25 @@ def test_init_issue_show(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "swarm 'field1'" in out and "can issue" in out
     assert out.count("valid until") == 5
+    assert "server certificate" not in out
+
+
+def test_show_names_a_certificate_that_could_serve_a_fake_hub(tmp_path, capsys):
+    d = tmp_path / "pki"
+    pki.init_ca(d, "field1")
+    legacy_certificate(d, "rdv/field1/agent/4", "agent-4")
+    assert rdv(["pki", "show", str(d)]) == 0
+    out = capsys.readouterr().out
+    assert "rdv/field1/agent/4: agent-4.crt" in out and "could serve a fake hub" in out
+
+
+def test_only_a_router_names_hosts(tmp_path, capsys):
+    d = tmp_path / "pki"
+    pki.init_ca(d, "field1")
+    assert rdv(["pki", "issue", str(d), "--role", "agent", "--ids", "0-2", "--host",
+                "10.0.0.1"]) == 2
+    assert "--host: only the router's certificate names hosts" in capsys.readouterr().err
+    assert sorted(p.name for p in d.iterdir()) == ["ca.crt", "ca.key"]
 
 
 @pytest.mark.parametrize(("argv", "message"), [
