@@ -44,10 +44,11 @@ no body for them; their convergence is judged here from their beacons: every air
 within R + δ of one common centre (:func:`rdv.math.metrics.orbit_convergence`), held for
 ``hold`` sim seconds. They need a paced run (speed > 0): the bridges follow the world's
 clock, and in lockstep that clock would not wait for them. Every MAVLink link is signed
-with a fresh key per run (``--no-mavlink-signing`` turns it off), handed to the bridges
-and agents in a 0600 file of a private 0700 run directory that is removed at exit, never
-on a command line. Progress, summary and JSON show the aircraft's own measures, and a run
-whose aircraft flew degraded says so (:mod:`rdv.deploy.aircraft`).
+with a fresh key of its own (one per aircraft: its bridge and its agent;
+``--no-mavlink-signing`` turns it off), handed to the two in a 0600 file of a private
+0700 run directory that is removed at exit, never on a command line. Progress, summary
+and JSON show the aircraft's own measures, and a run whose aircraft flew degraded says so
+(:mod:`rdv.deploy.aircraft`).
 """
 
 from __future__ import annotations
@@ -133,7 +134,7 @@ class UpConfig:
     monitor: bool = True          # start `rdv monitor` (viewer with a display, else a file)
     rrd: Path | None = None       # the monitor's recording (default: output.default_recording)
     topology: str = "star"        # peer mode: a router child as hub, or a mesh of peers
-    mavlink_signing: bool = True  # sign every aircraft's MAVLink link (a fresh key per run)
+    mavlink_signing: bool = True  # sign every aircraft's MAVLink link (a key per link)
     degraded: DegradationThresholds = field(default_factory=DegradationThresholds)
 
     def __post_init__(self) -> None:
@@ -192,8 +193,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="peer mode: star, every process a client of a router child (the "
                         "default), or mesh, every process a peer linked to every other")
     p.add_argument("--no-mavlink-signing", action="store_true",
-                   help="aircraft: run the MAVLink links unsigned (by default each run signs "
-                        "them with a fresh key)")
+                   help="aircraft: run the MAVLink links unsigned (by default each link is "
+                        "signed with a fresh key of its own)")
     add_session_arguments(p)
 
 
@@ -430,8 +431,7 @@ class _Swarm:
     def __init__(self, config: UpConfig, children: Supervisor, zargs: list[str],
                  plan: list[tuple[float, tuple[int, ...]]]) -> None:
         self.config = config
-        self.run_dir: Path | None = None      # aircraft: the key and the bridges' stats
-        self.signing: list[str] = []
+        self.run_dir: Path | None = None      # aircraft: the keys and the bridges' stats
         self.scn = config.scenario
         self.children = children
         self.zargs = zargs
@@ -445,15 +445,22 @@ class _Swarm:
         self.remote = set(self.scn.ids) - set(config.local_ids)
         if self.scn.vehicle_ids:
             self.run_dir = Path(tempfile.mkdtemp(prefix=f"rdv-{config.swarm}-"))  # 0700, ours
-            if config.mavlink_signing:
-                from rdv.mavlink.io import write_signing_key_file
 
-                key_file = self.run_dir / "mavlink.key"
-                write_signing_key_file(key_file, secrets.token_bytes(32))
-                self.signing = ["--signing-key-file", str(key_file)]
+    def link_signing(self, agent_id: int) -> list[str]:
+        """The signing flags of aircraft ``agent_id``'s MAVLink link, for its bridge and
+        its agent: a fresh 32-byte key of that link alone, in a 0600 file of the run
+        directory (a stolen key commands one aircraft at most). No flags with signing off."""
+        if not self.config.mavlink_signing:
+            return []
+        from rdv.mavlink.io import write_signing_key_file
+
+        assert self.run_dir is not None
+        key_file = self.run_dir / f"mavlink-{agent_id}.key"
+        write_signing_key_file(key_file, secrets.token_bytes(32))
+        return ["--signing-key-file", str(key_file)]
 
     def close(self) -> dict[int, dict[str, Any]]:
-        """Remove the run directory (the key goes with it); the bridges' stats, by id."""
+        """Remove the run directory (the keys go with it); the bridges' stats, by id."""
         if self.run_dir is None:
             return {}
         stats = _bridge_stats(self.run_dir)
@@ -481,10 +488,11 @@ class _Swarm:
             if ids[0] in self.scn.vehicle_ids:
                 a = self.scn.agent(ids[0])
                 assert self.run_dir is not None
+                signing = self.link_signing(a.agent_id)
                 url = _spawn_vehicle(self.children, self.config.swarm, self.scn, a, self.zargs,
-                                     self.run_dir, self.signing)
+                                     self.run_dir, signing)
                 self.children.spawn(f"agent {a.agent_id}", self._argv(
-                    "agent", "--id", str(a.agent_id), "--mavlink", url, *self.signing), ids)
+                    "agent", "--id", str(a.agent_id), "--mavlink", url, *signing), ids)
                 continue
             idtext = keys.format_ids(ids)
             name = f"agent {idtext}" if len(ids) <= 3 else f"agents {ids[0]}..{ids[-1]}"
