@@ -20,11 +20,18 @@ barrier allows (:mod:`rdv.math.separation`), and the kind applies the same barri
 its own motion (a car's speed along its heading).
 
 Receive path for a beacon from another agent:
-future/dimension checks → impairment (range, loss, delay; :mod:`rdv.comms.impairment`) →
-delay line (sim time) → neighbour table (:mod:`rdv.agent.neighbours`), which keeps each
-neighbour until ``stale_s`` after its latest beacon *arrived* (so a delay is not death).
-Every refusal is counted by reason and source key (:class:`rdv.comms.receive.Rejections`),
-and sent in the status.
+future check → its sender's sequence (gaps counted; a back step is evidence of a second
+voice) → dimension check → a conflicted sender stops here → impairment (range, loss,
+delay; :mod:`rdv.comms.impairment`) → delay line (sim time) → neighbour table
+(:mod:`rdv.agent.neighbours`), which keeps each neighbour until ``stale_s`` after its
+latest beacon *arrived* (so a delay is not death). Every refusal is counted by reason
+and source key (:class:`rdv.comms.receive.Rejections`), and sent in the status.
+
+**One identity, one voice** (:mod:`rdv.comms.voices`). A sender the router saw with two
+sessions (:meth:`AgentCore.on_voices`), or whose beacon sequence went back twice within
+the voice window, is *conflicted*: the table forgets it, its beacons (and those waiting
+in the delay line) are ignored, so the guidance does not follow it, until one voice
+remains; the status names the conflicted senders.
 """
 
 from __future__ import annotations
@@ -39,14 +46,24 @@ import numpy as np
 
 from rdv.agent.neighbours import NeighbourTable
 from rdv.comms.impairment import DelayLine, LinkImpairment
-from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Netem, Odometry
+from rdv.comms.messages import (
+    AgentStatus,
+    Beacon,
+    Clock,
+    Command,
+    Links,
+    Netem,
+    Odometry,
+    Voices,
+)
 from rdv.comms.receive import ClockFollower, Rejections
+from rdv.comms.voices import VoiceWatch
 from rdv.kinds import KINDS, OdomView
 from rdv.math.guidance import guidance_and_neighbours
 from rdv.math.separation import clearance, keep_separation
 from rdv.scenario.agent import AgentParams
 
-__all__ = ["Actions", "AgentCore"]
+__all__ = ["Actions", "AgentCore", "is_back_step", "next_instant", "sequence_gap"]
 
 _T_TOL = 1e-6          # sim-time tolerance when comparing stamps on the world's tick grid
 _LATENCY_CAP = 20_000  # latency samples kept per status period
@@ -82,6 +99,17 @@ def sequence_gap(state: SeqState | None, seq: int) -> tuple[int, SeqState]:
     if candidate is not None and 0 < seq - candidate <= _REORDER_WINDOW:
         return seq - candidate - 1, (seq, None)      # the restart is confirmed
     return 0, (newest, seq)
+
+
+def is_back_step(state: SeqState | None, seq: int, new_state: SeqState) -> bool:
+    """Whether ``seq`` (which took a sender's sequence from ``state`` to ``new_state``,
+    :func:`sequence_gap`) went back: not above the newest number, and not the message
+    that confirmed a restart. One session's messages on one key arrive in order, so a
+    back step is a second stream on that key (:mod:`rdv.comms.voices`), or the first
+    message of a restarted sender."""
+    if state is None or seq > state[0]:
+        return False
+    return not (state[1] is not None and new_state == (seq, None))
 
 
 def next_instant(now: float, phase: float, period: float, tol_s: float = _T_TOL) -> float:
@@ -133,6 +161,8 @@ class AgentCore:
         self.missed_beacons = 0
         self.odom_seq: SeqState | None = None          # the world's odometry sequence
         self.beacon_seq: dict[int, SeqState] = {}      # sender -> its beacon sequence
+        self.voices = VoiceWatch()                     # senders speaking with two voices
+        self.notices: list[str] = []   # one-line events the process logs (and clears)
         self.latencies_ms: list[float] = []
         self.faults: list[str] = []   # one-line descriptions the process logs once each
 
@@ -174,13 +204,16 @@ class AgentCore:
         if self._ahead(b.t):                     # before anything else: it changes nothing
             self.reject(key, "future", f"beacon stamped t = {b.t:g} s")
             return "rejected"
-        self._count_missed_beacons(b.src, b.seq)     # a beacon rejected below did arrive
+        if self._count_missed_beacons(b.src, b.seq):    # a beacon rejected below did arrive
+            self._back_step(b.src, b.t)
         own = self.odom
         if own is not None and len(b.position) != len(own.position):
             self.reject(key, "dimension", f"{len(b.position)}-D beacon, {len(own.position)}-D "
                         "body")
             return "rejected"
         self.received += 1
+        if b.src in self.voices:
+            return "conflicted"
         if own is not None and not math.isinf(self.link.config.range_m):
             d = math.dist(b.position, own.position)
         else:
@@ -200,12 +233,42 @@ class AgentCore:
         self.delay.push(verdict.deliver_t, b.src, (b, key))
         return "delayed"
 
-    def _count_missed_beacons(self, src: int, seq: int) -> None:
+    def _count_missed_beacons(self, src: int, seq: int) -> bool:
         """Gaps in a sender's beacon sequence: beacons lost before the receive path (by
         the network, by Zenoh under congestion, or from a full receive ring), counted
-        before the impairment so that simulated loss is not counted twice."""
-        missed, self.beacon_seq[src] = sequence_gap(self.beacon_seq.get(src), seq)
+        before the impairment so that simulated loss is not counted twice. True if the
+        sequence went back (:func:`is_back_step`)."""
+        state = self.beacon_seq.get(src)
+        missed, self.beacon_seq[src] = sequence_gap(state, seq)
         self.missed_beacons += missed
+        return is_back_step(state, seq, self.beacon_seq[src])
+
+    def _back_step(self, src: int, stamp_t: float) -> None:
+        now = self._clock_now()
+        if self.voices.back_step(src, stamp_t if now is None else now):
+            self._conflict_began(src, "its beacons come in two interleaved sequences")
+
+    def on_voices(self, v: Voices) -> None:
+        """The router's view of who speaks with two voices (a validated Voices)."""
+        began, ended = self.voices.router_report(v.conflicted)
+        sessions = dict(zip(v.conflicted, v.sessions, strict=False))
+        if self.id in began:
+            self.notices.append(f"another session presents this agent's certificate (the "
+                                f"router sees {sessions.get(self.id, 2)}): the others ignore "
+                                "this agent until it goes")
+        for src in sorted(began - {self.id}):
+            self._conflict_began(src, f"the router sees {sessions.get(src, 2)} sessions with "
+                                      "its certificate")
+        for src in sorted(ended - {self.id}):
+            self.notices.append(f"agent {src} speaks with one voice again: following it")
+
+    def _conflict_began(self, src: int, why: str) -> None:
+        """``src`` speaks with two voices: forget what is held of it, ignore it from now."""
+        if src == self.id:
+            return
+        self.table.drop(src)
+        self.delay.purge(src)
+        self.notices.append(f"agent {src} speaks with two voices ({why}): ignoring it")
 
     def _deliver(self, b: Beacon, key: str, wall_ns: int | None) -> str:
         if own_dim_mismatch(self.odom, b):
@@ -228,6 +291,7 @@ class AgentCore:
         self.delay.purge(agent_id)
         self.link.forget(agent_id)
         self.beacon_seq.pop(agent_id, None)   # its absence is not loss
+        self.voices.depart(agent_id)          # a new stream from it is one voice
 
     def apply_netem(self, msg: Netem) -> bool:
         """Apply a run-time impairment change addressed to everyone or to this agent."""
@@ -309,6 +373,8 @@ class AgentCore:
             self.table.cap_arrivals(now)
             self.table.dim_unchecked = False
         self.expired += len(self.table.expire(now))
+        for src in sorted(self.voices.expire(now)):
+            self.notices.append(f"agent {src} speaks with one voice again: following it")
         own = np.asarray(odom.position, dtype=np.float64)
         ids, positions = self.table.snapshot(dim)
         gains = self.gains if self.gains.size == self.p.L else float(self.gains[0])
@@ -370,7 +436,8 @@ class AgentCore:
                            latency_p99_ms=p99, impairment=self.link.config,
                            netem_nonce=self.netem_nonce, final=final,
                            rejections=self.rejections.counts(), stale_s=self.p.stale_s,
-                           rate_hz=self.p.rate_hz)
+                           rate_hz=self.p.rate_hz,
+                           conflicted=tuple(sorted(self.voices.conflicted - {self.id})))
 
     def _next(self, stream: str) -> int:
         n = self.seq[stream]

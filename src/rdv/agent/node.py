@@ -45,7 +45,7 @@ from rdv.agent.core import Actions, AgentCore
 from rdv.comms import codec, keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
-from rdv.comms.messages import Beacon, Clock, Message, Netem, Odometry
+from rdv.comms.messages import Beacon, Clock, Message, Netem, Odometry, Voices
 from rdv.comms.receive import receive
 from rdv.comms.session import CONTROL, Bus, Publisher, Pull, SessionOptions
 from rdv.scenario import AgentParams
@@ -141,6 +141,8 @@ class AgentReceiver:
         self.beacons = bus.subscribe_newest(keys.beacons_all(swarm), BEACON_RING)
         bus.subscribe(keys.clock(swarm), inbox.messages(Clock, self.on_clock, self.reject))
         bus.subscribe(keys.netem_all(swarm), inbox.messages(Netem, self.on_netem, self.reject))
+        bus.subscribe(keys.router_voices(swarm), inbox.messages(Voices, self.on_voices,
+                                                                self.reject))
         bus.subscribe_liveliness(keys.alive_all(swarm), inbox.raw(self.on_alive))
         if odometry:
             for core in self.cores:
@@ -190,6 +192,10 @@ class AgentReceiver:
         for core in self.cores:
             core.apply_netem(msg)
 
+    def on_voices(self, key: str, v: Voices) -> None:
+        for core in self.cores:
+            core.on_voices(v)
+
     def on_alive(self, key: str, alive: bool) -> None:
         if not alive:
             j = keys.agent_id_from_key(key)
@@ -198,12 +204,15 @@ class AgentReceiver:
                     c.peer_departed(j)
 
     def log_faults(self) -> None:
-        """Log each core's new fault descriptions (once each)."""
+        """Log each core's new fault descriptions (once each), and its notices."""
         for k, c in enumerate(self.cores):
             if len(c.faults) > self._faults_logged[k]:
                 for f in c.faults[self._faults_logged[k]:]:
                     log.error("agent %d: %s", c.id, f)
                 self._faults_logged[k] = len(c.faults)
+            for notice in c.notices:
+                log.info("agent %d: %s", c.id, notice)
+            c.notices.clear()
 
 
 def run(config: AgentProcessConfig) -> int:

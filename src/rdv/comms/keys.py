@@ -9,7 +9,9 @@ so each access-control rule is one key expression (:func:`owned_prefix`):
 
 * agent <id> owns ``rdv/<swarm>/agent/<id>/**``;
 * the world owns ``rdv/<swarm>/world/**``;
-* the operator (``rdv netem``) owns ``rdv/<swarm>/ctl/**``.
+* the operator (``rdv netem``) owns ``rdv/<swarm>/ctl/**``;
+* the router owns ``rdv/<swarm>/router/**`` (its own session's puts; no certificate is
+  granted it by the access control).
 
 =========================================  ============  =================================
 key                                        message       published by
@@ -26,6 +28,8 @@ key                                        message       published by
                                                          far, to agents that join later
 ``rdv/<swarm>/world/alive``                (liveliness)  the world, while it runs
 ``rdv/<swarm>/ctl/netem``                  Netem         ``rdv netem`` (the operator)
+``rdv/<swarm>/router/voices``              Voices        the router: agents seen with two
+                                                         sessions (rdv.comms.voices)
 =========================================  ============  =================================
 """
 
@@ -33,7 +37,7 @@ from __future__ import annotations
 
 import re
 
-from rdv.comms.messages import TOOL_ID, WORLD_ID
+from rdv.comms.messages import ROUTER_ID, TOOL_ID, WORLD_ID
 
 __all__ = [
     "MAX_AGENT_ID",
@@ -60,6 +64,7 @@ __all__ = [
     "owned_prefix",
     "parse_ids",
     "root",
+    "router_voices",
     "sender_of",
     "status",
     "statuses_all",
@@ -234,6 +239,11 @@ def netem_all(swarm: str) -> str:
     return f"{root(swarm)}/*/netem"
 
 
+def router_voices(swarm: str) -> str:
+    """The router's view of the agents speaking with two voices."""
+    return f"{root(swarm)}/router/voices"
+
+
 def _id_chunk(chunk: str) -> int | None:
     if chunk.isascii() and chunk.isdigit() and len(chunk) <= 10 and (
             chunk == "0" or not chunk.startswith("0")):
@@ -261,7 +271,8 @@ def agent_id_from_key(key: str) -> int | None:
 
 def sender_of(key: str) -> int | None:
     """The ``src`` a message on ``key`` must carry: the agent's id under ``agent/<id>/``,
-    WORLD_ID under ``world/``, TOOL_ID under ``ctl/``; None for a key outside the layout.
+    WORLD_ID under ``world/``, TOOL_ID under ``ctl/``, ROUTER_ID under ``router/``; None
+    for a key outside the layout.
 
     With access control, only the owner of a prefix can write under it, so a message
     whose ``src`` differs from this is a forgery (or a bug) and is rejected."""
@@ -274,4 +285,6 @@ def sender_of(key: str) -> int | None:
         return WORLD_ID
     if parts[2] == "ctl":
         return TOOL_ID
+    if parts[2] == "router":
+        return ROUTER_ID
     return None

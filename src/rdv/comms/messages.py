@@ -2,8 +2,8 @@
 
 Every message carries its schema version (``VERSION``; on the wire the type tag is
 ``"<TYPE>/<VERSION>"``, e.g. ``"beacon/2"``, checked on decode), the sender id ``src`` (an
-agent id ≥ 0, or WORLD_ID / TOOL_ID), a sequence number ``seq`` (per sender and key, from
-0) and the sim time ``t`` in seconds at which it was produced. Vectors are tuples of
+agent id ≥ 0, or WORLD_ID / TOOL_ID / ROUTER_ID), a sequence number ``seq`` (per sender
+and key, from 0) and the sim time ``t`` in seconds at which it was produced. Vectors are tuples of
 floats in SI units (metres, m/s, radians). Encoding lives in :mod:`rdv.comms.codec`;
 nothing here does I/O.
 
@@ -31,6 +31,7 @@ __all__ = [
     "MAX_REJECTION_SOURCES",
     "MAX_TIME_S",
     "MESSAGE_TYPES",
+    "ROUTER_ID",
     "TOOL_ID",
     "WORLD_ID",
     "AgentStatus",
@@ -44,10 +45,12 @@ __all__ = [
     "Odometry",
     "Rejections",
     "VehicleStatus",
+    "Voices",
 ]
 
 WORLD_ID = -1          # src of messages from the world process
 TOOL_ID = -2           # src of messages from operator tools (rdv netem)
+ROUTER_ID = -3         # src of messages from the swarm's router (rdv router)
 
 MAX_DIM = 3                    # spatial dimension M of every vector
 MAX_ABS_POSITION_M = 1.0e7     # ~ Earth radius
@@ -68,7 +71,7 @@ def _reals(abs_max: float) -> object:
 
 
 Time = Annotated[float, Meta(ge=0.0, le=MAX_TIME_S)]
-Src = Annotated[int, Meta(ge=TOOL_ID, le=_MAX_ID)]
+Src = Annotated[int, Meta(ge=ROUTER_ID, le=_MAX_ID)]
 Seq = Annotated[int, Meta(ge=0, le=_MAX_U63)]
 Count = Annotated[int, Meta(ge=0, le=_MAX_U63)]
 WallNs = Annotated[int, Meta(ge=0, le=_MAX_U63)]
@@ -188,7 +191,7 @@ class Links(_Message, tag="links/2"):
                         Meta(min_length=1, max_length=MAX_DIM)]
 
 
-class AgentStatus(_Message, tag="status/4"):
+class AgentStatus(_Message, tag="status/5"):
     """An agent's counters (``agent/<id>/status``), a few times per sim second.
 
     sent:           beacons it published.
@@ -218,10 +221,13 @@ class AgentStatus(_Message, tag="status/4"):
     final:          True for the last status, sent on shutdown.
     stale_s, rate_hz: its neighbour-table stale time and beacon rate (what ``rdv netem``
                     checks a delay against).
+    conflicted:     the agents it ignores now as speaking with two voices (the router
+                    saw two sessions with one's certificate, or one's beacons came in
+                    two interleaved sequences; :mod:`rdv.comms.voices`).
     """
 
     TYPE: ClassVar[str] = "status"
-    VERSION: ClassVar[int] = 4
+    VERSION: ClassVar[int] = 5
     src: Src
     seq: Seq
     t: Time
@@ -245,6 +251,7 @@ class AgentStatus(_Message, tag="status/4"):
     rejections: Rejections
     stale_s: Annotated[float, Meta(gt=0.0, le=MAX_TIME_S)]
     rate_hz: Annotated[float, Meta(gt=0.0, le=1e6)]
+    conflicted: Ids = ()
 
     @property
     def dropped(self) -> int:
@@ -361,7 +368,25 @@ class VehicleStatus(_Message, tag="vehicle/2"):
     final: bool
 
 
+class Voices(_Message, tag="voices/1"):
+    """Who speaks with two voices, as the swarm's router sees it (``router/voices``), on
+    every change and once per wall second.
+
+    conflicted: the agents of which two or more sessions present the certificate (its
+                common name), ascending; sessions: how many, for each.
+    ``t`` is the world clock's time as the router last heard it (0 before it has).
+    """
+
+    TYPE: ClassVar[str] = "voices"
+    VERSION: ClassVar[int] = 1
+    src: Src
+    seq: Seq
+    t: Time
+    conflicted: Ids
+    sessions: Annotated[tuple[Count, ...], Meta(max_length=MAX_IDS)]
+
+
 Message = (Beacon | Command | Odometry | Links | AgentStatus | Clock | Metrics | Netem
-           | VehicleStatus)
+           | VehicleStatus | Voices)
 MESSAGE_TYPES: tuple[type, ...] = (Beacon, Command, Odometry, Links, AgentStatus, Clock,
-                                   Metrics, Netem, VehicleStatus)
+                                   Metrics, Netem, VehicleStatus, Voices)

@@ -16,7 +16,9 @@ are dropped before any process sees them; Zenoh reports them only at TRACE
 message).
 It logs how many sessions (clients, peers, other routers) are connected whenever that
 changes, from Zenoh's transport events, one line per burst (``--log-level DEBUG``: each
-session's zid as it opens and closes).
+session's zid as it opens and closes). Secure, it also says who speaks with two voices:
+the agents whose certificate two or more sessions present, on ``router/voices``
+(:mod:`rdv.deploy.router_voices`), and as a warning.
 
 It runs until Ctrl-C / SIGTERM (or the death of the ``rdv up`` that started it).
 """
@@ -44,6 +46,7 @@ from rdv.comms.session import (
     identity_of,
     tls_refusal,
 )
+from rdv.deploy.router_voices import RouterVoices
 
 __all__ = ["DEFAULT_LISTEN_HOST", "LOG_LEVEL", "TlsRefusals", "add_arguments", "main"]
 
@@ -144,10 +147,12 @@ def options_from_args(args: argparse.Namespace) -> SessionOptions:
                           multicast=not args.no_multicast, security=sec)
 
 
-def _count_sessions(bus: Bus, inbox: Inbox, quiet_s: float = 0.5) -> None:
+def _count_sessions(bus: Bus, inbox: Inbox, quiet_s: float = 0.5,
+                    tick: Callable[[], None] = lambda: None) -> None:
     """Until stopped: log how many sessions are connected each time that changes (Zenoh's
     transport events, through the inbox), once per burst of events (a swarm joining at
-    once is one line, after ``quiet_s`` without another), each session at DEBUG."""
+    once is one line, after ``quiet_s`` without another), each session at DEBUG; and
+    call ``tick`` at least once per second."""
     sessions: set[str] = set()
     last = -1
 
@@ -161,8 +166,11 @@ def _count_sessions(bus: Bus, inbox: Inbox, quiet_s: float = 0.5) -> None:
 
     bus.subscribe_sessions(inbox.raw(on_session))
     while not inbox.stopped:
-        # idle, the drain still wakes every few seconds to see if the launcher is gone
-        if inbox.drain(timeout_s=quiet_s if len(sessions) != last else 5.0):
+        # idle, the drain still wakes every second (to tick, and to see if the launcher
+        # is gone)
+        handled = inbox.drain(timeout_s=quiet_s if len(sessions) != last else 1.0)
+        tick()
+        if handled:
             continue                 # more may follow: wait for a quiet moment
         if len(sessions) != last:
             last = len(sessions)
@@ -193,7 +201,8 @@ def main(args: argparse.Namespace) -> int:
                  ", ".join(opts.listen),
                  f", connected to {', '.join(opts.connect)}" if opts.connect else "")
         print("router ready", flush=True)
-        _count_sessions(bus, inbox)
+        voices = RouterVoices(bus, args.swarm, inbox) if opts.security is not None else None
+        _count_sessions(bus, inbox, tick=voices.tick if voices is not None else lambda: None)
     finally:
         bus.close()
     log.info("router stopped")

@@ -59,6 +59,7 @@ SAMPLES = [
     m.VehicleStatus(src=3, seq=7, t=12.5, interface="reposition", mode="guided",
                     commands_sent=11, command_rate_hz=1.0, expected_rate_hz=1.0, refused=0,
                     failsafe_entries=0, silences=0, final=False),
+    m.Voices(src=m.ROUTER_ID, seq=4, t=3.5, conflicted=(3, 7), sessions=(2, 3)),
 ]
 
 
@@ -130,7 +131,7 @@ B = SAMPLES[0]
     (_mutated(B, position=[[[[1.0]]]]), "field"),
     (_mutated(B, position=list(range(10_000))), "absurd"),
     (_mutated(B, wall_ns=2**64 - 1), "absurd"),
-    (_mutated(B, src=-3), "absurd"),
+    (_mutated(B, src=-4), "absurd"),
     (_mutated(B, heading=7.0), "absurd"),
     (msgpack.packb({**msgpack.unpackb(codec.encode(B)), 5: 1}), "field"),      # an int key
     (msgpack.packb({**msgpack.unpackb(codec.encode(B)), "position": msgpack.ExtType(5, b"x")}),

@@ -12,7 +12,7 @@ PER_AGENT = (keys.beacon, keys.cmd, keys.odom, keys.links, keys.status, keys.ali
 WILDCARDS = (keys.beacons_all, keys.cmds_all, keys.odoms_all, keys.links_all,
              keys.statuses_all, keys.alive_all)
 SWARM_WIDE = (keys.clock, keys.metrics, keys.netem, keys.netem_replay, keys.netem_all,
-              keys.world_alive)
+              keys.world_alive, keys.router_voices)
 
 
 def test_every_key_lives_under_its_swarm():
@@ -71,7 +71,7 @@ def test_agent_id_from_key(key, expected):
 def test_every_key_has_one_owner_prefix_and_sender():
     """Each access-control rule is one key expression: every key a process writes lies
     under its owner's prefix, and sender_of names the src that owner stamps."""
-    from rdv.comms.messages import TOOL_ID, WORLD_ID
+    from rdv.comms.messages import ROUTER_ID, TOOL_ID, WORLD_ID
 
     def under(key, prefix):
         return key.startswith(prefix.removesuffix("**"))
@@ -89,6 +89,7 @@ def test_every_key_has_one_owner_prefix_and_sender():
         assert keys.sender_of(k) == WORLD_ID
     assert under(keys.netem("s"), keys.owned_prefix("s", "ctl"))
     assert keys.sender_of(keys.netem("s")) == TOOL_ID
+    assert keys.sender_of(keys.router_voices("s")) == ROUTER_ID
     assert keys.sender_of("rdv/s/elsewhere/x") is None
     assert keys.sender_of("zzz/s/agent/1/beacon") is None
     with pytest.raises(ValueError):

@@ -31,6 +31,7 @@ from rdv.comms.impairment import GilbertElliott, ImpairmentConfig, ImpairmentUpd
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import (
     MESSAGE_TYPES,
+    ROUTER_ID,
     TOOL_ID,
     WORLD_ID,
     AgentStatus,
@@ -42,6 +43,7 @@ from rdv.comms.messages import (
     Netem,
     Odometry,
     VehicleStatus,
+    Voices,
 )
 from rdv.comms.messages import Rejections as RejectionCounts
 from rdv.comms.receive import ClockFollower, Rejections, receive
@@ -95,6 +97,7 @@ SAMPLES = [
     VehicleStatus(src=3, seq=7, t=12.5, interface="reposition", mode="guided",
                   commands_sent=12, command_rate_hz=1.0, expected_rate_hz=1.0, refused=0,
                   failsafe_entries=0, silences=0, final=False),
+    Voices(src=ROUTER_ID, seq=4, t=3.5, conflicted=(3, 7), sessions=(2, 3)),
 ]
 
 # ---------------------------------------------------------------------------- inputs
@@ -235,6 +238,8 @@ class Agents:
                 Odometry, rx.odometry_handler(self.cores[0]), rx.rejecter(self.cores[0]))),
             "beacon": (keys.beacon(SWARM, 5), rx.on_beacon),
             "alias": (keys.beacon(SWARM, 6), rx.on_beacon),
+            "voices": (keys.router_voices(SWARM), inbox.messages(Voices, rx.on_voices,
+                                                                 rx.reject)),
         }
         self.send("clock", clock(1.0))
         for c in self.cores:
@@ -258,6 +263,7 @@ class Agents:
         for c in self.cores:
             out.append((c.now, c.odom, c.world_clock.t, c.link.config, c.netem_nonce,
                         c.received, c.missed_beacons, c.missed_odometry, c.table.ids(),
+                        c.voices.conflicted,
                         [(c.table.get(i), c.table.arrived(i)) for i in c.table.ids()],
                         len(c.delay)))
         return out
@@ -267,11 +273,12 @@ class Agents:
 
 
 @FUZZ
-@given(what=st.sampled_from(["clock", "netem", "replay", "odom", "beacon", "alias"]),
+@given(what=st.sampled_from(["clock", "netem", "replay", "odom", "beacon", "alias",
+                             "voices"]),
        data=st.data())
 def test_the_agents_receive_side_survives_anything_and_refusals_change_nothing(what, data):
     cls = {"clock": Clock, "netem": Netem, "replay": Netem, "odom": Odometry,
-           "beacon": Beacon, "alias": Beacon}[what]
+           "beacon": Beacon, "alias": Beacon, "voices": Voices}[what]
     payload = data.draw(payloads_for(cls) | any_payload)
     a = Agents()
     before, refused = a.state(), a.refused()
