@@ -38,8 +38,10 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from rdv.comms.identity import Identity
+from rdv.comms.keys import format_ids
+from rdv.comms.messages import AgentStatus, Voices
 
-__all__ = ["VOICE_WINDOW_S", "SessionVoices", "VoiceWatch"]
+__all__ = ["VOICE_WINDOW_S", "ConflictLog", "SessionVoices", "VoiceWatch"]
 
 VOICE_WINDOW_S = 10.0     # sim s: two back steps within it are two voices; quiet ends it
 
@@ -144,3 +146,67 @@ class VoiceWatch:
         self._last_back.pop(src, None)
         ended = self._by_sequence.pop(src, None) is not None
         return ended and src not in self._by_router
+
+
+class ConflictLog:
+    """What an observer (``rdv up``, ``rdv status``, the monitor) knows of who speaks with
+    two voices: the router's latest report (:meth:`router`) and each agent's latest
+    status, which names the agents it ignores (:meth:`status`). :meth:`now` is the union;
+    :meth:`update` (at sim time ``t``) keeps each conflict's first and last time and
+    returns the agents whose conflict began and ended since the last call."""
+
+    def __init__(self) -> None:
+        self._router: dict[int, int] = {}                 # id -> sessions, as reported
+        self._ignored_by: dict[int, frozenset[int]] = {}  # agent -> the ids it ignores
+        self._current: frozenset[int] = frozenset()
+        self.first_t: dict[int, float] = {}
+        self.last_t: dict[int, float] = {}
+        self.sessions: dict[int, int] = {}                # most sessions the router saw
+        self.ignored_by: dict[int, set[int]] = {}         # every agent that ignored it
+
+    def router(self, v: Voices) -> None:
+        self._router = dict(zip(v.conflicted, v.sessions, strict=False))
+        for i, n in self._router.items():
+            self.sessions[i] = max(n, self.sessions.get(i, 0))
+
+    def status(self, s: AgentStatus) -> None:
+        self._ignored_by[s.src] = frozenset(() if s.final else s.conflicted)
+        if s.src not in self._router:
+            for i in s.conflicted:
+                self.ignored_by.setdefault(i, set()).add(s.src)
+
+    def now(self) -> frozenset[int]:
+        """The agents conflicted now: by the router's word, or by the word of an agent the
+        router does not name (a status on a conflicted agent's key may be the thief's)."""
+        out = set(self._router)
+        for src, ids in self._ignored_by.items():
+            if src not in self._router:
+                out |= ids
+        return frozenset(out)
+
+    def update(self, t: float) -> tuple[frozenset[int], frozenset[int]]:
+        """(began, ended) since the last call, noting sim time ``t``."""
+        now = self.now()
+        began, ended = now - self._current, self._current - now
+        self._current = now
+        for i in now:
+            self.first_t.setdefault(i, t)
+            self.last_t[i] = t
+        return began, ended
+
+    def describe(self, i: int) -> str:
+        """Who said agent ``i`` speaks with two voices, in words."""
+        why = []
+        if i in self.sessions:
+            why.append(f"the router saw {self.sessions[i]} sessions with its certificate")
+        if self.ignored_by.get(i):
+            why.append(f"ignored by agents {format_ids(sorted(self.ignored_by[i]))}")
+        return "; ".join(why) or "two voices"
+
+    def to_json(self) -> list[dict[str, object]]:
+        """Every agent that was ever conflicted: when, by whose word, and whether still."""
+        return [{"id": i, "first_t_s": self.first_t[i], "last_t_s": self.last_t[i],
+                 "now": i in self._current, "router_sessions": self.sessions.get(i),
+                 "ignored_by": sorted(self.ignored_by.get(i, ())), "why": self.describe(i)}
+                for i in sorted(self.first_t)]
+

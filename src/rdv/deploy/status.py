@@ -3,7 +3,9 @@
 It asks Zenoh for the swarm's liveliness tokens (the world's and each agent's), then
 listens to the agents' status messages until it has one from every alive agent (or
 ``--wait`` wall seconds pass) and prints one line per agent: table size (neighbours
-heard), the neighbours used, and the beacon counters. Exit 0 if the swarm was found.
+heard), the neighbours used, and the beacon counters; and the agents that speak with two
+voices (the router's word, once heard in a secure swarm, and the agents' own:
+:mod:`rdv.comms.voices`). Exit 0 if the swarm was found.
 """
 
 from __future__ import annotations
@@ -14,10 +16,11 @@ import time
 from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.inbox import Inbox
-from rdv.comms.messages import AgentStatus, Clock, Metrics
+from rdv.comms.messages import AgentStatus, Clock, Metrics, Voices
 from rdv.comms.output import check_output_path, write_json
 from rdv.comms.receive import ClockFollower, Rejections, future_bound_s
 from rdv.comms.session import Bus, add_session_arguments, identity_of, options_from_args
+from rdv.comms.voices import ConflictLog
 
 __all__ = ["FIND_S", "SETTLE_S", "add_arguments", "collect", "main"]
 
@@ -59,15 +62,18 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
     bus.subscribe(keys.statuses_all(swarm), msgs(AgentStatus, view.on_status))
     bus.subscribe(keys.clock(swarm), msgs(Clock, view.on_clock))
     bus.subscribe(keys.metrics(swarm), msgs(Metrics, view.on_metrics))
+    bus.subscribe(keys.router_voices(swarm), msgs(Voices, view.on_voices))
     bus.subscribe_liveliness(keys.alive_all(swarm), raw(view.on_alive))
     bus.subscribe_liveliness(keys.world_alive(swarm), raw(view.on_world))
     deadline = time.monotonic() + max(wait_s, find_s)
     next_query: float | None = None
     alive, statuses = view.alive, view.statuses
+    secure = bus.options.security is not None       # then the router says who is conflicted
     while time.monotonic() < deadline:
         now = time.monotonic()
         if next_query is not None and set(statuses) >= alive and (
-                view.clock is not None or not view.world) and now >= view.settled_at:
+                view.clock is not None or not view.world) and now >= view.settled_at and (
+                view.router_heard or not secure):
             break
         inbox.drain(timeout_s=0.1)
         if not view.heard:
@@ -87,9 +93,13 @@ def collect(bus: Bus, swarm: str, wait_s: float, find_s: float = FIND_S) -> dict
                 view.settled_at = time.monotonic() + SETTLE_S
             if bus.alive_tokens(keys.world_alive(swarm)):
                 view.world = True
+    for st in statuses.values():
+        view.voices.status(st)
+    view.voices.update(view.clock.t if view.clock is not None else 0.0)
     return {"alive": sorted(alive), "world": view.world,
             "statuses": {i: s for i, s in statuses.items() if i in alive},
-            "clock": view.clock, "metrics": view.metrics, "rejected": inbox.rejections}
+            "clock": view.clock, "metrics": view.metrics, "rejected": inbox.rejections,
+            "conflicted": view.voices}
 
 
 class _View:
@@ -110,6 +120,8 @@ class _View:
         self.clock: Clock | None = None
         self.metrics: Metrics | None = None
         self.settled_at = time.monotonic() + SETTLE_S
+        self.voices = ConflictLog()
+        self.router_heard = False
 
     def on_status(self, key: str, s: AgentStatus) -> None:
         if not self.world_clock.refuse_ahead(key, "status", s.t, self.reject):
@@ -128,6 +140,10 @@ class _View:
         if not self.world_clock.refuse_ahead(key, "metrics", m.t, self.reject):
             self.metrics = m
             self.heard = True
+
+    def on_voices(self, key: str, v: Voices) -> None:
+        self.voices.router(v)
+        self.router_heard = True
 
     def on_alive(self, key: str, up: bool) -> None:
         i = keys.agent_id_from_key(key)
@@ -151,7 +167,7 @@ def main(args: argparse.Namespace) -> int:
     with Bus(opts) as bus:
         info = collect(bus, args.swarm, args.wait)
     alive, statuses, clock = info["alive"], info["statuses"], info["clock"]
-    metrics, own = info["metrics"], info["rejected"]
+    metrics, own, voices = info["metrics"], info["rejected"], info["conflicted"]
     if args.json is not None:
         write_json({
             "swarm": args.swarm, "world": info["world"], "t": clock.t if clock else None,
@@ -170,7 +186,9 @@ def main(args: argparse.Namespace) -> int:
             "world_rejected": None if metrics is None else {
                 "by_reason": metrics.rejected.reasons(),
                 "by_source": metrics.rejected.sources()},
-            "status_rejected": {"by_reason": own.by_reason, "by_source": own.by_source}},
+            "status_rejected": {"by_reason": own.by_reason, "by_source": own.by_source},
+            "conflicted": [{k: c[k] for k in ("id", "router_sessions", "ignored_by", "why")}
+                           for c in voices.to_json()]},
             args.json)
         return 0 if alive or info["world"] else 1
     if not alive and not info["world"]:
@@ -189,6 +207,9 @@ def main(args: argparse.Namespace) -> int:
         used = ",".join(map(str, s.neighbours)) or "-"
         print(f"  {i:>5} {s.kind:<18} {len(s.table):>5} {used:<12} {s.sent:>7} {s.received:>8} "
               f"{s.dropped:>8} {s.rejected:>8}  {s.impairment.describe()}")
+    for i in sorted(voices.now()):
+        print(f"  agent {i} speaks with TWO VOICES ({voices.describe(i)}): its neighbours "
+              "ignore it")
     for who, counts in (("the world", None if metrics is None else metrics.rejected.reasons()),
                         ("rdv status", own.by_reason)):
         if counts:

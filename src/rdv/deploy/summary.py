@@ -20,6 +20,7 @@ from scipy.optimize import linprog  # imported up front: at teardown it cost ~1.
 
 from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics
 from rdv.comms.receive import Rejections
+from rdv.comms.voices import ConflictLog
 from rdv.deploy.aircraft import AircraftTracker, DegradationThresholds
 from rdv.deploy.judge import CONVERGED, Judge, gather_check, orbit_radii
 from rdv.scenario import Scenario
@@ -49,6 +50,7 @@ class RunState:
     stopped_wall: float | None = None
     aircraft: AircraftTracker | None = None
     contact_events: list[tuple[float, int, int]] = field(default_factory=list)  # (t, i, j)
+    voices: ConflictLog = field(default_factory=ConflictLog)   # who spoke with two voices
 
     @property
     def t(self) -> float:
@@ -183,6 +185,7 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
         "world_rejected": None if m is None else _refusals(m.rejected),
         "router_refused": None if router_refused is None else {
             "total": sum(router_refused.values()), "by_reason": dict(router_refused)},
+        "conflicted": st.voices.to_json(),
     }
 
 
@@ -248,6 +251,11 @@ def human(s: dict[str, Any]) -> str:
     if router and router["total"]:
         lines.append(f"  the router refused {router['total']} TLS handshake(s): "
                      f"{_reasons(router['by_reason'])} (no session was opened)")
+    for c in s.get("conflicted", ()):
+        until = "the end" if c["now"] else f"t = {c['last_t_s']:.2f} s"
+        lines.append(f"  two voices: agent {c['id']} from t = {c['first_t_s']:.2f} s to "
+                     f"{until} ({c['why']}): its neighbours "
+                     "ignored it meanwhile")
     own = s["rejected_messages"]
     if own["total"]:
         lines.append(f"  rdv up refused: {_reasons(own['by_reason'])} (malformed, another "

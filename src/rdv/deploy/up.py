@@ -75,7 +75,7 @@ from rdv.comms import keys, pki
 from rdv.comms.config import ConfigError, field_float, field_int
 from rdv.comms.identity import Identity
 from rdv.comms.inbox import Inbox
-from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics, VehicleStatus
+from rdv.comms.messages import AgentStatus, Beacon, Clock, Metrics, VehicleStatus, Voices
 from rdv.comms.output import check_output_path, default_recording, viewer_command, write_json
 from rdv.comms.proc import has_display
 from rdv.comms.receive import ClockFollower
@@ -275,6 +275,7 @@ class _Events:
         bus.subscribe(keys.clock(swarm), msgs(Clock, self.on_clock))
         bus.subscribe_liveliness(keys.alive_all(swarm), raw(self.on_alive))
         bus.subscribe_liveliness(keys.world_alive(swarm), raw(self.on_world))
+        bus.subscribe(keys.router_voices(swarm), msgs(Voices, self.on_voices))
         if self.scn.vehicle_ids:
             bus.subscribe(keys.beacons_all(swarm), msgs(Beacon, self.on_beacon))
             bus.subscribe(keys.vehicles_all(swarm), msgs(VehicleStatus, self.on_vehicle))
@@ -316,6 +317,15 @@ class _Events:
         held = self.st.statuses.get(s.src)
         if held is None or (s.t, s.seq) >= (held.t, held.seq) or s.final:
             self.st.statuses[s.src] = s
+            if not self.st.frozen:
+                self.st.voices.status(s)
+                self.st.voices.update(self.st.t)
+
+    def on_voices(self, key: str, v: Voices) -> None:
+        """The router's word on who speaks with two voices (rdv.comms.voices)."""
+        if not self.st.frozen:
+            self.st.voices.router(v)
+            self.st.voices.update(self.st.t)
 
     def on_alive(self, key: str, alive: bool) -> None:
         i = keys.agent_id_from_key(key)
@@ -578,7 +588,7 @@ def _run(config: UpConfig, log_q: queue.SimpleQueue, monitor: Supervisor,
             if now - last_progress >= (0.25 if con.tty else config.progress_every_wall_s):
                 last_progress = now
                 ground = view.expected - scn.vehicle_ids
-                con.progress(_progress_line(st, judge, len(ground),
+                con.progress(_progress_line(st, judge, len(set(scn.ids) - scn.vehicle_ids),
                                             aircraft_only=not ground and bool(scn.vehicle_ids)))
         if inbox.stopped:
             reason = f"interrupted ({inbox.stop_reason})"
@@ -875,4 +885,6 @@ def _progress_line(st: RunState, judge: Judge, expected: int, *,
             f"dropped {tot['dropped']} ({lossp:.0f} %)")
     if m.gap is not None:
         line += f"  gap {m.gap:6.3f} m  contacts {m.contacts}"
+    if conflicted := st.voices.now():
+        line += f"  two voices: {keys.format_ids(sorted(conflicted))}"
     return line

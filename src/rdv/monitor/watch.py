@@ -6,6 +6,8 @@ high-rate key pulled from Zenoh's buffers (beacons, links, commands, statuses, v
 statuses), the swarm's frame drawn, then the metrics rows that came meanwhile (every
 row is plotted), and the swarm-wide series logged on a change (alive tokens, the
 impairment, isolated agents) or at their cadence (beacon counters, the swarm's loss).
+An agent that speaks with two voices (the router's word, or its neighbours':
+:mod:`rdv.comms.voices`) is named on its own log when that begins and ends.
 """
 
 from __future__ import annotations
@@ -20,10 +22,20 @@ import numpy as np
 
 from rdv.comms import keys
 from rdv.comms.inbox import Inbox
-from rdv.comms.messages import AgentStatus, Beacon, Clock, Command, Links, Metrics, VehicleStatus
+from rdv.comms.messages import (
+    AgentStatus,
+    Beacon,
+    Clock,
+    Command,
+    Links,
+    Metrics,
+    VehicleStatus,
+    Voices,
+)
 from rdv.comms.output import viewer_command, write_json
 from rdv.comms.receive import ClockFollower, receive
 from rdv.comms.session import Bus
+from rdv.comms.voices import ConflictLog
 from rdv.monitor.swarm_view import (
     LossWindow,
     SwarmState,
@@ -181,6 +193,7 @@ class Watch:
         self.lags = _Lags()
         self.metrics_rows: list[Metrics] = []   # since the last frame, in sim-time order
         self.vehicles: dict[int, VehicleStatus] = {}
+        self.voices = ConflictLog()
         self.world_seen = self.world_up = False
         self.n_msgs = self.frames = self.behind = 0
         self.stop: str | None = None
@@ -200,6 +213,9 @@ class Watch:
             self.reject(key, "future", f"metrics stamped t = {m.t:g} s")
         elif not self.metrics_rows or m.t > self.metrics_rows[-1].t:
             self.metrics_rows.append(m)
+
+    def on_voices(self, key: str, v: Voices) -> None:
+        self.voices.router(v)
 
     def on_alive(self, key: str, alive: bool) -> None:
         i = keys.agent_id_from_key(key)
@@ -227,6 +243,8 @@ class Watch:
             (VehicleStatus, keys.vehicles_all(sw)))]
         self.clock_pull = bus.subscribe_newest(keys.clock(sw), 64)
         bus.subscribe(keys.metrics(sw), inbox.messages(Metrics, self.on_metrics, self.reject))
+        bus.subscribe(keys.router_voices(sw), inbox.messages(Voices, self.on_voices,
+                                                             self.reject))
         bus.subscribe_liveliness(keys.alive_all(sw), inbox.raw(self.on_alive))
         bus.subscribe_liveliness(keys.world_alive(sw), inbox.raw(self.on_world))
 
@@ -289,6 +307,7 @@ class Watch:
         if self.clock.t is not None:
             st.on_clock(self.clock.t)
         self._take_samples()
+        self._name_two_voices()
         self._draw()
         for i, age in st.newly_silent(self.config.command_timeout_s):
             self.out.agent_text(st.t, i, "WARN", f"no command for {age:.2f} s sim: the "
@@ -296,6 +315,15 @@ class Watch:
                                                  "command")
         self._log_metrics()
         self.series.log(st, now)
+
+    def _name_two_voices(self) -> None:
+        began, ended = self.voices.update(self.st.t)
+        for i in sorted(began):
+            self.out.agent_text(self.st.t, i, "WARN", f"speaks with two voices "
+                                f"({self.voices.describe(i)}): its neighbours ignore it")
+        for i in sorted(ended):
+            self.out.agent_text(self.st.t, i, "INFO", "speaks with one voice again: its "
+                                                      "neighbours follow it")
 
     def _take_samples(self) -> None:
         """The newest valid sample of every high-rate key, into the swarm's state."""
@@ -325,6 +353,7 @@ class Watch:
                 if held is None or (msg.t, msg.seq) >= (held.t, held.seq) or msg.final:
                     self.vehicles[msg.src] = msg
             else:
+                self.voices.status(msg)
                 for level, text in st.on_status(msg):
                     self.out.agent_text(msg.t, msg.src, level, text)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from rdv.comms.voices import VOICE_WINDOW_S, SessionVoices, VoiceWatch
+from rdv.comms.voices import VOICE_WINDOW_S, ConflictLog, SessionVoices, VoiceWatch
 
 pytestmark = pytest.mark.unit
 
@@ -86,3 +86,37 @@ def test_the_window_must_be_positive():
     with pytest.raises(ValueError):
         VoiceWatch(window_s=0.0)
     assert VOICE_WINDOW_S > 0
+
+
+def _status(src, conflicted, t=1.0, final=False):
+    from rdv.comms.impairment import ImpairmentConfig
+    from rdv.comms.messages import AgentStatus, Rejections
+
+    return AgentStatus(src=src, seq=0, t=t, kind="single_integrator", sent=0, received=0,
+                       dropped_loss=0, dropped_range=0, rejected=0, outdated=0, expired=0,
+                       missed_beacons=0, missed_odometry=0, table=(), neighbours=(),
+                       latency_p50_ms=None, latency_p99_ms=None,
+                       impairment=ImpairmentConfig(), netem_nonce=0, final=final,
+                       rejections=Rejections(), stale_s=2.0, rate_hz=10.0,
+                       conflicted=conflicted)
+
+
+def test_an_observer_names_a_conflict_from_the_router_and_the_agents():
+    from rdv.comms.messages import ROUTER_ID, Voices
+
+    log = ConflictLog()
+    log.status(_status(0, (3,)))
+    assert log.update(1.0) == ({3}, frozenset())
+    log.router(Voices(src=ROUTER_ID, seq=0, t=1.5, conflicted=(3,), sessions=(2,)))
+    log.status(_status(3, (0, 1, 2)))           # the thief's status on agent 3's key
+    assert log.now() == {3}
+    assert log.update(2.0) == (frozenset(), frozenset())
+    log.router(Voices(src=ROUTER_ID, seq=1, t=4.0, conflicted=(), sessions=()))
+    log.status(_status(0, ()))
+    log.status(_status(3, (), final=True))
+    assert log.update(4.0) == (frozenset(), {3})
+    assert log.to_json() == [{"id": 3, "first_t_s": 1.0, "last_t_s": 2.0, "now": False,
+                              "router_sessions": 2, "ignored_by": [0],
+                              "why": log.describe(3)}]
+    assert log.describe(3) == ("the router saw 2 sessions with its certificate; ignored by "
+                               "agents 0")

@@ -1,0 +1,223 @@
+"""One identity, one voice, as processes: real ``rdv up`` swarms over mutual TLS.
+
+* A thief holding agent 3's certificate (stolen from the run directory) opens a second
+  session beside the real agent 3 and puts beacons on its key stamped 0.9 s ahead, placed
+  to drag the swarm away (tests/integration/deploy/second_voice.py). The router names the
+  conflict within a second, and so does every other agent; rdv status, rdv up's progress,
+  summary and JSON name it; the alive count never exceeds the scenario; the others
+  converge inside their own initial hull.
+* No false positive: an honest agent 3 killed with kill -9 and restarted is one voice, and
+  so is every agent of a clean run over a mesh of peers (no router: only the beacon
+  sequences speak there).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from swarm_support import RDV, REPO, TEN, descendants, scenario_text, wait_hub
+
+from rdv.comms import codec, keys, pki
+from rdv.comms.identity import Identity
+from rdv.comms.messages import AgentStatus, Voices
+from rdv.comms.security import Security, local_run_dir
+from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
+from rdv.deploy.summary import in_convex_hull
+
+pytestmark = pytest.mark.integration
+SECOND_VOICE = Path(__file__).with_name("second_voice.py")
+
+
+class Witness:
+    """A session with the run's monitor certificate: when (time.monotonic) the router and
+    each agent first named agent 3 as conflicted."""
+
+    def __init__(self, swarm: str, hub: tuple[str, ...], run_dir: Path) -> None:
+        ident = Identity(swarm, "monitor")
+        self.bus = Bus(SessionOptions(mode="client", connect=hub, multicast=False,
+                                      security=Security(pki.load_credentials(run_dir, ident),
+                                                        ident)))
+        self.cond = threading.Condition()
+        self.router_named: float | None = None
+        self.router_cleared: float | None = None
+        self.agents_named: dict[int, float] = {}
+        self.bus.subscribe(keys.router_voices(swarm), self._on_voices)
+        self.bus.subscribe(keys.statuses_all(swarm), self._on_status)
+
+    def _on_voices(self, key: str, payload: bytes) -> None:
+        v = codec.decode(payload, Voices)
+        with self.cond:
+            if 3 in v.conflicted and self.router_named is None:
+                self.router_named = time.monotonic()
+            if 3 not in v.conflicted and self.router_named is not None:
+                self.router_cleared = self.router_cleared or time.monotonic()
+            self.cond.notify_all()
+
+    def _on_status(self, key: str, payload: bytes) -> None:
+        s = codec.decode(payload, AgentStatus)
+        with self.cond:
+            if 3 in s.conflicted:
+                self.agents_named.setdefault(s.src, time.monotonic())
+            self.cond.notify_all()
+
+    def wait(self, pred, timeout_s: float, what: str) -> None:
+        with self.cond:
+            assert self.cond.wait_for(pred, timeout_s), what
+
+
+def start_up(tmp: Path, name: str, scn: Path, *args: str) -> tuple[str, subprocess.Popen]:
+    swarm = f"{name}-{os.getpid()}"
+    with (tmp / "up.log").open("w") as f:
+        up = subprocess.Popen([*RDV, "up", str(scn), "--swarm", swarm, "--no-multicast",
+                               "--no-monitor", "--json", str(tmp / "summary.json"), *args],
+                              cwd=REPO, stdout=f, stderr=subprocess.STDOUT,
+                              start_new_session=True)
+    return swarm, up
+
+
+def finish(up: subprocess.Popen, tmp: Path, timeout_s: float) -> tuple[int, str, dict]:
+    try:
+        up.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(up.pid, signal.SIGTERM)
+        up.wait(timeout=60)
+    text = (tmp / "up.log").read_text(errors="replace")
+    return up.returncode, text, json.loads((tmp / "summary.json").read_text())
+
+
+def stop(*procs: subprocess.Popen) -> None:
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(timeout=10)
+
+
+def alive_counts(text: str) -> list[tuple[int, int]]:
+    return [(int(a), int(b)) for a, b in re.findall(r"alive (\d+)/(\d+)", text)]
+
+
+@pytest.mark.timeout(400)
+def test_a_second_session_as_agent_3_is_named_within_a_second_and_not_followed(tmp_path):
+    scn = tmp_path / "ten.toml"
+    # Slow gains at real time: the swarm is still far from met when the thief arrives.
+    scn.write_text(scenario_text(TEN).replace("gains = 1.0", "gains = 0.3")
+                   .replace("speed = 0.0", "speed = 1.0"))
+    swarm, up = start_up(tmp_path, "voices", scn, "--timeout", "300")
+    run_dir = local_run_dir(swarm)
+    thief = witness = None
+    try:
+        hub = wait_hub(run_dir, up, 60)
+        witness = Witness(swarm, hub, run_dir)
+        witness.wait(lambda: len(witness.agents_named) == 0 and _all_heard(up, tmp_path),
+                     120, "the ten agents running")
+        thief = subprocess.Popen([sys.executable, str(SECOND_VOICE), "--swarm", swarm,
+                                  "--id", "3", "--pki", str(run_dir), "--connect", *hub,
+                                  "--no-multicast"], cwd=REPO, stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        opened = float(thief.stdout.readline().split()[1])
+        witness.wait(lambda: witness.router_named is not None, 30, "the router to name 3")
+        witness.wait(lambda: set(witness.agents_named) >= set(range(10)) - {3}, 30,
+                     "every other agent to ignore agent 3")
+        # The router's word is out within a second of the thief's session; each agent
+        # acts on it as it arrives, and says so in its next status (2 per sim second).
+        late = max(witness.agents_named[i] for i in range(10) if i != 3) - opened
+        print(f"named by the router {witness.router_named - opened:.3f} s after the thief's "
+              f"session opened, in every other agent's status after {late:.3f} s")
+        assert witness.router_named - opened < 1.0, witness.router_named - opened
+        assert late < 1.0 + 0.5 + 0.5, late          # + one status period, + slack
+        st = subprocess.run([*RDV, "status", "--swarm", swarm, "--json", "--wait", "10"],
+                            cwd=REPO, capture_output=True, text=True, timeout=90)
+        assert st.returncode == 0, st.stdout + st.stderr
+        seen = json.loads(st.stdout)
+        assert seen["alive"] == list(range(10)), seen["alive"]   # one token for agent 3
+        assert [c["id"] for c in seen["conflicted"]] == [3], seen["conflicted"]
+        assert seen["conflicted"][0]["router_sessions"] == 2
+        status, text, s = finish(up, tmp_path, 300)
+    finally:
+        stop(*(p for p in (thief, up) if p is not None))
+        if witness is not None:
+            witness.bus.close()
+    sent = thief.stdout.read()
+    assert "SENT" in sent and int(sent.split("SENT")[1].split()[0]) > 50, sent
+    assert "Traceback" not in text, text[-4000:]
+    assert status == 0 and s["converged"], text[-4000:]   # agent 3's body followed them
+    # Named in the progress line, the router's warning, the summary and its JSON.
+    assert "two voices: 3" in text and "[router]" in text, text[-3000:]
+    assert "two voices: agent 3 from t =" in text, text[-3000:]
+    (conflict,) = s["conflicted"]
+    assert conflict["id"] == 3 and conflict["router_sessions"] == 2
+    assert set(conflict["ignored_by"]) == set(range(10)) - {3}
+    # The alive count never exceeded the scenario.
+    counts = alive_counts(text)
+    assert counts and all(a <= b == 10 for a, b in counts), counts
+    assert s["alive"] <= 10
+    # The others were not dragged: they met inside their own initial hull.
+    others = [i for i in range(10) if i != 3]
+    final = np.array([s["agents"][str(i)]["final_position"] for i in others])
+    init = np.array([s["agents"][str(i)]["initial_position"] for i in others])
+    assert np.ptp(final, axis=0).max() < 1.0, final
+    assert in_convex_hull(final.mean(axis=0), init), final.mean(axis=0)
+
+
+def _all_heard(up: subprocess.Popen, tmp: Path) -> bool:
+    assert up.poll() is None, (tmp / "up.log").read_text()[-3000:]
+    return "alive 10/10" in (tmp / "up.log").read_text(errors="replace")
+
+
+@pytest.mark.timeout(400)
+def test_an_honest_agent_that_restarts_is_one_voice(tmp_path):
+    scn = tmp_path / "ten.toml"
+    scn.write_text(scenario_text(TEN).replace("gains = 1.0", "gains = 0.3")
+                   .replace("speed = 0.0", "speed = 1.0"))
+    swarm, up = start_up(tmp_path, "restart", scn, "--timeout", "300", "-v")
+    again = None
+    try:
+        wait_hub(local_run_dir(swarm), up, 60)
+        deadline = time.monotonic() + 120
+        while not _all_heard(up, tmp_path):
+            assert time.monotonic() < deadline, "the ten agents never ran"
+            time.sleep(0.1)                  # polling a log file, bounded by the deadline
+        (agent3,) = [p for p in descendants(up.pid)
+                     if "--ids" in (cmd := p.cmdline()) and cmd[cmd.index("--ids") + 1] == "3"]
+        agent3.send_signal(signal.SIGKILL)
+        agent3.wait(timeout=10)
+        # The same agent, restarted at once with the run's credentials (its local run).
+        again = subprocess.Popen([*RDV, "agent", "--swarm", swarm, "--scenario", str(scn),
+                                  "--id", "3"], cwd=REPO, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.STDOUT, start_new_session=True)
+        status, text, s = finish(up, tmp_path, 300)
+    finally:
+        stop(*(p for p in (again, up) if p is not None))
+    assert status == 0, text[-4000:]
+    assert s["converged"] and s["conflicted"] == [], s["conflicted"]
+    assert s["agents"]["3"]["present_at_end"], s["agents"]["3"]     # it rejoined, followed
+    assert "two voices" not in text, text[-4000:]
+
+
+@pytest.mark.timeout(300)
+def test_a_clean_mesh_of_peers_has_one_voice_per_agent(tmp_path):
+    """No router: the agents' own sequence check is the only signal, and it is quiet."""
+    scn = tmp_path / "ten.toml"
+    scn.write_text(scenario_text(TEN))
+    port = free_tcp_port()
+    _, up = start_up(tmp_path, "mesh", scn, "--insecure", "--topology", "mesh",
+                         "--listen", loopback_endpoint(port), "--timeout", "200")
+    status, text, s = finish(up, tmp_path, 280)
+    assert status == 0, text[-4000:]
+    assert s["converged"] and s["conflicted"] == [], s["conflicted"]
+    assert "two voices" not in text
