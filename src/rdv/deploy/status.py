@@ -116,6 +116,7 @@ class _View:
         self.world_clock = ClockFollower(future_bound_s(0.0))
         self.alive: set[int] = set()
         self.statuses: dict[int, AgentStatus] = {}
+        self._status_keys: dict[int, str] = {}
         self.world = self.heard = False
         self.clock: Clock | None = None
         self.metrics: Metrics | None = None
@@ -126,12 +127,19 @@ class _View:
     def on_status(self, key: str, s: AgentStatus) -> None:
         if not self.world_clock.refuse_ahead(key, "status", s.t, self.reject):
             self.statuses[s.src] = s
+            self._status_keys[s.src] = key
             self.heard = True
 
     def on_clock(self, key: str, c: Clock) -> None:
         if not self.world_clock.offer(c.t, c.speed):
             self.reject(key, "future", f"clock stamped t = {c.t:g} s")
             return
+        if self.clock is None:
+            # Statuses taken before the first clock could not be checked then.
+            for i, s in list(self.statuses.items()):
+                if self.world_clock.refuse_ahead(self._status_keys[i], "status", s.t,
+                                                 self.reject):
+                    del self.statuses[i]
         if self.clock is None or c.t >= self.clock.t:
             self.clock = c
         self.heard = True

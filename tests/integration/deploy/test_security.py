@@ -125,6 +125,10 @@ def test_rogues_cannot_join_or_steer_a_secure_swarm(tmp_path):
     init = np.array([a["initial_position"] for a in s["agents"].values()])
     assert Delaunay(init).find_simplex(np.array(s["meeting_point"])[None, :])[0] >= 0
     assert all(a["rejected"] == 0 for a in s["agents"].values()), s["agents"]
+    # The stolen agent-3 certificate's session beside the real agent 3 is a second voice:
+    # the router named it, and the others ignored agent 3 meanwhile.
+    assert [(c["id"], c["router_sessions"]) for c in s["conflicted"]] == [(3, 2)], \
+        s["conflicted"]
     # ... and the summary counts the handshakes the router refused, by reason.
     refused = s["router_refused"]["by_reason"]
     assert refused.get("not_tls", 0) >= 1 and refused.get("foreign_certificate", 0) >= 1, \

@@ -155,3 +155,28 @@ def test_rdv_status_refuses_a_status_stamped_far_ahead_of_the_world_clock():
     view.on_status(keys.status("s", 3), status(1e9))
     assert view.statuses[3].t == 5.1
     assert refusals.counts().by_reason == (("future", 1),)
+
+
+def test_rdv_status_checks_a_status_held_from_before_the_world_clock_once_it_comes():
+    """A status stamped 1e9 that came before the first clock (nothing to check it against
+    then) is dropped when the clock comes: the real agent's next status is shown."""
+    from rdv.comms import keys
+    from rdv.comms.impairment import ImpairmentConfig
+    from rdv.comms.messages import AgentStatus, Clock, Rejections
+    from rdv.comms.receive import Rejections as Refusals
+    from rdv.deploy.status import _View
+
+    refusals = Refusals()
+    view = _View(refusals)
+    forged = AgentStatus(src=3, seq=0, t=1e9, kind="single_integrator", sent=1, received=0,
+                         dropped_loss=0, dropped_range=0, rejected=0, outdated=0, expired=0,
+                         missed_beacons=0, missed_odometry=0, table=(), neighbours=(),
+                         latency_p50_ms=None, latency_p99_ms=None,
+                         impairment=ImpairmentConfig(), netem_nonce=0, final=False,
+                         rejections=Rejections(), stale_s=2.0, rate_hz=10.0)
+    view.on_status(keys.status("s", 3), forged)
+    assert 3 in view.statuses
+    view.on_clock(keys.clock("s"), Clock(src=-1, seq=0, t=5.0, tick=500, dt=0.01, speed=1.0,
+                                         rate=1.0, wall_ns=0))
+    assert 3 not in view.statuses
+    assert refusals.counts().by_reason == (("future", 1),)
