@@ -27,8 +27,8 @@ from rdv.comms import keys
 from rdv.comms.config import ConfigError
 from rdv.comms.identity import Credentials, Identity, PkiError, credentials_in, private_dir
 
-__all__ = ["HUB_FILE", "Security", "local_run_dir", "read_hub", "resolve_security",
-           "tls_config", "write_hub"]
+__all__ = ["HUB_FILE", "Security", "hub_refusal", "local_run_dir", "read_hub",
+           "resolve_security", "tls_config", "tls_refusal", "write_hub"]
 
 HUB_FILE = "hub.json"
 
@@ -156,3 +156,33 @@ def tls_config(security: Security, listening: bool) -> dict[str, Any]:
         out["listen_certificate"] = str(c.cert)
         out["listen_private_key"] = str(c.key)
     return out
+
+
+# What a Zenoh router's warnings from its TLS link say when it refuses a handshake
+# (eclipse-zenoh 1.x, zenoh_link_tls::unicast, the rustls error in the text), seen here:
+# a plain tcp/ client, a client without a certificate, one whose certificate another CA
+# signed (BadSignature, or UnknownIssuer when the issuer's name differs too), and a client
+# that refused the router's own certificate (the alert it sent back).
+_TLS_REFUSALS = (("InvalidContentType", "not_tls"),
+                 ("peer sent no certificates", "no_certificate"),
+                 ("invalid peer certificate", "foreign_certificate"),
+                 ("received fatal alert", "router_certificate_refused"))
+
+
+def tls_refusal(line: str) -> str | None:
+    """The reason a line of a Zenoh router's log gives for a refused TLS handshake, or
+    None for any other line: ``not_tls``, ``no_certificate``, ``foreign_certificate``,
+    ``router_certificate_refused``, else ``tls_failure`` (another warning of the TLS link).
+    """
+    if "zenoh_link_tls" not in line or "WARN" not in line:
+        return None
+    for text, reason in _TLS_REFUSALS:
+        if text in line:
+            return reason
+    return "tls_failure"
+
+
+def hub_refusal(endpoint: str, common_name: str | None, want: str) -> str:
+    """The one line saying a hub's certificate is not the swarm's router."""
+    return (f"refused the hub at {endpoint}: its certificate is {common_name or 'unnamed'}, "
+            f"not the swarm's router {want}")

@@ -98,20 +98,12 @@ def _refusals(counts: Any) -> dict[str, Any]:
             "by_source": counts.sources()}
 
 
-def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge, reason: str,
-            wall_s: float, exit_codes: Mapping[int, int | None], refused: Rejections,
-            degraded: DegradationThresholds | None = None,
-            router_refused: Mapping[str, int] | None = None) -> dict[str, Any]:
-    """The run as one JSON-able dict (the ``--json`` file). ``router_refused``: the TLS
-    handshakes the hub router refused, by reason (:class:`rdv.deploy.router.TlsRefusals`;
-    None when the run had no hub router of its own, or no TLS)."""
+def _agents(scn: Scenario, st: RunState, flown: Mapping[str, Any],
+            exit_codes: Mapping[int, int | None]) -> dict[str, Any]:
+    """Each agent's entry of the summary (``flown``: the aircraft's own measures)."""
     m = st.metrics
-    converged = reason == CONVERGED
-    agents: dict[str, Any] = {}
     final_ids = list(m.ids) if m is not None else []
-    air = (st.aircraft.summary(degraded or DegradationThresholds())
-           if st.aircraft is not None else None)
-    flown = air["aircraft"] if air is not None else {}
+    agents: dict[str, Any] = {}
     for a in scn.agents:
         i = a.agent_id
         s = st.statuses.get(i)
@@ -135,6 +127,21 @@ def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge,
             "final_status": bool(s.final) if s else False,
             "exit_code": exit_codes.get(i),
         }
+    return agents
+
+
+def summary(scn: Scenario, swarm: str, speed: float, st: RunState, judge: Judge, reason: str,
+            wall_s: float, exit_codes: Mapping[int, int | None], refused: Rejections,
+            degraded: DegradationThresholds | None = None,
+            router_refused: Mapping[str, int] | None = None) -> dict[str, Any]:
+    """The run as one JSON-able dict (the ``--json`` file). ``router_refused``: the TLS
+    handshakes the hub router refused, by reason (:class:`rdv.deploy.router.TlsRefusals`;
+    None when the run had no hub router of its own, or no TLS)."""
+    m = st.metrics
+    converged = reason == CONVERGED
+    air = (st.aircraft.summary(degraded or DegradationThresholds())
+           if st.aircraft is not None else None)
+    agents = _agents(scn, st, air["aircraft"] if air is not None else {}, exit_codes)
     meeting = None
     in_hull = None
     if m is not None and m.positions:
@@ -208,6 +215,34 @@ def _reasons(counts: Mapping[str, int]) -> str:
     return ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))
 
 
+def _refusal_lines(s: dict[str, Any]) -> list[str]:
+    """What the agents, the world, the router and rdv up refused, and who spoke with two
+    voices (the summary's lines)."""
+    lines: list[str] = []
+    by_reason: dict[str, int] = {}
+    for a in s["agents"].values():
+        for k, n in a["rejected_by_reason"].items():
+            by_reason[k] = by_reason.get(k, 0) + n
+    if by_reason:
+        lines.append(f"  the agents refused: {_reasons(by_reason)}")
+    world = s.get("world_rejected")
+    if world and world["total"]:
+        lines.append(f"  the world refused: {_reasons(world['by_reason'])}")
+    router = s.get("router_refused")
+    if router and router["total"]:
+        lines.append(f"  the router refused {router['total']} TLS handshake(s): "
+                     f"{_reasons(router['by_reason'])} (no session was opened)")
+    for c in s.get("conflicted", ()):
+        until = "the end" if c["now"] else f"t = {c['last_t_s']:.2f} s"
+        lines.append(f"  two voices: agent {c['id']} from t = {c['first_t_s']:.2f} s to "
+                     f"{until} ({c['why']}): its neighbours ignored it meanwhile")
+    own = s["rejected_messages"]
+    if own["total"]:
+        lines.append(f"  rdv up refused: {_reasons(own['by_reason'])} (malformed, another "
+                     "build's message version, not from the key's owner, stamped ahead, ...)")
+    return lines
+
+
 def human(s: dict[str, Any]) -> str:
     """The summary's lines, as ``rdv up`` prints them."""
     tc = f", Tc = {s['Tc_s']:.2f} s" if s["Tc_s"] is not None else ""
@@ -238,28 +273,7 @@ def human(s: dict[str, Any]) -> str:
         f"  beacons sent {tot['sent']}, received {tot['received']}, dropped {tot['dropped']} "
         f"({100 * tot['loss_fraction']:.1f} %), rejected {tot['rejected']}",
     ]
-    by_reason: dict[str, int] = {}
-    for a in s["agents"].values():
-        for k, n in a["rejected_by_reason"].items():
-            by_reason[k] = by_reason.get(k, 0) + n
-    if by_reason:
-        lines.append(f"  the agents refused: {_reasons(by_reason)}")
-    world = s.get("world_rejected")
-    if world and world["total"]:
-        lines.append(f"  the world refused: {_reasons(world['by_reason'])}")
-    router = s.get("router_refused")
-    if router and router["total"]:
-        lines.append(f"  the router refused {router['total']} TLS handshake(s): "
-                     f"{_reasons(router['by_reason'])} (no session was opened)")
-    for c in s.get("conflicted", ()):
-        until = "the end" if c["now"] else f"t = {c['last_t_s']:.2f} s"
-        lines.append(f"  two voices: agent {c['id']} from t = {c['first_t_s']:.2f} s to "
-                     f"{until} ({c['why']}): its neighbours "
-                     "ignored it meanwhile")
-    own = s["rejected_messages"]
-    if own["total"]:
-        lines.append(f"  rdv up refused: {_reasons(own['by_reason'])} (malformed, another "
-                     "build's message version, not from the key's owner, stamped ahead, ...)")
+    lines += _refusal_lines(s)
     if tot["missed_beacons"]:
         heard = tot["received"] + tot["missed_beacons"]
         lines.append(f"  beacons missed on the way (network, Zenoh, receive ring; summed "
