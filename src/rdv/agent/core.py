@@ -264,8 +264,6 @@ class AgentCore:
 
     def _conflict_began(self, src: int, why: str) -> None:
         """``src`` speaks with two voices: forget what is held of it, ignore it from now."""
-        if src == self.id:
-            return
         self.table.drop(src)
         self.delay.purge(src)
         self.notices.append(f"agent {src} speaks with two voices ({why}): ignoring it")

@@ -40,7 +40,8 @@ SECOND_VOICE = Path(__file__).with_name("second_voice.py")
 
 class Witness:
     """A session with the run's monitor certificate: when (time.monotonic) the router and
-    each agent first named agent 3 as conflicted."""
+    each agent first named agent 3 as conflicted; the router's sim time then; and each
+    agent's latest status stamped after that sim time that did not name it."""
 
     def __init__(self, swarm: str, hub: tuple[str, ...], run_dir: Path) -> None:
         ident = Identity(swarm, "monitor")
@@ -49,8 +50,9 @@ class Witness:
                                                         ident)))
         self.cond = threading.Condition()
         self.router_named: float | None = None
-        self.router_cleared: float | None = None
+        self.router_named_t: float | None = None
         self.agents_named: dict[int, float] = {}
+        self.missed_after: dict[int, float] = {}
         self.bus.subscribe(keys.router_voices(swarm), self._on_voices)
         self.bus.subscribe(keys.statuses_all(swarm), self._on_status)
 
@@ -58,9 +60,7 @@ class Witness:
         v = codec.decode(payload, Voices)
         with self.cond:
             if 3 in v.conflicted and self.router_named is None:
-                self.router_named = time.monotonic()
-            if 3 not in v.conflicted and self.router_named is not None:
-                self.router_cleared = self.router_cleared or time.monotonic()
+                self.router_named, self.router_named_t = time.monotonic(), v.t
             self.cond.notify_all()
 
     def _on_status(self, key: str, payload: bytes) -> None:
@@ -68,6 +68,8 @@ class Witness:
         with self.cond:
             if 3 in s.conflicted:
                 self.agents_named.setdefault(s.src, time.monotonic())
+            elif self.router_named_t is not None and s.t > self.router_named_t and s.src != 3:
+                self.missed_after[s.src] = max(s.t, self.missed_after.get(s.src, 0.0))
             self.cond.notify_all()
 
     def wait(self, pred, timeout_s: float, what: str) -> None:
@@ -76,10 +78,12 @@ class Witness:
 
 
 def start_up(tmp: Path, name: str, scn: Path, *args: str) -> tuple[str, subprocess.Popen]:
+    """rdv up in the background (with ``args``; no monitor unless they record one)."""
     swarm = f"{name}-{os.getpid()}"
+    monitor = [] if "--rrd" in args else ["--no-monitor"]
     with (tmp / "up.log").open("w") as f:
         up = subprocess.Popen([*RDV, "up", str(scn), "--swarm", swarm, "--no-multicast",
-                               "--no-monitor", "--json", str(tmp / "summary.json"), *args],
+                               *monitor, "--json", str(tmp / "summary.json"), *args],
                               cwd=REPO, stdout=f, stderr=subprocess.STDOUT,
                               start_new_session=True)
     return swarm, up
@@ -117,7 +121,8 @@ def test_a_second_session_as_agent_3_is_named_within_a_second_and_not_followed(t
     # Slow gains at real time: the swarm is still far from met when the thief arrives.
     scn.write_text(scenario_text(TEN).replace("gains = 1.0", "gains = 0.3")
                    .replace("speed = 0.0", "speed = 1.0"))
-    swarm, up = start_up(tmp_path, "voices", scn, "--timeout", "300")
+    rrd = tmp_path / "voices.rrd"
+    swarm, up = start_up(tmp_path, "voices", scn, "--timeout", "300", "--rrd", str(rrd))
     run_dir = local_run_dir(swarm)
     thief = witness = None
     try:
@@ -133,13 +138,17 @@ def test_a_second_session_as_agent_3_is_named_within_a_second_and_not_followed(t
         witness.wait(lambda: witness.router_named is not None, 30, "the router to name 3")
         witness.wait(lambda: set(witness.agents_named) >= set(range(10)) - {3}, 30,
                      "every other agent to ignore agent 3")
-        # The router's word is out within a second of the thief's session; each agent
-        # acts on it as it arrives, and says so in its next status (2 per sim second).
+        # The router's word is out within a second of the thief's session (at once: it is
+        # the link event); each agent acts on it as it arrives and says so in its next
+        # status, half a sim second later at most (statuses at 2 Hz; a clock period more
+        # for the router's stamp).
         late = max(witness.agents_named[i] for i in range(10) if i != 3) - opened
         print(f"named by the router {witness.router_named - opened:.3f} s after the thief's "
               f"session opened, in every other agent's status after {late:.3f} s")
         assert witness.router_named - opened < 1.0, witness.router_named - opened
-        assert late < 1.0 + 0.5 + 0.5, late          # + one status period, + slack
+        assert all(t <= witness.router_named_t + 0.5 + 0.1
+                   for t in witness.missed_after.values()), (witness.router_named_t,
+                                                             witness.missed_after)
         st = subprocess.run([*RDV, "status", "--swarm", swarm, "--json", "--wait", "10"],
                             cwd=REPO, capture_output=True, text=True, timeout=90)
         assert st.returncode == 0, st.stdout + st.stderr
@@ -162,6 +171,12 @@ def test_a_second_session_as_agent_3_is_named_within_a_second_and_not_followed(t
     (conflict,) = s["conflicted"]
     assert conflict["id"] == 3 and conflict["router_sessions"] == 2
     assert set(conflict["ignored_by"]) == set(range(10)) - {3}
+    # ... and on agent 3's own log in the monitor's recording.
+    from rdv.monitor.rerun_log import read_recording
+
+    texts = [t[0] for t in read_recording(rrd)["/agents/3/log"]["TextLog:text"]]
+    assert any(t.startswith("speaks with two voices (the router saw 2 sessions")
+               for t in texts), texts
     # The alive count never exceeded the scenario.
     counts = alive_counts(text)
     assert counts and all(a <= b == 10 for a, b in counts), counts
