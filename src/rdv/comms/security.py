@@ -12,6 +12,10 @@ keeps the credentials of its run in a private per-user directory named after the
 (:func:`local_run_dir`), with the hub's endpoint, so that ``rdv netem``, ``rdv status``
 and ``rdv monitor --swarm S`` on the same machine need no flags. ``--insecure`` turns
 security off (plain tcp, no access control), and every process says so.
+
+It also reads what a router's TLS log says when it refuses a handshake
+(:func:`tls_refusal`), and words a client's refusal of a hub that is not the swarm's
+router (:func:`hub_refusal`; :class:`rdv.comms.session.Bus` checks it).
 """
 
 from __future__ import annotations

@@ -3,14 +3,14 @@ per process, kept in the swarm's private run directory and removed at exit.
 
 ``LocalRun(swarm, agent_groups)`` (a context manager) makes the directory
 (:func:`rdv.comms.security.local_run_dir`, mode 0700), a CA, and the certificates of the
-router, the world, the operator, the monitor role (the launcher, the monitor and the
-vehicle bridges share it: they only read) and each agent process (one group of agent
-ids per process). Then it deletes the CA's key: nobody can issue another identity for
-this run. It records the hub endpoint once known (:meth:`record_hub`), which is how
-``rdv netem``, ``rdv status`` and ``rdv monitor --swarm S`` on this machine find the run
-without flags. At exit the directory goes. A second ``rdv up`` of the same swarm on
-the same machine is refused while the first runs; a directory left by a launcher that
-was killed is cleared.
+router (the one server certificate, naming loopback: :mod:`rdv.comms.pki`), the world,
+the operator, the monitor role (the launcher, the monitor and the vehicle bridges share
+it: they only read) and each agent process (one group of agent ids per process). Then it
+deletes the CA's key: nobody can issue another identity for this run. It records the hub
+endpoint once known (:meth:`record_hub`), which is how ``rdv netem``, ``rdv status`` and
+``rdv monitor --swarm S`` on this machine find the run without flags. At exit the
+directory goes. A second ``rdv up`` of the same swarm on the same machine is refused
+while the first runs; a directory left by a launcher that was killed is cleared.
 """
 
 from __future__ import annotations
