@@ -7,7 +7,8 @@ swarm refuses it. Real processes, real mutual TLS: the hub is a Zenoh router of 
   client's TLS refuses it as a server; no session ever reaches the fake hub.
 * With an agent certificate as an older rdv issued them (serverAuth and the loopback
   names), which passes TLS: every client refuses the hub by its common name, before it
-  declares anything.
+  declares anything; and a client whose router is replaced by such a hub on the same
+  port stops once its Zenoh reconnects there.
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
 from pki_support import legacy_certificate
-from swarm_support import RDV, REPO, TEN, make_pki, scenario_text, wait_hub
+from swarm_support import RDV, REPO, TEN, Procs, make_pki, scenario_text, wait_hub
 
 from rdv.comms.session import free_tcp_port, loopback_endpoint
 
@@ -33,8 +35,9 @@ OPEN_S = 30.0          # rdv.comms.session.Bus's open timeout: a client gives up
 class FakeHub:
     """The fake hub process and the lines it printed (LINK, TOKEN, PUT)."""
 
-    def __init__(self, swarm: str, cert: Path, key: Path, ca: Path, env: dict) -> None:
-        self.endpoint = loopback_endpoint(free_tcp_port(), "tls")
+    def __init__(self, swarm: str, cert: Path, key: Path, ca: Path, env: dict,
+                 endpoint: str | None = None) -> None:
+        self.endpoint = endpoint or loopback_endpoint(free_tcp_port(), "tls")
         self.lines: list[str] = []
         self.ready = threading.Event()
         self.proc = subprocess.Popen(
@@ -161,3 +164,48 @@ def test_a_server_certificate_of_another_role_is_refused_by_its_common_name(tmp_
     # a token or putting a message.
     assert fake.events("LINK"), fake.lines
     assert fake.events("TOKEN") == [] and fake.events("PUT") == [], fake.lines
+
+
+@pytest.mark.timeout(200)
+def test_a_client_whose_router_is_replaced_by_a_fake_hub_stops(tmp_path):
+    """The router goes and a fake hub takes its port: the client's Zenoh reconnects to it,
+    and the client stops (as on SIGTERM) as soon as that link shows the hub's common name
+    is not the router's. (Zenoh re-declares the client's subscriptions and token on the
+    new link meanwhile: the TLS check, which refuses a client certificate as a server's,
+    is the one that keeps a stolen agent certificate out.)"""
+    swarm = f"fh3-{os.getpid()}"
+    pki_dir = make_pki(tmp_path / "pki", swarm, agent_groups=((0,),))
+    legacy = legacy_certificate(pki_dir, f"rdv/{swarm}/agent/9", "agent-9")
+    procs = Procs(tmp_path)
+    endpoint = loopback_endpoint(free_tcp_port(), "tls")
+    fake = None
+    try:
+        procs.start("router", ["router", "--swarm", swarm, "--scenario", "ten", "--pki",
+                               str(pki_dir), "--listen", endpoint, "--no-multicast"])
+        procs.start("agent", ["agent", "--swarm", swarm, "--scenario", "ten", "--id", "0",
+                              "--pki", str(pki_dir), "--connect", endpoint, "--no-multicast",
+                              "-v"])
+        wait_for(procs, "agent", "up in swarm", 60)
+        procs.kill("router")
+        fake = FakeHub(swarm, legacy, legacy.with_suffix(".key"), pki_dir / "ca.crt",
+                       dict(os.environ), endpoint=endpoint)
+        agent = procs.procs["agent"]
+        agent.wait(timeout=60)
+        procs.expected_dead.add("agent")
+    finally:
+        if fake is not None:
+            fake.stop()
+        procs.stop_all()
+        procs.assert_none_left()
+    text = procs.log("agent")
+    assert agent.returncode == 0, text
+    assert f"its certificate is rdv/{swarm}/agent/9, not the swarm's router" in text, text
+    assert "stopping (SIGTERM)" in text, text
+
+
+def wait_for(procs: Procs, name: str, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while text not in procs.log(name):
+        assert time.monotonic() < deadline, procs.tail()
+        procs.check_running()
+        time.sleep(0.05)   # polling a log file, bounded by the deadline
