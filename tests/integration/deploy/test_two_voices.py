@@ -6,6 +6,8 @@
   conflict within a second, and so does every other agent; rdv status, rdv up's progress,
   summary and JSON name it; the alive count never exceeds the scenario; the others
   converge inside their own initial hull.
+* Without a router to say so (``--insecure``), every agent tells the two interleaved
+  beacon sequences apart within a second of sim time.
 * No false positive: an honest agent 3 killed with kill -9 and restarted is one voice, and
   so is every agent of a clean run over a mesh of peers (no router: only the beacon
   sequences speak there).
@@ -29,32 +31,39 @@ from swarm_support import RDV, REPO, TEN, descendants, scenario_text, wait_hub
 
 from rdv.comms import codec, keys, pki
 from rdv.comms.identity import Identity
-from rdv.comms.messages import AgentStatus, Voices
+from rdv.comms.messages import AgentStatus, Beacon, Voices
 from rdv.comms.security import Security, local_run_dir
 from rdv.comms.session import Bus, SessionOptions, free_tcp_port, loopback_endpoint
 from rdv.deploy.summary import in_convex_hull
 
 pytestmark = pytest.mark.integration
 SECOND_VOICE = Path(__file__).with_name("second_voice.py")
+THIEF_LEAD_S = 0.9           # second_voice.py's default --lead
+STATUS_PERIOD_S = 0.5        # the agents' statuses, 2 per sim second (the default)
 
 
 class Witness:
-    """A session with the run's monitor certificate: when (time.monotonic) the router and
-    each agent first named agent 3 as conflicted; the router's sim time then; and each
-    agent's latest status stamped after that sim time that did not name it."""
+    """A session on the swarm (the run's monitor certificate; ``run_dir`` None: insecure)
+    that notes when (time.monotonic) the router and each agent first named agent 3 as
+    conflicted, the router's sim time then, the sim time of the thief's first beacon
+    (the genuine agent stamps its wall clock, the thief 0), and every status of the
+    others that did not name agent 3, as (agent, sim time)."""
 
-    def __init__(self, swarm: str, hub: tuple[str, ...], run_dir: Path) -> None:
+    def __init__(self, swarm: str, hub: tuple[str, ...], run_dir: Path | None) -> None:
         ident = Identity(swarm, "monitor")
+        security = (None if run_dir is None
+                    else Security(pki.load_credentials(run_dir, ident), ident))
         self.bus = Bus(SessionOptions(mode="client", connect=hub, multicast=False,
-                                      security=Security(pki.load_credentials(run_dir, ident),
-                                                        ident)))
+                                      security=security))
         self.cond = threading.Condition()
         self.router_named: float | None = None
         self.router_named_t: float | None = None
+        self.thief_t: float | None = None
         self.agents_named: dict[int, float] = {}
-        self.missed_after: dict[int, float] = {}
+        self.unnamed: list[tuple[int, float]] = []
         self.bus.subscribe(keys.router_voices(swarm), self._on_voices)
         self.bus.subscribe(keys.statuses_all(swarm), self._on_status)
+        self.bus.subscribe(keys.beacon(swarm, 3), self._on_beacon)
 
     def _on_voices(self, key: str, payload: bytes) -> None:
         v = codec.decode(payload, Voices)
@@ -63,14 +72,26 @@ class Witness:
                 self.router_named, self.router_named_t = time.monotonic(), v.t
             self.cond.notify_all()
 
+    def _on_beacon(self, key: str, payload: bytes) -> None:
+        b = codec.decode(payload, Beacon)
+        with self.cond:
+            if b.wall_ns == 0 and self.thief_t is None:
+                self.thief_t = b.t - THIEF_LEAD_S
+            self.cond.notify_all()
+
     def _on_status(self, key: str, payload: bytes) -> None:
         s = codec.decode(payload, AgentStatus)
         with self.cond:
             if 3 in s.conflicted:
                 self.agents_named.setdefault(s.src, time.monotonic())
-            elif self.router_named_t is not None and s.t > self.router_named_t and s.src != 3:
-                self.missed_after[s.src] = max(s.t, self.missed_after.get(s.src, 0.0))
+            elif s.src != 3:
+                self.unnamed.append((s.src, s.t))
             self.cond.notify_all()
+
+    def unnamed_after(self, t: float) -> list[tuple[int, float]]:
+        """The others' statuses stamped after sim time ``t`` that did not name agent 3."""
+        with self.cond:
+            return [(i, ts) for i, ts in self.unnamed if ts > t]
 
     def wait(self, pred, timeout_s: float, what: str) -> None:
         with self.cond:
@@ -140,15 +161,14 @@ def test_a_second_session_as_agent_3_is_named_within_a_second_and_not_followed(t
                      "every other agent to ignore agent 3")
         # The router's word is out within a second of the thief's session (at once: it is
         # the link event); each agent acts on it as it arrives and says so in its next
-        # status, half a sim second later at most (statuses at 2 Hz; a clock period more
-        # for the router's stamp).
+        # status, a status period later at most (and a clock period more: the router's
+        # stamp is the clock as it last heard it).
         late = max(witness.agents_named[i] for i in range(10) if i != 3) - opened
         print(f"named by the router {witness.router_named - opened:.3f} s after the thief's "
               f"session opened, in every other agent's status after {late:.3f} s")
         assert witness.router_named - opened < 1.0, witness.router_named - opened
-        assert all(t <= witness.router_named_t + 0.5 + 0.1
-                   for t in witness.missed_after.values()), (witness.router_named_t,
-                                                             witness.missed_after)
+        late = witness.unnamed_after(witness.router_named_t + STATUS_PERIOD_S + 0.1)
+        assert not late, (witness.router_named_t, late)
         st = subprocess.run([*RDV, "status", "--swarm", swarm, "--json", "--wait", "10"],
                             cwd=REPO, capture_output=True, text=True, timeout=90)
         assert st.returncode == 0, st.stdout + st.stderr
@@ -236,3 +256,44 @@ def test_a_clean_mesh_of_peers_has_one_voice_per_agent(tmp_path):
     assert status == 0, text[-4000:]
     assert s["converged"] and s["conflicted"] == [], s["conflicted"]
     assert "two voices" not in text
+
+
+@pytest.mark.timeout(400)
+def test_without_a_router_to_say_so_the_agents_hear_two_voices_within_a_second(tmp_path):
+    """--insecure: no certificates, so no names for the router to count; every agent
+    tells the thief's stream from the genuine one by their interleaved sequence numbers,
+    within a second of sim time of the thief's first beacon."""
+    scn = tmp_path / "ten.toml"
+    scn.write_text(scenario_text(TEN).replace("gains = 1.0", "gains = 0.3")
+                   .replace("speed = 0.0", "speed = 1.0"))
+    hub = loopback_endpoint(free_tcp_port())
+    swarm, up = start_up(tmp_path, "seq", scn, "--insecure", "--listen", hub,
+                         "--timeout", "300")
+    thief = witness = None
+    try:
+        witness = Witness(swarm, (hub,), None)
+        witness.wait(lambda: _all_heard(up, tmp_path), 120, "the ten agents running")
+        thief = subprocess.Popen([sys.executable, str(SECOND_VOICE), "--swarm", swarm,
+                                  "--id", "3", "--insecure", "--mode", "client",
+                                  "--connect", hub, "--no-multicast"], cwd=REPO,
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                 start_new_session=True)
+        thief.stdout.readline()
+        witness.wait(lambda: set(witness.agents_named) >= set(range(10)) - {3}, 60,
+                     "every other agent to ignore agent 3")
+        assert witness.router_named is None          # nobody said so but the agents
+        late = witness.unnamed_after(witness.thief_t + 1.0)
+        assert not late, (witness.thief_t, late)
+        status, text, s = finish(up, tmp_path, 300)
+    finally:
+        stop(*(p for p in (thief, up) if p is not None))
+        if witness is not None:
+            witness.bus.close()
+    assert status == 0 and s["converged"], text[-4000:]
+    (conflict,) = s["conflicted"]
+    assert conflict["id"] == 3 and conflict["router_sessions"] is None
+    assert set(conflict["ignored_by"]) == set(range(10)) - {3}
+    others = [i for i in range(10) if i != 3]
+    final = np.array([s["agents"][str(i)]["final_position"] for i in others])
+    init = np.array([s["agents"][str(i)]["initial_position"] for i in others])
+    assert in_convex_hull(final.mean(axis=0), init), final.mean(axis=0)
