@@ -16,9 +16,10 @@ from __future__ import annotations
 import logging
 import time
 
-from rdv.comms import codec, keys
+from rdv.comms import keys
 from rdv.comms.inbox import Inbox
 from rdv.comms.messages import ROUTER_ID, Clock, Voices
+from rdv.comms.outbox import Outbox
 from rdv.comms.session import Bus
 from rdv.comms.voices import SessionVoices
 
@@ -38,6 +39,7 @@ class RouterVoices:
         self._seq = 0
         self._due = 0.0
         self._pub = bus.publisher(keys.router_voices(swarm))
+        self._outbox = Outbox(log.error)
         bus.subscribe(keys.clock(swarm), inbox.messages(Clock, self._on_clock))
         queued = inbox.raw(lambda zid, event: self._on_link(zid, *event))
         bus.subscribe_links(lambda zid, common_name, opened: queued(zid, (common_name, opened)))
@@ -63,10 +65,7 @@ class RouterVoices:
             return
         self._due = now + PERIOD_S
         conflicted = self.view.conflicted()
-        msg = Voices(src=ROUTER_ID, seq=self._seq, t=self.t, conflicted=tuple(conflicted),
-                     sessions=tuple(conflicted.values()))
+        self._outbox.send(self._pub, Voices(
+            src=ROUTER_ID, seq=self._seq, t=self.t, conflicted=tuple(conflicted),
+            sessions=tuple(conflicted.values())))
         self._seq += 1
-        try:
-            self._pub.put(codec.encode(msg))
-        except codec.EncodeError as err:       # more ids than a message holds: say so
-            log.error("cannot publish who speaks with two voices: %s", err)

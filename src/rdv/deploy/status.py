@@ -194,6 +194,9 @@ def main(args: argparse.Namespace) -> int:
             "world_rejected": None if metrics is None else {
                 "by_reason": metrics.rejected.reasons(),
                 "by_source": metrics.rejected.sources()},
+            "bodies": None if metrics is None else {
+                "failed": list(metrics.failed), "bounded": list(metrics.bounded),
+                "world_unsent": metrics.unsent},
             "status_rejected": {"by_reason": own.by_reason, "by_source": own.by_source},
             "conflicted": [{k: c[k] for k in ("id", "router_sessions", "ignored_by", "why")}
                            for c in voices.to_json()]},
@@ -218,6 +221,9 @@ def main(args: argparse.Namespace) -> int:
     for i in sorted(voices.now()):
         print(f"  agent {i} speaks with TWO VOICES ({voices.describe(i)}): its neighbours "
               "ignore it")
+    if metrics is not None and (metrics.failed or metrics.bounded):
+        print(f"  bodies held to the world's speed bound: {list(metrics.bounded) or '-'}; "
+              f"failed (left the world): {list(metrics.failed) or '-'}")
     for who, counts in (("the world", None if metrics is None else metrics.rejected.reasons()),
                         ("rdv status", own.by_reason)):
         if counts:

@@ -32,6 +32,7 @@ from rdv.math.geodesy import GeodeticPoint
 from rdv.mavlink.io import MavEndpoint, MavlinkUrl
 from rdv.uav_bridge.autopilots import AUTOPILOTS, DEFAULT_AUTOPILOT
 from rdv.uav_bridge.clock import PacedClock, SimClock
+from rdv.uav_bridge.launch import GroundStart
 from rdv.uav_bridge.state import InitialCondition
 from rdv.uav_bridge.vehicle import Vehicle, VehicleConfig
 
@@ -58,6 +59,7 @@ class BridgeConfig:
     params: tuple[tuple[str, float], ...] = ()     # --param NAME=VALUE, set at start
     stats_path: Path | None = None
     clock: str = "own"                  # "own": PacedClock(speed); "world": follow Zenoh
+    start: str = "air"                  # "air": flying; "ground": on the runway, disarmed
     session: Any = None                 # comms.session.SessionOptions, for clock="world"
 
 
@@ -73,16 +75,28 @@ class BridgeStats:
 
 
 def make_backend(cfg: BridgeConfig) -> Any:
-    """The flight model named by ``cfg.backend`` (imports JSBSim only when used)."""
+    """The flight model named by ``cfg.backend`` (imports JSBSim only when used), in the
+    air or, ``cfg.start == "ground"``, behind a runway (:mod:`rdv.uav_bridge.launch`)."""
     if cfg.backend == "jsbsim":
-        from rdv.uav_bridge.jsbsim_backend import JSBSimBackend
+        from rdv.uav_bridge.jsbsim_backend import AIRFRAMES, DT_S, JSBSimBackend
 
-        return JSBSimBackend(cfg.aircraft, cfg.initial)
-    if cfg.backend == "pointmass":
-        from rdv.uav_bridge.pointmass_backend import PointMassBackend
+        def model(ic: InitialCondition) -> Any:
+            return JSBSimBackend(cfg.aircraft, ic)
+        envelope, dt = AIRFRAMES[cfg.aircraft][0], DT_S
+    elif cfg.backend == "pointmass":
+        from rdv.uav_bridge.pointmass_backend import DT_S as PM_DT_S
+        from rdv.uav_bridge.pointmass_backend import PRESETS, PointMassBackend
 
-        return PointMassBackend(cfg.initial)
-    raise ValueError(f"unknown backend {cfg.backend!r}")
+        aero, envelope = PRESETS[cfg.aircraft]
+
+        def model(ic: InitialCondition) -> Any:
+            return PointMassBackend(ic, aero=aero, envelope=envelope)
+        dt = PM_DT_S
+    else:
+        raise ValueError(f"unknown backend {cfg.backend!r}")
+    if cfg.start == "ground":
+        return GroundStart(model, cfg.initial, envelope, dt)
+    return model(cfg.initial)
 
 
 def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stderr) -> int:
@@ -126,10 +140,7 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
     t0 = 0.0 if start is None else start
     t = t0
     k = 0
-    print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
-          f"{cfg.aircraft}) on {endpoint.describe()}"
-          f"{', signed' if cfg.signing_key else ''}; "
-          f"{_clock_text(cfg)}; sim time starts at {t0:g} s", file=log, flush=True)
+    _banner(cfg, endpoint, t0, log)
     wall0 = time.perf_counter()
     end_t = None if cfg.duration_s is None else t0 + cfg.duration_s
     for m in vehicle.outgoing(t, state):
@@ -163,6 +174,14 @@ def run(cfg: BridgeConfig, *, clock: SimClock | None = None, log: Any = sys.stde
         for s, h in old.items():
             signal.signal(s, h)
     return 0
+
+
+def _banner(cfg: BridgeConfig, endpoint: MavEndpoint, t0: float, log: Any) -> None:
+    print(f"rdv uav-bridge: system {cfg.agent_id} ({cfg.autopilot}, {cfg.backend} "
+          f"{cfg.aircraft}) on {endpoint.describe()}"
+          f"{', signed' if cfg.signing_key else ''}; "
+          f"{cfg.start} start; {_clock_text(cfg)}; sim time starts at {t0:g} s", file=log,
+          flush=True)
 
 
 def _ignored_text(vc: Any) -> str:

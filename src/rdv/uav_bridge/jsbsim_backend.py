@@ -27,6 +27,7 @@ from typing import Any
 import jsbsim
 
 from rdv.uav_bridge.inner_loops import (
+    J3CUB_ENVELOPE,
     Envelope,
     SurfaceGains,
     SurfaceLoopState,
@@ -44,9 +45,16 @@ _log = logging.getLogger("rdv.jsbsim")
 
 # Airframes whose inner-loop gains and envelope were tuned and tested. Other JSBSim models
 # load, but would fly on gains made for another aircraft, so they are refused.
+#
+# J3Cub (its envelope: rdv.uav_bridge.inner_loops.J3CUB_ENVELOPE): a stiffer pitch loop
+# (it is light in pitch) and a roll integrator over ±3.4° (it sags in a turn); tested in
+# tests/integration/uav_bridge/test_jsbsim_backend.py.
+J3CUB_GAINS = SurfaceGains(pitch_kp=6.0, pitch_ki=2.4, gamma_kp=1.0, roll_ki=5.0,
+                           roll_i_band_rad=0.06)
 AIRFRAMES: dict[str, tuple[Envelope, SurfaceGains]] = {
     "c172x": (Envelope(), SurfaceGains()),
     "c172p": (Envelope(), SurfaceGains()),
+    "J3Cub": (J3CUB_ENVELOPE, J3CUB_GAINS),
 }
 
 
