@@ -25,6 +25,7 @@ import argparse
 import json
 import logging
 import os
+import signal
 import socket
 import time
 from collections.abc import Callable, Sequence
@@ -37,16 +38,18 @@ from rdv.comms.config import ConfigError
 from rdv.comms.identity import Identity
 from rdv.comms.security import (
     Security,
+    hub_refusal,
     local_run_dir,
     read_hub,
     resolve_security,
     tls_config,
+    tls_refusal,
 )
 
 __all__ = ["CONTROL", "DATA", "MODES", "Bus", "Publisher", "Pull", "SessionOptions", "Traffic",
            "add_security_arguments", "add_session_arguments", "build_config", "check_endpoints",
            "check_listen_free", "enable_zenoh_log", "endpoints_are_loopback", "free_tcp_port",
-           "identity_of", "loopback_endpoint", "options_from_args", "split_endpoint",
+           "hub_refusal", "identity_of", "loopback_endpoint", "options_from_args", "split_endpoint",
            "tls_refusal"]
 
 MODES = ("peer", "client", "router")
@@ -226,30 +229,6 @@ def enable_zenoh_log(fallback: str = "warn") -> None:
     zenoh.init_log_from_env_or(fallback)
 
 
-# What a Zenoh router's warnings from its TLS link say when it refuses a handshake
-# (eclipse-zenoh 1.x, zenoh_link_tls::unicast, the rustls error in the text), seen here:
-# a plain tcp/ client, a client without a certificate, one whose certificate another CA
-# signed (BadSignature, or UnknownIssuer when the issuer's name differs too), and a client
-# that refused the router's own certificate (the alert it sent back).
-_TLS_REFUSALS = (("InvalidContentType", "not_tls"),
-                 ("peer sent no certificates", "no_certificate"),
-                 ("invalid peer certificate", "foreign_certificate"),
-                 ("received fatal alert", "router_certificate_refused"))
-
-
-def tls_refusal(line: str) -> str | None:
-    """The reason a line of a Zenoh router's log gives for a refused TLS handshake, or
-    None for any other line: ``not_tls``, ``no_certificate``, ``foreign_certificate``,
-    ``router_certificate_refused``, else ``tls_failure`` (another warning of the TLS link).
-    """
-    if "zenoh_link_tls" not in line or "WARN" not in line:
-        return None
-    for text, reason in _TLS_REFUSALS:
-        if text in line:
-            return reason
-    return "tls_failure"
-
-
 def free_tcp_port(host: str = "127.0.0.1") -> int:
     """A TCP port that was free a moment ago (bind to port 0 and read it back)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -360,11 +339,38 @@ class Bus:
                 # Only a client has something to wait for (its router); a peer or a
                 # router that cannot open (say, its --listen port is taken) fails now.
                 if opts.mode != "client" or time.monotonic() + delay > deadline:
+                    why = str(err).split("  at /")[0]      # not Zenoh's Rust location
+                    if opts.security is not None and opts.mode == "client":
+                        why += (" (no router there, or its certificate is not a server "
+                                "certificate of the swarm's CA)")
                     raise ConnectionError(f"cannot open a Zenoh session ({opts.mode}, "
-                                          f"connect {list(opts.connect)}): {err}") from None
+                                          f"connect {list(opts.connect)}): {why}") from None
                 time.sleep(delay)   # retry back-off while the router starts, not a sync
                 delay = min(1.0, delay * 2)
         self._declared: list[Any] = []
+        if opts.security is not None and opts.mode == "client":
+            self._insist_on_the_router(opts.security.identity.swarm)
+
+    def _insist_on_the_router(self, swarm: str) -> None:
+        """A secure client's hub is the swarm's router, by the common name of the
+        certificate it presented (Zenoh's ``Link.auth_identifier``), not just any server
+        certificate of the CA. Its TLS already refused a certificate without serverAuth
+        or without the host it connected to (rdv.comms.pki); this refuses a server
+        certificate of another role, say an agent's from an older CA. Checked before
+        anything is declared (ConnectionError), and on every later link (a reconnection):
+        the process is then stopped as by SIGTERM, its next step, before it trusts more."""
+        want = Identity(swarm, "router").common_name
+        wrong = [link for link in self.session.info.links() if link.auth_identifier != want]
+        if wrong:
+            self.session.close()
+            raise ConnectionError(hub_refusal(wrong[0].dst, wrong[0].auth_identifier, want))
+
+        def on_link(zid: str, common_name: str | None, opened: bool) -> None:
+            if opened and common_name != want:
+                log.error("%s: stopping", hub_refusal(f"zid {zid}", common_name, want))
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        self.subscribe_links(on_link)
 
     # -- publishing
     def _priority(self, traffic: Traffic) -> Any:
@@ -482,6 +488,21 @@ class Bus:
             cb(str(ev.transport.zid), ev.kind == put)
 
         listener = self.session.info.declare_transport_events_listener(
+            self._handler(on_event), history=True)
+        self._declared.append(listener)
+        return listener
+
+    def subscribe_links(self, callback: Callable[[str, str | None, bool], None]) -> Any:
+        """Call ``callback(zid, common_name, opened)`` as links to other sessions open and
+        close (those open now first): the remote session's zid and the common name of
+        the certificate it presented (None over plain tcp). Zenoh's link events."""
+        cb = _safe(callback, "link events")
+        put = self._zenoh.SampleKind.PUT
+
+        def on_event(ev: Any) -> None:
+            cb(str(ev.link.zid), ev.link.auth_identifier, ev.kind == put)
+
+        listener = self.session.info.declare_link_events_listener(
             self._handler(on_event), history=True)
         self._declared.append(listener)
         return listener
